@@ -1,0 +1,355 @@
+"""``dqjax.smooth``: the paper's manifold PC local regression (Sec. 4) and the Kalman baseline.
+
+For every pose ``x_i`` of a sequence, the neighbours ``x_k`` of its window are mapped into the
+left-trivialised tangent space at ``x_i``, ``X_k = log(x_i^-1 x_k)`` (``space="dual"``, 6-D,
+jointly on DH1), or separately into ``quat.log(r_i^-1 r_k)`` and ``t_k - t_i``
+(``space="split"``, H1 x R3, two 3-D problems). A weighted principal line is fitted to the
+window (PCA, wPCA with the Gaussian prior of eq. (51), or IRLS, Algorithm 1 / eq. (52) as
+NOTES.md reads it); the window's centre (the origin) is projected onto the line and mapped
+back: ``x_i exp(p)``. Every window of every trajectory is processed at once.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from . import components, dualquat, kalman, manifold, pca, quat, validate, windows
+from .checks import last_axis
+
+__all__ = ["smooth", "METHODS", "SPACES", "DEFAULT_WINDOW"]
+
+METHODS = ("pca", "wpca", "irls", "kalman")
+SPACES = ("dual", "split")
+DEFAULT_WINDOW = 19
+
+Method = Literal["pca", "wpca", "irls", "kalman"]
+Space = Literal["dual", "split"]
+
+
+class Settings(NamedTuple):
+    """Everything :func:`smooth` needs once its arguments are resolved."""
+
+    offs: np.ndarray  # static neighbour offsets
+    soft: Array | None  # (W,) soft window weights per offset, or None for the hard window
+    metric: Array | None  # (6, 6) PSD metric, or None for the default
+    scale: Array  # metres per radian
+    noise: kalman.KalmanNoise
+
+
+def _quadratic(Z: Array, D: Array) -> Array:
+    """``Z_k^T D Z_k`` for ``Z`` ``(W, d, n)``, ``D`` ``(d, d)`` symmetric."""
+    d = Z.shape[1]
+    acc = None
+    for i in range(d):
+        for j in range(i, d):
+            c = D[i, j] if i == j else D[i, j] + D[j, i]
+            term = c * Z[:, i] * Z[:, j]
+            acc = term if acc is None else acc + term
+    return acc
+
+
+def _default_quadratic(Z: Array, m: Array) -> Array:
+    """The default (unit-free) metric: ``D = I / rho^2`` with ``rho^2`` the window's mean
+    squared tangent radius (over the neighbours that exist), per block."""
+    r2 = sum(Z[:, i] * Z[:, i] for i in range(Z.shape[1]))  # (W, n)
+    rho2 = pca.masked_mean(r2, m)
+    rho2 = jnp.where(rho2 > 0, rho2, 1)
+    return r2 / rho2[None]
+
+
+def _prior_weights(X: Array, m: Array, D: Array | None, method: str) -> Array:
+    """``w0_k = m_k exp(-1/2 X_k^T D X_k)`` (eq. 51); all ``m`` for plain PCA. ``X`` is one
+    block ``(W, 3, n)`` or both ``(W, 6, n)``; ``D`` the matching block or ``None``."""
+    if method == "pca":
+        return m
+    d = X.shape[1]
+    if D is None:
+        q = sum(_default_quadratic(X[:, b : b + 3], m) for b in range(0, d, 3))
+    else:
+        q = _quadratic(X, D)
+    return m * jnp.exp(-0.5 * q)
+
+
+def _fit(Z: Array, w0: Array, m: Array, method: str, iters: int, delta: float) -> Array:
+    if method == "irls":
+        return pca.irls_line(Z, w0, m, iters, delta).project_origin()
+    return pca.fit_line(Z, w0).project_origin()
+
+
+class Plan(NamedTuple):
+    """Static description of one filter call (hashable: a ``jit`` static argument)."""
+
+    offs: tuple[int, ...]
+    method: str
+    space: str
+    iters: int
+    delta: float
+
+    @property
+    def lo(self) -> int:
+        return max(0, -min(self.offs))
+
+    @property
+    def hi(self) -> int:
+        return max(0, max(self.offs))
+
+
+def _mask(
+    n: int, plan: Plan, soft: Array | None, dtype: Any, start: Any = 0, length: int | None = None
+) -> Array:
+    """Neighbour weights ``(W, length)`` for the centres ``start .. start + length`` of a
+    sequence of ``n`` poses: 1 where the neighbour exists, times the soft window. ``start``
+    may be traced; centres at or past ``n`` (padding of a last block) get no neighbours."""
+    length = n if length is None else length
+    idx = start + jnp.arange(length)[None, :] + jnp.asarray(plan.offs)[:, None]
+    centre_ok = (start + jnp.arange(length)) < n
+    m = ((idx >= 0) & (idx < n) & centre_ok[None, :]).astype(dtype)
+    if soft is not None:
+        m = m * soft.astype(dtype)[:, None]
+    return m
+
+
+def _pad(Q: Array, plan: Plan) -> Array:
+    """Edge-pad ``(B, N, 8)`` along N by the window's reach."""
+    return jnp.pad(Q, ((0, 0), (plan.lo, plan.hi), (0, 0)), mode="edge")
+
+
+def _rows(cs: tuple, plan: Plan, length: int) -> tuple[tuple, list[tuple]]:
+    """Centre components and, per offset, neighbour components (each ``(B, length)``) from
+    padded components ``(B, length + lo + hi)``."""
+    lo = plan.lo
+    centre = tuple(c[:, lo : lo + length] for c in cs)
+    nbrs = [tuple(c[:, lo + k : lo + k + length] for c in cs) for k in plan.offs]
+    return centre, nbrs
+
+
+def _soa(rows: list[tuple]) -> Array:
+    """``W`` tuples of ``d`` arrays ``(B, L)`` -> ``(W, d, B * L)``."""
+    return jnp.stack([jnp.stack([c.reshape(-1) for c in row]) for row in rows])
+
+
+def _split_rows(p: Array, shape: tuple[int, ...]) -> tuple:
+    """``(d, B * L)`` -> ``d`` arrays of ``shape``."""
+    return tuple(p[i].reshape(shape) for i in range(p.shape[0]))
+
+
+def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
+    """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)``; ``m`` ``(W, L)`` is
+    the block's neighbour mask and ``dyn = (metric, scale)``. Returns ``(B, L, 8)``."""
+    P = jnp.asarray(P)
+    metric, scale = dyn
+    B, L = P.shape[0], P.shape[1] - plan.lo - plan.hi
+    m = jnp.broadcast_to(m[:, None, :], (m.shape[0], B, L)).reshape(m.shape[0], -1)
+    cs = components.unstack(P)
+    if plan.space == "dual":
+        x, nbrs = _rows(cs, plan, L)
+        X = _soa([manifold.log_at_c(x, y) for y in nbrs])  # (W, 6, n)
+        w0 = _prior_weights(X, m, metric, plan.method)
+        unit = jnp.concatenate([jnp.ones(3, P.dtype), jnp.broadcast_to(1 / scale, (3,))])
+        unit = unit.astype(P.dtype)
+        Z = X * unit[None, :, None]
+        p = _fit(Z, w0, m, plan.method, plan.iters, plan.delta) / unit[:, None]
+        out = manifold.exp_at_c(x, _split_rows(p, (B, L)))
+        return components.stack(out)
+    # split: rotation and translation as two 3-D problems side by side
+    t_all = dualquat.translation_c(cs)
+    r, rn = _rows(cs[:4], plan, L)
+    t, tn = _rows(t_all, plan, L)
+    rc = quat.conj_c(r)
+    A = _soa([quat.log_c(quat.mul_c(rc, y)) for y in rn])
+    T = _soa([tuple(a - b for a, b in zip(y, t, strict=True)) for y in tn])
+    wa = _prior_weights(A, m, None if metric is None else metric[:3, :3], plan.method)
+    wt = _prior_weights(T, m, None if metric is None else metric[3:, 3:], plan.method)
+    n = A.shape[-1]
+    p = _fit(
+        jnp.concatenate([A, T], axis=-1),
+        jnp.concatenate([wa, wt], axis=-1),
+        jnp.concatenate([m, m], axis=-1),
+        plan.method,
+        plan.iters,
+        plan.delta,
+    )
+    rot = quat.mul_c(r, quat.exp_c(_split_rows(p[:, :n], (B, L))))
+    tr = tuple(a + b for a, b in zip(t, _split_rows(p[:, n:], (B, L)), strict=True))
+    return components.stack(dualquat.from_rt_c(rot, tr))
+
+
+# Windows per block when streaming concrete input: small enough for the working set of
+# the kernel to stay in cache (measured fastest on CPU around 2^16).
+CHUNK = 1 << 16
+
+
+def _block(
+    P: Array, b0: Any, a0: Any, dyn: tuple, soft: Any, n: int, gb: int, L: int, plan: Plan
+) -> Array:
+    """One block of a streamed call: trajectories ``b0 .. b0 + gb``, centres ``a0 .. a0 + L``."""
+    blk = jax.lax.dynamic_slice(P, (b0, a0, 0), (gb, L + plan.lo + plan.hi, 8))
+    return _core(blk, _mask(n, plan, soft, P.dtype, a0, L), dyn, plan)
+
+
+_block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "plan"))
+
+
+def _run_windows(Q: Array, s: Settings, plan: Plan, stream: bool) -> Array:
+    """Every window of ``Q`` ``(..., N, 8)`` through :func:`_core`: in one piece (inside a
+    trace), or streamed in blocks of about :data:`CHUNK` windows (concrete input)."""
+    shape = Q.shape
+    n = shape[-2]
+    Qf = Q.reshape(-1, n, 8)
+    b = Qf.shape[0]
+    dyn = (s.metric, s.scale)
+    if not stream or b * n <= CHUNK:
+        m = _mask(n, plan, s.soft, Q.dtype)
+        return _core(_pad(Qf, plan), m, dyn, plan).reshape(shape)
+    L = min(n, CHUNK)
+    gb = max(1, CHUNK // L)
+    nb, na = -(-b // gb), -(-n // L)
+    # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
+    P = jnp.pad(Qf, ((0, nb * gb - b), (plan.lo, na * L - n + plan.hi), (0, 0)), mode="edge")
+    rows = [
+        jnp.concatenate(
+            [
+                _block_jit(P, i * gb, j * L, dyn, s.soft, n=n, gb=gb, L=L, plan=plan)
+                for j in range(na)
+            ],
+            axis=1,
+        )
+        for i in range(nb)
+    ]
+    return jnp.concatenate(rows, axis=0)[:b, :n].reshape(shape)
+
+
+def _resolve(
+    n: int,
+    window: int,
+    metric: ArrayLike | None,
+    scale: ArrayLike,
+    causal: bool,
+    params: Any,
+    noise: kalman.KalmanNoise | None,
+    dtype: Any,
+    concrete: bool,
+) -> Settings:
+    if params is not None:
+        return params.settings(causal=causal, dtype=dtype)
+    if concrete or isinstance(window, (int, np.integer)):
+        validate.check_window(window, n, "smooth")
+    offs = windows.offsets(int(window) // 2, causal)
+    D = None
+    if metric is not None:
+        D = jnp.asarray(metric, dtype)
+        if D.shape != (6, 6):
+            raise ValueError(f"smooth: metric must have shape (6, 6), got {D.shape}")
+        if validate.is_concrete(D):
+            Dn = np.asarray(D, np.float64)
+            if not np.all(np.isfinite(Dn)):
+                raise ValueError("smooth: metric contains NaN or Inf")
+            if np.abs(Dn - Dn.T).max() > 1e-6 * max(1.0, np.abs(Dn).max()):
+                raise ValueError("smooth: metric must be symmetric")
+            if np.linalg.eigvalsh((Dn + Dn.T) / 2).min() < -1e-6 * max(1.0, np.abs(Dn).max()):
+                raise ValueError("smooth: metric must be positive semi-definite")
+    sc = jnp.asarray(scale, dtype)
+    if sc.shape != ():
+        raise ValueError(f"smooth: scale must be a scalar, got shape {sc.shape}")
+    if validate.is_concrete(sc) and not float(sc) > 0:
+        raise ValueError(f"smooth: scale must be positive (metres per radian), got {float(sc)}")
+    return Settings(offs, None, D, sc, noise or kalman.DEFAULT_NOISE)
+
+
+def smooth(
+    Q: Float[ArrayLike, "*batch N 8"],
+    *,
+    method: Method = "irls",
+    space: Space = "dual",
+    window: int = DEFAULT_WINDOW,
+    metric: Float[ArrayLike, "6 6"] | None = None,
+    scale: float | Float[ArrayLike, ""] = 1.0,
+    iters: int = 10,
+    delta: float = 1e-3,
+    causal: bool = False,
+    params: Any = None,
+    normalize: bool = False,
+    rts: bool = False,
+    noise: kalman.KalmanNoise | None = None,
+    unit_tol: float | None = None,
+) -> Float[Array, "*batch N 8"]:
+    """Smooth pose sequences ``Q`` ``(..., N, 8)`` (unit dual quaternions, one trajectory per
+    leading index) and return the smoothed poses, same shape and dtype.
+
+    Args:
+      method: ``"pca"``, ``"wpca"``, ``"irls"`` (the paper's methods) or ``"kalman"``.
+      space: ``"dual"`` (jointly on DH1) or ``"split"`` (rotation and translation separately).
+      window: odd number of poses in a full window (>= 3, <= N). Windows are truncated at the
+        ends of the sequence (only existing neighbours count).
+      metric: the 6x6 PSD ``D`` of eq. (51) over the tangent coordinates of
+        :func:`dqjax.dualquat.log` (rotation part first: half-radians, then half length
+        units). In ``"split"`` space its diagonal blocks weight ``quat.log(r_i^-1 r_k)`` and
+        ``t_k - t_i``. ``None`` (default): ``D = I / rho^2`` for each 3-D block, ``rho^2`` the
+        window's mean squared tangent radius -- a Gaussian prior whose width follows the
+        data, free of units.
+      scale: length units per radian between the two halves of the dual coordinates: the fit
+        runs on ``(a, b / scale)`` (1.0 is the paper). Unused in ``"split"`` space.
+      iters, delta: IRLS reweighting steps after the first fit, and the floor of eq. (52).
+      causal: keep only the centre and the past half of each window (online filtering).
+      params: a :class:`dqjax.SmootherParams` (learned window, metric, scale, Kalman noise)
+        that replaces ``window``/``metric``/``scale``/``noise``.
+      normalize: project ``Q`` onto the manifold first instead of rejecting non-unit input.
+      rts: with ``method="kalman"``, run the RTS smoother after the filter (not causal).
+      noise: :class:`dqjax.kalman.KalmanNoise` for ``method="kalman"``; default the paper's
+        ``(q, r) = (0.5, 2)`` for rotation and ``(0.2, 1)`` for translation.
+      unit_tol: tolerance of the unit check (default ``1e-4`` float32, ``1e-8`` float64).
+
+    Outside a trace the input is checked and ``ValueError`` names the problem (shape, N < 2,
+    window, NaN/Inf with the first bad index, non-unit poses with the index). Inside
+    ``jit``/``vmap``/``grad`` only shapes and static arguments are checked.
+
+    Called on concrete arrays, ``smooth`` compiles its kernel once per configuration (cached)
+    and streams the windows through it in blocks of about 65,536, which keeps the working set
+    in cache (about 2-3x faster on CPU than one pass over a million poses). Inside the
+    caller's ``jit``/``grad`` it is one traced computation.
+    """
+    Q = jnp.asarray(Q)
+    if not jnp.issubdtype(Q.dtype, jnp.floating):
+        Q = Q.astype(jnp.result_type(float))
+    last_axis(Q, 8, "Q", "smooth")
+    if Q.ndim < 2:
+        raise ValueError(f"smooth: Q must have shape (..., N, 8), got {Q.shape}")
+    n = Q.shape[-2]
+    if n < 2:
+        raise ValueError(f"smooth: need at least N = 2 poses, got N = {n}")
+    if method not in METHODS:
+        raise ValueError(f"smooth: method must be one of {METHODS}, got {method!r}")
+    if space not in SPACES:
+        raise ValueError(f"smooth: space must be one of {SPACES}, got {space!r}")
+    if not isinstance(iters, (int, np.integer)) or iters < 0:
+        raise ValueError(f"smooth: iters must be a non-negative integer, got {iters!r}")
+    if rts and method != "kalman":
+        raise ValueError("smooth: rts=True applies to method='kalman' only")
+    if rts and causal:
+        raise ValueError("smooth: the RTS smoother is not causal; use rts=False with causal=True")
+
+    concrete = validate.is_concrete(Q)
+    if concrete:
+        Qn = np.asarray(Q)
+        validate.check_finite(Qn, "Q", "smooth")
+        if not normalize:
+            tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-8)
+            validate.check_unit(Qn.astype(np.float64), tol, "smooth")
+    if normalize:
+        Q = dualquat.normalize(Q)
+
+    s = _resolve(n, window, metric, scale, causal, params, noise, Q.dtype, concrete)
+    if method == "kalman":
+        return kalman.kalman_smooth(Q, s.noise, rts=rts)
+    plan = Plan(tuple(int(k) for k in s.offs), method, space, int(iters), float(delta))
+    stream = (
+        concrete
+        and validate.is_concrete(s.scale)
+        and (s.metric is None or validate.is_concrete(s.metric))
+    )
+    return _run_windows(Q, s, plan, stream)

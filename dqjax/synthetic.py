@@ -1,0 +1,86 @@
+"""The paper's synthetic protocol (Sec. 5.1): smooth spline trajectories, noise and outliers.
+
+Five knots with random unit axes, angles in ``[0, 2 pi]`` and translations in ``[0, 1]^3`` are
+joined by cubic splines through the axes, the angles and the translations (each knot
+``knot_spacing`` samples apart), sampled at every integer time. Noise: uniform in
+``[-noise, noise]`` on the angle, on each axis component (then renormalised) and on each
+translation component; a fraction ``outlier_rate`` of the samples gets extra uniform noise of
+``outlier_noise`` on all three. NOTES.md records what the paper leaves open (the sampling
+density and how the axis noise is applied); these are the choices made here.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from . import dualquat, quat
+
+__all__ = ["Trajectory", "paper_trajectory", "paper_batch", "axis_angle_to_dq"]
+
+
+class Trajectory(NamedTuple):
+    """``truth`` and ``noisy`` ``(N, 8)`` float64 poses, ``t`` ``(N,)`` seconds, and the
+    boolean ``outliers`` mask ``(N,)``."""
+
+    truth: np.ndarray
+    noisy: np.ndarray
+    t: np.ndarray
+    outliers: np.ndarray
+
+
+def axis_angle_to_dq(axis: np.ndarray, angle: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """Poses ``(N, 8)`` from axes ``(N, 3)`` (normalised here), angles ``(N,)`` and
+    translations ``(N, 3)``."""
+    r = quat.from_axis_angle(axis, angle)
+    return np.asarray(dualquat.from_rt(r, trans))
+
+
+def paper_trajectory(
+    seed: int | np.random.Generator = 0,
+    n: int = 500,
+    knots: int = 5,
+    noise: float = 0.02,
+    outlier_rate: float = 0.05,
+    outlier_noise: float = 0.2,
+    rate_hz: float = 30.0,
+) -> Trajectory:
+    """One trajectory of the paper's synthetic protocol with ``n`` samples at ``rate_hz``."""
+    rng = np.random.default_rng(seed)
+    kt = np.linspace(0, n - 1, knots)
+    axes = rng.normal(size=(knots, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    # keep consecutive knot axes in one hemisphere so the spline does not pass through 0
+    for k in range(1, knots):
+        if axes[k] @ axes[k - 1] < 0:
+            axes[k] = -axes[k]
+    angles = rng.uniform(0, 2 * np.pi, knots)
+    trans = rng.uniform(0, 1, (knots, 3))
+    s = np.arange(n, dtype=np.float64)
+    ax = CubicSpline(kt, axes)(s)
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+    an = CubicSpline(kt, angles)(s)
+    tr = CubicSpline(kt, trans)(s)
+    truth = axis_angle_to_dq(ax, an, tr)
+
+    def jitter(scale: float, mask: np.ndarray | None = None):
+        m = np.ones(n, bool) if mask is None else mask
+        da = rng.uniform(-scale, scale, n) * m
+        dx = rng.uniform(-scale, scale, (n, 3)) * m[:, None]
+        dt = rng.uniform(-scale, scale, (n, 3)) * m[:, None]
+        return da, dx, dt
+
+    da, dx, dt = jitter(noise)
+    outliers = rng.uniform(size=n) < outlier_rate
+    oa, ox, ot = jitter(outlier_noise, outliers)
+    noisy = axis_angle_to_dq(ax + dx + ox, an + da + oa, tr + dt + ot)
+    noisy = np.asarray(dualquat.align(noisy, truth))
+    return Trajectory(truth, noisy, s / rate_hz, outliers)
+
+
+def paper_batch(seeds, **kw) -> Trajectory:
+    """Several trajectories stacked on a leading axis: fields ``(B, N, ...)``."""
+    trajs = [paper_trajectory(s, **kw) for s in seeds]
+    return Trajectory(*(np.stack(f) for f in zip(*trajs, strict=True)))

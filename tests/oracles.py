@@ -1,0 +1,198 @@
+"""Independent reference implementations (plain NumPy / SciPy, float64) for the tests."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm, logm
+from scipy.spatial.transform import Rotation
+
+
+def qmul(p, q):
+    """Hamilton product, written out plainly (float64)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return np.array(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ]
+    )
+
+
+def dqmul(P, Q):
+    return np.concatenate([qmul(P[:4], Q[:4]), qmul(P[:4], Q[4:]) + qmul(P[4:], Q[:4])])
+
+
+def dq_exp_series(xi, terms: int = 60):
+    """exp of the pure dual quaternion (0, a | 0, b) as a truncated Maclaurin series."""
+    X = np.concatenate([[0.0], xi[:3], [0.0], xi[3:]]).astype(np.float64)
+    out = np.zeros(8)
+    out[0] = 1.0
+    term = out.copy()
+    for k in range(1, terms):
+        term = dqmul(term, X) / k
+        out = out + term
+    return out
+
+
+def pose_matrix(R, t):
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def dq_from_matrix(M):
+    """Unit dual quaternion of a 4x4 pose via scipy's rotation (xyzw -> wxyz)."""
+    x, y, z, w = Rotation.from_matrix(M[:3, :3]).as_quat()
+    r = np.array([w, x, y, z])
+    t = np.concatenate([[0.0], M[:3, 3]])
+    return np.concatenate([r, 0.5 * qmul(t, r)])
+
+
+def se3_log_half(M):
+    """Half the se(3) exponential coordinates (omega, rho) from the matrix logarithm."""
+    L = np.real(logm(M))
+    omega = np.array([L[2, 1], L[0, 2], L[1, 0]])
+    rho = L[:3, 3]
+    return 0.5 * np.concatenate([omega, rho])
+
+
+def se3_exp_half(xi):
+    """4x4 pose of the half-coordinates xi via the matrix exponential."""
+    w, v = 2 * xi[:3], 2 * xi[3:]
+    L = np.zeros((4, 4))
+    L[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
+    L[:3, 3] = v
+    return expm(L)
+
+
+def same_pose(P, Q):
+    """Distance between 8-vectors up to the double cover."""
+    return min(np.abs(P - Q).max(), np.abs(P + Q).max())
+
+
+def random_rotations(rng, n, angles):
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
+    return Rotation.from_rotvec(axes * np.asarray(angles)[:, None])
+
+
+def random_poses(rng, n, angle_scale=1.0, trans_scale=1.0):
+    """Random unit dual quaternions and their 4x4 matrices (float64)."""
+    ang = rng.uniform(0, angle_scale, size=n) if angle_scale > 0 else np.zeros(n)
+    rot = random_rotations(rng, n, ang)
+    t = rng.normal(size=(n, 3)) * trans_scale
+    Ms = np.stack([pose_matrix(R, tt) for R, tt in zip(rot.as_matrix(), t, strict=True)])
+    Qs = np.stack([dq_from_matrix(M) for M in Ms])
+    return Qs, Ms
+
+
+# --------------------------------------------------------------------------------------
+# A slow, plainly written per-window implementation of the paper's filters (float64), from
+# the text of NOTES.md, with matrix exp/log and numpy's eigh: the oracle for dqjax.smooth.
+
+
+def pose_mats(Q):
+    """(N, 8) unit dual quaternions -> (N, 4, 4) matrices, via scipy (independent of dqjax)."""
+    out = []
+    for q in np.asarray(Q, np.float64):
+        r, s = q[:4], q[4:]
+        t = 2 * qmul(s, r * np.array([1, -1, -1, -1]))[1:]
+        R = Rotation.from_quat([r[1], r[2], r[3], r[0]]).as_matrix()
+        out.append(pose_matrix(R, t))
+    return np.stack(out)
+
+
+def _line_fit(X, w):
+    mu = (w[:, None] * X).sum(0) / w.sum()
+    Xc = X - mu
+    C = (w[:, None, None] * Xc[:, :, None] * Xc[:, None, :]).sum(0) / w.sum()
+    _, V = np.linalg.eigh(C)
+    return mu, V[:, -1]
+
+
+def _window_fit(X, method, D, iters, delta):
+    """X: (K, d) tangent points of the existing neighbours; D: (d, d) metric or None."""
+    if method == "pca":
+        w0 = np.ones(len(X))
+    else:
+        if D is None:
+            q = np.zeros(len(X))
+            for b in range(0, X.shape[1], 3):
+                blk = X[:, b : b + 3]
+                rho2 = np.mean(np.sum(blk**2, axis=1))
+                q += np.sum(blk**2, axis=1) / (rho2 if rho2 > 0 else 1.0)
+        else:
+            q = np.einsum("ki,ij,kj->k", X, D, X)
+        w0 = np.exp(-0.5 * q)
+    mu, v = _line_fit(X, w0)
+    if method == "irls":
+        for _ in range(iters):
+            Xc = X - mu
+            r = np.linalg.norm(Xc - np.outer(Xc @ v, v), axis=1)
+            mr = r.mean()
+            ratio = r / mr if mr > 0 else np.zeros_like(r)
+            w = w0 / np.maximum(delta, ratio)
+            mu, v = _line_fit(X, w)
+    return mu - v * (v @ mu)
+
+
+def slow_smooth(
+    Q,
+    method="irls",
+    space="dual",
+    window=19,
+    metric=None,
+    scale=1.0,
+    iters=10,
+    delta=1e-3,
+    causal=False,
+):
+    """Returns (N, 4, 4) smoothed pose matrices."""
+    M = pose_mats(Q)
+    N = len(M)
+    h = window // 2
+    out = []
+    for i in range(N):
+        ks = [k for k in range(-h, 1 if causal else h + 1) if 0 <= i + k < N]
+        rel = [np.linalg.inv(M[i]) @ M[i + k] for k in ks]
+        if space == "dual":
+            X = np.stack([se3_log_half(Rk) for Rk in rel])
+            Z = X.copy()
+            Z[:, 3:] /= scale
+            p = _window_fit(Z, method, None, iters, delta) if metric is None else None
+            if metric is not None:
+                # the metric weighs the raw coordinates; the fit runs on the scaled ones
+                p = _fit_with_raw_metric(X, Z, method, np.asarray(metric), iters, delta)
+            p = p.copy()
+            p[3:] *= scale
+            out.append(M[i] @ se3_exp_half(p))
+        else:
+            A = np.stack([Rotation.from_matrix(Rk[:3, :3]).as_rotvec() / 2 for Rk in rel])
+            T = np.stack([M[i + k][:3, 3] - M[i][:3, 3] for k in ks])
+            Dr = None if metric is None else np.asarray(metric)[:3, :3]
+            Dt = None if metric is None else np.asarray(metric)[3:, 3:]
+            pa = _window_fit(A, method, Dr, iters, delta)
+            pt = _window_fit(T, method, Dt, iters, delta)
+            R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
+            out.append(pose_matrix(R, M[i][:3, 3] + pt))
+    return np.stack(out)
+
+
+def _fit_with_raw_metric(X, Z, method, D, iters, delta):
+    if method == "pca":
+        w0 = np.ones(len(X))
+    else:
+        w0 = np.exp(-0.5 * np.einsum("ki,ij,kj->k", X, D, X))
+    mu, v = _line_fit(Z, w0)
+    if method == "irls":
+        for _ in range(iters):
+            Zc = Z - mu
+            r = np.linalg.norm(Zc - np.outer(Zc @ v, v), axis=1)
+            mr = r.mean()
+            w = w0 / np.maximum(delta, r / mr if mr > 0 else 0 * r)
+            mu, v = _line_fit(Z, w)
+    return mu - v * (v @ mu)
