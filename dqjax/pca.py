@@ -31,10 +31,16 @@ __all__ = ["LineFit", "fit_line", "irls_line", "top_eigvec", "ksum", "masked_mea
 # six steps, so plain steps are cheaper up to powers of about 40. A cold start (the first fit,
 # from the window's chord) takes 24 steps, a warm start (IRLS refits, from the previous
 # direction) 6: the error shrinks like (lambda_2 / lambda_1)^steps.
+# float64 takes twice the steps, for twice the digits.
 COLD = (0, 24)
 WARM = (0, 5)
 # IRLS refits its line ``iters`` more times, so its first fit can start cheaper.
 IRLS_COLD = (0, 10)
+
+
+def _budget(b: tuple[int, int], dtype) -> tuple[int, int]:
+    return (b[0], b[1] * 2) if jnp.dtype(dtype).itemsize >= 8 else b
+
 
 Vec = list  # list of d arrays of shape (n,)
 Mat = list  # list of d lists of d arrays of shape (n,)
@@ -189,9 +195,9 @@ def fit_line(
     mu_a = jnp.stack(mu)
     if v0 is None:
         v0 = _init_direction(x, ws, _trace(C) * sw)
-        v = top_eigvec(Ca, v0, *cold)
+        v = top_eigvec(Ca, v0, *_budget(cold, Z.dtype))
     else:
-        v = top_eigvec(Ca, v0, *WARM)
+        v = top_eigvec(Ca, v0, *_budget(WARM, Z.dtype))
     return LineFit(mu_a, v)
 
 

@@ -39,6 +39,7 @@ class Settings(NamedTuple):
     metric: Array | None  # (6, 6) PSD metric, or None for the default
     scale: Array  # metres per radian
     noise: kalman.KalmanNoise
+    relative: bool = False  # metric acts on coordinates divided by the window's RMS radius
 
 
 def _quadratic(Z: Array, D: Array) -> Array:
@@ -53,23 +54,32 @@ def _quadratic(Z: Array, D: Array) -> Array:
     return acc
 
 
-def _default_quadratic(Z: Array, m: Array) -> Array:
-    """The default (unit-free) metric: ``D = I / rho^2`` with ``rho^2`` the window's mean
-    squared tangent radius (over the neighbours that exist), per block."""
-    r2 = sum(Z[:, i] * Z[:, i] for i in range(Z.shape[1]))  # (W, n)
-    rho2 = pca.masked_mean(r2, m)
-    rho2 = jnp.where(rho2 > 0, rho2, 1)
-    return r2 / rho2[None]
+def _relative(Z: Array, m: Array) -> Array:
+    """Each 3-D block of ``Z`` ``(W, d, n)`` divided by the window's RMS tangent radius
+    ``rho`` (the root of the mean squared radius over the neighbours that exist)."""
+    out = []
+    for b in range(0, Z.shape[1], 3):
+        blk = Z[:, b : b + 3]
+        r2 = sum(blk[:, i] * blk[:, i] for i in range(3))  # (W, n)
+        rho2 = pca.masked_mean(r2, m)
+        inv = jax.lax.rsqrt(jnp.where(rho2 > 0, rho2, 1))
+        out.append(blk * inv[None, None])
+    return jnp.concatenate(out, axis=1)
 
 
-def _prior_weights(X: Array, m: Array, D: Array | None, method: str) -> Array:
+def _prior_weights(
+    X: Array, m: Array, D: Array | None, method: str, relative: bool = False
+) -> Array:
     """``w0_k = m_k exp(-1/2 X_k^T D X_k)`` (eq. 51); all ``m`` for plain PCA. ``X`` is one
-    block ``(W, 3, n)`` or both ``(W, 6, n)``; ``D`` the matching block or ``None``."""
+    block ``(W, 3, n)`` or both ``(W, 6, n)``; ``D`` the matching block. ``D = None`` is the
+    default ``D = I`` on the relative coordinates (``X`` over the window's RMS radius);
+    ``relative=True`` applies ``D`` to those coordinates too."""
     if method == "pca":
         return m
-    d = X.shape[1]
+    if D is None or relative:
+        X = _relative(X, m)
     if D is None:
-        q = sum(_default_quadratic(X[:, b : b + 3], m) for b in range(0, d, 3))
+        q = sum(X[:, i] * X[:, i] for i in range(X.shape[1]))
     else:
         q = _quadratic(X, D)
     return m * jnp.exp(-0.5 * q)
@@ -89,6 +99,7 @@ class Plan(NamedTuple):
     space: str
     iters: int
     delta: float
+    relative: bool = False
 
     @property
     def lo(self) -> int:
@@ -149,7 +160,7 @@ def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
     if plan.space == "dual":
         x, nbrs = _rows(cs, plan, L)
         X = _soa([manifold.log_at_c(x, y) for y in nbrs])  # (W, 6, n)
-        w0 = _prior_weights(X, m, metric, plan.method)
+        w0 = _prior_weights(X, m, metric, plan.method, plan.relative)
         unit = jnp.concatenate([jnp.ones(3, P.dtype), jnp.broadcast_to(1 / scale, (3,))])
         unit = unit.astype(P.dtype)
         Z = X * unit[None, :, None]
@@ -163,8 +174,9 @@ def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
     rc = quat.conj_c(r)
     A = _soa([quat.log_c(quat.mul_c(rc, y)) for y in rn])
     T = _soa([tuple(a - b for a, b in zip(y, t, strict=True)) for y in tn])
-    wa = _prior_weights(A, m, None if metric is None else metric[:3, :3], plan.method)
-    wt = _prior_weights(T, m, None if metric is None else metric[3:, 3:], plan.method)
+    rel = plan.relative
+    wa = _prior_weights(A, m, None if metric is None else metric[:3, :3], plan.method, rel)
+    wt = _prior_weights(T, m, None if metric is None else metric[3:, 3:], plan.method, rel)
     n = A.shape[-1]
     p = _fit(
         jnp.concatenate([A, T], axis=-1),
@@ -346,10 +358,16 @@ def smooth(
     s = _resolve(n, window, metric, scale, causal, params, noise, Q.dtype, concrete)
     if method == "kalman":
         return kalman.kalman_smooth(Q, s.noise, rts=rts)
-    plan = Plan(tuple(int(k) for k in s.offs), method, space, int(iters), float(delta))
+    if params is not None and params.max_half * 2 + 1 > n:
+        raise ValueError(
+            f"smooth: the learned window's maximum ({2 * params.max_half + 1} poses) is longer "
+            f"than the sequence (N = {n} poses)"
+        )
+    plan = Plan(tuple(int(k) for k in s.offs), method, space, int(iters), float(delta), s.relative)
     stream = (
         concrete
         and validate.is_concrete(s.scale)
         and (s.metric is None or validate.is_concrete(s.metric))
+        and (s.soft is None or validate.is_concrete(s.soft))
     )
     return _run_windows(Q, s, plan, stream)
