@@ -12,6 +12,9 @@ Leaves (learned):
   (:attr:`SmootherParams.window` rounds it).
 - ``log_scale``: log of the metres-per-radian scale of the dual coordinates.
 - ``log_noise`` ``(4,)``: log of the Kalman ``(q_rot, r_rot, q_trans, r_trans)``.
+- ``log_robust``: log of the loess robust cut-off (bisquare: 6 median residuals). For loess
+  the kernel bandwidth is ``h + 1`` samples (times the median time step with timestamps), so
+  ``h`` learns the bandwidth.
 
 Static (aux data): ``max_half``, ``tau``, ``relative``.
 """
@@ -40,6 +43,7 @@ class SmootherParams:
     h: Float[Array, ""]
     log_scale: Float[Array, ""]
     log_noise: Float[Array, "4"]
+    log_robust: Float[Array, ""]
     max_half: int = dataclasses.field(default=15, metadata=dict(static=True))
     tau: float = dataclasses.field(default=0.25, metadata=dict(static=True))
     relative: bool = dataclasses.field(default=True, metadata=dict(static=True))
@@ -54,6 +58,7 @@ class SmootherParams:
         scale: float = 1.0,
         noise: kalman.KalmanNoise = kalman.DEFAULT_NOISE,
         tau: float = 0.25,
+        robust_c: float = 6.0,
         dtype: Any = None,
     ) -> SmootherParams:
         """Parameters equivalent to ``smooth(window=..., metric=..., scale=...)``.
@@ -81,6 +86,7 @@ class SmootherParams:
             h=jnp.asarray((window - 1) / 2, dtype),
             log_scale=jnp.log(jnp.asarray(scale, dtype)),
             log_noise=jnp.log(jnp.asarray(np.asarray(noise, np.float64), dtype)),
+            log_robust=jnp.log(jnp.asarray(robust_c, dtype)),
             max_half=(max_window - 1) // 2,
             tau=float(tau),
             relative=relative,
@@ -95,6 +101,11 @@ class SmootherParams:
     @property
     def scale(self) -> Array:
         return jnp.exp(self.log_scale)
+
+    @property
+    def robust_c(self) -> Array:
+        """The loess robust cut-off, in median residuals."""
+        return jnp.exp(self.log_robust)
 
     @property
     def noise(self) -> kalman.KalmanNoise:

@@ -18,16 +18,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import components, dualquat, kalman, manifold, pca, quat, validate, windows
+from . import components, dualquat, kalman, loess, manifold, pca, quat, validate, windows
 from .checks import last_axis
 
 __all__ = ["smooth", "METHODS", "SPACES", "DEFAULT_WINDOW"]
 
-METHODS = ("pca", "wpca", "irls", "kalman")
+METHODS = ("pca", "wpca", "irls", "kalman", "loess")
 SPACES = ("dual", "split")
 DEFAULT_WINDOW = 19
 
-Method = Literal["pca", "wpca", "irls", "kalman"]
+Method = Literal["pca", "wpca", "irls", "kalman", "loess"]
 Space = Literal["dual", "split"]
 
 
@@ -40,6 +40,8 @@ class Settings(NamedTuple):
     scale: Array  # metres per radian
     noise: kalman.KalmanNoise
     relative: bool = False  # metric acts on coordinates divided by the window's RMS radius
+    bandwidth: Array | None = None  # kernel half-width (seconds, or samples without times)
+    robust_c: Array | None = None  # loess robust cut-off (median residuals)
 
 
 def _quadratic(Z: Array, D: Array) -> Array:
@@ -74,8 +76,8 @@ def _prior_weights(
     block ``(W, 3, n)`` or both ``(W, 6, n)``; ``D`` the matching block. ``D = None`` is the
     default ``D = I`` on the relative coordinates (``X`` over the window's RMS radius);
     ``relative=True`` applies ``D`` to those coordinates too."""
-    if method == "pca":
-        return m
+    if method == "pca" or (method == "loess" and D is None):
+        return m  # loess weighs by its time kernel; a metric prior only when asked for
     if D is None or relative:
         X = _relative(X, m)
     if D is None:
@@ -85,9 +87,11 @@ def _prior_weights(
     return m * jnp.exp(-0.5 * q)
 
 
-def _fit(Z: Array, w0: Array, m: Array, method: str, iters: int, delta: float) -> Array:
-    if method == "irls":
-        return pca.irls_line(Z, w0, m, iters, delta).project_origin()
+def _fit(Z: Array, w0: Array, m: Array, plan: Plan, tau: Array | None, robust_c: Any) -> Array:
+    if plan.method == "irls":
+        return pca.irls_line(Z, w0, m, plan.iters, plan.delta).project_origin()
+    if plan.method == "loess":
+        return loess.fit_loess(Z, tau, w0, plan.degree, plan.iters, plan.robust, robust_c)
     return pca.fit_line(Z, w0).project_origin()
 
 
@@ -100,6 +104,9 @@ class Plan(NamedTuple):
     iters: int
     delta: float
     relative: bool = False
+    degree: int = 1
+    robust: str = "bisquare"
+    timed: bool = False  # timestamps given
 
     @property
     def lo(self) -> int:
@@ -149,13 +156,37 @@ def _split_rows(p: Array, shape: tuple[int, ...]) -> tuple:
     return tuple(p[i].reshape(shape) for i in range(p.shape[0]))
 
 
-def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
-    """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)``; ``m`` ``(W, L)`` is
-    the block's neighbour mask and ``dyn = (metric, scale)``. Returns ``(B, L, 8)``."""
+def _time_weights(Pt: Array | None, m: Array, B: int, L: int, plan: Plan, bw: Any):
+    """Offsets ``tau`` ``(W, n)`` (over the bandwidth) and the mask ``m`` ``(W, n)`` with the
+    time kernel applied: neighbours at ``|tau| >= 1`` (across a gap wider than the
+    bandwidth) get no weight; for loess the tricube kernel weighs the rest."""
+    W = len(plan.offs)
+    if Pt is None:
+        k = jnp.asarray(plan.offs, m.dtype)[:, None, None]
+        tau = jnp.broadcast_to(k, (W, B, L)).reshape(W, -1)
+    else:
+        centre = Pt[:, plan.lo : plan.lo + L]
+        tau = jnp.stack([Pt[:, plan.lo + k : plan.lo + k + L] - centre for k in plan.offs])
+        tau = tau.reshape(W, -1).astype(m.dtype)
+    if bw is None:
+        return tau, m
+    tau = tau / bw
+    if plan.method == "loess":
+        return tau, m * loess.tricube(tau)
+    if plan.timed:
+        return tau, m * (jnp.abs(tau) < 1).astype(m.dtype)
+    return tau, m
+
+
+def _core(P: Array, Pt: Array | None, m: Array, dyn: tuple, plan: Plan) -> Array:
+    """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
+    ``(B, L + lo + hi)`` or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask and
+    ``dyn = (metric, scale, bandwidth, robust_c)``. Returns ``(B, L, 8)``."""
     P = jnp.asarray(P)
-    metric, scale = dyn
+    metric, scale, bw, robust_c = dyn
     B, L = P.shape[0], P.shape[1] - plan.lo - plan.hi
     m = jnp.broadcast_to(m[:, None, :], (m.shape[0], B, L)).reshape(m.shape[0], -1)
+    tau, m = _time_weights(Pt, m, B, L, plan, bw)
     cs = components.unstack(P)
     if plan.space == "dual":
         x, nbrs = _rows(cs, plan, L)
@@ -164,7 +195,7 @@ def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
         unit = jnp.concatenate([jnp.ones(3, P.dtype), jnp.broadcast_to(1 / scale, (3,))])
         unit = unit.astype(P.dtype)
         Z = X * unit[None, :, None]
-        p = _fit(Z, w0, m, plan.method, plan.iters, plan.delta) / unit[:, None]
+        p = _fit(Z, w0, m, plan, tau, robust_c) / unit[:, None]
         out = manifold.exp_at_c(x, _split_rows(p, (B, L)))
         return components.stack(out)
     # split: rotation and translation as two 3-D problems side by side
@@ -182,9 +213,9 @@ def _core(P: Array, m: Array, dyn: tuple, plan: Plan) -> Array:
         jnp.concatenate([A, T], axis=-1),
         jnp.concatenate([wa, wt], axis=-1),
         jnp.concatenate([m, m], axis=-1),
-        plan.method,
-        plan.iters,
-        plan.delta,
+        plan,
+        None if tau is None else jnp.concatenate([tau, tau], axis=-1),
+        robust_c,
     )
     rot = quat.mul_c(r, quat.exp_c(_split_rows(p[:, :n], (B, L))))
     tr = tuple(a + b for a, b in zip(t, _split_rows(p[:, n:], (B, L)), strict=True))
@@ -197,36 +228,56 @@ CHUNK = 1 << 16
 
 
 def _block(
-    P: Array, b0: Any, a0: Any, dyn: tuple, soft: Any, n: int, gb: int, L: int, plan: Plan
+    P: Array,
+    Pt: Array | None,
+    b0: Any,
+    a0: Any,
+    dyn: tuple,
+    soft: Any,
+    n: int,
+    gb: int,
+    L: int,
+    plan: Plan,
 ) -> Array:
     """One block of a streamed call: trajectories ``b0 .. b0 + gb``, centres ``a0 .. a0 + L``."""
-    blk = jax.lax.dynamic_slice(P, (b0, a0, 0), (gb, L + plan.lo + plan.hi, 8))
-    return _core(blk, _mask(n, plan, soft, P.dtype, a0, L), dyn, plan)
+    size = L + plan.lo + plan.hi
+    blk = jax.lax.dynamic_slice(P, (b0, a0, 0), (gb, size, 8))
+    tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
+    return _core(blk, tblk, _mask(n, plan, soft, P.dtype, a0, L), dyn, plan)
 
 
 _block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "plan"))
 
 
-def _run_windows(Q: Array, s: Settings, plan: Plan, stream: bool) -> Array:
-    """Every window of ``Q`` ``(..., N, 8)`` through :func:`_core`: in one piece (inside a
-    trace), or streamed in blocks of about :data:`CHUNK` windows (concrete input)."""
+def _run_windows(Q: Array, t: Array | None, s: Settings, plan: Plan, stream: bool) -> Array:
+    """Every window of ``Q`` ``(..., N, 8)`` (timestamps ``t`` ``(..., N)`` or ``None``)
+    through :func:`_core`: in one piece (inside a trace), or streamed in blocks of about
+    :data:`CHUNK` windows (concrete input)."""
     shape = Q.shape
     n = shape[-2]
     Qf = Q.reshape(-1, n, 8)
+    tf = None if t is None else jnp.broadcast_to(t, shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
-    dyn = (s.metric, s.scale)
+    dyn = (s.metric, s.scale, s.bandwidth, s.robust_c)
+
+    def pad_t(x: Array, extra_b: int = 0, extra_n: int = 0) -> Array | None:
+        if x is None:
+            return None
+        return jnp.pad(x, ((0, extra_b), (plan.lo, extra_n + plan.hi)), mode="edge")
+
     if not stream or b * n <= CHUNK:
         m = _mask(n, plan, s.soft, Q.dtype)
-        return _core(_pad(Qf, plan), m, dyn, plan).reshape(shape)
+        return _core(_pad(Qf, plan), pad_t(tf), m, dyn, plan).reshape(shape)
     L = min(n, CHUNK)
     gb = max(1, CHUNK // L)
     nb, na = -(-b // gb), -(-n // L)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = jnp.pad(Qf, ((0, nb * gb - b), (plan.lo, na * L - n + plan.hi), (0, 0)), mode="edge")
+    Pt = pad_t(tf, nb * gb - b, na * L - n)
     rows = [
         jnp.concatenate(
             [
-                _block_jit(P, i * gb, j * L, dyn, s.soft, n=n, gb=gb, L=L, plan=plan)
+                _block_jit(P, Pt, i * gb, j * L, dyn, s.soft, n=n, gb=gb, L=L, plan=plan)
                 for j in range(na)
             ],
             axis=1,
@@ -273,6 +324,51 @@ def _resolve(
     return Settings(offs, None, D, sc, noise or kalman.DEFAULT_NOISE)
 
 
+def _median_step(t: Array) -> Array:
+    return jnp.median(jnp.diff(t, axis=-1))
+
+
+def _window_for_bandwidth(bw: Any, t: Array | None, n: int, window: int, causal: bool) -> int:
+    """The gathered window (odd count) that covers every neighbour within ``bw``."""
+    if not validate.is_concrete(bw) or (t is not None and not validate.is_concrete(t)):
+        return window  # inside a trace: the caller's window is the gather size
+    bw = float(bw)
+    if not bw > 0:
+        raise ValueError(f"smooth: bandwidth must be positive, got {bw}")
+    if t is None:
+        side = int(np.ceil(bw)) - 1
+    else:
+        tn = np.asarray(t, np.float64).reshape(-1, n)
+        side = 0
+        idx = np.arange(n)
+        for row in tn:
+            right = np.searchsorted(row, row + bw, side="left") - idx - 1
+            left = idx - np.searchsorted(row, row - bw, side="right")
+            side = max(side, int(right.max()), int(left.max()))
+    side = max(1, side)
+    win = 2 * side + 1
+    if win > n:
+        win = n if n % 2 == 1 else n - 1
+    return max(3, win)
+
+
+def _with_bandwidth(
+    s: Settings, method: str, t: Array | None, bandwidth: Any, params: Any, window: int, dtype: Any
+) -> Settings:
+    """Fill in the kernel bandwidth (and the learned robust cut-off)."""
+    unit = 1.0 if t is None else _median_step(t)
+    if bandwidth is not None:
+        bw = jnp.asarray(bandwidth, dtype)
+    elif params is not None:
+        bw = (params.h + 1) * unit
+    else:
+        bw = (int(window) // 2 + 1) * unit
+    if method != "loess" and t is None:
+        bw = None
+    rc = None if params is None else params.robust_c.astype(dtype)
+    return s._replace(bandwidth=None if bw is None else jnp.asarray(bw, dtype), robust_c=rc)
+
+
 def smooth(
     Q: Float[ArrayLike, "*batch N 8"],
     *,
@@ -281,7 +377,7 @@ def smooth(
     window: int = DEFAULT_WINDOW,
     metric: Float[ArrayLike, "6 6"] | None = None,
     scale: float | Float[ArrayLike, ""] = 1.0,
-    iters: int = 10,
+    iters: int | None = None,
     delta: float = 1e-3,
     causal: bool = False,
     params: Any = None,
@@ -289,6 +385,10 @@ def smooth(
     rts: bool = False,
     noise: kalman.KalmanNoise | None = None,
     unit_tol: float | None = None,
+    timestamps: Float[ArrayLike, "*batch N"] | None = None,
+    bandwidth: float | Float[ArrayLike, ""] | None = None,
+    degree: int = 1,
+    robust: Literal["bisquare", "huber"] = "bisquare",
 ) -> Float[Array, "*batch N 8"]:
     """Smooth pose sequences ``Q`` ``(..., N, 8)`` (unit dual quaternions, one trajectory per
     leading index) and return the smoothed poses, same shape and dtype.
@@ -306,7 +406,8 @@ def smooth(
         data, free of units.
       scale: length units per radian between the two halves of the dual coordinates: the fit
         runs on ``(a, b / scale)`` (1.0 is the paper). Unused in ``"split"`` space.
-      iters, delta: IRLS reweighting steps after the first fit, and the floor of eq. (52).
+      iters, delta: IRLS reweighting steps after the first fit (default 10), and the floor
+        of eq. (52); for ``"loess"``, the robust reweighting steps (default 3).
       causal: keep only the centre and the past half of each window (online filtering).
       params: a :class:`dqjax.SmootherParams` (learned window, metric, scale, Kalman noise)
         that replaces ``window``/``metric``/``scale``/``noise``.
@@ -314,7 +415,16 @@ def smooth(
       rts: with ``method="kalman"``, run the RTS smoother after the filter (not causal).
       noise: :class:`dqjax.kalman.KalmanNoise` for ``method="kalman"``; default the paper's
         ``(q, r) = (0.5, 2)`` for rotation and ``(0.2, 1)`` for translation.
-      unit_tol: tolerance of the unit check (default ``1e-4`` float32, ``1e-8`` float64).
+      unit_tol: tolerance of the unit check (default ``1e-4`` float32, ``1e-6`` float64).
+      timestamps: ``(..., N)`` seconds, strictly increasing. The kernel is then over time:
+        neighbours farther than the bandwidth (across a gap) get no weight; ``"kalman"``
+        steps by the time differences. The gathered window stays ``window`` poses.
+      bandwidth: kernel half-width in seconds (in samples without ``timestamps``), instead of
+        ``window``; the gathered window is then the largest count within the bandwidth
+        (computed from concrete timestamps; inside a trace ``window`` gives it). Default
+        ``(window // 2 + 1)`` samples, times the median time step with ``timestamps``.
+      degree, robust: for ``"loess"``, the local polynomial degree (0, 1 or 2) and the robust
+        weights (``"bisquare"`` or ``"huber"``).
 
     Outside a trace the input is checked and ``ValueError`` names the problem (shape, N < 2,
     window, NaN/Inf with the first bad index, non-unit poses with the index). Inside
@@ -338,8 +448,14 @@ def smooth(
         raise ValueError(f"smooth: method must be one of {METHODS}, got {method!r}")
     if space not in SPACES:
         raise ValueError(f"smooth: space must be one of {SPACES}, got {space!r}")
+    if iters is None:
+        iters = 3 if method == "loess" else 10
     if not isinstance(iters, (int, np.integer)) or iters < 0:
         raise ValueError(f"smooth: iters must be a non-negative integer, got {iters!r}")
+    if degree not in (0, 1, 2):
+        raise ValueError(f"smooth: degree must be 0, 1 or 2, got {degree!r}")
+    if robust not in ("bisquare", "huber"):
+        raise ValueError(f"smooth: robust must be 'bisquare' or 'huber', got {robust!r}")
     if rts and method != "kalman":
         raise ValueError("smooth: rts=True applies to method='kalman' only")
     if rts and causal:
@@ -350,24 +466,69 @@ def smooth(
         Qn = np.asarray(Q)
         validate.check_finite(Qn, "Q", "smooth")
         if not normalize:
-            tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-8)
+            tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
             validate.check_unit(Qn.astype(np.float64), tol, "smooth")
     if normalize:
         Q = dualquat.normalize(Q)
 
+    t = None
+    if timestamps is not None:
+        if validate.is_concrete(timestamps):
+            # epoch times lose their sub-second digits in float32: shift to the first sample
+            # in float64 before casting to Q's dtype
+            t64 = np.asarray(timestamps, np.float64)
+            if t64.shape != Q.shape[:-1]:
+                try:
+                    t64 = np.broadcast_to(t64, Q.shape[:-1])
+                except ValueError:
+                    raise ValueError(
+                        f"smooth: timestamps must have shape {Q.shape[:-1]} (..., N), "
+                        f"got {t64.shape}"
+                    ) from None
+            validate.check_timestamps(t64, "smooth")
+            t = jnp.asarray(t64 - t64[..., :1], Q.dtype)
+        else:
+            t = jnp.asarray(timestamps)
+            if t.shape != Q.shape[:-1]:
+                raise ValueError(
+                    f"smooth: timestamps must have shape {Q.shape[:-1]} (..., N), got {t.shape}"
+                )
+            t = (t - jax.lax.stop_gradient(t[..., :1])).astype(Q.dtype)
+    if bandwidth is not None and params is None:
+        window = _window_for_bandwidth(bandwidth, t, n, window, causal)
+
     s = _resolve(n, window, metric, scale, causal, params, noise, Q.dtype, concrete)
+    s = _with_bandwidth(s, method, t, bandwidth, params, window, Q.dtype)
     if method == "kalman":
-        return kalman.kalman_smooth(Q, s.noise, rts=rts)
+        dt = None
+        if t is not None:
+            # steps in units of the median sample interval: the noise parameters keep their
+            # per-sample meaning, and a gap of k samples predicts k steps ahead
+            dt = jnp.diff(t, axis=-1) / _median_step(t)
+            dt = jnp.concatenate([jnp.ones_like(t[..., :1]), dt], axis=-1)
+        return kalman.kalman_smooth(Q, s.noise, dt=dt, rts=rts)
     if params is not None and params.max_half * 2 + 1 > n:
         raise ValueError(
             f"smooth: the learned window's maximum ({2 * params.max_half + 1} poses) is longer "
             f"than the sequence (N = {n} poses)"
         )
-    plan = Plan(tuple(int(k) for k in s.offs), method, space, int(iters), float(delta), s.relative)
+    plan = Plan(
+        tuple(int(k) for k in s.offs),
+        method,
+        space,
+        int(iters),
+        float(delta),
+        s.relative,
+        int(degree),
+        robust,
+        t is not None,
+    )
     stream = (
         concrete
         and validate.is_concrete(s.scale)
         and (s.metric is None or validate.is_concrete(s.metric))
         and (s.soft is None or validate.is_concrete(s.soft))
     )
-    return _run_windows(Q, s, plan, stream)
+    stream = stream and (s.bandwidth is None or validate.is_concrete(s.bandwidth))
+    stream = stream and (t is None or validate.is_concrete(t))
+    return _run_windows(Q, t, s, plan, stream)

@@ -120,7 +120,9 @@ def fit(
     # validate once outside the trace (NaN, unit norm, lengths)
     smooth(noisy[:1], method=method, space=space, window=3, **smooth_kw)
     if init is None:
-        init = SmootherParams.create(19, max_window=max_window, dtype=noisy.dtype)
+        # loess: no metric prior by default (D = 0), as in smooth(method="loess")
+        metric = np.zeros((6, 6)) if method == "loess" else None
+        init = SmootherParams.create(19, max_window=max_window, metric=metric, dtype=noisy.dtype)
     if 2 * init.max_half + 1 > noisy.shape[1]:
         raise ValueError(
             f"fit: the maximum window ({2 * init.max_half + 1}) is longer than the "

@@ -72,6 +72,7 @@ def check_timestamps(t: np.ndarray, func: str) -> None:
         idx = _first_index(bad)
         j = idx[-1]
         raise ValueError(
-            f"{func}: timestamps must increase strictly; t[{j + 1}] = {t[idx[:-1] + (j + 1,)]!r} "
-            f"is not after t[{j}] = {t[idx]!r} (batch index {idx[:-1]})"
+            f"{func}: timestamps must increase strictly; t[{j + 1}] = "
+            f"{float(t[idx[:-1] + (j + 1,)]):.9g} is not after t[{j}] = {float(t[idx]):.9g}"
+            f" (batch index {idx[:-1]})"
         )

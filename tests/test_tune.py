@@ -24,7 +24,7 @@ def _problem(seed=0, B=2, N=40, noise=0.02, speed=0.03):
 def test_params_is_a_pytree_with_static_aux():
     p = SmootherParams.create(7, max_window=11)
     leaves, tree = jax.tree_util.tree_flatten(p)
-    assert len(leaves) == 4  # L, h, log_scale, log_noise
+    assert len(leaves) == 5  # L, h, log_scale, log_noise, log_robust
     q = jax.tree_util.tree_unflatten(tree, leaves)
     assert q.max_half == 5 and q.relative
     opt = optax.adam(0.1)
@@ -66,7 +66,8 @@ def test_loss_gradients_match_finite_differences(method, space):
     A = np.random.default_rng(0).normal(size=(6, 6)) * 0.2
     p = SmootherParams(
         L=jnp.eye(6) + jnp.tril(A), h=p.h + 0.3, log_scale=jnp.asarray(0.2),
-        log_noise=p.log_noise + 0.1, max_half=p.max_half, tau=p.tau, relative=True,
+        log_noise=p.log_noise + 0.1, log_robust=p.log_robust, max_half=p.max_half,
+        tau=p.tau, relative=True,
     )  # fmt: skip
     loss = jax.jit(make_loss(method, space, iters=1))
     g = jax.grad(loss)(p, noisy, truth)
