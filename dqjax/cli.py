@@ -39,7 +39,8 @@ def _demo(args: argparse.Namespace) -> int:
     )
     print(f"{'':<15} {'[deg]':>9} {'[deg]':>9} {'[units]':>10} {'[units]':>10} {'[s]':>8}")
     row("input", "", data.noisy)
-    rows = [(m, s) for m in ("pca", "wpca", "irls") for s in ("dual", "split")] + [("kalman", "")]
+    rows = [(m, s) for m in ("pca", "wpca", "irls", "loess") for s in ("dual", "split")]
+    rows.append(("kalman", ""))
     for method, space in rows:
         t0 = time.perf_counter()
         out = smooth(data.noisy, method=method, space=space or "dual", window=args.window)
@@ -47,7 +48,7 @@ def _demo(args: argparse.Namespace) -> int:
         row(method, space, out, f"{time.perf_counter() - t0:.2f}")
     print("(times include compiling each configuration once)")
     if args.plot:
-        _plot(args.plot, data, smooth(data.noisy[:1], method="irls", window=args.window))
+        _plot(args.plot, data, smooth(data.noisy[:1], method="loess", window=args.window))
     return 0
 
 
@@ -69,7 +70,7 @@ def _plot(path: str, data, out) -> None:
     for i, name in enumerate("xyz"):
         ax[i].plot(tn[:, i], ".", ms=2, color="0.6", label="noisy")
         ax[i].plot(tt[:, i], "k-", lw=1, label="truth")
-        ax[i].plot(ts[:, i], "r-", lw=1, label="dual IRLS")
+        ax[i].plot(ts[:, i], "r-", lw=1, label="loess")
         ax[i].set_title(f"t_{name}")
     ax[0].legend()
     fig.tight_layout()
@@ -81,7 +82,8 @@ def _smooth_file(args: argparse.Namespace) -> int:
     from . import io, smooth
 
     f = io.read_tum(args.input)
-    out = smooth(f.Q, method=args.method, space=args.space, window=args.window)
+    t = None if args.no_timestamps else f.t
+    out = smooth(f.Q, method=args.method, space=args.space, window=args.window, timestamps=t)
     io.write_tum(args.output, f.t, np.asarray(out), overwrite=args.force)
     print(
         f"smoothed {len(f.t)} poses ({args.method}, {args.space}, window {args.window})"
@@ -103,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("smooth", help="smooth a TUM trajectory file")
     s.add_argument("input")
     s.add_argument("output")
-    s.add_argument("--method", default="irls", choices=["pca", "wpca", "irls", "kalman"])
+    s.add_argument("--method", default="loess", choices=["loess", "pca", "wpca", "irls", "kalman"])
+    s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
     s.add_argument("--space", default="dual", choices=["dual", "split"])
     s.add_argument("--window", type=int, default=19)
     s.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")

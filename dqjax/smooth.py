@@ -372,7 +372,7 @@ def _with_bandwidth(
 def smooth(
     Q: Float[ArrayLike, "*batch N 8"],
     *,
-    method: Method = "irls",
+    method: Method = "loess",
     space: Space = "dual",
     window: int = DEFAULT_WINDOW,
     metric: Float[ArrayLike, "6 6"] | None = None,
@@ -394,7 +394,9 @@ def smooth(
     leading index) and return the smoothed poses, same shape and dtype.
 
     Args:
-      method: ``"pca"``, ``"wpca"``, ``"irls"`` (the paper's methods) or ``"kalman"``.
+      method: ``"loess"`` (default: robust local regression against time, see
+        :mod:`dqjax.loess` and the README for why it is the default), ``"pca"``, ``"wpca"``,
+        ``"irls"`` (the paper's methods) or ``"kalman"`` (the paper's baseline).
       space: ``"dual"`` (jointly on DH1) or ``"split"`` (rotation and translation separately).
       window: odd number of poses in a full window (>= 3, <= N). Windows are truncated at the
         ends of the sequence (only existing neighbours count).

@@ -59,7 +59,7 @@ def pose_loss(
 
 
 def make_loss(
-    method: str = "irls",
+    method: str = "loess",
     space: str = "dual",
     *,
     loss: str | Callable = "mse",
@@ -82,7 +82,7 @@ def fit(
     noisy: Float[ArrayLike, "*B N 8"],
     truth: Float[ArrayLike, "*B N 8"],
     *,
-    method: str = "irls",
+    method: str = "loess",
     space: str = "dual",
     init: SmootherParams | None = None,
     steps: int = 150,

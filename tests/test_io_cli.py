@@ -1,0 +1,85 @@
+from __future__ import annotations
+
+import os
+import pathlib
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dqjax
+from dqjax import dualquat as dq
+from dqjax import io, metrics
+from dqjax.cli import main
+from tests.trajectories import curved
+
+DATA = pathlib.Path(
+    os.environ.get("DQJAX_DATA", pathlib.Path(__file__).resolve().parents[2] / "shared" / "data")
+)
+
+
+def data_file(rel: str) -> pathlib.Path:
+    p = DATA / rel
+    assert p.exists(), f"real-data file {p} not found: set DQJAX_DATA to the shared data folder"
+    return p
+
+
+def test_tum_roundtrip_and_no_overwrite(tmp_path):
+    Q = curved(np.random.default_rng(0), 30, noise=0.01)
+    t = 1403636579.0 + np.arange(30) * 0.05
+    path = tmp_path / "a.tum"
+    io.write_tum(path, t, Q)
+    f = io.read_tum(path)
+    np.testing.assert_allclose(f.t, t, atol=1e-6)
+    for a, b in zip(f.Q, Q, strict=True):
+        assert min(np.abs(a - b).max(), np.abs(a + b).max()) < 1e-8
+    before = path.read_text()
+    with pytest.raises(FileExistsError, match="exists"):
+        io.write_tum(path, t, Q)
+    assert path.read_text() == before  # user data untouched
+    io.write_tum(path, t, Q, overwrite=True)
+
+
+@pytest.mark.parametrize(
+    "line,match",
+    [
+        ("1.0 0 0 0 0 0 0", "expected 8 columns"),
+        ("1.0 0 0 x 0 0 0 1", "not a number"),
+        ("1.0 0 0 nan 0 0 0 1", "NaN"),
+        ("1.0 0 0 0 0 0 0 2", "norm"),
+        ("0.5 0 0 0 0 0 0 1", "not after"),
+    ],
+)
+def test_read_tum_names_the_bad_line(tmp_path, line, match):
+    p = tmp_path / "bad.tum"
+    p.write_text("# t tx ty tz qx qy qz qw\n0.9 0 0 0 0 0 0 1\n" + line + "\n")
+    with pytest.raises(ValueError, match=rf"bad.tum:3: .*{match}|bad.tum:3: {match}"):
+        io.read_tum(p)
+
+
+def test_cli_demo_and_smooth(tmp_path, capsys):
+    assert main(["demo", "--trajectories", "1", "--n", "120", "--window", "9"]) == 0
+    out = capsys.readouterr().out
+    assert "loess" in out and "irls" in out and "input" in out
+    src = data_file("euroc/V2_01_easy_vio_stereo_estimate.tum")
+    dst = tmp_path / "out.tum"
+    assert main(["smooth", str(src), str(dst), "--window", "9"]) == 0
+    assert len(io.read_tum(dst).t) == len(io.read_tum(src).t)
+    assert main(["smooth", str(src), str(dst)]) == 2  # refuses to overwrite
+    assert "exists" in capsys.readouterr().err
+
+
+def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
+    f = io.read_tum(data_file("tum_vi/room1_groundtruth.tum"))
+    t, Q = f.t[:3000], f.Q[:3000]
+    rng = np.random.default_rng(1)
+    noisy = np.asarray(dq.mul(Q, dq.exp(0.003 * rng.normal(size=(len(Q), 6)))))
+    est = dqjax.smooth(noisy, timestamps=t)
+    e0, e1 = metrics.rmse(noisy, Q), metrics.rmse(est, Q)
+    assert float(e1.rotation) < 0.7 * float(e0.rotation)
+    assert float(e1.translation) < 0.7 * float(e0.translation)
+    # ATE after alignment of a rigidly moved copy is ~0
+    G = np.asarray(dq.exp(np.array([0.1, 0.2, -0.3, 1.0, 2.0, 3.0])))
+    assert metrics.ate(np.asarray(dq.mul(G, Q)), Q) < 1e-4
+    r = metrics.rpe(jnp.asarray(est), jnp.asarray(Q))
+    assert float(r.translation) < float(metrics.rpe(noisy, Q).translation)
