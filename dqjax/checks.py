@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["last_axis"]
+import jax.numpy as jnp
+from jaxtyping import Array
+
+__all__ = ["last_axis", "float_array"]
 
 
 def last_axis(x: Any, size: int, name: str, func: str) -> None:
@@ -14,3 +17,13 @@ def last_axis(x: Any, size: int, name: str, func: str) -> None:
         raise ValueError(
             f"{func}: {name} must have shape (..., {size}), got shape {tuple(shape or ())}"
         )
+
+
+def float_array(x: Any, size: int, name: str, func: str) -> Array:
+    """``x`` as a floating JAX array (integers become the default float) with a trailing
+    axis of length ``size``."""
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.result_type(float))
+    last_axis(x, size, name, func)
+    return x

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from . import quat, series
-from .checks import last_axis
+from .checks import float_array, last_axis
 from .components import Comps, stack, unstack
 
 __all__ = [
@@ -59,11 +59,7 @@ Vec3 = Float[Array, "*batch 3"]
 
 
 def _dq(Q: ArrayLike, func: str, name: str = "Q") -> Array:
-    Q = jnp.asarray(Q)
-    if not jnp.issubdtype(Q.dtype, jnp.floating):
-        Q = Q.astype(jnp.result_type(float))
-    last_axis(Q, 8, name, func)
-    return Q
+    return float_array(Q, 8, name, func)
 
 
 def identity(shape: tuple[int, ...] = (), dtype=None) -> DQ:

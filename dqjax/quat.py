@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from . import series
-from .checks import last_axis
+from .checks import float_array, last_axis
 from .components import Comps, stack, unstack
 
 __all__ = [
@@ -49,11 +49,7 @@ Vec3 = Float[Array, "*batch 3"]
 
 
 def _q(q: ArrayLike, func: str, name: str = "q") -> Array:
-    q = jnp.asarray(q)
-    if not jnp.issubdtype(q.dtype, jnp.floating):
-        q = q.astype(jnp.result_type(float))
-    last_axis(q, 4, name, func)
-    return q
+    return float_array(q, 4, name, func)
 
 
 def identity(shape: tuple[int, ...] = (), dtype=None) -> Quat:

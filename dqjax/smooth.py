@@ -19,7 +19,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import components, dualquat, kalman, loess, manifold, pca, quat, validate, windows
-from .checks import last_axis
+from .checks import float_array
 
 __all__ = ["smooth", "METHODS", "SPACES", "DEFAULT_WINDOW"]
 
@@ -437,10 +437,7 @@ def smooth(
     in cache (about 2-3x faster on CPU than one pass over a million poses). Inside the
     caller's ``jit``/``grad`` it is one traced computation.
     """
-    Q = jnp.asarray(Q)
-    if not jnp.issubdtype(Q.dtype, jnp.floating):
-        Q = Q.astype(jnp.result_type(float))
-    last_axis(Q, 8, "Q", "smooth")
+    Q = float_array(Q, 8, "Q", "smooth")
     if Q.ndim < 2:
         raise ValueError(f"smooth: Q must have shape (..., N, 8), got {Q.shape}")
     n = Q.shape[-2]

@@ -114,8 +114,10 @@ def _line_fit(X, w):
     return mu, V[:, -1]
 
 
-def _window_fit(X, method, D, iters, delta):
-    """X: (K, d) tangent points of the existing neighbours; D: (d, d) metric or None."""
+def _window_fit(X, method, D, iters, delta, Z=None):
+    """X: (K, d) tangent points of the existing neighbours; D: (d, d) metric or None. The
+    prior weights come from X; the line is fitted to Z (the scaled coordinates; default X)."""
+    Z = X if Z is None else Z
     if method == "pca":
         w0 = np.ones(len(X))
     else:
@@ -128,15 +130,15 @@ def _window_fit(X, method, D, iters, delta):
         else:
             q = np.einsum("ki,ij,kj->k", X, D, X)
         w0 = np.exp(-0.5 * q)
-    mu, v = _line_fit(X, w0)
+    mu, v = _line_fit(Z, w0)
     if method == "irls":
         for _ in range(iters):
-            Xc = X - mu
-            r = np.linalg.norm(Xc - np.outer(Xc @ v, v), axis=1)
+            Zc = Z - mu
+            r = np.linalg.norm(Zc - np.outer(Zc @ v, v), axis=1)
             mr = r.mean()
             ratio = r / mr if mr > 0 else np.zeros_like(r)
             w = w0 / np.maximum(delta, ratio)
-            mu, v = _line_fit(X, w)
+            mu, v = _line_fit(Z, w)
     return mu - v * (v @ mu)
 
 
@@ -163,11 +165,9 @@ def slow_smooth(
             X = np.stack([se3_log_half(Rk) for Rk in rel])
             Z = X.copy()
             Z[:, 3:] /= scale
-            p = _window_fit(Z, method, None, iters, delta) if metric is None else None
-            if metric is not None:
-                # the metric weighs the raw coordinates; the fit runs on the scaled ones
-                p = _fit_with_raw_metric(X, Z, method, np.asarray(metric), iters, delta)
-            p = p.copy()
+            # the prior weighs the raw coordinates; the fit runs on the scaled ones
+            D = None if metric is None else np.asarray(metric)
+            p = _window_fit(X, method, D, iters, delta, Z=Z).copy()
             p[3:] *= scale
             out.append(M[i] @ se3_exp_half(p))
         else:
@@ -180,19 +180,3 @@ def slow_smooth(
             R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
             out.append(pose_matrix(R, M[i][:3, 3] + pt))
     return np.stack(out)
-
-
-def _fit_with_raw_metric(X, Z, method, D, iters, delta):
-    if method == "pca":
-        w0 = np.ones(len(X))
-    else:
-        w0 = np.exp(-0.5 * np.einsum("ki,ij,kj->k", X, D, X))
-    mu, v = _line_fit(Z, w0)
-    if method == "irls":
-        for _ in range(iters):
-            Zc = Z - mu
-            r = np.linalg.norm(Zc - np.outer(Zc @ v, v), axis=1)
-            mr = r.mean()
-            w = w0 / np.maximum(delta, r / mr if mr > 0 else 0 * r)
-            mu, v = _line_fit(Z, w)
-    return mu - v * (v @ mu)
