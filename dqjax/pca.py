@@ -207,6 +207,7 @@ def irls_line(
     m: Float[Array, "W n"],
     iters: int,
     delta: float,
+    unroll: bool = False,
 ) -> LineFit:
     """IRLS of Algorithm 1 as NOTES.md reads eq. (52).
 
@@ -215,18 +216,26 @@ def irls_line(
     neighbours that exist, weighted by the window mask ``m``), and refit. Returns
     the last fit (``iters + 1`` fits in all). ``w0`` must already include the mask.
 
-    The iterations are unrolled (``iters`` is static): XLA on CPU runs the body of a
-    ``while`` loop several times slower than the same fusions at the top level.
+    ``unroll=True`` writes the iterations out (XLA on CPU runs the body of a ``while`` loop
+    several times slower than the same fusions at the top level: the streaming forward path
+    uses it); the default is a ``fori_loop``, whose graph stays small to compile and to
+    differentiate (an unrolled IRLS of a 31-pose window took >17 GB to compile its gradient).
     """
     fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD)
     sm = ksum(m)
     inv_count = 1 / jnp.where(sm > 0, sm, 1)
-    for _ in range(iters):
-        r = fit.residuals(Z)
+
+    def refit(f: LineFit) -> LineFit:
+        r = f.residuals(Z)
         mr = ksum(m * r) * inv_count
         inv_mr = 1 / jnp.where(mr > 0, mr, 1)
         # w0 / max(delta, r / mean r); the normalisation of Algorithm 1 is left out: the fit
         # divides by sum(w), so it cannot change the result.
         w = w0 / jnp.maximum(delta, r * inv_mr[None])
-        fit = fit_line(Z, w, fit.v)
-    return fit
+        return fit_line(Z, w, f.v)
+
+    if unroll:
+        for _ in range(iters):
+            fit = refit(fit)
+        return fit
+    return jax.lax.fori_loop(0, iters, lambda _, f: refit(f), fit)

@@ -89,7 +89,7 @@ def _prior_weights(
 
 def _fit(Z: Array, w0: Array, m: Array, plan: Plan, tau: Array | None, robust_c: Any) -> Array:
     if plan.method == "irls":
-        return pca.irls_line(Z, w0, m, plan.iters, plan.delta).project_origin()
+        return pca.irls_line(Z, w0, m, plan.iters, plan.delta, plan.unroll).project_origin()
     if plan.method == "loess":
         return loess.fit_loess(Z, tau, w0, plan.degree, plan.iters, plan.robust, robust_c)
     return pca.fit_line(Z, w0).project_origin()
@@ -107,6 +107,7 @@ class Plan(NamedTuple):
     degree: int = 1
     robust: str = "bisquare"
     timed: bool = False  # timestamps given
+    unroll: bool = False  # unroll IRLS (the compiled forward-only streaming path)
 
     @property
     def lo(self) -> int:
@@ -265,11 +266,12 @@ def _run_windows(Q: Array, t: Array | None, s: Settings, plan: Plan, stream: boo
             return None
         return jnp.pad(x, ((0, extra_b), (plan.lo, extra_n + plan.hi)), mode="edge")
 
-    if not stream or b * n <= CHUNK:
+    if not stream:
         m = _mask(n, plan, s.soft, Q.dtype)
         return _core(_pad(Qf, plan), pad_t(tf), m, dyn, plan).reshape(shape)
+    plan = plan._replace(unroll=True)
     L = min(n, CHUNK)
-    gb = max(1, CHUNK // L)
+    gb = min(b, max(1, CHUNK // L))
     nb, na = -(-b // gb), -(-n // L)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = jnp.pad(Qf, ((0, nb * gb - b), (plan.lo, na * L - n + plan.hi), (0, 0)), mode="edge")
