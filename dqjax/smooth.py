@@ -64,7 +64,10 @@ def _relative(Z: Array, m: Array) -> Array:
         blk = Z[:, b : b + 3]
         r2 = sum(blk[:, i] * blk[:, i] for i in range(3))  # (W, n)
         rho2 = pca.masked_mean(r2, m)
-        inv = jax.lax.rsqrt(jnp.where(rho2 > 0, rho2, 1))
+        # windows smaller than rounding (constant poses) count as size eps: their relative
+        # coordinates, and the derivatives through rho, stay bounded
+        floor = jnp.finfo(Z.dtype).eps ** 2
+        inv = jax.lax.rsqrt(jnp.maximum(rho2, floor))
         out.append(blk * inv[None, None])
     return jnp.concatenate(out, axis=1)
 
