@@ -39,14 +39,16 @@ def _demo(args: argparse.Namespace) -> int:
     )
     print(f"{'':<15} {'[deg]':>9} {'[deg]':>9} {'[units]':>10} {'[units]':>10} {'[s]':>8}")
     row("input", "", data.noisy)
-    rows = [(m, s) for m in ("pca", "wpca", "irls", "loess") for s in ("dual", "split")]
-    rows.append(("kalman", ""))
-    for method, space in rows:
+    rows = [(m, s, 0.0) for m in ("pca", "wpca", "irls", "loess") for s in ("dual", "split")]
+    rows += [("wpca", "dual", 1.0), ("irls", "dual", 1.0), ("kalman", "", 0.0)]
+    for method, space, pl in rows:
         t0 = time.perf_counter()
-        out = smooth(data.noisy, method=method, space=space or "dual", window=args.window)
+        kw = dict(placement=pl) if pl else {}
+        out = smooth(data.noisy, method=method, space=space or "dual", window=args.window, **kw)
         out = np.asarray(jax.block_until_ready(out))
-        row(method, space, out, f"{time.perf_counter() - t0:.2f}")
-    print("(times include compiling each configuration once)")
+        row(method + ("*" if pl else ""), space, out, f"{time.perf_counter() - t0:.2f}")
+    print("(* placement=1: the centre placed along the line by time, see README; times")
+    print(" include compiling each configuration once)")
     if args.plot:
         _plot(args.plot, data, smooth(data.noisy[:1], method="loess", window=args.window))
     return 0

@@ -40,11 +40,38 @@ class KalmanNoise(NamedTuple):
 
 
 DEFAULT_NOISE = KalmanNoise()
+# scan steps per loop iteration (measured on CPU: 2 is fastest, more compiles larger bodies)
+UNROLL = 2
 
 
 def _predict(P: Array, q: Array, dt: Array) -> tuple[Array, Array]:
-    F = jnp.array([[1.0, 0.0], [0.0, 1.0]], P.dtype).at[0, 1].set(dt)
-    return F, F @ P @ F.T + q * dt * jnp.eye(2, dtype=P.dtype)
+    """``F = [[1, dt], [0, 1]]`` and ``F P F^T + q dt I``, written out (tiny matrix products
+    are a library call each inside a scan on CPU)."""
+    one, zero = jnp.ones((), P.dtype), jnp.zeros((), P.dtype)
+    F = jnp.stack([jnp.stack([one, dt]), jnp.stack([zero, one])])
+    p00, p01, p10, p11 = P[0, 0], P[0, 1], P[1, 0], P[1, 1]
+    Pp = jnp.stack(
+        [
+            jnp.stack([p00 + dt * (p01 + p10) + dt * dt * p11 + q * dt, p01 + dt * p11]),
+            jnp.stack([p10 + dt * p11, p11 + q * dt]),
+        ]
+    )
+    return F, Pp
+
+
+def _smoother_gain(Pf: Array, F: Array, Pp: Array) -> Array:
+    """RTS gain ``G = Pf F^T Pp^-1`` of 2x2 matrices, written out."""
+    f01 = F[0, 1]
+    a, b, c, d = Pf[0, 0], Pf[0, 1], Pf[1, 0], Pf[1, 1]
+    m00, m01, m10, m11 = a + b * f01, b, c + d * f01, d  # Pf F^T
+    p00, p01, p10, p11 = Pp[0, 0], Pp[0, 1], Pp[1, 0], Pp[1, 1]
+    idet = 1 / (p00 * p11 - p01 * p10)
+    return jnp.stack(
+        [
+            jnp.stack([(m00 * p11 - m01 * p10) * idet, (m01 * p00 - m00 * p01) * idet]),
+            jnp.stack([(m10 * p11 - m11 * p10) * idet, (m11 * p00 - m10 * p01) * idet]),
+        ]
+    )
 
 
 def _gain(Pp: Array, r: Array) -> tuple[Array, Array]:
@@ -88,7 +115,7 @@ def _filter_one(
         return (r_new, om_new, Pr_new, t_new, vt_new, Pt_new), out
 
     # the first measurement initialises the state; filter the rest
-    _, hist = jax.lax.scan(step, init, (r_meas[1:], t_meas[1:], dt[1:]))
+    _, hist = jax.lax.scan(step, init, (r_meas[1:], t_meas[1:], dt[1:]), unroll=UNROLL)
     rf = jnp.concatenate([r_meas[:1], hist[0]])
     omf = jnp.concatenate([zero3[None], hist[1]])
     Prf = jnp.concatenate([P0r[None], hist[2]])
@@ -103,8 +130,8 @@ def _filter_one(
     def back(carry, inp):
         rs, oms, ts, vts = carry  # smoothed state at k+1
         r_f, om_f, P_fr, t_f, vt_f, P_ft, rp1, omp1, Pp1r, tp1, vtp1, Pp1t, F1 = inp
-        Gr = P_fr @ F1.T @ jnp.linalg.inv(Pp1r)
-        Gt = P_ft @ F1.T @ jnp.linalg.inv(Pp1t)
+        Gr = _smoother_gain(P_fr, F1, Pp1r)
+        Gt = _smoother_gain(P_ft, F1, Pp1t)
         d_r = quat.log(quat.mul(quat.conj(rp1), rs))
         d_om = oms - omp1
         corr_r = Gr[0, 0] * d_r + Gr[0, 1] * d_om
@@ -131,7 +158,7 @@ def _filter_one(
         Ppt,
         F,
     )
-    _, (rs, ts) = jax.lax.scan(back, last, xs, reverse=True)
+    _, (rs, ts) = jax.lax.scan(back, last, xs, reverse=True, unroll=UNROLL)
     rs = jnp.concatenate([rs, rf[-1:]])
     ts = jnp.concatenate([ts, tf[-1:]])
     return dualquat.from_rt(rs, ts)

@@ -12,6 +12,9 @@ Leaves (learned):
   (:attr:`SmootherParams.window` rounds it).
 - ``log_scale``: log of the metres-per-radian scale of the dual coordinates.
 - ``log_noise`` ``(4,)``: log of the Kalman ``(q_rot, r_rot, q_trans, r_trans)``.
+- ``placement``: where the centre goes on the fitted line (``0``: the paper's projection,
+  ``1``: placed by a weighted fit against time; see ``placement`` of :func:`dqjax.smooth`).
+  Used by pca/wpca/irls.
 - ``log_robust``: log of the loess robust cut-off (bisquare: 6 median residuals). For loess
   the kernel bandwidth is ``h + 1`` samples (times the median time step with timestamps), so
   ``h`` learns the bandwidth.
@@ -44,6 +47,7 @@ class SmootherParams:
     log_scale: Float[Array, ""]
     log_noise: Float[Array, "4"]
     log_robust: Float[Array, ""]
+    placement: Float[Array, ""]
     max_half: int = dataclasses.field(default=15, metadata=dict(static=True))
     tau: float = dataclasses.field(default=0.25, metadata=dict(static=True))
     relative: bool = dataclasses.field(default=True, metadata=dict(static=True))
@@ -59,6 +63,7 @@ class SmootherParams:
         noise: kalman.KalmanNoise = kalman.DEFAULT_NOISE,
         tau: float = 0.25,
         robust_c: float = 6.0,
+        placement: float = 0.0,
         dtype: Any = None,
     ) -> SmootherParams:
         """Parameters equivalent to ``smooth(window=..., metric=..., scale=...)``.
@@ -87,6 +92,7 @@ class SmootherParams:
             log_scale=jnp.log(jnp.asarray(scale, dtype)),
             log_noise=jnp.log(jnp.asarray(np.asarray(noise, np.float64), dtype)),
             log_robust=jnp.log(jnp.asarray(robust_c, dtype)),
+            placement=jnp.asarray(placement, dtype),
             max_half=(max_window - 1) // 2,
             tau=float(tau),
             relative=relative,

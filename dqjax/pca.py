@@ -10,9 +10,11 @@ materialise ``(W, d, d, n)`` intermediates.
 The top eigenvector uses power iteration on a repeatedly squared, trace-normalised covariance
 (fast, and warm-started across IRLS iterations) and a custom JVP: the exact first-order
 perturbation of the top eigenvector, ``dv = sum_j u_j u_j^T dC v / (lambda_1 - lambda_j + eps)``,
-computed by one linear solve. ``eps`` (``1e-6`` of the trace, with an absolute floor) keeps
-it finite when eigenvalues repeat (constant poses, truncated windows); where the top
-eigenvalue is simple and the gap exceeds ``eps`` the gradient is the exact one.
+computed by one small SPD solve (a Cholesky factorisation written out). ``eps`` (``1e-6`` of
+the trace, with an absolute floor) keeps it finite when eigenvalues repeat (constant poses,
+truncated windows); where the top eigenvalue is simple, the gap exceeds ``eps`` and the power
+iteration has converged, the gradient is the exact one; where it has not converged it stays
+finite (see the comments in the JVP).
 """
 
 from __future__ import annotations
@@ -117,27 +119,124 @@ def _top_eigvec_jvp(squarings, steps, primals, tangents):
     v = top_eigvec(C, v0, squarings, steps)
     d = C.shape[0]
     vl = [v[i] for i in range(d)]
-    lam = _dot(vl, _matvec(_mat(C), vl))
+    Cm = _mat(C)
+    Cv = _matvec(Cm, vl)
+    lam = _dot(vl, Cv)
     rhs = _matvec(_mat(dC), vl)
     proj = _dot(vl, rhs)
-    rhs = jnp.stack([r - a * proj for r, a in zip(rhs, vl, strict=True)])  # remove v component
-    eye = jnp.eye(d, dtype=C.dtype)[:, :, None]
-    eps = 1e-6 * _trace(_mat(C)) + jnp.sqrt(jnp.finfo(C.dtype).tiny)
-    M = (lam + eps)[None, None] * eye - C + lam[None, None] * (v[:, None] * v[None, :])
-    # (d, d, n) -> (n, d, d) for the batched solve
-    dv = jnp.linalg.solve(jnp.moveaxis(M, -1, 0), jnp.moveaxis(rhs, -1, 0)[..., None])[..., 0]
-    return v, jnp.moveaxis(dv, 0, -1)
+    rhs = [r - a * proj for r, a in zip(rhs, vl, strict=True)]  # remove the v component
+    # C is accumulated in one pass, so rounding can leave it slightly indefinite (a window of
+    # identical poses gives a trace of -1e-47 in float64): clamp what must be positive
+    tr = jnp.maximum(_trace(Cm), 0)
+    eps = 1e-6 * tr + jnp.sqrt(jnp.finfo(C.dtype).tiny)
+    # M = (lam + eps) I - C + lam v v^T has eigenvalues lam + eps and lam - lam_j + eps >= eps
+    # when v is the top eigenvector. v comes from a fixed power-iteration budget, though:
+    # where the top eigenvalues nearly repeat, or IRLS reweighting has just changed which
+    # direction is on top, v is not converged and lam (its Rayleigh quotient) falls short of
+    # lambda_1, so M is indefinite. The shift |C v - lam v| (zero for an exact eigenvector)
+    # covers a v that mixes the top eigenvectors; where M is still not positive definite
+    # (a pivot below eps / 2) lam + shift is replaced by 2 |C|_F >= 2 |lambda_j| for every j,
+    # whose M has every eigenvalue >= |C|_F + eps, whatever the rounding: a damped but finite
+    # derivative for an eigenvector that the forward pass did not resolve either. The
+    # factorisations use primal values only, so reverse mode differentiates the
+    # substitutions alone.
+    res = [c - lam * a for c, a in zip(Cv, vl, strict=True)]
+    r2 = _dot(res, res)
+    pos = r2 > 0
+    shift = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1)), 0)
+    f2 = _sum([Cm[i][j] * Cm[i][j] for i in range(d) for j in range(d)])
+    pos = f2 > 0
+    fro = jnp.where(pos, jnp.sqrt(jnp.where(pos, f2, 1)), 0)
+    lam = jnp.maximum(lam, 0)  # (rounding) C is PSD in exact arithmetic
+    vv = [[a * b for b in vl] for a in vl]
+    floor = 0.5 * eps
+
+    def system(top: Array) -> Mat:
+        return [
+            [(top + eps if i == j else 0) - Cm[i][j] + lam * vv[i][j] for j in range(d)]
+            for i in range(d)
+        ]
+
+    L, ok = _cholesky(system(lam + shift), floor)
+    Lb, _ = _cholesky(system(2 * fro), floor)
+    L = [
+        [None if a is None else jnp.where(ok, a, b) for a, b in zip(ra, rb, strict=True)]
+        for ra, rb in zip(L, Lb, strict=True)
+    ]
+    return v, jnp.stack(_cholesky_solve(L, rhs))
+
+
+def _cholesky(M: Mat, floor: Array) -> tuple[Mat, Array]:
+    """Lower Cholesky factor of symmetric ``M`` (``d x d`` lists of ``(n,)`` slices), written
+    out over the slices, and ``ok`` ``(n,)``: every pivot at least ``floor``. Where ``ok`` it
+    is the factor of ``M``; elsewhere (``M`` not positive definite enough) it is meaningless
+    and may overflow, and the caller must not use it. (A batched ``jnp.linalg.solve`` of
+    tiny systems is a LAPACK call that is slow on CPU and, run from both threads of a 2-core
+    machine's XLA pool, was seen to deadlock, jaxlib 0.10.2.)"""
+    d = len(M)
+    L: Mat = [[None] * d for _ in range(d)]
+    ok = jnp.ones(floor.shape, bool)
+    for j in range(d):
+        piv = M[j][j] - _sum([L[j][k] * L[j][k] for k in range(j)]) if j else M[j][j]
+        ok = ok & (piv >= floor)
+        L[j][j] = jnp.sqrt(jnp.maximum(piv, floor))
+        inv = 1 / L[j][j]
+        for i in range(j + 1, d):
+            off = M[i][j] - _sum([L[i][k] * L[j][k] for k in range(j)]) if j else M[i][j]
+            L[i][j] = off * inv
+    return L, ok
+
+
+def _cholesky_solve(L: Mat, b: Vec) -> Vec:
+    """``x`` with ``L L^T x = b`` (``L`` from :func:`_cholesky`)."""
+    d = len(b)
+    y: Vec = [None] * d  # L y = b
+    for i in range(d):
+        acc = b[i] - _sum([L[i][k] * y[k] for k in range(i)]) if i else b[i]
+        y[i] = acc / L[i][i]
+    x: Vec = [None] * d  # L^T x = y
+    for i in reversed(range(d)):
+        rest = [L[k][i] * x[k] for k in range(i + 1, d)]
+        x[i] = (y[i] - _sum(rest) if rest else y[i]) / L[i][i]
+    return x
 
 
 class LineFit(NamedTuple):
-    """A fitted line per point set: mean ``mu`` ``(d, n)``, unit direction ``v`` ``(d, n)``."""
+    """A fitted line per point set: mean ``mu`` ``(d, n)``, unit direction ``v`` ``(d, n)``,
+    and the weights ``w`` ``(W, n)`` that :meth:`place` uses (the fit's own weights; after
+    IRLS the bounded ones, see :func:`irls_line`)."""
 
     mu: Float[Array, "d n"]
     v: Float[Array, "d n"]
+    w: Float[Array, "W n"]
 
     def project_origin(self) -> Float[Array, "d n"]:
         """The origin (the window's centre) projected onto the line: ``mu - v (v . mu)``."""
         return self.mu - self.v * ksum(self.v * self.mu)[None]
+
+    def place(
+        self, Z: Float[Array, "W d n"], tau: Float[Array, "W n"], lam: Array | float
+    ) -> Float[Array, "d n"]:
+        """The centre's point on the line, ``mu + v c``, ``c = (1 - lam) c0 + lam c1``.
+
+        ``c0 = -(v . mu)`` is the paper's (the origin projected, :meth:`project_origin`);
+        ``c1`` is the intercept at ``tau = 0`` of a straight-line fit of the along-line
+        coordinates ``s_k = v . (Z_k - mu)`` against the neighbours' times ``tau_k`` with the
+        fit's weights: the centre placed where its neighbours say it should be at its time,
+        not where its own (possibly outlying) coordinate falls. A geodesic sampled at any
+        times (``Z_k = tau_k xi``) gives ``c0 = c1``, so it stays a fixed point for every
+        ``lam``. Where the weighted times have no spread (one neighbour) ``c1 = c0``."""
+        d = Z.shape[1]
+        s = _sum([(Z[:, i] - self.mu[i][None]) * self.v[i][None] for i in range(d)])  # (W, n)
+        w = self.w
+        S0, S1, S2 = ksum(w), ksum(w * tau), ksum(w * tau * tau)
+        T0, T1 = ksum(w * s), ksum(w * tau * s)
+        det = S0 * S2 - S1 * S1
+        ok = det > 1e-6 * S0 * S2 + jnp.finfo(Z.dtype).tiny
+        c0 = -ksum(self.v * self.mu)
+        c1 = jnp.where(ok, (T0 * S2 - S1 * T1) / jnp.where(ok, det, 1), c0)
+        c = c0 + lam * (c1 - c0)
+        return self.mu + self.v * c[None]
 
     def residuals(self, Z: Float[Array, "W d n"]) -> Float[Array, "W n"]:
         """Distances ``|(Z_k - mu) - v v^T (Z_k - mu)|`` of each point to the line."""
@@ -198,7 +297,7 @@ def fit_line(
         v = top_eigvec(Ca, v0, *_budget(cold, Z.dtype))
     else:
         v = top_eigvec(Ca, v0, *_budget(WARM, Z.dtype))
-    return LineFit(mu_a, v)
+    return LineFit(mu_a, v, w)
 
 
 def irls_line(
@@ -214,7 +313,9 @@ def irls_line(
     Fit with the prior weights ``w0``; then ``iters`` times: ``r_k`` = distance of point k to
     the current line, ``w_k <- w0_k / max(delta, r_k / mean_j r_j)`` (the mean over the
     neighbours that exist, weighted by the window mask ``m``), and refit. Returns
-    the last fit (``iters + 1`` fits in all). ``w0`` must already include the mask.
+    the last fit (``iters + 1`` fits in all), whose ``w`` are the bounded weights
+    ``w0_k / max(1, r_k / mean_j r_j)`` of the last residuals, for :meth:`LineFit.place`.
+    ``w0`` must already include the mask.
 
     ``unroll=True`` writes the iterations out (XLA on CPU runs the body of a ``while`` loop
     several times slower than the same fusions at the top level: the streaming forward path
@@ -231,8 +332,12 @@ def irls_line(
         inv_mr = 1 / jnp.where(mr > 0, mr, 1)
         # w0 / max(delta, r / mean r); the normalisation of Algorithm 1 is left out: the fit
         # divides by sum(w), so it cannot change the result.
-        w = w0 / jnp.maximum(delta, r * inv_mr[None])
-        return fit_line(Z, w, f.v)
+        ratio = r * inv_mr[None]
+        w = w0 / jnp.maximum(delta, ratio)
+        # for placing the centre along the line: bounded weights (delta = 1). A point on the
+        # line but out of place in time has r ~ 0, so the fit's weight w0 / delta would let
+        # it pull the placement; here it counts as much as its prior allows.
+        return fit_line(Z, w, f.v)._replace(w=w0 / jnp.maximum(1, ratio))
 
     if unroll:
         for _ in range(iters):

@@ -42,6 +42,7 @@ class Settings(NamedTuple):
     relative: bool = False  # metric acts on coordinates divided by the window's RMS radius
     bandwidth: Array | None = None  # kernel half-width (seconds, or samples without times)
     robust_c: Array | None = None  # loess robust cut-off (median residuals)
+    placement: Array | None = None  # None: the paper's projection (see pca.LineFit.place)
 
 
 def _quadratic(Z: Array, D: Array) -> Array:
@@ -90,12 +91,18 @@ def _prior_weights(
     return m * jnp.exp(-0.5 * q)
 
 
-def _fit(Z: Array, w0: Array, m: Array, plan: Plan, tau: Array | None, robust_c: Any) -> Array:
-    if plan.method == "irls":
-        return pca.irls_line(Z, w0, m, plan.iters, plan.delta, plan.unroll).project_origin()
+def _fit(
+    Z: Array, w0: Array, m: Array, plan: Plan, tau: Array, robust_c: Any, placement: Any
+) -> Array:
     if plan.method == "loess":
         return loess.fit_loess(Z, tau, w0, plan.degree, plan.iters, plan.robust, robust_c)
-    return pca.fit_line(Z, w0).project_origin()
+    if plan.method == "irls":
+        fit = pca.irls_line(Z, w0, m, plan.iters, plan.delta, plan.unroll)
+    else:
+        fit = pca.fit_line(Z, w0)
+    if plan.placed:
+        return fit.place(Z, tau, placement)
+    return fit.project_origin()
 
 
 class Plan(NamedTuple):
@@ -111,6 +118,7 @@ class Plan(NamedTuple):
     robust: str = "bisquare"
     timed: bool = False  # timestamps given
     unroll: bool = False  # unroll IRLS (the compiled forward-only streaming path)
+    placed: bool = False  # a placement other than the paper's (see LineFit.place)
 
     @property
     def lo(self) -> int:
@@ -185,9 +193,9 @@ def _time_weights(Pt: Array | None, m: Array, B: int, L: int, plan: Plan, bw: An
 def _core(P: Array, Pt: Array | None, m: Array, dyn: tuple, plan: Plan) -> Array:
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
     ``(B, L + lo + hi)`` or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask and
-    ``dyn = (metric, scale, bandwidth, robust_c)``. Returns ``(B, L, 8)``."""
+    ``dyn = (metric, scale, bandwidth, robust_c, placement)``. Returns ``(B, L, 8)``."""
     P = jnp.asarray(P)
-    metric, scale, bw, robust_c = dyn
+    metric, scale, bw, robust_c, placement = dyn
     B, L = P.shape[0], P.shape[1] - plan.lo - plan.hi
     m = jnp.broadcast_to(m[:, None, :], (m.shape[0], B, L)).reshape(m.shape[0], -1)
     tau, m = _time_weights(Pt, m, B, L, plan, bw)
@@ -199,7 +207,7 @@ def _core(P: Array, Pt: Array | None, m: Array, dyn: tuple, plan: Plan) -> Array
         unit = jnp.concatenate([jnp.ones(3, P.dtype), jnp.broadcast_to(1 / scale, (3,))])
         unit = unit.astype(P.dtype)
         Z = X * unit[None, :, None]
-        p = _fit(Z, w0, m, plan, tau, robust_c) / unit[:, None]
+        p = _fit(Z, w0, m, plan, tau, robust_c, placement) / unit[:, None]
         out = manifold.exp_at_c(x, _split_rows(p, (B, L)))
         return components.stack(out)
     # split: rotation and translation as two 3-D problems side by side
@@ -218,8 +226,9 @@ def _core(P: Array, Pt: Array | None, m: Array, dyn: tuple, plan: Plan) -> Array
         jnp.concatenate([wa, wt], axis=-1),
         jnp.concatenate([m, m], axis=-1),
         plan,
-        None if tau is None else jnp.concatenate([tau, tau], axis=-1),
+        jnp.concatenate([tau, tau], axis=-1),
         robust_c,
+        placement,
     )
     rot = quat.mul_c(r, quat.exp_c(_split_rows(p[:, :n], (B, L))))
     tr = tuple(a + b for a, b in zip(t, _split_rows(p[:, n:], (B, L)), strict=True))
@@ -227,8 +236,10 @@ def _core(P: Array, Pt: Array | None, m: Array, dyn: tuple, plan: Plan) -> Array
 
 
 # Windows per block when streaming concrete input: small enough for the working set of
-# the kernel to stay in cache (measured fastest on CPU around 2^16).
-CHUNK = 1 << 16
+# the kernel (the (19, 6, CHUNK) tangent coordinates and the per-neighbour weights) to stay
+# in a core's L2 cache. Measured on the 2-core CPU, window 19, float32: dual IRLS 173k
+# poses/s at 2^16, 200-240k at 2^11-2^13; dual PCA 0.86M at 2^16, 1.2M at 2^13.
+CHUNK = 1 << 13
 
 
 def _block(
@@ -251,6 +262,7 @@ def _block(
 
 
 _block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "plan"))
+_kalman_jit = jax.jit(kalman.kalman_smooth, static_argnames=("rts",))
 
 
 def _run_windows(Q: Array, t: Array | None, s: Settings, plan: Plan, stream: bool) -> Array:
@@ -262,7 +274,7 @@ def _run_windows(Q: Array, t: Array | None, s: Settings, plan: Plan, stream: boo
     Qf = Q.reshape(-1, n, 8)
     tf = None if t is None else jnp.broadcast_to(t, shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
-    dyn = (s.metric, s.scale, s.bandwidth, s.robust_c)
+    dyn = (s.metric, s.scale, s.bandwidth, s.robust_c, s.placement)
 
     def pad_t(x: Array, extra_b: int = 0, extra_n: int = 0) -> Array | None:
         if x is None:
@@ -394,6 +406,7 @@ def smooth(
     bandwidth: float | Float[ArrayLike, ""] | None = None,
     degree: int = 1,
     robust: Literal["bisquare", "huber"] = "bisquare",
+    placement: float | Float[ArrayLike, ""] = 0.0,
 ) -> Float[Array, "*batch N 8"]:
     """Smooth pose sequences ``Q`` ``(..., N, 8)`` (unit dual quaternions, one trajectory per
     leading index) and return the smoothed poses, same shape and dtype.
@@ -432,14 +445,21 @@ def smooth(
         ``(window // 2 + 1)`` samples, times the median time step with ``timestamps``.
       degree, robust: for ``"loess"``, the local polynomial degree (0, 1 or 2) and the robust
         weights (``"bisquare"`` or ``"huber"``).
+      placement: for ``"pca"``/``"wpca"``/``"irls"``, where on the fitted line the centre
+        goes (an extension of the paper, see :meth:`dqjax.pca.LineFit.place`): ``0``
+        (default) is the paper, the centre's own tangent coordinate projected onto the line;
+        ``1`` is the intercept of a weighted straight-line fit of the along-line coordinates
+        against time, so that the centre's own error along the line (which the projection
+        keeps in full) is averaged away; values between blend the two (learnable through
+        ``params``). Geodesics stay fixed points for every value.
 
     Outside a trace the input is checked and ``ValueError`` names the problem (shape, N < 2,
     window, NaN/Inf with the first bad index, non-unit poses with the index). Inside
     ``jit``/``vmap``/``grad`` only shapes and static arguments are checked.
 
     Called on concrete arrays, ``smooth`` compiles its kernel once per configuration (cached)
-    and streams the windows through it in blocks of about 65,536, which keeps the working set
-    in cache (about 2-3x faster on CPU than one pass over a million poses). Inside the
+    and streams the windows through it in blocks of about 8,192, which keeps the working set
+    in cache (several times faster on CPU than one pass over a million poses). Inside the
     caller's ``jit``/``grad`` it is one traced computation.
     """
     Q = float_array(Q, 8, "Q", "smooth")
@@ -460,6 +480,14 @@ def smooth(
         raise ValueError(f"smooth: degree must be 0, 1 or 2, got {degree!r}")
     if robust not in ("bisquare", "huber"):
         raise ValueError(f"smooth: robust must be 'bisquare' or 'huber', got {robust!r}")
+    if placement is not None and params is None and validate.is_concrete(placement):
+        pl = np.asarray(placement, np.float64)
+        if pl.shape != () or not np.isfinite(pl):
+            raise ValueError(f"smooth: placement must be a finite scalar, got {placement!r}")
+        if float(pl) != 0 and method not in ("pca", "wpca", "irls"):
+            raise ValueError("smooth: placement applies to method='pca', 'wpca' or 'irls' only")
+        if float(pl) == 0:
+            placement = None
     if rts and method != "kalman":
         raise ValueError("smooth: rts=True applies to method='kalman' only")
     if rts and causal:
@@ -471,7 +499,7 @@ def smooth(
         validate.check_finite(Qn, "Q", "smooth")
         if not normalize:
             tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
-            validate.check_unit(Qn.astype(np.float64), tol, "smooth")
+            validate.check_unit(Qn, tol, "smooth")
     if normalize:
         Q = dualquat.normalize(Q)
 
@@ -503,6 +531,13 @@ def smooth(
 
     s = _resolve(n, window, metric, scale, causal, params, noise, Q.dtype, concrete)
     s = _with_bandwidth(s, method, t, bandwidth, params, window, Q.dtype)
+    if params is not None:
+        placement = params.placement
+    if placement is not None and method in ("pca", "wpca", "irls"):
+        pl = jnp.asarray(placement, Q.dtype)
+        if pl.shape != ():
+            raise ValueError(f"smooth: placement must be a scalar, got shape {pl.shape}")
+        s = s._replace(placement=pl)
     if method == "kalman":
         dt = None
         if t is not None:
@@ -510,6 +545,8 @@ def smooth(
             # per-sample meaning, and a gap of k samples predicts k steps ahead
             dt = jnp.diff(t, axis=-1) / _median_step(t)
             dt = jnp.concatenate([jnp.ones_like(t[..., :1]), dt], axis=-1)
+        if concrete:  # one compiled call (op-by-op dispatch around the scan costs ~2x)
+            return _kalman_jit(Q, s.noise, dt=dt, rts=rts)
         return kalman.kalman_smooth(Q, s.noise, dt=dt, rts=rts)
     if params is not None and params.max_half * 2 + 1 > n:
         raise ValueError(
@@ -526,6 +563,7 @@ def smooth(
         int(degree),
         robust,
         t is not None,
+        placed=s.placement is not None,
     )
     stream = (
         concrete
@@ -535,4 +573,5 @@ def smooth(
     )
     stream = stream and (s.bandwidth is None or validate.is_concrete(s.bandwidth))
     stream = stream and (t is None or validate.is_concrete(t))
+    stream = stream and (s.placement is None or validate.is_concrete(s.placement))
     return _run_windows(Q, t, s, plan, stream)

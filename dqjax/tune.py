@@ -11,7 +11,9 @@ loop optimised.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -30,10 +32,12 @@ __all__ = ["FitResult", "fit", "make_loss", "pose_loss"]
 class FitResult(NamedTuple):
     """``params``: the parameters after the last step; ``history``: the training loss before
     each step and, last, the loss of ``params`` on the whole training batch (``steps + 1``
-    values): ``smooth(noisy, params=params)`` reproduces ``history[-1]``."""
+    values): ``smooth(noisy, params=params)`` reproduces ``history[-1]``; ``seconds``: wall
+    time of each step (``steps`` values; the first includes compilation)."""
 
     params: SmootherParams
     history: np.ndarray
+    seconds: np.ndarray | None = None
 
     @property
     def window(self) -> int:
@@ -94,6 +98,7 @@ def fit(
     batch_size: int | None = None,
     key: Array | None = None,
     progress: bool = True,
+    freeze: Sequence[str] = (),
     **smooth_kw: Any,
 ) -> FitResult:
     """Tune :class:`SmootherParams` on trajectories ``noisy``/``truth`` ``(B, N, 8)`` (or one
@@ -108,6 +113,8 @@ def fit(
       batch_size, key: sample ``batch_size`` trajectories per step with ``key`` (default:
         the whole batch every step).
       progress: show a progress bar (tqdm).
+      freeze: names of :class:`SmootherParams` leaves to hold at their ``init`` values
+        (e.g. ``("placement",)`` to tune only the paper's knobs).
       **smooth_kw: passed to :func:`dqjax.smooth` (``iters``, ``delta``, ``causal``, ...).
     """
     noisy, truth = jnp.asarray(noisy), jnp.asarray(truth)
@@ -129,6 +136,7 @@ def fit(
             f"trajectories (N = {noisy.shape[1]})"
         )
     optimizer = optimizer or optax.adam(0.05)
+    optimizer = _frozen(optimizer, init, freeze)
     loss_fn = make_loss(
         method,
         space,
@@ -155,14 +163,17 @@ def fit(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=steps, desc=f"tune {method}/{space}", leave=False)
+    secs = []
     for _ in range(steps):
+        t0 = time.perf_counter()
         if batch_size is not None:
             key, sub = jax.random.split(key)
             idx = jax.random.choice(sub, B, (min(batch_size, B),), replace=False)
         else:
             idx = full
         new, opt_state, val = step(params, opt_state, idx)
-        val = float(val)
+        val = float(val)  # waits for the step
+        secs.append(time.perf_counter() - t0)
         if not np.isfinite(val):
             raise FloatingPointError(f"fit: the loss became {val} at step {len(hist)}")
         hist.append(val)
@@ -173,4 +184,21 @@ def fit(
     if bar is not None:
         bar.close()
     hist.append(float(jax.jit(loss_fn)(params, noisy, truth)))
-    return FitResult(params, np.asarray(hist))
+    return FitResult(params, np.asarray(hist), np.asarray(secs))
+
+
+def _frozen(
+    opt: optax.GradientTransformation, init: SmootherParams, freeze: Sequence[str]
+) -> optax.GradientTransformation:
+    """``opt`` on every leaf but those named in ``freeze``, which get zero updates."""
+    if isinstance(freeze, str):
+        freeze = (freeze,)
+    names = {f.name for f in dataclasses.fields(SmootherParams) if not f.metadata.get("static")}
+    bad = sorted(set(freeze) - names)
+    if bad:
+        raise ValueError(f"fit: freeze names unknown leaves {bad}; the leaves are {sorted(names)}")
+    if not freeze:
+        return opt
+    which = {n: ("frozen" if n in freeze else "train") for n in names}
+    labels = dataclasses.replace(init, **which)
+    return optax.multi_transform({"train": opt, "frozen": optax.set_to_zero()}, labels)

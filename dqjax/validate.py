@@ -39,10 +39,12 @@ def check_finite(x: np.ndarray, name: str, func: str) -> None:
 
 def check_unit(Q: np.ndarray, tol: float, func: str) -> None:
     """Raise unless every 8-vector satisfies ``|r| = 1`` and ``r . s = 0`` within ``tol``."""
+    # in Q's own dtype (its rounding is far below any sensible tol); einsum avoids the
+    # temporaries of norm() on long sequences
     r, s = Q[..., :4], Q[..., 4:]
-    nr = np.linalg.norm(r, axis=-1)
-    t = np.linalg.norm(s, axis=-1)
-    err = np.maximum(np.abs(nr - 1), np.abs(np.sum(r * s, axis=-1)) / np.maximum(1, t))
+    nr = np.sqrt(np.einsum("...i,...i->...", r, r))
+    t = np.sqrt(np.einsum("...i,...i->...", s, s))
+    err = np.maximum(np.abs(nr - 1), np.abs(np.einsum("...i,...i->...", r, s)) / np.maximum(1, t))
     bad = err > tol
     if bad.any():
         idx = _first_index(bad)

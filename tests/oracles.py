@@ -114,9 +114,11 @@ def _line_fit(X, w):
     return mu, V[:, -1]
 
 
-def _window_fit(X, method, D, iters, delta, Z=None):
+def _window_fit(X, method, D, iters, delta, Z=None, times=None, placement=0.0):
     """X: (K, d) tangent points of the existing neighbours; D: (d, d) metric or None. The
-    prior weights come from X; the line is fitted to Z (the scaled coordinates; default X)."""
+    prior weights come from X; the line is fitted to Z (the scaled coordinates; default X).
+    ``placement``: blend of the projected centre (0) and the intercept at time 0 of a weighted
+    least-squares line through the along-line coordinates against ``times`` (1)."""
     Z = X if Z is None else Z
     if method == "pca":
         w0 = np.ones(len(X))
@@ -131,15 +133,23 @@ def _window_fit(X, method, D, iters, delta, Z=None):
             q = np.einsum("ki,ij,kj->k", X, D, X)
         w0 = np.exp(-0.5 * q)
     mu, v = _line_fit(Z, w0)
+    w = w0
     if method == "irls":
         for _ in range(iters):
             Zc = Z - mu
             r = np.linalg.norm(Zc - np.outer(Zc @ v, v), axis=1)
             mr = r.mean()
             ratio = r / mr if mr > 0 else np.zeros_like(r)
-            w = w0 / np.maximum(delta, ratio)
-            mu, v = _line_fit(Z, w)
-    return mu - v * (v @ mu)
+            mu, v = _line_fit(Z, w0 / np.maximum(delta, ratio))
+            w = w0 / np.maximum(1.0, ratio)  # bounded weights for the placement
+    own = -(v @ mu)
+    if placement == 0:
+        return mu + v * own
+    s = (Z - mu) @ v
+    sw = np.sqrt(w)
+    A = np.stack([np.ones(len(Z)), np.asarray(times, np.float64)], axis=1) * sw[:, None]
+    (icpt, _), *_ = np.linalg.lstsq(A, s * sw, rcond=None)
+    return mu + v * (own + placement * (icpt - own))
 
 
 def slow_smooth(
@@ -152,6 +162,7 @@ def slow_smooth(
     iters=10,
     delta=1e-3,
     causal=False,
+    placement=0.0,
 ):
     """Returns (N, 4, 4) smoothed pose matrices."""
     M = pose_mats(Q)
@@ -167,7 +178,7 @@ def slow_smooth(
             Z[:, 3:] /= scale
             # the prior weighs the raw coordinates; the fit runs on the scaled ones
             D = None if metric is None else np.asarray(metric)
-            p = _window_fit(X, method, D, iters, delta, Z=Z).copy()
+            p = _window_fit(X, method, D, iters, delta, Z, ks, placement).copy()
             p[3:] *= scale
             out.append(M[i] @ se3_exp_half(p))
         else:
@@ -175,8 +186,82 @@ def slow_smooth(
             T = np.stack([M[i + k][:3, 3] - M[i][:3, 3] for k in ks])
             Dr = None if metric is None else np.asarray(metric)[:3, :3]
             Dt = None if metric is None else np.asarray(metric)[3:, 3:]
-            pa = _window_fit(A, method, Dr, iters, delta)
-            pt = _window_fit(T, method, Dt, iters, delta)
+            pa = _window_fit(A, method, Dr, iters, delta, None, ks, placement)
+            pt = _window_fit(T, method, Dt, iters, delta, None, ks, placement)
             R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
             out.append(pose_matrix(R, M[i][:3, 3] + pt))
+    return np.stack(out)
+
+
+# --------------------------------------------------------------------------------------
+# The Kalman baseline as a plain per-step loop with 2x2 matrices (float64).
+
+
+def _qlog(q):
+    x, y, z, w = q[1], q[2], q[3], q[0]
+    return Rotation.from_quat([x, y, z, w]).as_rotvec() / 2
+
+
+def _qexp(v):
+    x, y, z, w = Rotation.from_rotvec(2 * np.asarray(v)).as_quat()
+    return np.array([w, x, y, z])
+
+
+def _qconj(q):
+    return q * np.array([1, -1, -1, -1])
+
+
+def slow_kalman(Q, noise=(0.5, 2.0, 0.2, 1.0), dt=None, rts=False):
+    """Constant-velocity filter (and RTS smoother) of dqjax.kalman's docstring, written
+    plainly; returns (N, 4, 4) pose matrices."""
+    qr, rr, qt, rt = noise
+    M = pose_mats(Q)
+    N = len(M)
+    dt = np.ones(N) if dt is None else np.asarray(dt, np.float64)
+    zr = [np.asarray(q[:4], np.float64) for q in Q]
+    zt = M[:, :3, 3]
+    H = np.array([[1.0, 0.0]])
+    # filtered (r, om, Pr, t, v, Pt) and the predictions made for each step
+    f = [(zr[0], np.zeros(3), rr * np.eye(2), zt[0], np.zeros(3), rt * np.eye(2))]
+    pred = [None]
+    for k in range(1, N):
+        r, om, Pr, t, v, Pt = f[-1]
+        h = dt[k]
+        F = np.array([[1.0, h], [0.0, 1.0]])
+        Ppr, Ppt = F @ Pr @ F.T + qr * h * np.eye(2), F @ Pt @ F.T + qt * h * np.eye(2)
+        r_p, t_p = qmul(r, _qexp(om * h)), t + v * h
+        Kr = Ppr @ H.T / (H @ Ppr @ H.T + rr)
+        Kt = Ppt @ H.T / (H @ Ppt @ H.T + rt)
+        y_r, y_t = _qlog(qmul(_qconj(r_p), zr[k])), zt[k] - t_p
+        r_n = qmul(r_p, _qexp(Kr[0, 0] * y_r))
+        f.append(
+            (
+                r_n / np.linalg.norm(r_n),
+                om + Kr[1, 0] * y_r,
+                (np.eye(2) - Kr @ H) @ Ppr,
+                t_p + Kt[0, 0] * y_t,
+                v + Kt[1, 0] * y_t,
+                (np.eye(2) - Kt @ H) @ Ppt,
+            )
+        )
+        pred.append((r_p, om, Ppr, t_p, v, Ppt, F))
+    states = [(s[0], s[3]) for s in f]
+    if rts:
+        rs, oms, ts, vs = f[-1][0], f[-1][1], f[-1][3], f[-1][4]
+        states[-1] = (rs, ts)
+        for k in range(N - 2, -1, -1):
+            r, om, Pr, t, v, Pt = f[k]
+            r_p, om_p, Ppr, t_p, v_p, Ppt, F = pred[k + 1]
+            Gr = Pr @ F.T @ np.linalg.inv(Ppr)
+            Gt = Pt @ F.T @ np.linalg.inv(Ppt)
+            d_r, d_om = _qlog(qmul(_qconj(r_p), rs)), oms - om_p
+            r_s = qmul(r, _qexp(Gr[0, 0] * d_r + Gr[0, 1] * d_om))
+            rs, oms = r_s / np.linalg.norm(r_s), om + Gr[1, 0] * d_r + Gr[1, 1] * d_om
+            d_t, d_v = ts - t_p, vs - v_p
+            ts, vs = t + Gt[0, 0] * d_t + Gt[0, 1] * d_v, v + Gt[1, 0] * d_t + Gt[1, 1] * d_v
+            states[k] = (rs, ts)
+    out = []
+    for r, t in states:
+        R = Rotation.from_quat([r[1], r[2], r[3], r[0]]).as_matrix()
+        out.append(pose_matrix(R, t))
     return np.stack(out)

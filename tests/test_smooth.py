@@ -9,7 +9,7 @@ import pytest
 
 import dqjax
 from dqjax import dualquat as dq
-from tests.oracles import pose_mats, same_pose, slow_smooth
+from tests.oracles import pose_mats, same_pose, slow_kalman, slow_smooth
 from tests.trajectories import curved, geodesic, truth_and_noisy
 
 PAPER = ["pca", "wpca", "irls"]
@@ -201,6 +201,21 @@ def test_kalman_reduces_error_and_rts_reduces_it_further(dtype):
         lambda Q: _loss(dqjax.smooth(Q, method="kalman", rts=True), jnp.asarray(truth, dtype))
     )(jnp.asarray(noisy, dtype))
     assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("rts", [False, True], ids=["filter", "rts"])
+def test_kalman_matches_a_plain_per_step_loop(rts):
+    """float64, <= 1e-9, with irregular steps (timestamps) and non-default noise."""
+    rng = np.random.default_rng(11)
+    Q = curved(rng, 40, noise=0.02, speed=0.08)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 40))
+    noise = dqjax.kalman.KalmanNoise(0.3, 1.5, 0.1, 0.7)
+    out = dqjax.smooth(jnp.asarray(Q), method="kalman", rts=rts, noise=noise, timestamps=t)
+    d = np.diff(t) / np.median(np.diff(t))
+    ref = slow_kalman(Q, tuple(noise), np.concatenate([[1.0], d]), rts=rts)
+    np.testing.assert_allclose(mats(out), ref, atol=1e-9)
+    out = dqjax.smooth(jnp.asarray(Q), method="kalman", rts=rts)
+    np.testing.assert_allclose(mats(out), slow_kalman(Q, rts=rts), atol=1e-9)
 
 
 def test_kalman_causal_output_does_not_depend_on_the_future():

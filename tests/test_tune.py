@@ -24,7 +24,7 @@ def _problem(seed=0, B=2, N=40, noise=0.02, speed=0.03):
 def test_params_is_a_pytree_with_static_aux():
     p = SmootherParams.create(7, max_window=11)
     leaves, tree = jax.tree_util.tree_flatten(p)
-    assert len(leaves) == 5  # L, h, log_scale, log_noise, log_robust
+    assert len(leaves) == 6  # L, h, log_scale, log_noise, log_robust, placement
     q = jax.tree_util.tree_unflatten(tree, leaves)
     assert q.max_half == 5 and q.relative
     opt = optax.adam(0.1)
@@ -66,7 +66,8 @@ def test_loss_gradients_match_finite_differences(method, space):
     A = np.random.default_rng(0).normal(size=(6, 6)) * 0.2
     p = SmootherParams(
         L=jnp.eye(6) + jnp.tril(A), h=p.h + 0.3, log_scale=jnp.asarray(0.2),
-        log_noise=p.log_noise + 0.1, log_robust=p.log_robust, max_half=p.max_half,
+        log_noise=p.log_noise + 0.1, log_robust=p.log_robust, placement=jnp.asarray(0.4),
+        max_half=p.max_half,
         tau=p.tau, relative=True,
     )  # fmt: skip
     loss = jax.jit(make_loss(method, space, iters=1))
@@ -79,9 +80,9 @@ def test_loss_gradients_match_finite_differences(method, space):
 
         return f
 
-    names = {"kalman": ["log_noise"], "split": ["L", "h"]}.get(method, ["L", "h", "log_scale"])
+    names = {"kalman": ["log_noise"]}.get(method, ["L", "h", "log_scale", "placement"])
     if space == "split" and method != "kalman":
-        names = ["L", "h"]  # the scale couples the dual coordinates only
+        names = ["L", "h", "placement"]  # the scale couples the dual coordinates only
         assert np.all(np.asarray(g.log_scale) == 0)
     rng = np.random.default_rng(1)
     for name in names:
@@ -106,6 +107,7 @@ def test_fit_decreases_the_loss_and_reproduces_it(method, space):
     res = fit(noisy, truth, method=method, space=space, init=init, steps=6, progress=False,
               optimizer=optax.adam(0.05), iters=2)  # fmt: skip
     assert res.history.shape == (7,)
+    assert res.seconds.shape == (6,) and np.all(res.seconds > 0)
     assert np.all(np.isfinite(res.history))
     assert res.history[-1] < res.history[0]
     out = dqjax.smooth(noisy, method=method, space=space, params=res.params, iters=2)
