@@ -43,8 +43,9 @@ def _demo(args: argparse.Namespace) -> int:
     rows += [("wpca", "dual", 1.0), ("irls", "dual", 1.0), ("kalman", "", 0.0)]
     for method, space, pl in rows:
         t0 = time.perf_counter()
-        kw = dict(placement=pl) if pl else {}
-        out = smooth(data.noisy, method=method, space=space or "dual", window=args.window, **kw)
+        out = smooth(
+            data.noisy, method=method, space=space or "dual", window=args.window, placement=pl
+        )
         out = np.asarray(jax.block_until_ready(out))
         row(method + ("*" if pl else ""), space, out, f"{time.perf_counter() - t0:.2f}")
     print("(* placement=1: the centre placed along the line by time, see README; times")

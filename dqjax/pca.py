@@ -210,9 +210,13 @@ class LineFit(NamedTuple):
     v: Float[Array, "d n"]
     w: Float[Array, "W n"]
 
+    def _origin_coord(self) -> Float[Array, " n"]:
+        """``c0 = -(v . mu)``: the along-line coordinate of the origin's projection."""
+        return -ksum(self.v * self.mu)
+
     def project_origin(self) -> Float[Array, "d n"]:
         """The origin (the window's centre) projected onto the line: ``mu - v (v . mu)``."""
-        return self.mu - self.v * ksum(self.v * self.mu)[None]
+        return self.mu + self.v * self._origin_coord()[None]
 
     def place(
         self, Z: Float[Array, "W d n"], tau: Float[Array, "W n"], lam: Array | float
@@ -233,7 +237,7 @@ class LineFit(NamedTuple):
         T0, T1 = ksum(w * s), ksum(w * tau * s)
         det = S0 * S2 - S1 * S1
         ok = det > 1e-6 * S0 * S2 + jnp.finfo(Z.dtype).tiny
-        c0 = -ksum(self.v * self.mu)
+        c0 = self._origin_coord()
         c1 = jnp.where(ok, (T0 * S2 - S1 * T1) / jnp.where(ok, det, 1), c0)
         c = c0 + lam * (c1 - c0)
         return self.mu + self.v * c[None]
