@@ -4,7 +4,7 @@ IRLS, and the time per optimisation step.
 
 Run: ``python benchmarks/tune_synthetic.py [--steps 100] [--methods wpca,irls]``. Each method is
 tuned twice: the paper's knobs only (L, h, scale; ``freeze=("placement",)``) and with the
-placement extension (see ``dqjax.smooth``).
+placement extension (see ``dqjax.filters.PCA``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import optax
 
 import dqjax
-from dqjax import metrics, synthetic
+from dqjax import filters, metrics, synthetic
 
 
 def rm(est, ref):
@@ -40,18 +40,19 @@ def main() -> None:
     print(f"{'method':<10} {'':<22} {'rot RMSE deg':>13} {'trans RMSE':>11} {'window':>7}")
     for method in args.methods.split(","):
         kw = dict(iters=args.iters) if method == "irls" else {}
-        base = rm(dqjax.smooth(test.noisy, method=method, window=19, **kw), test.truth)
+        cls = filters.METHODS[method]
+        base = rm(dqjax.smooth(test.noisy, cls(19, **kw)), test.truth)
         print(f"{'dual ' + method:<10} {'default':<22} {base[0]:13.4f} {base[1]:11.5f} {19:7d}")
         # the paper's knobs only (placement held at 0), then with the placement extension
         for label, freeze in (("tuned L,h,scale", ("placement",)), ("tuned + placement", ())):
-            init = dqjax.SmootherParams.create(19, max_window=args.max_window)
+            init = cls(19, max_window=args.max_window, **kw)
             t0 = time.perf_counter()
-            res = dqjax.tune.fit(train.noisy, train.truth, method=method, init=init,
-                                 steps=args.steps, optimizer=optax.adam(args.lr),
-                                 progress=False, freeze=freeze, **kw)  # fmt: skip
+            res = dqjax.tune.fit(init, train.noisy, train.truth, steps=args.steps,
+                                 optimizer=optax.adam(args.lr), progress=False,
+                                 freeze=freeze)  # fmt: skip
             total = time.perf_counter() - t0
-            p = res.params
-            tuned = rm(dqjax.smooth(test.noisy, method=method, params=p, **kw), test.truth)
+            p = res.filter
+            tuned = rm(dqjax.smooth(test.noisy, p), test.truth)
             print(f"{'':<10} {label:<22} {tuned[0]:13.4f} {tuned[1]:11.5f} {res.window:7d}"
                   f"   (h = {float(p.h):.2f}, scale = {float(p.scale):.3f}, "
                   f"placement = {float(p.placement):.3f})")  # fmt: skip

@@ -1,13 +1,29 @@
-"""Shape checks shared by the public functions (static: they work inside traces)."""
+"""Input checks shared by the public functions.
+
+Shape checks (:func:`last_axis`, :func:`float_array`) are static and work inside traces.
+Value checks (NaN, unit norm, windows, timestamps) need concrete values: inside
+``jax.jit``/``vmap``/``grad`` values are abstract, and :func:`is_concrete` tells the two cases
+apart.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
-__all__ = ["last_axis", "float_array"]
+__all__ = [
+    "last_axis",
+    "float_array",
+    "is_concrete",
+    "check_finite",
+    "check_unit",
+    "check_window",
+    "check_timestamps",
+]
 
 
 def last_axis(x: Any, size: int, name: str, func: str) -> None:
@@ -27,3 +43,70 @@ def float_array(x: Any, size: int, name: str, func: str) -> Array:
         x = x.astype(jnp.result_type(float))
     last_axis(x, size, name, func)
     return x
+
+
+def is_concrete(x: Any) -> bool:
+    """True when ``x`` holds values (not a tracer inside a transformation)."""
+    try:
+        np.asarray(x)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return False
+    return True
+
+
+def _first_index(bad: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(i) for i in np.argwhere(bad)[0])
+
+
+def check_finite(x: np.ndarray, name: str, func: str) -> None:
+    """Raise if ``x`` (``(..., c)``) holds NaN or Inf, naming the first bad pose index."""
+    bad = ~np.all(np.isfinite(x), axis=-1)
+    if bad.any():
+        idx = _first_index(bad)
+        raise ValueError(
+            f"{func}: {name} contains NaN or Inf at pose index {idx} ({int(bad.sum())} bad poses)"
+        )
+
+
+def check_unit(Q: np.ndarray, tol: float, func: str) -> None:
+    """Raise unless every 8-vector satisfies ``|r| = 1`` and ``r . s = 0`` within ``tol``."""
+    # in Q's own dtype (its rounding is far below any sensible tol); einsum avoids the
+    # temporaries of norm() on long sequences
+    r, s = Q[..., :4], Q[..., 4:]
+    nr = np.sqrt(np.einsum("...i,...i->...", r, r))
+    t = np.sqrt(np.einsum("...i,...i->...", s, s))
+    err = np.maximum(np.abs(nr - 1), np.abs(np.einsum("...i,...i->...", r, s)) / np.maximum(1, t))
+    bad = err > tol
+    if bad.any():
+        idx = _first_index(bad)
+        raise ValueError(
+            f"{func}: Q is not a unit dual quaternion at pose index {idx} (|r| = {nr[idx]:.6g}, "
+            f"constraint error {err[idx]:.3g} > tol {tol:g}); pass normalize=True to project "
+            "the input onto the manifold"
+        )
+
+
+def check_window(window: int, n: int | None, func: str, name: str = "window") -> None:
+    """The window must be an odd integer, at least 3 (and at most the sequence length
+    ``n`` where given)."""
+    if not isinstance(window, (int, np.integer)) or isinstance(window, bool):
+        raise ValueError(f"{func}: {name} must be an odd integer, got {window!r}")
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"{func}: {name} must be an odd integer >= 3, got {window}")
+    if n is not None and window > n:
+        raise ValueError(f"{func}: {name} {window} is longer than the sequence (N = {n} poses)")
+
+
+def check_timestamps(t: np.ndarray, func: str) -> None:
+    """Timestamps must be finite and strictly increasing along the last axis."""
+    check_finite(t[..., None], "timestamps", func)
+    d = np.diff(t, axis=-1)
+    bad = d <= 0
+    if bad.any():
+        idx = _first_index(bad)
+        j = idx[-1]
+        raise ValueError(
+            f"{func}: timestamps must increase strictly; t[{j + 1}] = "
+            f"{float(t[idx[:-1] + (j + 1,)]):.9g} is not after t[{j}] = {float(t[idx]):.9g}"
+            f" (batch index {idx[:-1]})"
+        )

@@ -14,7 +14,7 @@ __all__ = ["main"]
 def _demo(args: argparse.Namespace) -> int:
     import jax
 
-    from . import metrics, smooth, synthetic
+    from . import filters, metrics, smooth, synthetic
 
     seeds = list(range(args.seed, args.seed + args.trajectories))
     data = synthetic.paper_batch(seeds, n=args.n)
@@ -39,19 +39,26 @@ def _demo(args: argparse.Namespace) -> int:
     )
     print(f"{'':<15} {'[deg]':>9} {'[deg]':>9} {'[units]':>10} {'[units]':>10} {'[s]':>8}")
     row("input", "", data.noisy)
-    rows = [(m, s, 0.0) for m in ("pca", "wpca", "irls", "loess") for s in ("dual", "split")]
-    rows += [("wpca", "dual", 1.0), ("irls", "dual", 1.0), ("kalman", "", 0.0)]
-    for method, space, pl in rows:
+    w = args.window
+    rows = [
+        (name, space, cls(w, space=space))
+        for name, cls in [("pca", filters.PCA), ("wpca", filters.WPCA), ("irls", filters.IRLS)]
+        for space in ("dual", "split")
+    ]
+    rows += [("loess", space, filters.Loess(w, space=space)) for space in ("dual", "split")]
+    rows += [
+        ("wpca*", "dual", filters.WPCA(w, placement=1.0)),
+        ("irls*", "dual", filters.IRLS(w, placement=1.0)),
+        ("kalman", "", filters.Kalman()),
+    ]
+    for name, space, filt in rows:
         t0 = time.perf_counter()
-        out = smooth(
-            data.noisy, method=method, space=space or "dual", window=args.window, placement=pl
-        )
-        out = np.asarray(jax.block_until_ready(out))
-        row(method + ("*" if pl else ""), space, out, f"{time.perf_counter() - t0:.2f}")
+        out = np.asarray(jax.block_until_ready(smooth(data.noisy, filt)))
+        row(name, space, out, f"{time.perf_counter() - t0:.2f}")
     print("(* placement=1: the centre placed along the line by time, see README; times")
     print(" include compiling each configuration once)")
     if args.plot:
-        _plot(args.plot, data, smooth(data.noisy[:1], method="loess", window=args.window))
+        _plot(args.plot, data, smooth(data.noisy[:1], filters.Loess(args.window)))
     return 0
 
 
@@ -82,11 +89,12 @@ def _plot(path: str, data, out) -> None:
 
 
 def _smooth_file(args: argparse.Namespace) -> int:
-    from . import io, smooth
+    from . import filters, io, smooth
 
     f = io.read_tum(args.input)
     t = None if args.no_timestamps else f.t
-    out = smooth(f.Q, method=args.method, space=args.space, window=args.window, timestamps=t)
+    kw = {} if args.method == "kalman" else dict(space=args.space, window=args.window)
+    out = smooth(f.Q, filters.make(args.method, **kw), timestamps=t)
     io.write_tum(args.output, f.t, np.asarray(out), overwrite=args.force)
     print(
         f"smoothed {len(f.t)} poses ({args.method}, {args.space}, window {args.window})"

@@ -265,3 +265,54 @@ def slow_kalman(Q, noise=(0.5, 2.0, 0.2, 1.0), dt=None, rts=False):
         R = Rotation.from_quat([r[1], r[2], r[3], r[0]]).as_matrix()
         out.append(pose_matrix(R, t))
     return np.stack(out)
+
+
+# --------------------------------------------------------------------------------------
+# Loess as a plain per-window loop (float64): tricube kernel over time, bisquare reweighting
+# with the window's median residual, numpy's lstsq.
+
+
+def _loess_window(X, tau, degree, iters, c):
+    kern = np.where(np.abs(tau) < 1, (1 - np.abs(tau) ** 3) ** 3, 0.0)
+    V = np.vander(tau, degree + 1, increasing=True)
+    rw = np.ones(len(X))
+    for it in range(iters + 1):
+        sw = np.sqrt(kern * rw)[:, None]
+        coef = np.linalg.lstsq(V * sw, X * sw, rcond=None)[0]
+        if it == iters:
+            break
+        e = np.linalg.norm(X - V @ coef, axis=1)
+        s = np.median(e[kern > 0])
+        u = e / (c * s) if s > 0 else 0 * e
+        rw = np.where(u < 1, (1 - u**2) ** 2, 0.0)
+    return coef[0]
+
+
+def slow_loess(
+    Q, t=None, window=19, degree=1, iters=3, c=6.0, space="dual", causal=False, scale=1.0
+):
+    """Plain per-window loess; the kernel half-width is ``(window // 2 + 1)`` median steps.
+    Returns (N, 4, 4) smoothed pose matrices."""
+    M = pose_mats(Q)
+    N, h = len(M), window // 2
+    t = np.arange(N, dtype=np.float64) if t is None else np.asarray(t, np.float64)
+    bw = (h + 1) * np.median(np.diff(t))
+    out = []
+    for i in range(N):
+        ks = [k for k in range(-h, 1 if causal else h + 1) if 0 <= i + k < N]
+        tau = np.array([t[i + k] - t[i] for k in ks]) / bw
+        if space == "dual":
+            X = np.stack([se3_log_half(np.linalg.inv(M[i]) @ M[i + k]) for k in ks])
+            X[:, 3:] /= scale
+            p = _loess_window(X, tau, degree, iters, c)
+            p[3:] *= scale
+            out.append(M[i] @ se3_exp_half(p))
+        else:
+            rel = [M[i][:3, :3].T @ M[i + k][:3, :3] for k in ks]
+            A = np.stack([Rotation.from_matrix(R).as_rotvec() / 2 for R in rel])
+            T = np.stack([M[i + k][:3, 3] - M[i][:3, 3] for k in ks])
+            pa = _loess_window(A, tau, degree, iters, c)
+            pt = _loess_window(T, tau, degree, iters, c)
+            R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
+            out.append(pose_matrix(R, M[i][:3, 3] + pt))
+    return np.stack(out)

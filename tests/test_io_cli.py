@@ -1,8 +1,5 @@
 from __future__ import annotations
 
-import os
-import pathlib
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,17 +8,8 @@ import dqjax
 from dqjax import dualquat as dq
 from dqjax import io, metrics
 from dqjax.cli import main
+from tests.data import data_file, needs_data
 from tests.trajectories import curved
-
-DATA = pathlib.Path(
-    os.environ.get("DQJAX_DATA", pathlib.Path(__file__).resolve().parents[2] / "shared" / "data")
-)
-
-
-def data_file(rel: str) -> pathlib.Path:
-    p = DATA / rel
-    assert p.exists(), f"real-data file {p} not found: set DQJAX_DATA to the shared data folder"
-    return p
 
 
 def test_tum_roundtrip_and_no_overwrite(tmp_path):
@@ -57,10 +45,14 @@ def test_read_tum_names_the_bad_line(tmp_path, line, match):
         io.read_tum(p)
 
 
-def test_cli_demo_and_smooth(tmp_path, capsys):
+def test_cli_demo(capsys):
     assert main(["demo", "--trajectories", "1", "--n", "120", "--window", "9"]) == 0
     out = capsys.readouterr().out
     assert "loess" in out and "irls" in out and "input" in out
+
+
+@needs_data
+def test_cli_smooth_a_real_file(tmp_path, capsys):
     src = data_file("euroc/V2_01_easy_vio_stereo_estimate.tum")
     dst = tmp_path / "out.tum"
     assert main(["smooth", str(src), str(dst), "--window", "9"]) == 0
@@ -69,6 +61,7 @@ def test_cli_demo_and_smooth(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
 
 
+@needs_data
 def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
     f = io.read_tum(data_file("tum_vi/room1_groundtruth.tum"))
     t, Q = f.t[:3000], f.Q[:3000]

@@ -6,50 +6,23 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import SmootherParams
 from dqjax import dualquat as dq
+from dqjax import filters
+from dqjax.filters import Loess
 from dqjax.tune import make_loss
-from tests.oracles import pose_mats, same_pose, se3_exp_half, se3_log_half
+from tests.oracles import pose_mats, same_pose, slow_loess
 from tests.trajectories import curved
-
-
-def slow_loess(Q, t, window, degree=1, iters=3, c=6.0):
-    """Plain per-window loess in the dual tangent space (NumPy, matrix log/exp)."""
-    M = pose_mats(Q)
-    N, h = len(M), window // 2
-    bw = (h + 1) * np.median(np.diff(t))
-    out = []
-    for i in range(N):
-        ks = [k for k in range(-h, h + 1) if 0 <= i + k < N]
-        X = np.stack([se3_log_half(np.linalg.inv(M[i]) @ M[i + k]) for k in ks])
-        tau = np.array([t[i + k] - t[i] for k in ks]) / bw
-        kern = np.where(np.abs(tau) < 1, (1 - np.abs(tau) ** 3) ** 3, 0.0)
-        V = np.vander(tau, degree + 1, increasing=True)
-        rw = np.ones(len(ks))
-        for it in range(iters + 1):
-            w = kern * rw
-            sw = np.sqrt(w)[:, None]
-            coef = np.linalg.lstsq(V * sw, X * sw, rcond=None)[0]
-            if it == iters:
-                break
-            e = np.linalg.norm(X - V @ coef, axis=1)
-            s = np.median(e[kern > 0])
-            u = e / (c * s) if s > 0 else 0 * e
-            rw = np.where(u < 1, (1 - u**2) ** 2, 0.0)
-        out.append(M[i] @ se3_exp_half(coef[0]))
-    return np.stack(out)
 
 
 def test_matches_slow_loop_with_irregular_timestamps():
     rng = np.random.default_rng(0)
     Q = curved(rng, 30, noise=0.01)
     t = np.cumsum(rng.uniform(0.5, 1.5, 30))
-    out = dqjax.smooth(Q, method="loess", window=9, timestamps=t)
-    np.testing.assert_allclose(pose_mats(np.asarray(out)), slow_loess(Q, t, 9), atol=1e-8)
-    out2 = dqjax.smooth(Q, method="loess", window=9, timestamps=t, degree=2)
-    np.testing.assert_allclose(
-        pose_mats(np.asarray(out2)), slow_loess(Q, t, 9, degree=2), atol=1e-8
-    )
+    for space in ("dual", "split"):
+        for degree in (1, 2):
+            out = dqjax.smooth(Q, Loess(9, degree=degree, space=space), timestamps=t)
+            ref = slow_loess(Q, t, 9, degree=degree, space=space)
+            np.testing.assert_allclose(pose_mats(np.asarray(out)), ref, atol=1e-8)
 
 
 @pytest.mark.parametrize("space", ["dual", "split"])
@@ -60,7 +33,7 @@ def test_geodesic_at_irregular_times_is_a_fixed_point(dtype, space):
     if space == "split":  # a geodesic of H1 x R3 too: a screw along its axis through 0
         xi = np.array([0.01, -0.02, 0.015, 0.01, -0.02, 0.015]) * 2
     Q = np.asarray(dq.exp(t[:, None] * xi[None])).astype(dtype)
-    out = np.asarray(dqjax.smooth(Q, method="loess", space=space, window=9, timestamps=t))
+    out = np.asarray(dqjax.smooth(Q, Loess(9, space=space), timestamps=t))
     tol = 5e-5 if dtype == np.float32 else 1e-10
     for a, b in zip(out, Q, strict=True):
         assert same_pose(a, b) <= tol
@@ -72,10 +45,10 @@ def test_quadratic_motion_is_recovered_exactly_with_degree_2(dtype):
     xi = np.array([0.05, 0.1, -0.05, 0.3, -0.2, 0.4])
     Q = np.asarray(dq.exp(f[:, None] * xi[None])).astype(dtype)
     tol = 5e-5 if dtype == np.float32 else 1e-10
-    out2 = np.asarray(dqjax.smooth(Q, method="loess", window=9, timestamps=t, degree=2))
+    out2 = np.asarray(dqjax.smooth(Q, Loess(9, degree=2), timestamps=t))
     err2 = max(same_pose(a, b) for a, b in zip(out2, Q, strict=True))
     assert err2 <= tol
-    out1 = np.asarray(dqjax.smooth(Q, method="loess", window=9, timestamps=t, degree=1))
+    out1 = np.asarray(dqjax.smooth(Q, Loess(9, degree=1), timestamps=t))
     err1 = max(same_pose(a, b) for a, b in zip(out1, Q, strict=True))
     assert err1 > 10 * tol  # degree 1 cannot follow the curvature
 
@@ -85,8 +58,8 @@ def test_outlier_at_the_centre_is_removed_where_irls_keeps_part_of_it():
     truth = curved(rng, 41, noise=0.0, speed=0.02)
     noisy = np.array(dq.mul(truth, dq.exp(0.002 * rng.normal(size=(41, 6)))))
     noisy[20] = np.asarray(dq.mul(noisy[20], dq.exp(np.array([0.15, -0.1, 0.1, 0.3, 0.2, -0.3]))))
-    lo = dqjax.smooth(noisy, method="loess", window=19)
-    ir = dqjax.smooth(noisy, method="irls", window=19)
+    lo = dqjax.smooth(noisy, Loess(19))
+    ir = dqjax.smooth(noisy, filters.IRLS(19))
     a_lo, d_lo = (float(x[20]) for x in dq.distance(lo, truth))
     a_ir, d_ir = (float(x[20]) for x in dq.distance(ir, truth))
     a_in, d_in = (float(x[20]) for x in dq.distance(noisy, truth))
@@ -100,9 +73,9 @@ def test_dropping_samples_changes_little_and_gaps_do_not_bleed():
     t = np.arange(N) * 0.05
     truth = curved(rng, N, noise=0.0, speed=0.02)
     noisy = np.array(dq.mul(truth, dq.exp(0.005 * rng.normal(size=(N, 6)))))
-    full = np.asarray(dqjax.smooth(noisy, method="loess", window=11, timestamps=t))
+    full = np.asarray(dqjax.smooth(noisy, Loess(11), timestamps=t))
     keep = np.sort(rng.choice(N, int(0.7 * N), replace=False))
-    part = np.asarray(dqjax.smooth(noisy[keep], method="loess", window=11, timestamps=t[keep]))
+    part = np.asarray(dqjax.smooth(noisy[keep], Loess(11), timestamps=t[keep]))
     ang, dist = dq.distance(part, full[keep])
     a0, d0 = dq.distance(noisy[keep], truth[keep])
     assert float(jnp.sqrt(jnp.mean(ang**2))) < 0.5 * float(jnp.sqrt(jnp.mean(a0**2)))
@@ -111,12 +84,9 @@ def test_dropping_samples_changes_little_and_gaps_do_not_bleed():
     t2 = np.concatenate([t[:100], t[100:] + 100.0])
     jump = noisy.copy()
     jump[100:] = np.asarray(dq.mul(dq.exp(np.array([0.5, 0, 0, 3.0, 0, 0])), jump[100:]))
-    a = np.asarray(dqjax.smooth(jump, method="loess", window=11, timestamps=t2))
-    b = np.asarray(dqjax.smooth(jump[:100], method="loess", window=11, timestamps=t2[:100]))
-    np.testing.assert_allclose(a[:100], b, atol=1e-10)
-    for method in ("pca", "irls"):  # the time kernel applies to the paper's methods too
-        a = np.asarray(dqjax.smooth(jump, method=method, window=11, timestamps=t2))
-        b = np.asarray(dqjax.smooth(jump[:100], method=method, window=11, timestamps=t2[:100]))
+    for f in (Loess(11), filters.PCA(11), filters.IRLS(11)):  # the paper's filters too
+        a = np.asarray(dqjax.smooth(jump, f, timestamps=t2))
+        b = np.asarray(dqjax.smooth(jump[:100], f, timestamps=t2[:100]))
         np.testing.assert_allclose(a[:100], b, atol=1e-10)
 
 
@@ -124,11 +94,14 @@ def test_bandwidth_in_seconds_sets_the_window():
     rng = np.random.default_rng(4)
     Q = curved(rng, 60, noise=0.01)
     t = np.arange(60) * 0.1
-    a = dqjax.smooth(Q, method="loess", timestamps=t, bandwidth=0.5)  # 4 samples each side
-    b = dqjax.smooth(Q, method="loess", timestamps=t, window=9)  # default bw: 5 steps
-    c = dqjax.smooth(Q, method="loess", timestamps=t, window=9, bandwidth=0.5)
+    a = dqjax.smooth(Q, Loess(bandwidth=0.45), timestamps=t)  # 4 samples each side
+    b = dqjax.smooth(Q, Loess(9), timestamps=t)  # default half-width: 5 steps
+    c = dqjax.smooth(Q, Loess(9, max_window=9, bandwidth=0.45), timestamps=t)
     np.testing.assert_allclose(a, c, atol=1e-12)
     assert np.abs(np.asarray(a) - np.asarray(b)).max() > 1e-6
+    # inside a trace the gathered window comes from max_window
+    d = jax.jit(lambda q: dqjax.smooth(q, Loess(9, max_window=9, bandwidth=0.45), timestamps=t))
+    np.testing.assert_allclose(d(Q), a, atol=1e-12)
 
 
 def test_timestamps_are_checked():
@@ -136,21 +109,13 @@ def test_timestamps_are_checked():
     t = np.arange(20.0)
     t[7] = t[6]
     with pytest.raises(ValueError, match="increase strictly"):
-        dqjax.smooth(Q, method="loess", timestamps=t)
+        dqjax.smooth(Q, timestamps=t)
     with pytest.raises(ValueError, match="timestamps must have shape"):
-        dqjax.smooth(Q, method="loess", timestamps=np.arange(19.0))
+        dqjax.smooth(Q, timestamps=np.arange(19.0))
     with pytest.raises(ValueError, match="degree"):
-        dqjax.smooth(Q, method="loess", degree=3)
-
-
-def test_causal_loess_uses_only_the_past():
-    rng = np.random.default_rng(6)
-    Q = curved(rng, 40, noise=0.01)
-    Q2 = Q.copy()
-    Q2[30:] = np.asarray(dq.mul(Q2[30:], dq.exp(np.full(6, 0.3))))
-    a = np.asarray(dqjax.smooth(Q, method="loess", window=7, causal=True))
-    b = np.asarray(dqjax.smooth(Q2, method="loess", window=7, causal=True))
-    np.testing.assert_allclose(a[:30], b[:30], atol=1e-12)
+        Loess(degree=3)
+    with pytest.raises(ValueError, match="robust"):
+        Loess(robust="cauchy")
 
 
 @pytest.mark.parametrize("space", ["dual", "split"])
@@ -160,13 +125,15 @@ def test_gradients_finite_and_learnable(dtype, space):
     noisy = np.stack([curved(rng, 16, noise=0.02) for _ in range(2)])
     const = np.tile(np.eye(8)[0], (2, 16, 1))
     t = np.cumsum(rng.uniform(0.5, 1.5, 16))
-    loss = make_loss("loess", space, timestamps=t, degree=1)
-    p = SmootherParams.create(5, max_window=7, metric=np.eye(6) * 0.1, dtype=dtype)
+    loss = make_loss(timestamps=t)
+    f = Loess(5, max_window=7, metric=np.eye(6) * 0.1, space=space, dtype=dtype)
     grad = jax.jit(jax.grad(loss))
     for Q in (noisy, const):
-        g = grad(p, jnp.asarray(Q, dtype), jnp.asarray(truth, dtype))
+        g = grad(f, jnp.asarray(Q, dtype), jnp.asarray(truth, dtype))
         for leaf in jax.tree_util.tree_leaves(g):
             assert np.all(np.isfinite(leaf))
-    g = grad(p, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
+    g = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
     assert float(jnp.abs(g.h)) > 0 and float(jnp.abs(g.log_robust)) > 0  # bandwidth, scale
     assert float(jnp.abs(jnp.tril(g.L)).max()) > 0  # metric
+    gb = jax.grad(loss)(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
+    assert np.isfinite(float(gb.bandwidth)) and float(jnp.abs(gb.bandwidth)) > 0

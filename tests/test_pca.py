@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import tol
 
-from dqjax import pca
+from dqjax.fits import lines as pca
 
 
 def _spd(rng, d, n, gap=True):

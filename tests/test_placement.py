@@ -1,21 +1,20 @@
-"""The placement extension of the paper's filters (``smooth(..., placement=...)``): where on
-the fitted line the window's centre goes."""
+"""The placement extension of the paper's filters (``PCA(placement=...)``, ``WPCA``,
+``IRLS``): where on the fitted line the window's centre goes."""
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import dqjax
-from dqjax import SmootherParams
 from dqjax import dualquat as dq
-from dqjax.tune import make_loss
+from dqjax import filters
 from tests.oracles import pose_mats, same_pose, slow_smooth
-from tests.trajectories import curved, geodesic
+from tests.trajectories import curved
 
 PAPER = ["pca", "wpca", "irls"]
+CLS = {"pca": filters.PCA, "wpca": filters.WPCA, "irls": filters.IRLS}
 
 
 @pytest.mark.parametrize("method", PAPER)
@@ -27,10 +26,12 @@ def test_matches_slow_loop(method, space, placement):
     rng = np.random.default_rng(0)
     Q = curved(rng, 24, noise=0.004)
     for causal in (False, True) if placement == 1.0 else (False,):
-        kw = dict(method=method, space=space, window=7, iters=3, placement=placement)
-        kw["causal"] = causal
-        out = dqjax.smooth(jnp.asarray(Q), **kw)
-        np.testing.assert_allclose(pose_mats(np.asarray(out)), slow_smooth(Q, **kw), atol=1e-8)
+        kw = dict(space=space, placement=placement, causal=causal)
+        if method == "irls":
+            kw["iters"] = 3
+        out = dqjax.smooth(jnp.asarray(Q), CLS[method](7, **kw))
+        ref = slow_smooth(Q, method=method, window=7, **kw)
+        np.testing.assert_allclose(pose_mats(np.asarray(out)), ref, atol=1e-8)
 
 
 @pytest.mark.parametrize("method", PAPER)
@@ -41,14 +42,11 @@ def test_geodesic_at_irregular_times_stays_fixed(dtype, method):
     start = np.asarray(dq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5])))
     Q = np.asarray(dq.mul(start, dq.exp(t[:, None] * step[None])))
     tol = 5e-5 if dtype == np.float32 else 1e-10
-    for kw in (dict(timestamps=t), dict(timestamps=t, causal=True)):
-        out = np.asarray(dqjax.smooth(Q.astype(dtype), method=method, window=9, placement=1, **kw))
+    for causal in (False, True):
+        f = CLS[method](9, placement=1.0, causal=causal)
+        out = np.asarray(dqjax.smooth(Q.astype(dtype), f, timestamps=t))
         for a, b in zip(out, Q, strict=True):
             assert same_pose(a, b) <= tol
-    # uniform sampling, no timestamps: the offsets are the times
-    G = geodesic(30, step, start).astype(dtype)
-    out = np.asarray(dqjax.smooth(G, method=method, window=9, placement=0.5))
-    assert max(same_pose(a, b) for a, b in zip(out, G, strict=True)) <= tol
 
 
 @pytest.mark.parametrize("method", ["wpca", "irls"])
@@ -64,49 +62,18 @@ def test_centre_outlier_along_the_motion_is_averaged_away(method):
     noisy[20] = np.asarray(dq.mul(truth[20], dq.exp(ahead)))
     err = {}
     for pl in (0.0, 1.0):
-        out = dqjax.smooth(noisy, method=method, window=15, placement=pl)
+        out = dqjax.smooth(noisy, CLS[method](15, placement=pl))
         err[pl] = [float(x[20]) for x in dq.distance(out, truth)]
     raw = [float(x[20]) for x in dq.distance(noisy, truth)]
     assert err[0.0][0] > 0.5 * raw[0]  # the paper's projection keeps most of it
     assert err[1.0][0] < 0.3 * raw[0] and err[1.0][1] < 0.3 * raw[1], (err, raw)
 
 
-def test_finite_gradients_on_degenerate_windows(dtype):
-    """Constant poses (no spread along any line) and the identity: the intercept's guard."""
-    const = np.tile(np.eye(8)[0], (1, 12, 1)).astype(dtype)
-    still = np.tile(np.asarray(dq.exp(np.array([0.2, 0.1, 0.0, 1.0, 2.0, 3.0]))), (1, 12, 1))
-    p = SmootherParams.create(3, max_window=5, placement=1.0, dtype=dtype)
-    for method in PAPER:
-        grad = jax.jit(jax.grad(make_loss(method, "dual", iters=2)))
-        for Q in (const, still.astype(dtype)):
-            g = grad(p, jnp.asarray(Q), jnp.asarray(Q))
-            for leaf in jax.tree_util.tree_leaves(g):
-                assert np.all(np.isfinite(leaf)), method
-
-
 def test_bad_placement_is_rejected():
     Q = curved(np.random.default_rng(4), 20)
     with pytest.raises(ValueError, match="placement applies to"):
         dqjax.smooth(Q, method="loess", placement=1.0)
-    with pytest.raises(ValueError, match="placement must be a finite scalar"):
-        dqjax.smooth(Q, method="wpca", placement=np.nan)
-    with pytest.raises(ValueError, match="placement must be a finite scalar"):
-        dqjax.smooth(Q, method="wpca", placement=[1.0, 2.0])
-
-
-def test_fit_freezes_named_leaves():
-    rng = np.random.default_rng(5)
-    truth = np.stack([curved(rng, 20, noise=0.0) for _ in range(2)])
-    noisy = np.stack(
-        [np.asarray(dq.mul(q, dq.exp(0.02 * rng.normal(size=(20, 6))))) for q in truth]
-    )
-    init = SmootherParams.create(5, max_window=7)
-    res = dqjax.tune.fit(noisy, truth, method="wpca", init=init, steps=3, progress=False,
-                         freeze=("placement", "L"))  # fmt: skip
-    assert float(res.params.placement) == 0.0
-    np.testing.assert_array_equal(np.asarray(res.params.L), np.asarray(init.L))
-    assert float(res.params.h) != float(init.h)
-    res = dqjax.tune.fit(noisy, truth, method="wpca", init=init, steps=3, progress=False)
-    assert float(res.params.placement) != 0.0
-    with pytest.raises(ValueError, match="unknown leaves"):
-        dqjax.tune.fit(noisy, truth, method="wpca", init=init, steps=1, freeze=("window",))
+    with pytest.raises(ValueError, match="placement must be finite"):
+        filters.WPCA(placement=np.nan)
+    with pytest.raises(ValueError, match=r"placement must have shape \(\)"):
+        filters.IRLS(placement=[1.0, 2.0])

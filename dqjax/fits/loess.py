@@ -1,6 +1,6 @@
 """Robust local regression against time in the tangent space (``method="loess"``).
 
-For each window (layout ``(W, d, n)`` as in :mod:`dqjax.pca`), the neighbours' tangent
+For each window (layout ``(W, d, n)`` as in :mod:`dqjax.fits.lines`), the neighbours' tangent
 coordinates are fitted against their time offsets, ``X_k ~ b0 + b1 tau_k (+ b2 tau_k^2)``, by
 weighted least squares with a tricube kernel over the window, then reweighted robustly
 (bisquare by default, Huber optional) with a scale taken from the window's residuals (their
@@ -16,7 +16,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .pca import ksum
+from .lines import ksum
 
 __all__ = ["tricube", "fit_loess", "masked_median"]
 

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from . import dualquat, quat
+from ..geometry import dualquat, quat
 
 __all__ = ["Trajectory", "paper_trajectory", "paper_batch", "axis_angle_to_dq"]
 

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import dualquat, quat
+from ..geometry import dualquat, quat
 
 __all__ = ["PoseFile", "read_tum", "write_tum"]
 

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from . import dualquat, quat
+from ..geometry import dualquat, quat
 
 __all__ = ["KalmanNoise", "DEFAULT_NOISE", "kalman_smooth"]
 

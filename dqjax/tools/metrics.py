@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import dualquat, quat
+from ..geometry import dualquat, quat
 
 __all__ = ["Errors", "pose_errors", "rmse", "umeyama", "ate", "rpe"]
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ..checks import float_array, last_axis
 from . import quat, series
-from .checks import float_array, last_axis
 from .components import Comps, stack, unstack
 
 __all__ = [

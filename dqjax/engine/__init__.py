@@ -1,0 +1,12 @@
+"""The window engine: gathers every window of every sequence at once, lifts it into the
+tangent space at its centre, hands it to a filter's local fit, and maps the result back.
+
+- :mod:`~dqjax.engine.windows`: offsets, masks, gathered rows, time offsets;
+- :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
+- :mod:`~dqjax.engine.stream`: one piece inside a trace, or streamed blocks of windows
+  through one compiled kernel for concrete input.
+"""
+
+from . import lift, stream, windows
+
+__all__ = ["lift", "stream", "windows"]

@@ -1,0 +1,126 @@
+"""Sliding windows over pose sequences: neighbour offsets, masks, gathered rows and time
+offsets.
+
+A window of half-width ``h`` around pose ``i`` holds the neighbours ``i + k`` for the offsets
+``k = -h .. h`` (``-h .. 0`` when causal). All windows are gathered at once as static,
+shifted views of the edge-padded sequence; neighbours that fall outside the sequence are
+replaced by the nearest end pose and get mask weight ``0`` (a truncated window).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..checks import is_concrete
+
+__all__ = [
+    "offsets",
+    "reach",
+    "mask",
+    "pad",
+    "rows",
+    "soa",
+    "split_rows",
+    "time_offsets",
+    "window_for_bandwidth",
+]
+
+
+def offsets(half: int, causal: bool = False) -> tuple[int, ...]:
+    """Integer offsets of a window of half-width ``half``: ``-half..half`` or ``-half..0``."""
+    return tuple(int(k) for k in np.arange(-half, 1 if causal else half + 1))
+
+
+def reach(offs: tuple[int, ...]) -> tuple[int, int]:
+    """``(lo, hi)``: how far the window reaches before and after its centre."""
+    return max(0, -min(offs)), max(0, max(offs))
+
+
+def mask(
+    n: int,
+    offs: tuple[int, ...],
+    weights: Float[Array, " W"],
+    dtype: Any,
+    start: Any = 0,
+    length: int | None = None,
+) -> Float[Array, "W length"]:
+    """Neighbour weights ``(W, length)`` for the centres ``start .. start + length`` of a
+    sequence of ``n`` poses: 1 where the neighbour exists, times the window's ``weights``
+    per offset. ``start`` may be traced; centres at or past ``n`` (padding of a last block)
+    get no neighbours."""
+    length = n if length is None else length
+    idx = start + jnp.arange(length)[None, :] + jnp.asarray(offs)[:, None]
+    centre_ok = (start + jnp.arange(length)) < n
+    m = ((idx >= 0) & (idx < n) & centre_ok[None, :]).astype(dtype)
+    return m * weights.astype(dtype)[:, None]
+
+
+def pad(x: Array, lo: int, hi: int, extra_b: int = 0, extra_n: int = 0) -> Array:
+    """Edge-pad ``(B, N, ...)`` along N by the window's reach (plus ``extra_n`` at the end)
+    and along B by ``extra_b``."""
+    widths = [(0, extra_b), (lo, extra_n + hi)] + [(0, 0)] * (x.ndim - 2)
+    return jnp.pad(x, widths, mode="edge")
+
+
+def rows(cs: tuple, offs: tuple[int, ...], length: int) -> tuple[tuple, list[tuple]]:
+    """Centre components and, per offset, neighbour components (each ``(B, length)``) from
+    padded components ``(B, length + lo + hi)``."""
+    lo = reach(offs)[0]
+    centre = tuple(c[:, lo : lo + length] for c in cs)
+    nbrs = [tuple(c[:, lo + k : lo + k + length] for c in cs) for k in offs]
+    return centre, nbrs
+
+
+def soa(rs: list[tuple]) -> Array:
+    """``W`` tuples of ``d`` arrays ``(B, L)`` -> ``(W, d, B * L)``."""
+    return jnp.stack([jnp.stack([c.reshape(-1) for c in row]) for row in rs])
+
+
+def split_rows(p: Array, shape: tuple[int, ...]) -> tuple:
+    """``(d, B * L)`` -> ``d`` arrays of ``shape``."""
+    return tuple(p[i].reshape(shape) for i in range(p.shape[0]))
+
+
+def time_offsets(
+    Pt: Float[Array, "B S"] | None, offs: tuple[int, ...], B: int, L: int, dtype: Any
+) -> Float[Array, "W n"]:
+    """Each neighbour's time offset from its centre, ``(W, B * L)``, from padded timestamps
+    ``Pt`` ``(B, L + lo + hi)``; without timestamps the offsets in samples."""
+    W = len(offs)
+    if Pt is None:
+        k = jnp.asarray(offs, dtype)[:, None, None]
+        return jnp.broadcast_to(k, (W, B, L)).reshape(W, -1)
+    lo = reach(offs)[0]
+    centre = Pt[:, lo : lo + L]
+    tau = jnp.stack([Pt[:, lo + k : lo + k + L] - centre for k in offs])
+    return tau.reshape(W, -1).astype(dtype)
+
+
+def window_for_bandwidth(bw: Any, t: Array | None, n: int, fallback: int) -> int:
+    """The gathered window (an odd count of poses) that covers every neighbour within the
+    kernel half-width ``bw`` (seconds with timestamps ``t`` ``(..., N)``, samples without).
+    Inside a trace (``bw`` or ``t`` abstract) it is ``fallback``."""
+    if not is_concrete(bw) or (t is not None and not is_concrete(t)):
+        return fallback
+    bw = float(bw)
+    if not bw > 0:
+        raise ValueError(f"smooth: bandwidth must be positive, got {bw}")
+    if t is None:
+        side = int(np.ceil(bw)) - 1
+    else:
+        tn = np.asarray(t, np.float64).reshape(-1, n)
+        side = 0
+        idx = np.arange(n)
+        for row in tn:
+            right = np.searchsorted(row, row + bw, side="left") - idx - 1
+            left = idx - np.searchsorted(row, row - bw, side="right")
+            side = max(side, int(right.max()), int(left.max()))
+    side = max(1, side)
+    win = 2 * side + 1
+    if win > n:
+        win = n if n % 2 == 1 else n - 1
+    return max(3, win)

@@ -1,0 +1,143 @@
+"""The filter base class: a registered pytree whose settings are static (hashable aux data,
+part of a ``jit`` cache key) and whose learnable values are array leaves.
+
+A subclass lists its field names in ``_static`` and ``_leaves``; its ``__init__`` takes the
+user's values, validates them and stores the reparameterised leaves (logs, factors). JAX
+rebuilds instances without calling ``__init__`` (tracers, optax's label trees and ``None``
+pass through untouched), so only construction validates.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ..checks import is_concrete
+
+__all__ = ["Filter", "leaf", "log", "check_choice", "check_positive"]
+
+
+class Filter:
+    """Base of every filter (see the module doc). Instances are immutable: use
+    :meth:`replace` for a changed copy."""
+
+    _static: ClassVar[tuple[str, ...]] = ()
+    _leaves: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        jax.tree_util.register_pytree_with_keys(
+            cls, cls._flatten_with_keys, cls._unflatten, cls._flatten
+        )
+
+    # Pytree.
+    def _flatten(self) -> tuple[list[Any], tuple[Any, ...]]:
+        return [getattr(self, n) for n in self._leaves], self._aux()
+
+    def _flatten_with_keys(self) -> tuple[list[tuple[Any, Any]], tuple[Any, ...]]:
+        keys = [(jax.tree_util.GetAttrKey(n), getattr(self, n)) for n in self._leaves]
+        return keys, self._aux()
+
+    def _aux(self) -> tuple[Any, ...]:
+        return tuple(getattr(self, n) for n in self._static)
+
+    @classmethod
+    def _unflatten(cls, aux: tuple[Any, ...], leaves: Any) -> Filter:
+        obj = object.__new__(cls)
+        for n, v in zip(cls._static, aux, strict=True):
+            object.__setattr__(obj, n, v)
+        for n, v in zip(cls._leaves, leaves, strict=True):
+            object.__setattr__(obj, n, v)
+        return obj
+
+    # Accessors.
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable: use .replace({name}=...)")
+
+    def _set(self, **values: Any) -> None:
+        for n, v in values.items():
+            object.__setattr__(self, n, v)
+
+    def replace(self, **changes: Any) -> Filter:
+        """A copy with the named fields (leaves or settings, see ``_leaves``/``_static``)
+        replaced. Leaves are stored as given (reparameterised: ``log_scale``, ``L``, ...)."""
+        names = set(self._static) | set(self._leaves)
+        bad = sorted(set(changes) - names)
+        if bad:
+            raise ValueError(
+                f"{type(self).__name__}.replace: unknown fields {bad}; the fields are "
+                f"{sorted(names)}"
+            )
+        aux = tuple(changes.get(n, getattr(self, n)) for n in self._static)
+        leaves = [changes.get(n, getattr(self, n)) for n in self._leaves]
+        return self._unflatten(aux, leaves)
+
+    def astype(self, dtype: Any) -> Filter:
+        """The same filter with every floating leaf cast to ``dtype``."""
+
+        def cast(x: Any) -> Any:
+            if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating):
+                return x.astype(dtype)  # NumPy leaves stay NumPy (concrete inside a trace)
+            return x
+
+        return jax.tree_util.tree_map(cast, self)
+
+    @property
+    def leaf_names(self) -> tuple[str, ...]:
+        """Names of the array leaves that can be learned (those that are not ``None``)."""
+        return tuple(n for n in self._leaves if getattr(self, n) is not None)
+
+    def is_concrete(self) -> bool:
+        """True when every leaf holds values (not a tracer)."""
+        return all(is_concrete(x) for x in jax.tree_util.tree_leaves(self))
+
+    def __repr__(self) -> str:
+        parts = [f"{n}={getattr(self, n)!r}" for n in self._static]
+        for n in self._leaves:
+            v = getattr(self, n)
+            if v is None:
+                continue
+            if is_concrete(v) and np.size(v) <= 4:
+                parts.append(f"{n}={np.asarray(v).tolist()!r}")
+            else:
+                parts.append(f"{n}=<{getattr(v, 'shape', '?')} {getattr(v, 'dtype', '')}>")
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+    # Operations.
+    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        """Smooth checked poses ``Q`` ``(..., N, 8)`` (timestamps ``t`` ``(..., N)`` seconds
+        from the first sample, in ``Q``'s dtype, or ``None``); :func:`dqjax.smooth` is the
+        entry point that checks the data and calls this."""
+        raise NotImplementedError
+
+
+def leaf(value: Any, dtype: Any, name: str, owner: str, shape: tuple[int, ...] = ()) -> Array:
+    """A user value as a leaf of ``dtype``: shape checked, finite where concrete. Concrete
+    values are stored as NumPy arrays, so that a filter built inside a trace still has
+    concrete leaves (its static shortcuts and checks stay available)."""
+    x = np.asarray(value, dtype) if is_concrete(value) else jnp.asarray(value, dtype)
+    if x.shape != shape:
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got {x.shape}")
+    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
+        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+    return x
+
+
+def log(x: Any) -> Any:
+    """``log`` that keeps NumPy leaves NumPy."""
+    return np.log(x) if isinstance(x, np.ndarray) else jnp.log(x)
+
+
+def check_positive(x: Any, name: str, owner: str, unit: str = "") -> None:
+    """Raise unless concrete ``x`` is positive (traced values pass)."""
+    if is_concrete(x) and not np.all(np.asarray(x, np.float64) > 0):
+        raise ValueError(f"{owner}: {name} must be positive{unit}, got {np.asarray(x)!r}")
+
+
+def check_choice(x: Any, choices: tuple[Any, ...], name: str, owner: str) -> None:
+    if x not in choices or isinstance(x, bool) != isinstance(choices[0], bool):
+        raise ValueError(f"{owner}: {name} must be one of {choices}, got {x!r}")

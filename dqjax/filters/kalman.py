@@ -1,0 +1,74 @@
+"""The paper's baseline as a filter: :class:`Kalman`, a constant-velocity Kalman filter (and,
+with ``rts=True``, the Rauch-Tung-Striebel smoother); see :mod:`dqjax.fits.kalman`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ..checks import is_concrete
+from ..fits import kalman
+from .base import Filter, check_choice, check_positive, leaf, log
+from .window import median_step
+
+__all__ = ["Kalman"]
+
+_kalman_jit = jax.jit(kalman.kalman_smooth, static_argnames=("rts",))
+
+
+class Kalman(Filter):
+    """Constant-velocity Kalman filtering of rotation (error state in the tangent space) and
+    translation.
+
+    Args:
+      noise: process and measurement noise :class:`dqjax.fits.kalman.KalmanNoise`
+        ``(q_rot, r_rot, q_trans, r_trans)``, all positive; default the paper's
+        ``(0.5, 2)`` for the rotation and ``(0.2, 1)`` for the translation. A leaf
+        (``log_noise``, ``(4,)``).
+      rts: run the RTS smoother after the filter (not causal).
+
+    With timestamps the filter steps by the time differences in units of the median step (the
+    noise keeps its per-sample meaning; a gap of k samples predicts k steps ahead).
+    """
+
+    _static = ("rts",)
+    _leaves = ("log_noise",)
+
+    def __init__(
+        self, noise: Any = kalman.DEFAULT_NOISE, *, rts: bool = False, dtype: Any = None
+    ) -> None:
+        dtype = dtype or jnp.result_type(float)
+        check_choice(rts, (False, True), "rts", "Kalman")
+        if is_concrete(noise):
+            x = leaf(np.asarray(noise, np.float64), dtype, "noise", "Kalman", (4,))
+        else:
+            x = leaf(
+                jnp.stack([jnp.asarray(v, dtype) for v in noise]), dtype, "noise", "Kalman", (4,)
+            )
+        check_positive(x, "noise", "Kalman")
+        self._set(rts=bool(rts), log_noise=log(x))
+
+    # Accessors.
+    @property
+    def noise(self) -> kalman.KalmanNoise:
+        return kalman.KalmanNoise(*jnp.exp(self.log_noise))
+
+    @property
+    def causal(self) -> bool:
+        return not self.rts
+
+    # Operations.
+    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        dt = None
+        if t is not None:
+            dt = jnp.diff(t, axis=-1) / median_step(t)
+            dt = jnp.concatenate([jnp.ones_like(t[..., :1]), dt], axis=-1)
+        noise = self.noise
+        if concrete and self.is_concrete() and (t is None or is_concrete(t)):
+            # one compiled call: op-by-op dispatch around the scan costs about 2x
+            return _kalman_jit(Q, noise, dt=dt, rts=self.rts)
+        return kalman.kalman_smooth(Q, noise, dt=dt, rts=self.rts)

@@ -1,0 +1,256 @@
+"""What every windowed filter shares: the window (hard, or soft and learnable), the kernel
+half-width over time, the space, causality, and the call into the window engine.
+
+The window:
+- ``window=19`` alone: a fixed window of 19 poses (the gathered window; the half-width is not
+  a leaf);
+- ``max_window=31``: a learnable half-width ``h`` (leaf, starting at ``(window - 1) / 2``);
+  neighbour ``k`` gets ``sigmoid((h + 1/2 - |k|) / tau)`` over the ``max_window`` gathered
+  poses, the hard window of ``2 h + 1`` poses at integer ``h`` as ``tau -> 0``;
+- ``bandwidth=0.5``: the kernel half-width in seconds (in samples without timestamps), a leaf;
+  the gathered window is the most poses within it, from the data's timestamps (or
+  ``max_window`` where given, required when the timestamps are traced); the kernel alone
+  windows.
+
+Without ``bandwidth`` the kernel half-width is ``h + 1`` samples, times the median time step
+with timestamps.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypedDict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ..checks import check_window, is_concrete
+from ..engine import stream, windows
+from ..engine.lift import Opts
+from .base import Filter, check_choice, check_positive, leaf, log
+
+__all__ = [
+    "Windowed",
+    "WindowOptions",
+    "SPACES",
+    "DEFAULT_WINDOW",
+    "metric_factor",
+    "metric_of",
+    "median_step",
+]
+
+SPACES = ("dual", "split")
+DEFAULT_WINDOW = 19
+
+
+class WindowOptions(TypedDict, total=False):
+    """The keyword options every windowed filter takes (defaults in brackets).
+
+    - ``max_window`` (``None``): make the window learnable, a soft window over this many
+      gathered poses (module doc);
+    - ``tau`` (``0.25``): softness of a learnable window, in poses;
+    - ``bandwidth`` (``None``): the kernel half-width in seconds (samples without
+      timestamps) instead of ``window``; with timestamps, neighbours farther than the
+      half-width get no weight;
+    - ``causal`` (``False``): keep only the centre and the past half of each window;
+    - ``space`` (``"dual"``): jointly on DH1, or ``"split"``: rotation and translation apart;
+    - ``scale`` (``1.0``): length units per radian of the dual coordinates (the paper's 1);
+    - ``dtype`` (JAX's default float): of the leaves; cast to the data's at use.
+    """
+
+    max_window: int | None
+    tau: float
+    bandwidth: Any
+    causal: bool
+    space: str
+    scale: Any
+    dtype: Any
+
+
+def median_step(t: Array) -> Array:
+    """The median time step of timestamps ``(..., N)``."""
+    return jnp.median(jnp.diff(t, axis=-1))
+
+
+def metric_factor(metric: Any, dtype: Any, owner: str) -> Array:
+    """The leaf ``L`` (lower triangular, ``D = L L^T``) of a user's 6x6 PSD metric ``D``,
+    checked (shape; where concrete: finite, symmetric, positive semi-definite)."""
+    D = jnp.asarray(metric, dtype)
+    if D.shape != (6, 6):
+        raise ValueError(f"{owner}: metric must have shape (6, 6), got {D.shape}")
+    if not is_concrete(D):
+        jitter = jnp.finfo(dtype).eps * (jnp.trace(D) + 1)
+        return jnp.linalg.cholesky(D + jitter * jnp.eye(6, dtype=dtype))
+    Dn = np.asarray(metric, np.float64)
+    size = max(1.0, np.abs(Dn).max()) if np.all(np.isfinite(Dn)) else 1.0
+    if not np.all(np.isfinite(Dn)):
+        raise ValueError(f"{owner}: metric contains NaN or Inf")
+    if np.abs(Dn - Dn.T).max() > 1e-6 * size:
+        raise ValueError(f"{owner}: metric must be symmetric")
+    Ds = (Dn + Dn.T) / 2
+    if np.linalg.eigvalsh(Ds).min() < -1e-6 * size:
+        raise ValueError(f"{owner}: metric must be positive semi-definite")
+    return np.linalg.cholesky(Ds + 1e-12 * size * np.eye(6)).astype(dtype)
+
+
+def metric_of(L: Array | None) -> Array | None:
+    """``D = tril(L) tril(L)^T`` (``None`` for no metric)."""
+    if L is None:
+        return None
+    Lt = jnp.tril(L)
+    return Lt @ Lt.T
+
+
+class Windowed(Filter):
+    """Base of the windowed filters (module doc). Settings: ``max_window`` (the gathered
+    window, or ``None`` to gather from ``bandwidth``), ``tau`` (``None``: a fixed window),
+    ``causal``, ``space``; leaves: ``h``, ``bandwidth``, ``log_scale`` (length units per
+    radian between the two halves of the dual coordinates: the fits run on ``(a, b / scale)``;
+    unused in ``space="split"``)."""
+
+    _static = ("max_window", "tau", "causal", "space")
+    _leaves = ("h", "bandwidth", "log_scale")
+
+    def _init_window(self, window: int, **options: Any) -> Any:
+        unknown = sorted(set(options) - set(WindowOptions.__annotations__))
+        if unknown:
+            raise TypeError(
+                f"{type(self).__name__}: unknown options {unknown}; the window options are "
+                f"{sorted(WindowOptions.__annotations__)}"
+            )
+        return self._store_window(window, **options)
+
+    def _store_window(
+        self,
+        window: int,
+        max_window: int | None = None,
+        tau: float = 0.25,
+        bandwidth: Any = None,
+        causal: bool = False,
+        space: str = "dual",
+        scale: Any = 1.0,
+        dtype: Any = None,
+    ) -> Any:
+        """Validate and store the window's settings and leaves; returns the leaves' dtype."""
+        dtype = dtype or jnp.result_type(float)
+        owner = type(self).__name__
+        sc = leaf(scale, dtype, "scale", owner)
+        check_positive(sc, "scale", owner, " (length units per radian)")
+        check_window(window, None, owner)
+        if max_window is not None:
+            check_window(max_window, None, owner, "max_window")
+            if max_window < window and bandwidth is None:
+                raise ValueError(f"{owner}: max_window {max_window} is below window {window}")
+            if not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
+                raise ValueError(f"{owner}: tau must be a positive number, got {tau!r}")
+        check_choice(space, SPACES, "space", owner)
+        check_choice(causal, (False, True), "causal", owner)
+        # with a bandwidth the kernel does the windowing: max_window is only the gather size
+        soft = max_window is not None and bandwidth is None
+        if bandwidth is not None:
+            bandwidth = leaf(bandwidth, dtype, "bandwidth", owner)
+            check_positive(bandwidth, "bandwidth", owner, " (seconds)")
+        self._set(
+            max_window=max_window if soft or bandwidth is not None else int(window),
+            tau=float(tau) if soft else None,
+            causal=bool(causal),
+            space=space,
+            h=np.asarray((window - 1) / 2, dtype) if soft else None,
+            bandwidth=bandwidth,
+            log_scale=log(sc),
+        )
+        return dtype
+
+    # Accessors.
+    @property
+    def window(self) -> int:
+        """The window in poses: fixed, or the learned ``2 round(h) + 1`` within
+        ``[3, max_window]``."""
+        if self.h is None:
+            if self.max_window is None:
+                raise ValueError(
+                    f"{type(self).__name__}: the window follows the bandwidth and the data"
+                )
+            return self.max_window
+        h = int(np.clip(np.round(float(self.h)), 1, (self.max_window - 1) // 2))
+        return 2 * h + 1
+
+    @property
+    def scale(self) -> Array:
+        return jnp.exp(self.log_scale)
+
+    def learnable(self, max_window: int | None = None, tau: float = 0.25) -> Windowed:
+        """The same filter with a learnable soft window over ``max_window`` gathered poses
+        (default ``2 window - 1``), starting at the current window."""
+        w = self.window
+        return self.replace(
+            max_window=max_window or 2 * w - 1,
+            tau=float(tau),
+            h=np.asarray((w - 1) / 2, self.log_scale.dtype),
+        )
+
+    def _gather(self, n: int, t: Array | None) -> tuple[int, ...]:
+        """The gathered window's offsets for ``n`` poses (timestamps ``t``)."""
+        owner = type(self).__name__
+        win = self.max_window
+        if win is None:  # gathered from the bandwidth and the data
+            if not is_concrete(self.bandwidth) or (t is not None and not is_concrete(t)):
+                raise ValueError(
+                    f"{owner}: inside a trace a bandwidth needs max_window= (the gathered "
+                    "window cannot follow traced values)"
+                )
+            win = windows.window_for_bandwidth(self.bandwidth, t, n, 3)
+        if win > n:
+            what = "window" if self.h is None else "maximum window"
+            raise ValueError(
+                f"{owner}: the {what} {win} is longer than the sequence (N = {n} poses)"
+            )
+        return windows.offsets((win - 1) // 2, self.causal)
+
+    def window_weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
+        """Weights ``(W,)`` per offset: the soft window, or ones."""
+        if self.h is None:
+            return jnp.ones(len(offs), dtype)
+        k = jnp.abs(jnp.asarray(offs, dtype))
+        return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
+
+    def dual_scale(self, dtype: Any) -> Array:
+        return self.scale.astype(dtype)
+
+    def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
+        """The kernel half-width: ``bandwidth``, else ``h + 1`` samples (times the median
+        step with timestamps)."""
+        if self.bandwidth is not None:
+            return jnp.asarray(self.bandwidth, dtype)
+        h = (self.max_window - 1) / 2 if self.h is None else self.h
+        unit = 1.0 if t is None else median_step(t)
+        return jnp.asarray((h + 1) * unit, dtype)
+
+    def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:
+        """Time offsets over the half-width, and the mask with the time kernel: for the
+        line fits no weight across a gap wider than the half-width (with timestamps)."""
+        if bw is None:
+            return tau, m
+        tau = tau / bw
+        if opts.timed:
+            return tau, m * (jnp.abs(tau) < 1).astype(m.dtype)
+        return tau, m
+
+    def _uses_time_kernel(self, timed: bool) -> bool:
+        return timed
+
+    def _shortcuts(self) -> dict[str, bool]:
+        """Static shortcuts the concrete leaves allow (see :class:`~dqjax.engine.lift.Opts`)."""
+        return {}
+
+    # Operations.
+    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        n = Q.shape[-2]
+        offs = self._gather(n, t)
+        weights = self.window_weights(offs, Q.dtype)
+        bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
+        known = self.is_concrete()
+        stream_it = concrete and (t is None or is_concrete(t)) and known
+        opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
+        return stream.run(Q, t, self, weights, bw, opts, stream_it)

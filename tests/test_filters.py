@@ -1,0 +1,243 @@
+"""The shared properties of every filter, driven by one registry (tests/registry.py): oracle
+agreement, geodesic fixed point, left invariance, sign flips, batch = loop = vmap, jit =
+eager = streamed, the pytree contract, finite gradients at degenerate inputs in both dtypes,
+and gradients against finite differences."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import dqjax
+from dqjax import dualquat as dq
+from dqjax import filters
+from dqjax.engine import stream
+from tests.oracles import pose_mats, same_pose
+from tests.registry import ENTRIES, WINDOWED
+from tests.trajectories import curved, geodesic, truth_and_noisy
+
+CONFIGS = [(e, opts) for e in ENTRIES for opts in ({},) + e.options]
+
+
+def _ids(c):
+    e, opts = c
+    return e.name + ("" if not opts else "-" + "-".join(sorted(opts)))
+
+
+@pytest.mark.parametrize("entry,opts", CONFIGS, ids=[_ids(c) for c in CONFIGS])
+def test_matches_the_oracle(entry, opts):
+    """float64, <= 1e-8, truncated windows at both ends included."""
+    Q = curved(np.random.default_rng(0), 24, noise=0.004)
+    out = dqjax.smooth(jnp.asarray(Q), entry.build(7, **opts))
+    np.testing.assert_allclose(pose_mats(out), entry.oracle(Q, 7, **opts), atol=1e-8)
+
+
+def _screw(N, start=True):
+    """A screw motion about an axis through the origin: a geodesic of DH1 and of H1 x R3."""
+    xi = np.array([0.01, -0.02, 0.015, 0.01, -0.02, 0.015]) * 2
+    G = np.asarray(dq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5]))) if start else None
+    return geodesic(N, xi, G)
+
+
+@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+def test_geodesic_is_a_fixed_point(dtype, entry):
+    Q = _screw(30).astype(dtype)
+    out = np.asarray(dqjax.smooth(Q, entry.build(7)))
+    tol = 3e-5 if dtype == np.float32 else 1e-10
+    assert max(same_pose(a, b) for a, b in zip(out, Q, strict=True)) <= tol
+
+
+@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+def test_left_invariance(dtype, entry):
+    Q = curved(np.random.default_rng(2), 30, noise=0.01)
+    G = np.asarray(dq.exp(np.array([0.9, -0.4, 0.3, 5.0, -3.0, 2.0])))
+    f = entry.build(7)
+    a = np.asarray(dqjax.smooth(np.asarray(dq.mul(G, Q)).astype(dtype), f))
+    b = np.asarray(dq.mul(G.astype(dtype), dqjax.smooth(Q.astype(dtype), f)))
+    tol = 2e-4 if dtype == np.float32 else 1e-9
+    assert max(same_pose(x, y) for x, y in zip(a, b, strict=True)) <= tol
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_sign_flips_do_not_change_the_result(dtype, entry):
+    rng = np.random.default_rng(3)
+    Q = curved(rng, 30, noise=0.01).astype(dtype)
+    flips = rng.choice([-1.0, 1.0], size=(30, 1)).astype(dtype)
+    f = entry.build(7)
+    a, b = np.asarray(dqjax.smooth(Q, f)), np.asarray(dqjax.smooth(Q * flips, f))
+    tol = 1e-4 if dtype == np.float32 else 1e-9
+    assert max(same_pose(x, y) for x, y in zip(a, b, strict=True)) <= tol
+    assert dqjax.smooth(Q, f).dtype == dtype
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
+    rng = np.random.default_rng(4)
+    Qs = np.stack([curved(rng, 40, noise=0.01) for _ in range(6)]).reshape(2, 3, 40, 8)
+    f = entry.build(7)
+    batched = np.asarray(dqjax.smooth(Qs, f))
+    loop = np.stack([np.asarray(dqjax.smooth(q, f)) for q in Qs.reshape(6, 40, 8)])
+    np.testing.assert_allclose(batched.reshape(6, 40, 8), loop, atol=1e-10)
+    # jit of vmap: the traced path, one trajectory at a time (one compilation for both)
+    vm = jax.jit(jax.vmap(dqjax.smooth, in_axes=(0, None)))(Qs.reshape(6, 40, 8), f)
+    np.testing.assert_allclose(np.asarray(vm), loop, atol=1e-10)
+    # streaming in small blocks (several along each sequence and along the batch, the last
+    # one padded) gives the same result
+    monkeypatch.setattr(stream, "CHUNK", 16)
+    np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
+
+
+def _learnable(entry, dtype=None):
+    """The entry's filter with every leaf in play: a soft window and non-default values."""
+    if not entry.windowed:
+        return filters.Kalman((0.4, 1.5, 0.3, 0.8), dtype=dtype)
+    kw = {"scale": 0.8}
+    if not entry.name.startswith(("pca", "loess")):
+        kw["metric"] = np.eye(6) * 1.5 + 0.2
+    if not entry.name.startswith("loess"):
+        kw["placement"] = 0.4
+    if entry.name.startswith("irls"):
+        kw["iters"] = 2
+    return entry.build(3, max_window=5, tau=0.3, dtype=dtype, **kw)
+
+
+def _loss(out, truth):
+    ang, dist = dq.distance(out, truth)
+    return jnp.mean(ang**2) + jnp.mean(dist**2)
+
+
+TRAJ = {
+    "constant": lambda: np.tile(np.asarray(dq.exp(np.array([0.2, 0.1, 0, 1, 2, 3]))), (12, 1)),
+    "geodesic": lambda: geodesic(12, np.array([0.02, 0.01, -0.03, 0.1, 0.0, 0.05])),
+    "noisy": lambda: curved(np.random.default_rng(5), 12, noise=0.02),
+    "identity": lambda: np.tile(np.eye(8)[0], (12, 1)),
+    "half-turn": lambda: geodesic(12, np.array([np.pi / 2 / 11, 0, 0, 0.0, 0.1, 0])),
+}
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_gradients_finite_at_degenerate_inputs(dtype, entry):
+    """Constant poses, a geodesic, the identity, a turn up to 180 degrees and noise: the
+    gradient with respect to the poses and to every leaf is finite (one compilation)."""
+    f = _learnable(entry, dtype)
+    truth = jnp.asarray(curved(np.random.default_rng(6), 12, noise=0.0), dtype)
+
+    @jax.jit
+    def grads(Q, f):
+        def loss(delta, f):
+            return _loss(dqjax.smooth(dq.mul(Q, dq.exp(delta)), f), truth)
+
+        return jax.grad(loss, argnums=(0, 1))(jnp.zeros((12, 6), dtype), f)
+
+    for name, make in TRAJ.items():
+        gQ, gf = grads(jnp.asarray(make(), dtype), f)
+        assert isinstance(gf, type(f))
+        for leaf in jax.tree_util.tree_leaves((gQ, gf)):
+            assert np.all(np.isfinite(leaf)), (name, gf)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_gradients_match_finite_differences(entry):
+    """float64: the gradient with respect to the poses (tangent perturbations) and to each
+    leaf, against central differences in random directions."""
+    rng = np.random.default_rng(7)
+    truth, Q = truth_and_noisy(rng, 14, noise=0.01, speed=0.06)
+    f = _learnable(entry, np.float64)
+
+    @jax.jit
+    def loss(delta, f):
+        return _loss(dqjax.smooth(dq.mul(jnp.asarray(Q), dq.exp(delta)), f), jnp.asarray(truth))
+
+    delta = np.zeros((14, 6))
+    gd, gf = jax.jit(jax.grad(loss, argnums=(0, 1)))(delta, f)
+    eps = 1e-6
+    u = rng.normal(size=delta.shape)
+    fd = (float(loss(delta + eps * u, f)) - float(loss(delta - eps * u, f))) / (2 * eps)
+    np.testing.assert_allclose(np.sum(np.asarray(gd) * u), fd, rtol=1e-5, atol=1e-10)
+    for name in f.leaf_names:
+        x = np.asarray(getattr(f, name))
+        u = rng.normal(size=x.shape)
+        if name == "L":
+            u = np.tril(u)
+
+        def step(s, name=name, x=x, u=u):
+            return float(loss(delta, f.replace(**{name: jnp.asarray(x + s * u)})))
+
+        fd = (step(eps) - step(-eps)) / (2 * eps)
+        got = float(np.sum(np.asarray(getattr(gf, name)) * u))
+        if name == "log_scale" and entry.name.endswith("split"):
+            assert got == 0.0  # the scale couples the dual coordinates only
+            continue
+        np.testing.assert_allclose(got, fd, rtol=1e-5, atol=1e-10, err_msg=name)
+        assert abs(fd) > 1e-9, name  # the leaf does move the loss
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_pytree_contract_and_optax(entry):
+    f = _learnable(entry)
+    leaves, tree = jax.tree_util.tree_flatten(f)
+    assert len(leaves) == len(f.leaf_names)
+    g = jax.tree_util.tree_unflatten(tree, leaves)
+    assert type(g) is type(f) and repr(g) == repr(f)
+    # the settings are static: a different one is a different treedef (a jit cache key)
+    other = f.replace(**{f._static[0]: getattr(f, f._static[0]) or 1})
+    assert jax.tree_util.tree_structure(other) != tree or other._aux() == f._aux()
+    opt = optax.adam(0.1)
+    state = opt.init(f)
+    up, _ = opt.update(jax.tree_util.tree_map(jnp.ones_like, f), state, f)
+    stepped = optax.apply_updates(f, up)
+    assert type(stepped) is type(f)
+    assert any(
+        not np.allclose(a, b)
+        for a, b in zip(jax.tree_util.tree_leaves(stepped), leaves, strict=True)
+    )
+    with pytest.raises(AttributeError, match="immutable"):
+        f.space = "dual"
+    with pytest.raises(ValueError, match="unknown fields"):
+        f.replace(nonsense=1)
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_default_filter_equals_the_string_form(entry):
+    """A filter built with no arguments is the method's default, and the string form builds
+    the same pytree (settings and leaves): the same computation."""
+    method = entry.name.split("-")[0]
+    kw = {} if not entry.windowed else {"space": entry.name.split("-")[1]}
+    a, b = filters.METHODS[method](**kw), filters.make(method, **kw)
+    assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+    if entry.windowed:
+        assert a.window == filters.DEFAULT_WINDOW
+
+
+def test_smooth_without_a_filter_is_the_default_loess():
+    Q = curved(np.random.default_rng(8), 40, noise=0.01)
+    a = np.asarray(dqjax.smooth(Q))
+    np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, filters.Loess())))
+    np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, method="loess")))
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+def test_causal_output_does_not_depend_on_the_future(entry):
+    rng = np.random.default_rng(9)
+    Q = curved(rng, 40, noise=0.01)
+    Q2 = Q.copy()
+    Q2[30:] = np.asarray(dq.mul(Q2[30:], dq.exp(np.full(6, 0.3))))
+    f = entry.build(7, causal=True) if entry.windowed else entry.build(7)
+    a, b = np.asarray(dqjax.smooth(Q, f)), np.asarray(dqjax.smooth(Q2, f))
+    np.testing.assert_allclose(a[:30], b[:30], atol=1e-12)
+
+
+@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+def test_smoothing_reduces_the_error_on_noisy_motion(dtype, entry):
+    truth, noisy = truth_and_noisy(np.random.default_rng(10), 200, noise=0.02, speed=0.02)
+    ang0, d0 = dq.distance(noisy, truth)
+    out = dqjax.smooth(noisy.astype(dtype), entry.build(9))
+    ang, d = dq.distance(jnp.asarray(out, np.float64), truth)
+    assert float(jnp.mean(ang**2)) < 0.7 * float(jnp.mean(ang0**2))
+    assert float(jnp.mean(d**2)) < 0.7 * float(jnp.mean(d0**2))
