@@ -101,7 +101,11 @@ def _learnable(entry, dtype=None):
         kw["placement"] = 0.4
     if entry.name.startswith("irls"):
         kw["iters"] = 2
-    return entry.build(3, max_window=5, tau=0.3, dtype=dtype, **kw)
+    f = entry.build(3, max_window=5, tau=0.3, dtype=dtype, **kw)
+    # a half-width between integers: at h = 1 loess's kernel reaches the outermost
+    # neighbours with weight exactly 0, and they join the robust median as h grows (a kink
+    # of the loss that a finite difference straddles)
+    return f.replace(h=np.asarray(1.3, f.h.dtype))
 
 
 def _loss(out, truth):
