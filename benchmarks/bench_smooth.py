@@ -170,7 +170,12 @@ def main() -> None:
     )
     for method in args.methods.split(","):
         for space in ("dual", "split") if method != "kalman" else ("dual",):
-            kw = dict(method=method, space=space, window=19)
+            # the Kalman filter has no window and no space
+            kw = (
+                dict(method=method)
+                if method == "kalman"
+                else dict(method=method, space=space, window=19)
+            )
             t0 = time.perf_counter()
             jax.block_until_ready(dqjax.smooth(Q, **kw))
             first = time.perf_counter() - t0

@@ -1,5 +1,6 @@
-"""Robust local regression against time (``method="loess"``) beside the paper's dual IRLS,
-window 19, in one run: the synthetic protocol over 8 seeds, a real EuRoC ground truth with
+"""The default (``dqjax.smooth(Q, timestamps=t)``: the data-only choice, ``filters.Auto``)
+and robust local regression against time (``method="loess"``, window 19) beside the paper's
+dual IRLS (window 19), in one run: the synthetic protocol over 8 seeds, a real EuRoC ground truth with
 the paper's noise model added, and the same with 30 % of the samples dropped (loess with and
 without timestamps). Prints rotation RMSE (deg), translation RMSE (m) and ratios.
 
@@ -57,8 +58,10 @@ def main() -> None:
     data = synthetic.paper_batch(range(args.seeds), n=500)
     irls = rm(dqjax.smooth(data.noisy, method="irls"), data.truth)
     lo = rm(dqjax.smooth(data.noisy, method="loess"), data.truth)
+    auto = rm(dqjax.smooth(data.noisy, timestamps=data.t), data.truth)
     print(f"synthetic protocol, {args.seeds} seeds x 500 poses:")
     row("  IRLS / loess", irls, lo)
+    row("  IRLS / default", irls, auto)
 
     path = os.path.join(args.data, "euroc", "MH_01_easy_groundtruth.tum")
     gt = io.read_tum(path)
@@ -72,6 +75,7 @@ def main() -> None:
     irls = rm(dqjax.smooth(noisy, method="irls"), Q)
     lo = rm(dqjax.smooth(noisy, method="loess"), Q)
     row("  IRLS / loess", irls, lo)
+    row("  IRLS / default", irls, rm(dqjax.smooth(noisy, timestamps=t), Q))
 
     keep = np.sort(rng.choice(len(Q), int(0.7 * len(Q)), replace=False))
     nk, Qk, tk = noisy[keep], Q[keep], t[keep]
@@ -81,6 +85,7 @@ def main() -> None:
     print("  30 % of the samples dropped at random:")
     row("  loess without / with timestamps", without, with_t)
     row("  IRLS / loess with timestamps", irls_k, with_t)
+    row("  IRLS / default with timestamps", irls_k, rm(dqjax.smooth(nk, timestamps=tk), Qk))
 
 
 if __name__ == "__main__":

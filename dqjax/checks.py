@@ -98,15 +98,23 @@ def check_window(window: int, n: int | None, func: str, name: str = "window") ->
 
 
 def check_timestamps(t: np.ndarray, func: str) -> None:
-    """Timestamps must be finite and strictly increasing along the last axis."""
+    """Timestamps must be finite and non-decreasing along the last axis (equal ones are
+    simultaneous samples), and each sequence must span some time."""
     check_finite(t[..., None], "timestamps", func)
     d = np.diff(t, axis=-1)
-    bad = d <= 0
+    bad = d < 0
     if bad.any():
         idx = _first_index(bad)
         j = idx[-1]
         raise ValueError(
-            f"{func}: timestamps must increase strictly; t[{j + 1}] = "
-            f"{float(t[idx[:-1] + (j + 1,)]):.9g} is not after t[{j}] = {float(t[idx]):.9g}"
+            f"{func}: timestamps must not decrease; t[{j + 1}] = "
+            f"{float(t[idx[:-1] + (j + 1,)]):.9g} is before t[{j}] = {float(t[idx]):.9g}"
             f" (batch index {idx[:-1]})"
+        )
+    flat = ~np.any(d > 0, axis=-1)
+    if t.shape[-1] > 1 and np.any(flat):
+        idx = tuple(int(i) for i in np.argwhere(np.atleast_1d(flat))[0])[: flat.ndim]
+        raise ValueError(
+            f"{func}: the timestamps of sequence {idx} are all equal ({float(t[idx][0]):.9g}):"
+            " they span no time"
         )

@@ -1,8 +1,10 @@
-"""Command line: ``dqjax demo`` (the built-in example) and ``dqjax smooth IN OUT``."""
+"""Command line: ``dqjax demo`` (the built-in example), ``dqjax smooth IN OUT`` and
+``dqjax tune EST... --truth GT... -o tuned.json``."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -51,11 +53,22 @@ def _demo(args: argparse.Namespace) -> int:
         ("irls*", "dual", filters.IRLS(w, placement=1.0)),
         ("kalman", "", filters.Kalman()),
     ]
+    known = {"default"} | {name.rstrip("*") for name, _, _ in rows}
+    wanted = set(args.methods.split(",")) if args.methods else known
+    if wanted - known:
+        raise ValueError(f"--methods: unknown {sorted(wanted - known)}; known: {sorted(known)}")
+    if "default" in wanted:
+        t0 = time.perf_counter()
+        out = np.asarray(smooth(data.noisy, timestamps=data.t))
+        row("default", "split", out, f"{time.perf_counter() - t0:.2f}")
     for name, space, filt in rows:
+        if name.rstrip("*") not in wanted:
+            continue
         t0 = time.perf_counter()
         out = np.asarray(jax.block_until_ready(smooth(data.noisy, filt)))
         row(name, space, out, f"{time.perf_counter() - t0:.2f}")
-    print("(* placement=1: the centre placed along the line by time, see README; times")
+    print("(default: dqjax.filters.Auto, each block's bandwidth chosen from the data;")
+    print(" * placement=1: the centre placed along the line by time, see README; times")
     print(" include compiling each configuration once)")
     if args.plot:
         _plot(args.plot, data, smooth(data.noisy[:1], filters.Loess(args.window)))
@@ -88,18 +101,123 @@ def _plot(path: str, data, out) -> None:
     print(f"wrote {path}")
 
 
+def _read(path: str, drop_first: bool):
+    from . import io
+
+    f = io.read_tum(path)
+    if drop_first:
+        if len(f.t) < 3:
+            raise ValueError(f"{path}: too few poses to drop the first")
+        f = io.PoseFile(f.t[1:], f.Q[1:])
+    return f
+
+
 def _smooth_file(args: argparse.Namespace) -> int:
     from . import filters, io, smooth
 
-    f = io.read_tum(args.input)
+    f = _read(args.input, False)
     t = None if args.no_timestamps else f.t
-    kw = {} if args.method == "kalman" else dict(space=args.space, window=args.window)
-    out = smooth(f.Q, filters.make(args.method, **kw), timestamps=t)
+    if args.params:
+        filt = filters.load(args.params)
+        if args.method or args.window or args.space:
+            raise ValueError("--params gives the whole filter: drop --method/--window/--space")
+        what = f"{type(filt).__name__} from {args.params}"
+    elif args.method in (None, "auto"):
+        if args.window or args.space:
+            raise ValueError(
+                "the default filter chooses its own bandwidths: --window and --space need --method"
+            )
+        filt = filters.Auto()
+        choice = filt.choose(f.Q, t)
+        what = f"default: {choice}"
+    else:
+        kw = (
+            {}
+            if args.method == "kalman"
+            else dict(space=args.space or "dual", window=args.window or 19)
+        )
+        filt = filters.make(args.method, **kw)
+        what = f"{args.method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
+    if os.path.exists(args.output) and not args.force:
+        raise FileExistsError(f"{args.output} exists; pass --force to replace it")
+    out = smooth(f.Q, filt, timestamps=t)
     io.write_tum(args.output, f.t, np.asarray(out), overwrite=args.force)
+    print(f"smoothed {len(f.t)} poses ({what}) -> {args.output}")
+    return 0
+
+
+def _figures_table(names, before, after) -> None:
     print(
-        f"smoothed {len(f.t)} poses ({args.method}, {args.space}, window {args.window})"
-        f" -> {args.output}"
+        f"{'run':<28} {'':<7} {'ATE':>9} {'RPE1 t':>9} {'RPE1 rot':>9} {'RPE1s t':>9} "
+        f"{'RPE1s rot':>9}"
     )
+    for name, b, a in zip(names, before, after, strict=True):
+        deg = lambda x: np.degrees(x)
+        print(
+            f"{name[:28]:<28} {'raw':<7} {b.ate:9.4f} {b.rpe1_t:9.5f} {deg(b.rpe1_r):9.4f} "
+            f"{b.rpe1s_t:9.5f} {deg(b.rpe1s_r):9.4f}"
+        )
+        r = a.ratios(b)
+        print(
+            f"{'':<28} {'ratio':<7} {r.ate:9.3f} {r.rpe1_t:9.3f} {r.rpe1_r:9.3f} "
+            f"{r.rpe1s_t:9.3f} {r.rpe1s_r:9.3f}"
+        )
+    print("(ATE and RPE translation in the files' length unit, rotation in degrees; ratio:")
+    print(" tuned / raw, below 1 is better)")
+
+
+def _tune(args: argparse.Namespace) -> int:
+    import jax
+    import optax
+
+    from . import filters, metrics, smooth, tune
+
+    if len(args.estimates) != len(args.truth):
+        raise ValueError(
+            f"{len(args.estimates)} estimates but {len(args.truth)} ground truths: give one "
+            "--truth per estimate, in the same order"
+        )
+    if os.path.exists(args.output) and not args.force:
+        raise FileExistsError(f"{args.output} exists; pass --force to replace it")
+    est = [_read(p, args.drop_first) for p in args.estimates]
+    gt = [_read(p, False) for p in args.truth]
+    freeze = list(args.freeze or [])
+    if args.start:
+        start = filters.load(args.start)
+    else:
+        choice = filters.Auto().choose(est[0].Q, est[0].t)
+        start = choice.tunable()
+        print(f"start: the data-only choice on {os.path.basename(args.estimates[0])}: {choice}")
+        if not args.free:  # a block the data gave no evidence to smooth stays as it is
+            blocks = (choice.rotation, choice.translation)
+            freeze += [f"blend[{b}]" for b, c in enumerate(blocks) if not c.smoothed]
+    print(
+        f"tuning {type(start).__name__} on {len(est)} run(s), loss {args.loss}, {args.steps} "
+        f"steps, frozen: {', '.join(freeze) or 'nothing'} (backend {jax.default_backend()})"
+    )
+    res = tune.fit(
+        start,
+        est,
+        gt,
+        loss=args.loss,
+        steps=args.steps,
+        freeze=freeze,
+        optimizer=optax.adam(args.lr),
+        match_tol=args.tol,
+        progress=not args.quiet,
+    )
+    print(f"loss {res.history[0]:.4f} -> {res.history[-1]:.4f} (rpe/ate: 1 is the raw estimate)")
+    before, after = [], []
+    for e, g in zip(est, gt, strict=True):
+        out = np.asarray(smooth(e.Q, res.filter, timestamps=e.t))
+        before.append(metrics.evaluate(e.t, e.Q, g.t, g.Q, args.tol))
+        after.append(metrics.evaluate(e.t, out, g.t, g.Q, args.tol))
+    _figures_table(args.estimates, before, after)
+    note = f"dqjax tune --loss {args.loss} --steps {args.steps} on " + ", ".join(
+        os.path.basename(p) for p in args.estimates
+    )
+    filters.save(res.filter, args.output, note=note, overwrite=args.force)
+    print(f"{res.filter}\n-> {args.output}")
     return 0
 
 
@@ -111,17 +229,76 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--trajectories", type=int, default=4)
     d.add_argument("--n", type=int, default=500, help="poses per trajectory")
     d.add_argument("--window", type=int, default=19)
+    d.add_argument(
+        "--methods",
+        metavar="A,B",
+        help="only these rows (default, pca, wpca, irls, loess, kalman; default: all)",
+    )
     d.add_argument("--plot", metavar="PNG", help="also plot one trajectory (needs matplotlib)")
     d.set_defaults(func=_demo)
     s = sub.add_parser("smooth", help="smooth a TUM trajectory file")
     s.add_argument("input")
     s.add_argument("output")
-    s.add_argument("--method", default="loess", choices=["loess", "pca", "wpca", "irls", "kalman"])
+    s.add_argument(
+        "--method",
+        choices=["auto", "loess", "pca", "wpca", "irls", "kalman"],
+        help="default: auto, each block's bandwidth chosen from the data",
+    )
+    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
     s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
-    s.add_argument("--space", default="dual", choices=["dual", "split"])
-    s.add_argument("--window", type=int, default=19)
+    s.add_argument("--space", choices=["dual", "split"], help="with --method (default dual)")
+    s.add_argument("--window", type=int, help="with --method (default 19)")
     s.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
     s.set_defaults(func=_smooth_file)
+    t = sub.add_parser("tune", help="learn a filter from estimates and their ground truth")
+    t.add_argument("estimates", nargs="+", metavar="EST", help="TUM estimate files")
+    t.add_argument(
+        "--truth",
+        nargs="+",
+        required=True,
+        metavar="GT",
+        help="one TUM ground-truth file per estimate, in the same order",
+    )
+    t.add_argument("-o", "--output", required=True, metavar="JSON")
+    t.add_argument(
+        "--loss",
+        default="rpe",
+        choices=["rpe", "ate", "abs"],
+        help="rpe (default): relative pose error over 1 frame and 1 s",
+    )
+    t.add_argument("--steps", type=int, default=100)
+    t.add_argument("--lr", type=float, default=0.02, help="adam learning rate")
+    t.add_argument(
+        "--tol",
+        type=float,
+        default=0.005,
+        help="seconds within which samples are matched (default 0.005)",
+    )
+    t.add_argument(
+        "--start",
+        metavar="JSON",
+        help="start from a saved filter (default: the data-only choice on the first estimate)",
+    )
+    t.add_argument(
+        "--drop-first",
+        action="store_true",
+        help="drop each estimate's first pose (a start-up identity in VIO output)",
+    )
+    t.add_argument(
+        "--freeze",
+        nargs="+",
+        metavar="LEAF",
+        help="leaves to keep, e.g. blend[0] (the rotation's blend) or bandwidth",
+    )
+    t.add_argument(
+        "--free",
+        action="store_true",
+        help="also learn a block the data-only choice leaves alone (by default "
+        "its blend stays 0: smoothing learned there on one run did not transfer)",
+    )
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
+    t.set_defaults(func=_tune)
     args = p.parse_args(argv)
     try:
         return args.func(args)

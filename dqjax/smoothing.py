@@ -4,16 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax
-import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .checks import check_finite, check_timestamps, check_unit, float_array, is_concrete
-from .filters import Filter, Loess, make
-from .geometry import dualquat
+from .engine.data import prepare
+from .filters import Auto, Filter, make
 
-__all__ = ["smooth", "prepare"]
+__all__ = ["smooth", "prepare"]  # prepare: the data checks, from dqjax.engine.data
 
 
 def smooth(
@@ -32,8 +28,11 @@ def smooth(
     Main arguments:
       Q: the poses.
       filt: a filter from :mod:`dqjax.filters` (``Loess``, ``PCA``, ``WPCA``, ``IRLS``,
-        ``Kalman``); ``None`` is ``Loess()``, the default.
-      timestamps: ``(..., N)`` seconds, strictly increasing. The kernel is then over time:
+        ``Kalman``, ``Auto``); ``None`` is ``Auto()``, the default: each block's bandwidth
+        chosen from the data, a block left as it is without evidence of noise (concrete
+        data only: inside ``jit``/``grad`` pass a filter).
+      timestamps: ``(..., N)`` seconds, non-decreasing (equal ones are simultaneous
+        samples). The kernel is then over time:
         neighbours farther than the kernel half-width (across a gap) get no weight; the
         Kalman filter steps by the time differences.
 
@@ -58,60 +57,8 @@ def smooth(
             raise ValueError("smooth: give a filter or method= with its options, not both")
         filt = make(method or "loess", **options)
     elif filt is None:
-        filt = Loess()
+        filt = Auto()
     elif not isinstance(filt, Filter):
         raise TypeError(f"smooth: filt must be a dqjax.filters filter, got {type(filt)!r}")
     Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
     return filt.astype(Q.dtype).apply(Q, t, concrete)
-
-
-def prepare(
-    Q: ArrayLike,
-    timestamps: ArrayLike | None = None,
-    normalize: bool = False,
-    unit_tol: float | None = None,
-    func: str = "smooth",
-) -> tuple[Array, Array | None, bool]:
-    """The checks of :func:`smooth`: returns ``Q`` as a float array (projected onto the
-    manifold with ``normalize``), the timestamps as offsets from each sequence's first sample
-    in ``Q``'s dtype (or ``None``), and whether ``Q`` is concrete."""
-    Q = float_array(Q, 8, "Q", func)
-    if Q.ndim < 2:
-        raise ValueError(f"{func}: Q must have shape (..., N, 8), got {Q.shape}")
-    n = Q.shape[-2]
-    if n < 2:
-        raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
-    concrete = is_concrete(Q)
-    if concrete:
-        Qn = np.asarray(Q)
-        check_finite(Qn, "Q", func)
-        if not normalize:
-            tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
-            check_unit(Qn, tol, func)
-    if normalize:
-        Q = dualquat.normalize(Q)
-    t = None if timestamps is None else _times(timestamps, Q, func)
-    return Q, t, concrete
-
-
-def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
-    """Timestamps ``(..., N)`` as offsets from each sequence's first sample in ``Q``'s dtype
-    (epoch times lose their sub-second digits in float32: the shift is made in float64)."""
-    if is_concrete(timestamps):
-        t64 = np.asarray(timestamps, np.float64)
-        if t64.shape != Q.shape[:-1]:
-            try:
-                t64 = np.broadcast_to(t64, Q.shape[:-1])
-            except ValueError:
-                raise ValueError(
-                    f"{func}: timestamps must have shape {Q.shape[:-1]} (..., N), got {t64.shape}"
-                ) from None
-        check_timestamps(t64, func)
-        # NumPy: stays concrete inside a trace (the gathered window can follow it)
-        return (t64 - t64[..., :1]).astype(Q.dtype)
-    t = jnp.asarray(timestamps)
-    if t.shape != Q.shape[:-1]:
-        raise ValueError(
-            f"{func}: timestamps must have shape {Q.shape[:-1]} (..., N), got {t.shape}"
-        )
-    return (t - jax.lax.stop_gradient(t[..., :1])).astype(Q.dtype)

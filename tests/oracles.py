@@ -288,31 +288,59 @@ def _loess_window(X, tau, degree, iters, c):
     return coef[0]
 
 
+def _two(v):
+    return tuple(v) if isinstance(v, (tuple, list, np.ndarray)) else (v, v)
+
+
 def slow_loess(
-    Q, t=None, window=19, degree=1, iters=3, c=6.0, space="dual", causal=False, scale=1.0
+    Q,
+    t=None,
+    window=19,
+    degree=1,
+    iters=3,
+    c=6.0,
+    space="dual",
+    causal=False,
+    scale=1.0,
+    blend=1.0,
+    bandwidth=None,
+    max_window=None,
+    leave_out=False,
 ):
-    """Plain per-window loess; the kernel half-width is ``(window // 2 + 1)`` median steps.
-    Returns (N, 4, 4) smoothed pose matrices."""
+    """Plain per-window loess, rotation and translation blocks fitted apart; a block's kernel
+    half-width is ``(window // 2 + 1)`` median (positive) steps, or its ``bandwidth``
+    (seconds; the gathered window is then ``max_window``). ``window``, ``degree``, ``c``,
+    ``blend``, ``bandwidth`` are one value or a (rotation, translation) pair. Returns
+    (N, 4, 4) smoothed pose matrices."""
     M = pose_mats(Q)
-    N, h = len(M), window // 2
+    N = len(M)
+    wins, degs, cs, bls = _two(window), _two(degree), _two(c), _two(blend)
+    h = (max_window or max(wins)) // 2
     t = np.arange(N, dtype=np.float64) if t is None else np.asarray(t, np.float64)
-    bw = (h + 1) * np.median(np.diff(t))
+    d = np.diff(t)
+    step = np.median(d[d > 0])
+    if bandwidth is None:
+        bws = [(w // 2 + 1) * step for w in wins]
+    else:
+        bws = list(_two(bandwidth))
     out = []
     for i in range(N):
         ks = [k for k in range(-h, 1 if causal else h + 1) if 0 <= i + k < N]
-        tau = np.array([t[i + k] - t[i] for k in ks]) / bw
+        if leave_out:
+            ks = [k for k in ks if k != 0]
+        dt = np.array([t[i + k] - t[i] for k in ks])
         if space == "dual":
             X = np.stack([se3_log_half(np.linalg.inv(M[i]) @ M[i + k]) for k in ks])
-            X[:, 3:] /= scale
-            p = _loess_window(X, tau, degree, iters, c)
-            p[3:] *= scale
-            out.append(M[i] @ se3_exp_half(p))
+            A, T = X[:, :3], X[:, 3:] / scale
         else:
             rel = [M[i][:3, :3].T @ M[i + k][:3, :3] for k in ks]
             A = np.stack([Rotation.from_matrix(R).as_rotvec() / 2 for R in rel])
             T = np.stack([M[i + k][:3, 3] - M[i][:3, 3] for k in ks])
-            pa = _loess_window(A, tau, degree, iters, c)
-            pt = _loess_window(T, tau, degree, iters, c)
+        pa = bls[0] * _loess_window(A, dt / bws[0], degs[0], iters, cs[0])
+        pt = bls[1] * _loess_window(T, dt / bws[1], degs[1], iters, cs[1])
+        if space == "dual":
+            out.append(M[i] @ se3_exp_half(np.concatenate([pa, pt * scale])))
+        else:
             R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
             out.append(pose_matrix(R, M[i][:3, 3] + pt))
     return np.stack(out)

@@ -43,6 +43,11 @@ def _line(cls: type, method: str, space: str, **extra: Any) -> Entry:
     )
 
 
+def _c(kw: dict[str, Any]) -> dict[str, Any]:
+    """The oracle calls the robust cut-off ``c``."""
+    return {("c" if k == "robust_c" else k): v for k, v in kw.items()}
+
+
 _METRIC = np.diag([2.0, 1.0, 3.0, 0.5, 1.0, 2.0]) + 0.1
 _RICH = ({"metric": _METRIC, "scale": 0.7}, {"causal": True})
 _IRLS = ({"metric": _METRIC, "scale": 0.7, "iters": 10}, {"causal": True}, {"delta": 1e-2})
@@ -57,14 +62,19 @@ ENTRIES = [
     Entry(
         "loess-dual",
         lambda w, **kw: filters.Loess(w, **kw),
-        lambda Q, w, t=None, **kw: slow_loess(Q, t, w, **kw),
-        options=({"degree": 2}, {"causal": True}, {"scale": 0.5, "iters": 1}),
+        lambda Q, w, t=None, **kw: slow_loess(Q, t, w, **_c(kw)),
+        options=(
+            {"degree": 2},
+            {"causal": True},
+            {"scale": 0.5, "iters": 1, "degree": (2, 0), "blend": (0.3, 0.8)},
+            {"robust_c": (3.0, 5.0), "bandwidth": (2.5, 4.0), "max_window": 9},
+        ),
     ),
     Entry(
         "loess-split",
         lambda w, **kw: filters.Loess(w, space="split", **kw),
-        lambda Q, w, t=None, **kw: slow_loess(Q, t, w, space="split", **kw),
-        options=({"degree": 2},),
+        lambda Q, w, t=None, **kw: slow_loess(Q, t, w, space="split", **_c(kw)),
+        options=({"degree": (1, 2), "blend": (1.0, 0.0), "leave_out": True},),
     ),
     Entry(
         "kalman",

@@ -94,7 +94,7 @@ def _learnable(entry, dtype=None):
     """The entry's filter with every leaf in play: a soft window and non-default values."""
     if not entry.windowed:
         return filters.Kalman((0.4, 1.5, 0.3, 0.8), dtype=dtype)
-    kw = {"scale": 0.8}
+    kw = {"scale": 0.8, "blend": (0.7, 0.9)}
     if not entry.name.startswith(("pca", "loess")):
         kw["metric"] = np.eye(6) * 1.5 + 0.2
     if not entry.name.startswith("loess"):
@@ -173,8 +173,10 @@ def test_gradients_match_finite_differences(entry):
 
         fd = (step(eps) - step(-eps)) / (2 * eps)
         got = float(np.sum(np.asarray(getattr(gf, name)) * u))
-        if name == "log_scale" and entry.name.endswith("split"):
-            assert got == 0.0  # the scale couples the dual coordinates only
+        if name == "log_scale" and (entry.name.endswith("split") or entry.name.startswith("loess")):
+            # the scale couples the dual coordinates of a joint fit only: a split fit and
+            # loess's blocks fitted apart are invariant to it
+            assert abs(got) < 1e-9 and abs(fd) < 1e-6
             continue
         np.testing.assert_allclose(got, fd, rtol=1e-5, atol=1e-10, err_msg=name)
         assert abs(fd) > 1e-9, name  # the leaf does move the loss
@@ -219,11 +221,13 @@ def test_default_filter_equals_the_string_form(entry):
         assert a.window == filters.DEFAULT_WINDOW
 
 
-def test_smooth_without_a_filter_is_the_default_loess():
+def test_smooth_without_a_filter_is_the_data_only_choice():
     Q = curved(np.random.default_rng(8), 40, noise=0.01)
     a = np.asarray(dqjax.smooth(Q))
-    np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, filters.Loess())))
-    np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, method="loess")))
+    np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, filters.Auto())))
+    # the string form without a method is loess
+    b = np.asarray(dqjax.smooth(Q, filters.Loess(9)))
+    np.testing.assert_array_equal(b, np.asarray(dqjax.smooth(Q, window=9)))
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=repr)

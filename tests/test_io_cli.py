@@ -35,7 +35,7 @@ def test_tum_roundtrip_and_no_overwrite(tmp_path):
         ("1.0 0 0 x 0 0 0 1", "not a number"),
         ("1.0 0 0 nan 0 0 0 1", "NaN"),
         ("1.0 0 0 0 0 0 0 2", "norm"),
-        ("0.5 0 0 0 0 0 0 1", "not after"),
+        ("0.5 0 0 0 0 0 0 1", "before the previous"),
     ],
 )
 def test_read_tum_names_the_bad_line(tmp_path, line, match):
@@ -46,16 +46,19 @@ def test_read_tum_names_the_bad_line(tmp_path, line, match):
 
 
 def test_cli_demo(capsys):
-    assert main(["demo", "--trajectories", "1", "--n", "120", "--window", "9"]) == 0
+    argv = ["demo", "--trajectories", "1", "--n", "120", "--window", "9"]
+    assert main(argv + ["--methods", "default,pca"]) == 0
     out = capsys.readouterr().out
-    assert "loess" in out and "irls" in out and "input" in out
+    assert "default" in out and "pca" in out and "input" in out and "irls" not in out
+    assert main(argv + ["--methods", "nope"]) == 2
+    assert "unknown ['nope']" in capsys.readouterr().err
 
 
 @needs_data
 def test_cli_smooth_a_real_file(tmp_path, capsys):
     src = data_file("euroc/V2_01_easy_vio_stereo_estimate.tum")
     dst = tmp_path / "out.tum"
-    assert main(["smooth", str(src), str(dst), "--window", "9"]) == 0
+    assert main(["smooth", str(src), str(dst), "--method", "loess", "--window", "9"]) == 0
     assert len(io.read_tum(dst).t) == len(io.read_tum(src).t)
     assert main(["smooth", str(src), str(dst)]) == 2  # refuses to overwrite
     assert "exists" in capsys.readouterr().err

@@ -107,9 +107,11 @@ def test_bandwidth_in_seconds_sets_the_window():
 def test_timestamps_are_checked():
     Q = curved(np.random.default_rng(5), 20)
     t = np.arange(20.0)
-    t[7] = t[6]
-    with pytest.raises(ValueError, match="increase strictly"):
+    t[7] = t[6] - 0.5
+    with pytest.raises(ValueError, match=r"must not decrease; t\[7\] = 5.5 is before t\[6\]"):
         dqjax.smooth(Q, timestamps=t)
+    with pytest.raises(ValueError, match="span no time"):
+        dqjax.smooth(Q, timestamps=np.zeros(20))
     with pytest.raises(ValueError, match="timestamps must have shape"):
         dqjax.smooth(Q, timestamps=np.arange(19.0))
     with pytest.raises(ValueError, match="degree"):
@@ -133,7 +135,27 @@ def test_gradients_finite_and_learnable(dtype, space):
         for leaf in jax.tree_util.tree_leaves(g):
             assert np.all(np.isfinite(leaf))
     g = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
-    assert float(jnp.abs(g.h)) > 0 and float(jnp.abs(g.log_robust)) > 0  # bandwidth, scale
+    assert float(jnp.abs(g.h)) > 0 and float(jnp.abs(g.log_robust).max()) > 0  # bandwidth, scale
     assert float(jnp.abs(jnp.tril(g.L)).max()) > 0  # metric
     gb = jax.grad(loss)(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
     assert np.isfinite(float(gb.bandwidth)) and float(jnp.abs(gb.bandwidth)) > 0
+
+
+@pytest.mark.parametrize(
+    "filt",
+    [Loess(7), Loess(7, space="split", degree=2), filters.IRLS(7, iters=2), filters.Kalman()],
+    ids=repr,
+)
+def test_equal_timestamps_are_simultaneous_samples(filt):
+    """A repeated timestamp (two samples at one time, as in real files) is accepted: the
+    output is finite, and a duplicated sample changes little."""
+    Q = curved(np.random.default_rng(11), 40, noise=0.005)
+    t = np.arange(40.0) * 0.05
+    t2 = t.copy()
+    t2[21] = t2[20]  # sample 21 now shares sample 20's time
+    out = np.asarray(dqjax.smooth(Q, filt, timestamps=t2))
+    assert np.all(np.isfinite(out))
+    if isinstance(filt, filters.Kalman):
+        return  # its smoother pass reaches back along the whole sequence
+    ref = np.asarray(dqjax.smooth(Q, filt, timestamps=t))
+    assert max(same_pose(a, b) for a, b in zip(out[:18], ref[:18], strict=True)) < 1e-6

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import pathlib
 import re
 
 import pytest
+
+from tests.data import DATA, WHERE
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
@@ -18,5 +21,10 @@ def test_readme_has_examples():
 @pytest.mark.slow
 @pytest.mark.parametrize("i", range(len(BLOCKS)))
 def test_readme_example_runs(i, capsys):
-    exec(compile(BLOCKS[i], f"README.md example {i + 1}", "exec"), {"__name__": "readme"})
+    code = BLOCKS[i]
+    if "../shared/data" in code:  # the real-data example: the rule of tests/data.py
+        if not DATA.is_dir() and not os.environ.get("CI"):
+            pytest.skip(f"real-data folder {DATA} not found: {WHERE}")
+        code = code.replace("../shared/data", str(DATA))
+    exec(compile(code, f"README.md example {i + 1}", "exec"), {"__name__": "readme"})
     assert capsys.readouterr().out.strip(), "the example prints its result"

@@ -84,15 +84,19 @@ def test_wider_window_is_learned_on_a_noisy_geodesic():
 
 def test_freeze_holds_named_leaves():
     noisy, truth = _problem(5, B=2, N=20, noise=0.02)
-    init = filters.WPCA(5, max_window=7)
-    res = fit(init, noisy, truth, steps=3, progress=False, freeze=("placement", "L"))
+    init = filters.WPCA(5, max_window=7, blend=(0.5, 0.5))
+    freeze = ("placement", "L", "blend[0]")  # blend[0]: one element, the rotation's blend
+    res = fit(init, noisy, truth, steps=3, progress=False, freeze=freeze)
     assert float(res.filter.placement) == 0.0
     np.testing.assert_array_equal(np.asarray(res.filter.L), np.asarray(init.L))
     assert float(res.filter.h) != float(init.h)
+    assert float(res.filter.blend[0]) == 0.5 and float(res.filter.blend[1]) != 0.5
     res = fit(init, noisy, truth, steps=3, progress=False)
     assert float(res.filter.placement) != 0.0
     with pytest.raises(ValueError, match="unknown leaves"):
         fit(init, noisy, truth, steps=1, freeze=("window",))
+    with pytest.raises(ValueError, match=r"blend\[2\].*shape \(2,\)"):
+        fit(init, noisy, truth, steps=1, freeze=("blend[2]",))
 
 
 def test_fit_checks_its_input():

@@ -1,12 +1,13 @@
 """The window engine: gathers every window of every sequence at once, lifts it into the
 tangent space at its centre, hands it to a filter's local fit, and maps the result back.
 
+- :mod:`~dqjax.engine.data`: the checks of the poses and timestamps every entry point makes;
 - :mod:`~dqjax.engine.windows`: offsets, masks, gathered rows, time offsets;
 - :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
 - :mod:`~dqjax.engine.stream`: one piece inside a trace, or streamed blocks of windows
   through one compiled kernel for concrete input.
 """
 
-from . import lift, stream, windows
+from . import data, lift, stream, windows
 
-__all__ = ["lift", "stream", "windows"]
+__all__ = ["data", "lift", "stream", "windows"]

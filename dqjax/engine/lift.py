@@ -2,8 +2,8 @@
 tangent space at its window's centre, a local fit there, and the fitted point back onto the
 manifold.
 
-- ``space="dual"``: ``X_k = log(x_i^-1 x_k)`` (6-D, jointly on DH1, :mod:`dqjax.manifold`),
-  the fit on ``(a, b / scale)``, back with ``x_i exp(p)``;
+- ``space="dual"``: ``X_k = log(x_i^-1 x_k)`` (6-D, on DH1, :mod:`dqjax.manifold`), back with
+  ``x_i exp(p)``;
 - ``space="split"`` (H1 x R3): ``quat.log(r_i^-1 r_k)`` and ``t_k - t_i``, two 3-D problems
   fitted side by side, back with ``r_i exp(p_r)`` and ``t_i + p_t``.
 
@@ -38,13 +38,11 @@ class LocalFit(Protocol):
 
     space: str
 
-    def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]: ...
+    def blend_of(self, dtype: Any) -> Array: ...
 
-    def prior(self, X: Array, m: Array, block: slice, opts: Opts) -> Array: ...
-
-    def dual_scale(self, dtype: Any) -> Array: ...
-
-    def fit(self, Z: Array, w0: Array, m: Array, tau: Array, opts: Opts) -> Array: ...
+    def fit_blocks(
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+    ) -> tuple[Array, Array]: ...
 
 
 def smooth_block(
@@ -57,34 +55,33 @@ def smooth_block(
 ) -> Float[Array, "B L 8"]:
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
     or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``bw`` the kernel
-    half-width (seconds, or samples without timestamps; ``None``: no time kernel)."""
+    half-width (seconds, or samples without timestamps; ``None``: no time kernel; ``(2,)``:
+    one per block). The filter fits the rotation block ``Xr`` and the translation block
+    ``Xt`` (``(W, 3, n)`` each: in ``space="dual"`` the two halves of the dual tangent
+    coordinates) and returns the fitted tangent points ``(3, n)`` of each; both are scaled
+    by the filter's blend (0: the input, 1: the fit) before they go back."""
     P = jnp.asarray(P)
     lo, hi = windows.reach(opts.offs)
     B, L = P.shape[0], P.shape[1] - lo - hi
     W = m.shape[0]
     m = jnp.broadcast_to(m[:, None, :], (W, B, L)).reshape(W, -1)
     tau = windows.time_offsets(Pt, opts.offs, B, L, m.dtype)
-    tau, m = filt.kernel(tau, m, bw, opts)
     cs = components.unstack(P)
+    blend = filt.blend_of(P.dtype)
     if filt.space == "dual":
         x, nbrs = windows.rows(cs, opts.offs, L)
         X = windows.soa([manifold.log_at_c(x, y) for y in nbrs])  # (W, 6, n)
-        w0 = filt.prior(X, m, slice(0, 6), opts)
-        inv = jnp.broadcast_to(1 / filt.dual_scale(P.dtype), (3,)).astype(P.dtype)
-        unit = jnp.concatenate([jnp.ones(3, P.dtype), inv])
-        p = filt.fit(X * unit[None, :, None], w0, m, tau, opts) / unit[:, None]
+        pr, pt = filt.fit_blocks(X[:, :3], X[:, 3:], tau, m, bw, opts)
+        p = jnp.concatenate([pr * blend[0], pt * blend[1]], axis=0)
         return components.stack(manifold.exp_at_c(x, windows.split_rows(p, (B, L))))
-    # split: rotation and translation as two 3-D problems side by side
+    # split: rotation and translation as two 3-D problems
     r, rn = windows.rows(cs[:4], opts.offs, L)
     t, tn = windows.rows(dualquat.translation_c(cs), opts.offs, L)
     rc = quat.conj_c(r)
     A = windows.soa([quat.log_c(quat.mul_c(rc, y)) for y in rn])
     T = windows.soa([tuple(a - b for a, b in zip(y, t, strict=True)) for y in tn])
-    wa = filt.prior(A, m, slice(0, 3), opts)
-    wt = filt.prior(T, m, slice(3, 6), opts)
-    n = A.shape[-1]
-    both = lambda a, b: jnp.concatenate([a, b], axis=-1)
-    p = filt.fit(both(A, T), both(wa, wt), both(m, m), both(tau, tau), opts)
-    rot = quat.mul_c(r, quat.exp_c(windows.split_rows(p[:, :n], (B, L))))
-    tr = tuple(a + b for a, b in zip(t, windows.split_rows(p[:, n:], (B, L)), strict=True))
+    pr, pt = filt.fit_blocks(A, T, tau, m, bw, opts)
+    rot = quat.mul_c(r, quat.exp_c(windows.split_rows(pr * blend[0], (B, L))))
+    dt = windows.split_rows(pt * blend[1], (B, L))
+    tr = tuple(a + b for a, b in zip(t, dt, strict=True))
     return components.stack(dualquat.from_rt_c(rot, tr))

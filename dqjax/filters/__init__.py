@@ -1,25 +1,33 @@
 """The filters: one pytree class per method, each owning its settings (static, a ``jit``
 cache key), its learnable leaves and their validation.
 
-- :class:`Loess` (the default): robust local regression against time;
+- :class:`Auto` (the default): the data-only choice of each block's bandwidth for
+  :class:`Loess` (leave-one-out cross-validation, a block left alone without evidence);
+- :class:`Loess`: robust local regression against time;
 - :class:`PCA`, :class:`WPCA`, :class:`IRLS`: the paper's principal-line filters;
 - :class:`Kalman`: the paper's constant-velocity baseline.
 
 ``dqjax.smooth(Q, filt)`` applies one; :func:`make` is the string form
 (``make("irls", window=11)``). A filter built with no arguments is the method's default.
 ``jax.grad`` of a loss of ``smooth(Q, filt)`` with respect to ``filt`` is a filter-shaped
-pytree, and ``optax.apply_updates(filt, updates)`` gives the next filter.
+pytree, and ``optax.apply_updates(filt, updates)`` gives the next filter. :func:`save` and
+:func:`load` keep a (tuned) filter in a JSON file.
 """
 
 from .aliases import METHODS, make
+from .auto import Auto, BlockChoice, Choice
 from .base import Filter
 from .kalman import Kalman
 from .lines import IRLS, PCA, WPCA
 from .loess import Loess
+from .store import load, save
 from .window import DEFAULT_WINDOW, SPACES, Windowed
 
 __all__ = [
     "Filter",
+    "Auto",
+    "Choice",
+    "BlockChoice",
     "Windowed",
     "PCA",
     "WPCA",
@@ -27,6 +35,8 @@ __all__ = [
     "Loess",
     "Kalman",
     "make",
+    "save",
+    "load",
     "METHODS",
     "SPACES",
     "DEFAULT_WINDOW",

@@ -108,6 +108,11 @@ class Filter:
         return f"{type(self).__name__}({', '.join(parts)})"
 
     # Operations.
+    def project(self) -> Filter:
+        """The filter with its leaves moved back into their domain after a gradient step
+        (the identity here; see :meth:`dqjax.filters.window.Windowed.project`)."""
+        return self
+
     def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
         """Smooth checked poses ``Q`` ``(..., N, 8)`` (timestamps ``t`` ``(..., N)`` seconds
         from the first sample, in ``Q``'s dtype, or ``None``); :func:`dqjax.smooth` is the

@@ -1,9 +1,10 @@
-"""Robust local regression against time (:class:`Loess`, the default filter).
+"""Robust local regression against time (:class:`Loess`; the default filter,
+:class:`~dqjax.filters.Auto`, applies it with bandwidths chosen from the data).
 
 Each window's tangent coordinates are regressed on their time offsets with a tricube kernel
 (``X_k ~ b0 + b1 tau_k``, ``degree=2`` adds ``tau_k^2``), then reweighted robustly (bisquare
 or Huber) with the window's median residual as the scale; the output is ``x_i exp(b0)``. See
-:mod:`dqjax.fits.loess` for the kernel and the README for why it is the default.
+:mod:`dqjax.fits.loess` for the kernel and the README for why regression against time.
 """
 
 from __future__ import annotations
@@ -14,10 +15,19 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from ..checks import check_window
 from ..engine.lift import Opts
 from ..fits import loess, prior
-from .base import check_choice, check_positive, leaf, log
-from .window import DEFAULT_WINDOW, Windowed, WindowOptions, metric_factor, metric_of
+from .base import check_choice, check_positive, log
+from .window import (
+    DEFAULT_WINDOW,
+    Windowed,
+    WindowOptions,
+    median_step,
+    metric_factor,
+    metric_of,
+    pair,
+)
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
@@ -27,54 +37,82 @@ __all__ = ["Loess", "ROBUST"]
 ROBUST = ("bisquare", "huber")
 
 
+def _pair_of(value: Any, name: str) -> tuple[Any, Any]:
+    """A setting given once or as a ``(rotation, translation)`` pair, as a pair."""
+    if isinstance(value, (tuple, list)):
+        if len(value) != 2:
+            raise ValueError(f"Loess: {name} must be one value or a (rotation, translation) pair")
+        return value[0], value[1]
+    return value, value
+
+
 class Loess(Windowed):
-    """Robust local regression of the tangent coordinates against time.
+    """Robust local regression of the tangent coordinates against time, rotation and
+    translation each on its own terms (in both spaces the two 3-D blocks are fitted apart,
+    each with its own kernel, degree and robust weights).
 
     Args:
-      window: odd number of poses in a full window (>= 3). The kernel half-width is
-        ``window // 2 + 1`` samples, times the median time step with timestamps, unless the
-        ``bandwidth`` option gives it; causal: the past half of the window predicts the
-        centre.
+      window: odd number of poses in a full window (>= 3), or a pair ``(rotation,
+        translation)``. The kernel half-width of a block is ``window // 2 + 1`` samples,
+        times the median time step with timestamps, unless the ``bandwidth`` option gives it
+        (seconds, one or a pair); causal: the past half of the window predicts the centre.
       degree: the local polynomial degree, 0, 1 (default: a geodesic in time is a fixed
-        point) or 2.
+        point) or 2; one or a pair.
       robust: ``"bisquare"`` (default: removes outliers) or ``"huber"`` (down-weights them).
       robust_c: the robust cut-off in median residuals (default 6 for bisquare,
-        1.345 / 0.6745 for Huber); a leaf (``log_robust``).
+        1.345 / 0.6745 for Huber), one or a pair; a leaf (``log_robust``, ``(2,)``).
       iters: robust reweighting steps (default 3).
       metric: an optional Gaussian prior over the tangent coordinates, as for
         :class:`~dqjax.filters.WPCA` (default none: the time kernel alone weighs).
+      leave_out: leave each centre out of its own fit, the leave-one-out prediction of every
+        pose from its neighbours (for cross-validation, :class:`~dqjax.filters.Auto`).
       **options: :class:`~dqjax.filters.window.WindowOptions` (``max_window``, ``tau``,
-        ``bandwidth``, ``causal``, ``space``, ``scale``, ``dtype``).
+        ``bandwidth``, ``causal``, ``space``, ``scale``, ``blend``, ``dtype``).
     """
 
-    _static = Windowed._static + ("degree", "robust", "iters", "relative")
+    _static = Windowed._static + ("degree", "robust", "iters", "relative", "windows", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
 
     def __init__(
         self,
-        window: int = DEFAULT_WINDOW,
+        window: int | tuple[int, int] = DEFAULT_WINDOW,
         *,
-        degree: int = 1,
+        degree: int | tuple[int, int] = 1,
         robust: str = "bisquare",
         robust_c: Any = None,
         iters: int = 3,
         metric: Any = None,
+        leave_out: bool = False,
         **options: Unpack[WindowOptions],
     ) -> None:
-        check_choice(degree, (0, 1, 2), "degree", "Loess")
+        degrees = _pair_of(degree, "degree")
+        for d in degrees:
+            check_choice(d, (0, 1, 2), "degree", "Loess")
         check_choice(robust, ROBUST, "robust", "Loess")
+        check_choice(leave_out, (False, True), "leave_out", "Loess")
         if not isinstance(iters, (int, np.integer)) or isinstance(iters, bool) or iters < 0:
             raise ValueError(f"Loess: iters must be a non-negative integer, got {iters!r}")
-        dtype = self._init_window(window, **options)
+        wins = _pair_of(window, "window")
+        if wins[0] != wins[1] and options.get("max_window") is not None:
+            if options.get("bandwidth") is None:
+                raise ValueError(
+                    "Loess: a learnable window is one for both blocks; learn a bandwidth per "
+                    "block instead (bandwidth=(rotation, translation), max_window=...)"
+                )
+        for w in wins:
+            check_window(w, None, "Loess")
+        dtype = self._init_window(max(wins), **options)
         if robust_c is None:
             robust_c = loess.BISQUARE_C if robust == "bisquare" else loess.HUBER_C
-        c = leaf(robust_c, dtype, "robust_c", "Loess")
+        c = pair(robust_c, dtype, "robust_c", "Loess")
         check_positive(c, "robust_c", "Loess", " (median residuals)")
         self._set(
-            degree=int(degree),
+            degree=tuple(int(d) for d in degrees),
             robust=robust,
             iters=int(iters),
             relative=False,
+            windows=None if wins[0] == wins[1] else tuple(int(w) for w in wins),
+            leave_out=bool(leave_out),
             log_robust=log(c),
             L=None if metric is None else metric_factor(metric, dtype, "Loess"),
         )
@@ -82,7 +120,7 @@ class Loess(Windowed):
     # Accessors.
     @property
     def robust_c(self) -> Array:
-        """The robust cut-off, in median residuals."""
+        """The robust cut-off ``(rotation, translation)``, in median residuals."""
         return jnp.exp(self.log_robust)
 
     @property
@@ -94,6 +132,16 @@ class Loess(Windowed):
     def _uses_time_kernel(self, timed: bool) -> bool:
         return True
 
+    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        return self.run(Q, t, concrete, 0.0 if self.leave_out else 1.0)
+
+    def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
+        """The kernel half-width of each block ``(2,)`` (see the class doc)."""
+        if self.bandwidth is None and self.windows is not None:
+            unit = 1.0 if t is None else median_step(t)
+            return jnp.asarray([(w // 2 + 1) * unit for w in self.windows], dtype)
+        return jnp.broadcast_to(super().kernel_halfwidth(t, dtype), (2,))
+
     def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:
         tau = tau / bw
         return tau, m * loess.tricube(tau)
@@ -103,6 +151,40 @@ class Loess(Windowed):
             return m  # the time kernel weighs; a metric prior only when asked for
         return prior.gaussian(X, m, self.metric.astype(X.dtype)[block, block], self.relative)
 
-    def fit(self, Z: Array, w0: Array, m: Array, tau: Array, opts: Opts) -> Array:
-        c = jnp.exp(self.log_robust).astype(Z.dtype)
-        return loess.fit_loess(Z, tau, w0, self.degree, self.iters, self.robust, c)
+    def fit_blocks(
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+    ) -> tuple[Array, Array]:
+        """Each block with its own kernel half-width, degree and robust cut-off; side by
+        side in one fit where the degrees agree. In ``space="dual"`` the translation block
+        (and its prior) is on ``b / scale``."""
+        c = jnp.exp(self.log_robust).astype(Xr.dtype)
+        if self.space == "dual":
+            inv = (1 / self.dual_scale(Xr.dtype)).astype(Xr.dtype)
+            Xt = Xt * inv
+        parts = []
+        for b, X in enumerate((Xr, Xt)):
+            tb, mb = self.kernel(tau, m, bw[b], opts)
+            parts.append((X, self.prior(X, mb, slice(3 * b, 3 * b + 3), opts), tb))
+        (Xa, wa, ta), (Xb, wb, tb) = parts
+        fit = lambda Z, w0, tz, b: loess.fit_loess(
+            Z, tz, w0, self.degree[b], self.iters, self.robust, c[b]
+        )
+        if self.degree[0] == self.degree[1]:
+            n = Xa.shape[-1]
+            both = lambda a, b: jnp.concatenate([a, b], axis=-1)
+            cc = jnp.concatenate([jnp.full((n,), c[0]), jnp.full((n,), c[1])])
+            p = loess.fit_loess(
+                both(Xa, Xb),
+                both(ta, tb),
+                both(wa, wb),
+                self.degree[0],
+                self.iters,
+                self.robust,
+                cc,
+            )
+            pr, pt = p[:, :n], p[:, n:]
+        else:
+            pr, pt = fit(Xa, wa, ta, 0), fit(Xb, wb, tb, 1)
+        if self.space == "dual":
+            pt = pt / inv
+        return pr, pt

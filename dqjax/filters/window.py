@@ -38,6 +38,7 @@ __all__ = [
     "metric_factor",
     "metric_of",
     "median_step",
+    "pair",
 ]
 
 SPACES = ("dual", "split")
@@ -56,6 +57,9 @@ class WindowOptions(TypedDict, total=False):
     - ``causal`` (``False``): keep only the centre and the past half of each window;
     - ``space`` (``"dual"``): jointly on DH1, or ``"split"``: rotation and translation apart;
     - ``scale`` (``1.0``): length units per radian of the dual coordinates (the paper's 1);
+    - ``blend`` (``1.0``): how far each pose moves to its fit, a number or a pair
+      ``(rotation, translation)``: ``0`` leaves that block as it is, ``1`` is the fit (the
+      move is ``x_i exp(blend p)``, along the geodesic from the input to the fit); a leaf;
     - ``dtype`` (JAX's default float): of the leaves; cast to the data's at use.
     """
 
@@ -65,12 +69,33 @@ class WindowOptions(TypedDict, total=False):
     causal: bool
     space: str
     scale: Any
+    blend: Any
     dtype: Any
 
 
 def median_step(t: Array) -> Array:
-    """The median time step of timestamps ``(..., N)``."""
-    return jnp.median(jnp.diff(t, axis=-1))
+    """The median of the positive time steps of timestamps ``(..., N)`` (repeated timestamps
+    are simultaneous samples and do not count)."""
+    d = jnp.diff(t, axis=-1)
+    return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan))
+
+
+def pair(value: Any, dtype: Any, name: str, owner: str) -> Array:
+    """A number or a ``(rotation, translation)`` pair as a ``(2,)`` leaf."""
+    shape = np.shape(value)
+    if shape not in ((), (2,)):
+        raise ValueError(
+            f"{owner}: {name} must be a number or a (rotation, translation) pair, got shape {shape}"
+        )
+    return leaf(
+        jnp.broadcast_to(jnp.asarray(value), (2,))
+        if not is_concrete(value)
+        else np.broadcast_to(np.asarray(value), (2,)),
+        dtype,
+        name,
+        owner,
+        (2,),
+    )
 
 
 def metric_factor(metric: Any, dtype: Any, owner: str) -> Array:
@@ -110,7 +135,7 @@ class Windowed(Filter):
     unused in ``space="split"``)."""
 
     _static = ("max_window", "tau", "causal", "space")
-    _leaves = ("h", "bandwidth", "log_scale")
+    _leaves = ("h", "bandwidth", "log_scale", "blend")
 
     def _init_window(self, window: int, **options: Any) -> Any:
         unknown = sorted(set(options) - set(WindowOptions.__annotations__))
@@ -130,6 +155,7 @@ class Windowed(Filter):
         causal: bool = False,
         space: str = "dual",
         scale: Any = 1.0,
+        blend: Any = 1.0,
         dtype: Any = None,
     ) -> Any:
         """Validate and store the window's settings and leaves; returns the leaves' dtype."""
@@ -149,7 +175,12 @@ class Windowed(Filter):
         # with a bandwidth the kernel does the windowing: max_window is only the gather size
         soft = max_window is not None and bandwidth is None
         if bandwidth is not None:
-            bandwidth = leaf(bandwidth, dtype, "bandwidth", owner)
+            if np.shape(bandwidth) not in ((), (2,)):
+                raise ValueError(
+                    f"{owner}: bandwidth must be a number or a (rotation, translation) pair, "
+                    f"got shape {np.shape(bandwidth)}"
+                )
+            bandwidth = leaf(bandwidth, dtype, "bandwidth", owner, np.shape(bandwidth))
             check_positive(bandwidth, "bandwidth", owner, " (seconds)")
         self._set(
             max_window=max_window if soft or bandwidth is not None else int(window),
@@ -159,7 +190,10 @@ class Windowed(Filter):
             h=np.asarray((window - 1) / 2, dtype) if soft else None,
             bandwidth=bandwidth,
             log_scale=log(sc),
+            blend=pair(blend, dtype, "blend", owner),
         )
+        if is_concrete(self.blend) and not np.all((self.blend >= 0) & (self.blend <= 1)):
+            raise ValueError(f"{owner}: blend must be within [0, 1], got {blend!r}")
         return dtype
 
     # Accessors.
@@ -200,7 +234,7 @@ class Windowed(Filter):
                     f"{owner}: inside a trace a bandwidth needs max_window= (the gathered "
                     "window cannot follow traced values)"
                 )
-            win = windows.window_for_bandwidth(self.bandwidth, t, n, 3)
+            win = windows.window_for_bandwidth(np.max(self.bandwidth), t, n, 3)
         if win > n:
             what = "window" if self.h is None else "maximum window"
             raise ValueError(
@@ -217,6 +251,21 @@ class Windowed(Filter):
 
     def dual_scale(self, dtype: Any) -> Array:
         return self.scale.astype(dtype)
+
+    def blend_of(self, dtype: Any) -> Array:
+        """The blend ``(rotation, translation)``."""
+        return jnp.asarray(self.blend, dtype)
+
+    def project(self) -> Windowed:
+        """The filter with its leaves moved back into their domain (a gradient step may
+        leave it): blend within ``[0, 1]``, a learnable half-width within ``[1, (max_window
+        - 1) / 2]``, a bandwidth at least a thousandth of its gathered reach."""
+        changes: dict[str, Any] = {"blend": jnp.clip(self.blend, 0, 1)}
+        if self.h is not None:
+            changes["h"] = jnp.clip(self.h, 1, (self.max_window - 1) / 2)
+        if self.bandwidth is not None:
+            changes["bandwidth"] = jnp.maximum(self.bandwidth, 1e-6)
+        return self.replace(**changes)
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width: ``bandwidth``, else ``h + 1`` samples (times the median
@@ -240,15 +289,42 @@ class Windowed(Filter):
     def _uses_time_kernel(self, timed: bool) -> bool:
         return timed
 
+    def fit_blocks(
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+    ) -> tuple[Array, Array]:
+        """Fit the window's rotation and translation blocks ``(W, 3, n)``; returns the fitted
+        points ``(3, n)`` of each. The dual space fits one 6-D problem on ``(a, b / scale)``;
+        the split space two 3-D problems side by side."""
+        tau, m = self.kernel(tau, m, bw, opts)
+        if self.space == "dual":
+            w0 = self.prior(jnp.concatenate([Xr, Xt], axis=1), m, slice(0, 6), opts)
+            inv = (1 / self.dual_scale(Xr.dtype)).astype(Xr.dtype)
+            p = self.fit(jnp.concatenate([Xr, Xt * inv], axis=1), w0, m, tau, opts)
+            return p[:3], p[3:] / inv
+        wa = self.prior(Xr, m, slice(0, 3), opts)
+        wt = self.prior(Xt, m, slice(3, 6), opts)
+        n = Xr.shape[-1]
+        both = lambda a, b: jnp.concatenate([a, b], axis=-1)
+        p = self.fit(both(Xr, Xt), both(wa, wt), both(m, m), both(tau, tau), opts)
+        return p[:, :n], p[:, n:]
+
     def _shortcuts(self) -> dict[str, bool]:
         """Static shortcuts the concrete leaves allow (see :class:`~dqjax.engine.lift.Opts`)."""
         return {}
 
     # Operations.
     def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        return self.run(Q, t, concrete)
+
+    def run(self, Q: Array, t: Array | None, concrete: bool, centre: float = 1.0) -> Array:
+        """:meth:`apply` with the centre's weight in its own window (``0``: each pose
+        predicted from its neighbours alone, the leave-one-out fit); the weight is an
+        argument of the compiled kernel, so both share one compilation."""
         n = Q.shape[-2]
         offs = self._gather(n, t)
         weights = self.window_weights(offs, Q.dtype)
+        if centre != 1.0:
+            weights = weights * jnp.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
         known = self.is_concrete()
         stream_it = concrete and (t is None or is_concrete(t)) and known

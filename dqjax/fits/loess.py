@@ -99,7 +99,7 @@ def fit_loess(
     ``tau`` are the neighbours' time offsets (already divided by the bandwidth, so within
     ``[-1, 1]``), ``w0`` the kernel (and prior) weights, zero for missing neighbours. ``c``
     is the robust cut-off in units of the median residual (default 6 for bisquare, 1.345 /
-    0.6745 for Huber).
+    0.6745 for Huber), one number or one per window ``(n,)``.
     """
     if degree not in (0, 1, 2):
         raise ValueError(f"loess: degree must be 0, 1 or 2, got {degree}")

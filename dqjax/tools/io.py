@@ -55,11 +55,10 @@ def read_tum(path: str | os.PathLike, normalize_tol: float = 1e-3) -> PoseFile:
         raise ValueError(f"{path}: no poses")
     a = np.asarray(rows, np.float64)
     d = np.diff(a[:, 0])
-    if np.any(d <= 0):
-        k = int(np.argmax(d <= 0))
+    if np.any(d < 0):  # equal timestamps are simultaneous samples (real files repeat them)
+        k = int(np.argmax(d < 0))
         raise ValueError(
-            f"{path}:{lines[k + 1]}: timestamp {a[k + 1, 0]!r} is not after the previous"
-            f" {a[k, 0]!r}"
+            f"{path}:{lines[k + 1]}: timestamp {a[k + 1, 0]!r} is before the previous {a[k, 0]!r}"
         )
     r = np.asarray(quat.normalize(quat.from_xyzw(a[:, 4:])))
     Q = np.asarray(dualquat.make_continuous(dualquat.from_rt(r, a[:, 1:4])))

@@ -14,8 +14,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry import dualquat, quat
+from ..tune.runs import MATCH_TOL, match, pairs
 
-__all__ = ["Errors", "pose_errors", "rmse", "umeyama", "ate", "rpe"]
+__all__ = ["Errors", "Figures", "pose_errors", "rmse", "umeyama", "ate", "rpe", "evaluate"]
 
 
 class Errors(NamedTuple):
@@ -74,3 +75,52 @@ def rpe(est: np.ndarray, ref: np.ndarray, delta: int = 1) -> Errors:
     ang = quat.angle(err[..., :4], dualquat.identity(dtype=err.dtype)[..., :4])
     tr = jnp.linalg.norm(dualquat.translation(err), axis=-1)
     return Errors(jnp.sqrt(jnp.mean(ang**2)), jnp.sqrt(jnp.mean(tr**2)))
+
+
+class Figures(NamedTuple):
+    """The figures of an estimate against its ground truth: ``ate`` (RMSE of positions after
+    rigid alignment), ``rpe1_t``/``rpe1_r`` (RPE over one matched frame: translation,
+    rotation in radians) and ``rpe1s_t``/``rpe1s_r`` (over one second), and ``matched``
+    (how many estimate samples had a ground-truth sample within the tolerance)."""
+
+    ate: float
+    rpe1_t: float
+    rpe1_r: float
+    rpe1s_t: float
+    rpe1s_r: float
+    matched: int
+
+    def ratios(self, raw: Figures) -> Figures:
+        """Each figure divided by the raw estimate's."""
+        return Figures(*(a / b for a, b in zip(self[:5], raw[:5], strict=True)), self.matched)
+
+
+def _rpe_pairs(est: np.ndarray, ref: np.ndarray, i: np.ndarray, j: np.ndarray) -> Errors:
+    de = dualquat.mul(dualquat.conj(est[i]), est[j])
+    dr = dualquat.mul(dualquat.conj(ref[i]), ref[j])
+    err = dualquat.mul(dualquat.conj(dr), de)
+    ang = quat.angle(err[..., :4], dualquat.identity(dtype=err.dtype)[..., :4])
+    tr = jnp.linalg.norm(dualquat.translation(err), axis=-1)
+    return Errors(float(jnp.sqrt(jnp.mean(ang**2))), float(jnp.sqrt(jnp.mean(tr**2))))
+
+
+def evaluate(
+    t_est: np.ndarray,
+    est: np.ndarray,
+    t_ref: np.ndarray,
+    ref: np.ndarray,
+    tol: float = MATCH_TOL,
+) -> Figures:
+    """ATE and RPE (one frame, one second) of an estimate ``(t_est, est)`` against a ground
+    truth ``(t_ref, ref)`` with their own timestamps: each estimate sample is matched to
+    the nearest ground-truth sample within ``tol`` seconds (:func:`dqjax.tune.match`); the
+    RPE pairs are the matched samples one frame and one second (nearest) apart."""
+    ie, ir = match(t_est, t_ref, tol)
+    if len(ie) < 3:
+        raise ValueError(f"evaluate: only {len(ie)} estimate samples match the ground truth")
+    e = np.asarray(est, np.float64)[ie]
+    r = np.asarray(ref, np.float64)[ir]
+    pr = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (1,), (1.0,))
+    one = _rpe_pairs(e, r, *pr["1 frames"])
+    sec = _rpe_pairs(e, r, *pr["1.0 s"]) if "1.0 s" in pr else Errors(np.nan, np.nan)
+    return Figures(ate(e, r), one.translation, one.rotation, sec.translation, sec.rotation, len(ie))

@@ -1,0 +1,250 @@
+"""The data-only choice of each block's bandwidth (:class:`Auto`, the default filter).
+
+No ground truth is needed. For each trajectory and each block (rotation, translation):
+
+1. Leave-one-out cross-validation of :class:`~dqjax.filters.Loess` (degree 2, split space):
+   every pose is predicted from its neighbours alone, at each kernel half-width of a grid
+   (``halfwidths`` times the median time step, plus one step), and the prediction error of
+   the block is measured pose by pose (rotation angle in radians, translation distance in
+   length units). The score of a half-width is the mean squared error over the poses, the
+   largest ``trim`` fraction left out (outliers predict badly at every half-width).
+2. The evidence of noise: the best half-width must predict better than the narrowest by at
+   least 1 %; otherwise averaging shows no benefit and the block is left as it is (an
+   exactly sampled motion, for one). A stricter test (twice the paired standard error of
+   the difference) would leave the translation of the EuRoC VIO estimates alone, where its
+   3-8 % gain is real: smoothing it lowers the one-frame RPE by a quarter. With evidence,
+   the one-standard-error rule: the widest half-width whose score is within one standard
+   error (of the mean) of the best score.
+3. A rotation whose apparent noise (the RMS leave-one-out error at the best half-width) is
+   below ``rotation_floor`` is left as it is. Data alone cannot tell white noise from true
+   motion at the sampling rate: the rotation of a visual-inertial estimate follows the IMU
+   (0.03 degrees per frame on EuRoC), and what looks like noise there is true motion that
+   smoothing removes (EuRoC: several times worse rotation RPE at any bandwidth). The floor
+   (default 0.25 degrees, an order of magnitude above such estimators' frame-to-frame
+   precision) is the prior that keeps it. A translation floor has units and is ``None``
+   (off) unless given.
+
+The output is :meth:`Loess.run` with the chosen bandwidths and a blend of ``0`` (left alone)
+or ``1`` (smoothed) per block; :meth:`Auto.choose` returns the choice and its evidence, and
+``Auto`` as a filter applies it. The choice needs concrete data: it cannot run inside
+``jit``/``grad``/``vmap`` (choose first, then trace the chosen :class:`Loess`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from ..checks import is_concrete
+from ..engine.data import prepare
+from ..geometry import dualquat
+from .base import Filter
+from .loess import Loess
+from .window import median_step
+
+__all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "ROTATION_FLOOR"]
+
+HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+ROTATION_FLOOR = math.radians(0.25)
+
+
+class BlockChoice(NamedTuple):
+    """What :class:`Auto` chose for one block: ``smoothed`` (or left as it is),
+    ``bandwidth`` (the kernel half-width, seconds, or samples without timestamps),
+    ``noise`` (the RMS leave-one-out error at the best half-width: radians or length
+    units), ``reason`` (in words), and the evidence: ``bandwidths`` and their ``scores``
+    (mean squared leave-one-out error) and standard errors ``se``."""
+
+    smoothed: bool
+    bandwidth: float
+    noise: float
+    reason: str
+    bandwidths: np.ndarray
+    scores: np.ndarray
+    se: np.ndarray
+
+
+class Choice(NamedTuple):
+    """The choice for one trajectory: the :class:`Loess` ``filter`` that applies it, the
+    ``rotation`` and ``translation`` :class:`BlockChoice`, and the median time ``step``."""
+
+    filter: Loess
+    rotation: BlockChoice
+    translation: BlockChoice
+    step: float
+
+    def tunable(self, reach: float = 3.0) -> Loess:
+        """The chosen filter as a starting point for :func:`dqjax.tune.fit`: the same
+        bandwidths and blend, gathering ``reach`` times the wider bandwidth (9 to 41
+        poses) so that the bandwidths can grow."""
+        bw = float(np.max(np.asarray(self.filter.bandwidth)))
+        half = int(np.clip(math.ceil(reach * bw / self.step), 4, 20))
+        return self.filter.replace(max_window=2 * half + 1)
+
+    def __str__(self) -> str:
+        def one(name: str, b: BlockChoice, unit: str, k: float) -> str:
+            what = f"smoothed, bandwidth {b.bandwidth:.3g}" if b.smoothed else "left as it is"
+            return f"{name}: {what} ({b.reason}; apparent noise {b.noise * k:.3g} {unit})"
+
+        return "; ".join(
+            [
+                one("rotation", self.rotation, "deg", 180 / math.pi),
+                one("translation", self.translation, "units", 1.0),
+            ]
+        )
+
+
+def _score(e2: np.ndarray, trim: float) -> tuple[float, float]:
+    """Trimmed mean of squared errors and its standard error."""
+    s = np.sort(e2)
+    keep = s[: max(2, int(math.ceil((1 - trim) * len(s))))]
+    return float(keep.mean()), float(keep.std(ddof=1) / math.sqrt(len(keep)))
+
+
+class Auto(Filter):
+    """The data-only choice of each block's bandwidth (module doc); the default filter of
+    :func:`dqjax.smooth`.
+
+    Args:
+      halfwidths: the grid, in median time steps (the kernel half-width is ``h + 1``
+        steps).
+      degree: of the local polynomial (default 2).
+      rotation_floor: radians; a rotation with less apparent noise is left alone (default
+        0.25 degrees); ``0`` turns it off.
+      translation_floor: length units, or ``None`` (default: off).
+      trim: the fraction of the largest errors left out of each score (default 0.05).
+
+    The fit is in the split space (rotation and translation fitted apart, so each block
+    takes its own bandwidth).
+    """
+
+    _static = ("halfwidths", "degree", "rotation_floor", "translation_floor", "trim")
+    _leaves = ()
+
+    def __init__(
+        self,
+        halfwidths: tuple[float, ...] = HALFWIDTHS,
+        *,
+        degree: int = 2,
+        rotation_floor: float = ROTATION_FLOOR,
+        translation_floor: float | None = None,
+        trim: float = 0.05,
+    ) -> None:
+        hw = tuple(float(h) for h in halfwidths)
+        if len(hw) < 2 or any(not h > 0 for h in hw) or list(hw) != sorted(set(hw)):
+            raise ValueError(
+                "Auto: halfwidths must be at least two increasing positive numbers, got "
+                f"{halfwidths!r}"
+            )
+        for name, v in (
+            ("rotation_floor", rotation_floor),
+            ("translation_floor", translation_floor),
+        ):
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"Auto: {name} must be a non-negative number, got {v!r}")
+        if not 0 <= trim < 0.5:
+            raise ValueError(f"Auto: trim must be within [0, 0.5), got {trim!r}")
+        Loess(3, degree=degree)  # validates the degree
+        self._set(
+            halfwidths=hw,
+            degree=int(degree),
+            rotation_floor=float(rotation_floor),
+            translation_floor=None if translation_floor is None else float(translation_floor),
+            trim=float(trim),
+        )
+
+    def choose(
+        self,
+        Q: ArrayLike,
+        timestamps: ArrayLike | None = None,
+        *,
+        normalize: bool = False,
+    ) -> Choice | list[Choice]:
+        """The choice for poses ``Q`` ``(N, 8)`` (one :class:`Choice`) or ``(..., N, 8)``
+        (a list, one per trajectory in row-major order), timestamps ``(..., N)`` seconds."""
+        Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
+        if not concrete or (t is not None and not is_concrete(t)):
+            raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
+        out = [c for c, _ in self._choices(Qc, t)]
+        return out[0] if Qc.ndim == 2 else out
+
+    def _choices(self, Q: Array, t: Array | None) -> list[tuple[Choice, Array]]:
+        """The choice and the smoothed poses of each trajectory of ``Q`` ``(..., N, 8)``."""
+        n = Q.shape[-2]
+        Qf = Q.reshape(-1, n, 8)
+        tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
+        return [self._one(Qf[b], None if tf is None else tf[b]) for b in range(Qf.shape[0])]
+
+    def _one(self, Q: Array, t: np.ndarray | None) -> tuple[Choice, Array]:
+        n = Q.shape[0]
+        step = 1.0 if t is None else float(median_step(np.asarray(t, np.float64)))
+        reach = int(math.ceil(self.halfwidths[-1] + 1))
+        win = min(2 * reach + 1, n if n % 2 else n - 1)
+        hw = [h for h in self.halfwidths if h + 1 <= max((win - 1) / 2, self.halfwidths[0] + 1)]
+        if win < 7 or len(hw) < 2:
+            raise ValueError(f"Auto: N = {n} poses are too few to choose a bandwidth (need 7)")
+        bws = np.asarray([(h + 1) * step for h in hw])
+        base = Loess(
+            3,
+            degree=self.degree,
+            space="split",
+            bandwidth=bws[0],
+            max_window=win,
+            dtype=Q.dtype,
+        )
+        # Every half-width in one call: the kernel sees tau / bandwidth and the local
+        # polynomial is free of the time unit, so candidate k is the base bandwidth on time
+        # scaled by bws[0] / bws[k]. The leave-one-out and the full fits differ only in the
+        # centre's weight, an argument of the kernel: one compilation for both. In the split
+        # space the blocks are fitted apart, so the result takes each block from its
+        # bandwidth's row.
+        tt = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
+        tk = np.stack([tt * (bws[0] / bw) for bw in bws]).astype(Q.dtype)
+        Qk = jnp.broadcast_to(Q, (len(bws),) + Q.shape)
+        loo = base.run(Qk, tk, True, centre=0.0)
+        errs = [np.asarray(e, np.float64) ** 2 for e in dualquat.distance(loo, Qk)]
+        scores = np.zeros((2, len(bws)))
+        ses = np.zeros((2, len(bws)))
+        for b in range(2):
+            for k in range(len(bws)):
+                scores[b, k], ses[b, k] = _score(errs[b][k], self.trim)
+        blocks, rows = [], []
+        floors = (self.rotation_floor, self.translation_floor)
+        for b in range(2):
+            best = int(np.argmin(scores[b]))
+            k = int(np.flatnonzero(scores[b] <= scores[b, best] + ses[b, best]).max())
+            noise = math.sqrt(scores[b, best])
+            # the evidence: the best half-width predicts better than the narrowest by 1 %
+            if scores[b, 0] - scores[b, best] <= 0.01 * scores[b, 0]:
+                smoothed, reason = False, "no benefit from averaging at any bandwidth"
+            elif floors[b] is not None and noise < floors[b]:
+                smoothed, reason = False, "apparent noise below the floor"
+            else:
+                smoothed, reason = True, "widest bandwidth within one standard error of the best"
+            blocks.append(
+                BlockChoice(smoothed, float(bws[k]), noise, reason, bws, scores[b], ses[b])
+            )
+            rows.append(k)
+        full = base.run(Qk, tk, True)
+        r = full[rows[0], :, :4] if blocks[0].smoothed else Q[:, :4]
+        tr = dualquat.translation(full[rows[1]] if blocks[1].smoothed else Q)
+        out = dualquat.from_rt(r, tr)
+        filt = base.replace(
+            bandwidth=np.asarray([blocks[0].bandwidth, blocks[1].bandwidth], Q.dtype),
+            blend=np.asarray([float(blocks[0].smoothed), float(blocks[1].smoothed)], Q.dtype),
+        )
+        return Choice(filt, blocks[0], blocks[1], step), out
+
+    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+        if not concrete or (t is not None and not is_concrete(t)):
+            raise ValueError(
+                "smooth: the default filter (dqjax.filters.Auto) chooses its bandwidths from "
+                "concrete data and cannot run inside jit/grad/vmap; choose first "
+                "(filt = dqjax.filters.Auto().choose(Q, t).filter) and trace that, or pass "
+                "a filter such as dqjax.filters.Loess()"
+            )
+        return jnp.stack([out for _, out in self._choices(Q, t)]).reshape(Q.shape)
