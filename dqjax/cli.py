@@ -128,8 +128,6 @@ def _smooth_file(args: argparse.Namespace) -> int:
                 "the default filter chooses its own bandwidths: --window and --space need --method"
             )
         filt = filters.Auto()
-        choice = filt.choose(f.Q, t)
-        what = f"default: {choice}"
     else:
         kw = (
             {}
@@ -140,7 +138,11 @@ def _smooth_file(args: argparse.Namespace) -> int:
         what = f"{args.method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
     if os.path.exists(args.output) and not args.force:
         raise FileExistsError(f"{args.output} exists; pass --force to replace it")
-    out = smooth(f.Q, filt, timestamps=t)
+    if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
+        out, choice = filt.choose_and_smooth(f.Q, t)
+        what = f"default: {choice}"
+    else:
+        out = smooth(f.Q, filt, timestamps=t)
     io.write_tum(args.output, f.t, np.asarray(out), overwrite=args.force)
     print(f"smoothed {len(f.t)} poses ({what}) -> {args.output}")
     return 0

@@ -280,3 +280,10 @@ def test_cli_tune_then_smooth_with_the_params(tmp_path, capsys):
     ref = np.asarray(dqjax.smooth(io.read_tum(paths[0][0]).Q, f, timestamps=te))
     got = io.read_tum(dst)
     assert max(same_pose(a, b) for a, b in zip(got.Q, ref, strict=True)) < 1e-6
+    # the default: one pass gives the result and reports the choice
+    capsys.readouterr()
+    assert main(["smooth", paths[0][0], str(tmp_path / "auto.tum")]) == 0
+    assert "default: rotation:" in capsys.readouterr().out
+    ref = np.asarray(dqjax.smooth(io.read_tum(paths[0][0]).Q, timestamps=te))
+    got = io.read_tum(tmp_path / "auto.tum")
+    assert max(same_pose(a, b) for a, b in zip(got.Q, ref, strict=True)) < 1e-6

@@ -172,6 +172,19 @@ class Auto(Filter):
         out = [c for c, _ in self._choices(Qc, t)]
         return out[0] if Qc.ndim == 2 else out
 
+    def choose_and_smooth(
+        self, Q: ArrayLike, timestamps: ArrayLike | None = None, *, normalize: bool = False
+    ) -> tuple[Array, Choice | list[Choice]]:
+        """The smoothed poses and :meth:`choose`'s result, from one pass over the data (what
+        ``dqjax.smooth(Q, Auto(), timestamps=t)`` returns, and the choice it made)."""
+        Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose_and_smooth")
+        if not concrete or (t is not None and not is_concrete(t)):
+            raise ValueError("Auto.choose_and_smooth: needs concrete poses and timestamps")
+        both = self._choices(Qc, t)
+        out = jnp.stack([o for _, o in both]).reshape(Qc.shape)
+        cs = [c for c, _ in both]
+        return out, (cs[0] if Qc.ndim == 2 else cs)
+
     def _choices(self, Q: Array, t: Array | None) -> list[tuple[Choice, Array]]:
         """The choice and the smoothed poses of each trajectory of ``Q`` ``(..., N, 8)``."""
         n = Q.shape[-2]

@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..geometry import dualquat, quat
+from ..geometry import dualquat
+from ..tune.losses import rpe_terms
 from ..tune.runs import MATCH_TOL, match, pairs
 
 __all__ = ["Errors", "Figures", "pose_errors", "rmse", "umeyama", "ate", "rpe", "evaluate"]
@@ -68,13 +69,15 @@ def ate(est: np.ndarray, ref: np.ndarray, align: bool = True) -> float:
 def rpe(est: np.ndarray, ref: np.ndarray, delta: int = 1) -> Errors:
     """Relative pose error over ``delta`` samples: RMSE of the rotation angle and translation
     of ``(ref_k^-1 ref_{k+d})^-1 (est_k^-1 est_{k+d})``."""
-    est, ref = jnp.asarray(est), jnp.asarray(ref)
-    de = dualquat.mul(dualquat.conj(est[:-delta]), est[delta:])
-    dr = dualquat.mul(dualquat.conj(ref[:-delta]), ref[delta:])
-    err = dualquat.mul(dualquat.conj(dr), de)
-    ang = quat.angle(err[..., :4], dualquat.identity(dtype=err.dtype)[..., :4])
-    tr = jnp.linalg.norm(dualquat.translation(err), axis=-1)
-    return Errors(jnp.sqrt(jnp.mean(ang**2)), jnp.sqrt(jnp.mean(tr**2)))
+    n = len(est)
+    return _rpe_pairs(est, ref, np.arange(n - delta), np.arange(delta, n))
+
+
+def _rpe_pairs(est: np.ndarray, ref: np.ndarray, i: np.ndarray, j: np.ndarray) -> Errors:
+    """The RPE over the index pairs ``(i, j)`` (the terms of :func:`dqjax.tune.losses.rpe_terms`
+    as root mean squares)."""
+    t = rpe_terms(jnp.asarray(est)[None], jnp.asarray(ref)[None], {"d": (i, j)})
+    return Errors(jnp.sqrt(t["d rotation"]), jnp.sqrt(t["d translation"]))
 
 
 class Figures(NamedTuple):
@@ -93,15 +96,6 @@ class Figures(NamedTuple):
     def ratios(self, raw: Figures) -> Figures:
         """Each figure divided by the raw estimate's."""
         return Figures(*(a / b for a, b in zip(self[:5], raw[:5], strict=True)), self.matched)
-
-
-def _rpe_pairs(est: np.ndarray, ref: np.ndarray, i: np.ndarray, j: np.ndarray) -> Errors:
-    de = dualquat.mul(dualquat.conj(est[i]), est[j])
-    dr = dualquat.mul(dualquat.conj(ref[i]), ref[j])
-    err = dualquat.mul(dualquat.conj(dr), de)
-    ang = quat.angle(err[..., :4], dualquat.identity(dtype=err.dtype)[..., :4])
-    tr = jnp.linalg.norm(dualquat.translation(err), axis=-1)
-    return Errors(float(jnp.sqrt(jnp.mean(ang**2))), float(jnp.sqrt(jnp.mean(tr**2))))
 
 
 def evaluate(
@@ -123,4 +117,5 @@ def evaluate(
     pr = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (1,), (1.0,))
     one = _rpe_pairs(e, r, *pr["1 frames"])
     sec = _rpe_pairs(e, r, *pr["1.0 s"]) if "1.0 s" in pr else Errors(np.nan, np.nan)
-    return Figures(ate(e, r), one.translation, one.rotation, sec.translation, sec.rotation, len(ie))
+    figs = (one.translation, one.rotation, sec.translation, sec.rotation)
+    return Figures(ate(e, r), *(float(x) for x in figs), len(ie))
