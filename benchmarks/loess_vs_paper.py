@@ -28,22 +28,6 @@ def row(name, a, b):
           f"trans {a[1]:9.5f} / {b[1]:9.5f} ({a[1] / b[1]:5.2f}x)")  # fmt: skip
 
 
-def paper_noise(rng, Q, rot_amp, trans_amp, outlier_rate=0.05, outlier_factor=10.0):
-    """Uniform noise on the rotation (angle about a random axis) and translation, plus
-    outliers with ``outlier_factor`` times the amplitude."""
-    n = len(Q)
-    amp = np.where(rng.uniform(size=n) < outlier_rate, outlier_factor, 1.0)
-    ax = rng.normal(size=(n, 3))
-    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
-    ang = rng.uniform(-rot_amp, rot_amp, n) * amp
-    dt = rng.uniform(-trans_amp, trans_amp, (n, 3)) * amp[:, None]
-    from dqjax import quat
-
-    r, t = dualquat.to_rt(Q)
-    r2 = quat.mul(r, quat.from_axis_angle(ax, ang))
-    return np.asarray(dualquat.from_rt(r2, np.asarray(t) + dt))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     here = os.path.dirname(os.path.abspath(__file__))
@@ -66,10 +50,9 @@ def main() -> None:
     path = os.path.join(args.data, "euroc", "MH_01_easy_groundtruth.tum")
     gt = io.read_tum(path)
     t, Q = gt.t[::10], gt.Q[::10]  # 20 Hz
-    step_t = np.median(np.linalg.norm(np.diff(np.asarray(dualquat.translation(Q)), axis=0), axis=1))
-    step_r = np.median(np.asarray(dualquat.distance(Q[1:], Q[:-1])[0]))
     rng = np.random.default_rng(0)
-    noisy = paper_noise(rng, Q, 3 * step_r, 3 * step_t)
+    noisy = synthetic.perturb(Q, t, factor=3.0, seed=rng).noisy
+    step_r, step_t = (float(np.median(e)) for e in dualquat.distance(Q[1:], Q[:-1]))
     print(f"EuRoC MH_01 ground truth at 20 Hz ({len(Q)} poses), noise 3x the median step "
           f"({np.degrees(step_r):.3f} deg, {step_t * 1000:.1f} mm), 5% outliers at 10x:")  # fmt: skip
     irls = rm(dqjax.smooth(noisy, method="irls"), Q)

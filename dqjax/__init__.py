@@ -7,13 +7,13 @@ Layers, each importing only the ones above it:
 - ``dqjax.fits``: principal lines, loess, the Kalman baseline;
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
 - ``dqjax.tune``: learning a filter from ground truth (optax);
-- ``dqjax.tools`` (``io``, ``metrics``, ``synthetic``) and the command line.
+- ``dqjax.tools`` (``io``, ``metrics``, ``synthetic``, ``plot``) and the command line.
 """
 
 from . import engine, filters, fits, geometry, tools, tune
 from .geometry import components, dualquat, manifold, quat, series
 from .smoothing import smooth
-from .tools import io, metrics, synthetic
+from .tools import io, metrics, plot, synthetic
 
 __version__ = "0.1.0"
 
@@ -27,6 +27,7 @@ __all__ = [
     "io",
     "manifold",
     "metrics",
+    "plot",
     "quat",
     "series",
     "smooth",

@@ -71,33 +71,25 @@ def _demo(args: argparse.Namespace) -> int:
     print(" * placement=1: the centre placed along the line by time, see README; times")
     print(" include compiling each configuration once)")
     if args.plot:
-        _plot(args.plot, data, smooth(data.noisy[:1], filters.Loess(args.window)))
+        one = data.noisy[0]
+        _plot(args.plot, data, {
+            "default": np.asarray(smooth(one, timestamps=data.t[0])),
+            "dual IRLS": np.asarray(smooth(one, filters.IRLS(args.window))),
+        })  # fmt: skip
     return 0
 
 
-def _plot(path: str, data, out) -> None:
+def _plot(path: str, data, estimates: dict) -> None:
+    from .tools import plot
+
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("--plot needs matplotlib: pip install 'dqjax[notebooks]'", file=sys.stderr)
+        plot.trajectory(
+            data.t[0], estimates, truth=data.truth[0], noisy=data.noisy[0], path=path,
+            title="dqjax demo: the paper's synthetic protocol, trajectory 0",
+        )  # fmt: skip
+    except ImportError as e:
+        print(f"--plot: {e}", file=sys.stderr)
         return
-    from . import dualquat
-
-    tt = np.asarray(dualquat.translation(data.truth[0]))
-    tn = np.asarray(dualquat.translation(data.noisy[0]))
-    ts = np.asarray(dualquat.translation(out[0]))
-    fig, ax = plt.subplots(1, 3, figsize=(12, 3.5))
-    for i, name in enumerate("xyz"):
-        ax[i].plot(tn[:, i], ".", ms=2, color="0.6", label="noisy")
-        ax[i].plot(tt[:, i], "k-", lw=1, label="truth")
-        ax[i].plot(ts[:, i], "r-", lw=1, label="loess")
-        ax[i].set_title(f"t_{name}")
-    ax[0].legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
     print(f"wrote {path}")
 
 

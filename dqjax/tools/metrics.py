@@ -11,13 +11,25 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..geometry import dualquat
 from ..tune.losses import rpe_terms
 from ..tune.runs import MATCH_TOL, match, pairs
 
-__all__ = ["Errors", "Figures", "pose_errors", "rmse", "umeyama", "ate", "rpe", "evaluate"]
+__all__ = [
+    "Errors",
+    "Figures",
+    "Summary",
+    "pose_errors",
+    "axis_errors",
+    "summary",
+    "rmse",
+    "umeyama",
+    "ate",
+    "rpe",
+    "evaluate",
+]
 
 
 class Errors(NamedTuple):
@@ -32,6 +44,55 @@ def pose_errors(
 ) -> tuple[Float[Array, "*b N"], Float[Array, "*b N"]]:
     """Per-pose geodesic rotation angle (radians) and translation distance."""
     return dualquat.distance(est, ref)
+
+
+def axis_errors(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> np.ndarray:
+    """Per-pose angle (radians, ``[0, pi]``) between the rotation axes of ``est`` and ``ref``:
+    the "angle error" of the paper's Fig. 5. Each rotation is taken with ``w >= 0`` (angle in
+    ``[0, pi]``), so the axis is unique except at exactly 180 degrees. Where either rotation is
+    closer than ``1e-6`` rad to the identity its axis is undefined and the entry is NaN
+    (:func:`summary` leaves NaNs out and counts them). NumPy, float64: an evaluation figure,
+    not a loss."""
+    e = np.asarray(est, np.float64)[..., :4]
+    r = np.asarray(ref, np.float64)[..., :4]
+    ve = e[..., 1:] * np.where(e[..., :1] < 0, -1.0, 1.0)
+    vr = r[..., 1:] * np.where(r[..., :1] < 0, -1.0, 1.0)
+    ne, nr = np.linalg.norm(ve, axis=-1), np.linalg.norm(vr, axis=-1)
+    cross = np.linalg.norm(np.cross(ve, vr), axis=-1)
+    ang = np.arctan2(cross, np.sum(ve * vr, axis=-1))
+    return np.where((ne < 5e-7) | (nr < 5e-7), np.nan, ang)
+
+
+class Summary(NamedTuple):
+    """Statistics of one error over all poses: ``median``, ``mean``, ``std`` (population),
+    ``rmse``, ``max`` and ``n`` (how many finite values; NaNs are left out)."""
+
+    median: float
+    mean: float
+    std: float
+    rmse: float
+    max: float
+    n: int
+
+    def scaled(self, k: float) -> Summary:
+        """Every statistic times ``k`` (units: radians to degrees, metres to mm)."""
+        return Summary(*(v * k for v in self[:5]), self.n)
+
+
+def summary(values: ArrayLike) -> Summary:
+    """:class:`Summary` of the finite entries of ``values`` (any shape, flattened)."""
+    v = np.asarray(values, np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        raise ValueError("metrics.summary: no finite values")
+    return Summary(
+        float(np.median(v)),
+        float(np.mean(v)),
+        float(np.std(v)),
+        float(np.sqrt(np.mean(v**2))),
+        float(np.max(v)),
+        int(v.size),
+    )
 
 
 def rmse(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> Errors:

@@ -18,7 +18,7 @@ from scipy.interpolate import CubicSpline
 
 from ..geometry import dualquat, quat
 
-__all__ = ["Trajectory", "paper_trajectory", "paper_batch", "axis_angle_to_dq"]
+__all__ = ["Trajectory", "paper_trajectory", "paper_batch", "perturb", "axis_angle_to_dq"]
 
 
 class Trajectory(NamedTuple):
@@ -84,3 +84,36 @@ def paper_batch(seeds, **kw) -> Trajectory:
     """Several trajectories stacked on a leading axis: fields ``(B, N, ...)``."""
     trajs = [paper_trajectory(s, **kw) for s in seeds]
     return Trajectory(*(np.stack(f) for f in zip(*trajs, strict=True)))
+
+
+def perturb(
+    Q: np.ndarray,
+    t: np.ndarray | None = None,
+    factor: float = 3.0,
+    outlier_rate: float = 0.05,
+    outlier_factor: float = 10.0,
+    seed: int | np.random.Generator = 0,
+) -> Trajectory:
+    """The paper's noise model on a given trajectory ``Q`` ``(N, 8)`` (a real ground truth,
+    say): each pose is turned about a random axis by an angle uniform in ``[-a, a]`` and moved
+    by a vector uniform in ``[-d, d]^3``, where ``a`` and ``d`` are ``factor`` times the median
+    rotation and translation step of ``Q`` (so the noise means the same at any rate or unit);
+    a fraction ``outlier_rate`` gets ``outlier_factor`` times both amplitudes. ``t`` (seconds;
+    default: sample indices) is passed through. Returns a :class:`Trajectory` (float64)."""
+    Q = np.asarray(Q, np.float64)
+    if Q.ndim != 2 or Q.shape[-1] != 8 or len(Q) < 2:
+        raise ValueError(f"synthetic.perturb: Q must be (N >= 2, 8), got {Q.shape}")
+    rng = np.random.default_rng(seed)
+    n = len(Q)
+    ang_step, dist_step = (np.asarray(e) for e in dualquat.distance(Q[1:], Q[:-1]))
+    rot_amp, trans_amp = factor * np.median(ang_step), factor * np.median(dist_step)
+    outliers = rng.uniform(size=n) < outlier_rate
+    amp = np.where(outliers, outlier_factor, 1.0)
+    ax = rng.normal(size=(n, 3))
+    ang = rng.uniform(-rot_amp, rot_amp, n) * amp
+    dt = rng.uniform(-trans_amp, trans_amp, (n, 3)) * amp[:, None]
+    r, tr = dualquat.to_rt(Q)
+    r2 = quat.mul(r, quat.from_axis_angle(ax, ang))
+    noisy = np.asarray(dualquat.from_rt(r2, np.asarray(tr) + dt))
+    times = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
+    return Trajectory(Q, noisy, times, outliers)

@@ -1,0 +1,147 @@
+"""Trajectory files: one reader and one writer per format, and :func:`read` / :func:`write`
+that pick the format (given, or guessed from the file and reported in ``PoseFile.format``).
+
+| format | module | a line | times |
+|---|---|---|---|
+| ``tum`` | :mod:`.tum` | ``t tx ty tz qx qy qz qw`` | seconds |
+| ``kitti`` | :mod:`.kitti` | the 3x4 matrix ``[R | t]``, row-major | an optional times file |
+| ``euroc`` | :mod:`.euroc` | ``t_ns, px, py, pz, qw, qx, qy, qz[, ...]`` | integer nanoseconds |
+| ``csv`` | :mod:`.table` | columns named by the header | a ``t``/``time`` column, optional |
+
+Readers return a :class:`PoseFile`: ``t`` (seconds, float64, or ``None``), ``Q`` ``(N, 8)``
+(signs made continuous), ``format``, the ``stamps`` as written and the input's decimal
+places, which the writers keep (``like=``). A malformed file raises :class:`FormatError`
+(a ``ValueError``) whose message starts with ``path:line:``. Writes are atomic (a temporary
+file renamed into place) and never replace an existing file unless ``overwrite=True``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .common import Digits, FormatError, PoseFile, atomic_write
+from .euroc import read_euroc, write_euroc
+from .kitti import read_kitti, read_times, write_kitti
+from .table import columns, read_csv, write_csv
+from .tum import read_tum, write_tum
+
+__all__ = [
+    "FORMATS",
+    "PoseFile",
+    "FormatError",
+    "Digits",
+    "read",
+    "write",
+    "guess",
+    "read_tum",
+    "write_tum",
+    "read_kitti",
+    "write_kitti",
+    "read_times",
+    "read_euroc",
+    "write_euroc",
+    "read_csv",
+    "write_csv",
+    "atomic_write",
+]
+
+FORMATS = ("tum", "kitti", "euroc", "csv")
+
+
+def _split(line: str) -> list[str]:
+    return [p.strip() for p in line.split(",")] if "," in line else line.split()
+
+
+def guess(path: str | os.PathLike) -> str:
+    """The format of a file, from its first lines: a header naming its columns is ``csv``
+    (``euroc`` when it names EuRoC's); data lines of 8 numbers are ``tum``, of 12 ``kitti``,
+    of 8 or more comma-separated with an integer nanosecond stamp ``euroc``."""
+    first_comment, data = None, None
+    with open(path, encoding="utf-8") as f:
+        for no, line in enumerate(f, start=1):
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                first_comment = first_comment or s
+                continue
+            data = (no, s)
+            break
+    if data is None:
+        raise FormatError(f"{path}: no poses (an empty file)")
+    no, s = data
+    parts = _split(s)
+    if any(c.isalpha() and c.lower() != "e" for c in s.replace("nan", "").replace("inf", "")):
+        if columns(parts) is not None:
+            return "csv"
+        raise FormatError(
+            f"{path}:{no}: cannot tell the format: a header that does not name x y z and "
+            f"qw qx qy qz ({s[:60]!r}); give the format"
+        )
+    head = (first_comment or "").lower()
+    if (
+        "," in s
+        and len(parts) >= 8
+        and parts[0].isdigit()
+        and (len(parts[0]) >= 15 or "[ns]" in head)
+    ):
+        return "euroc"
+    if len(parts) == 8:
+        return "tum"
+    if len(parts) == 12:
+        return "kitti"
+    raise FormatError(
+        f"{path}:{no}: cannot tell the format from {len(parts)} columns (TUM has 8, KITTI 12, "
+        "EuRoC 8 or more with nanosecond stamps); give the format"
+    )
+
+
+def read(
+    path: str | os.PathLike,
+    format: str | None = None,
+    *,
+    times: str | os.PathLike | None = None,
+) -> PoseFile:
+    """Read a trajectory file in ``format`` (one of :data:`FORMATS`; default: :func:`guess`).
+    ``times``: KITTI's times file."""
+    fmt = guess(path) if format is None else format
+    if fmt not in FORMATS:
+        raise ValueError(f"io.read: unknown format {format!r}; known: {', '.join(FORMATS)}")
+    if times is not None and fmt != "kitti":
+        raise ValueError(f"io.read: a times file is for KITTI poses, not {fmt}")
+    if fmt == "tum":
+        return read_tum(path)
+    if fmt == "kitti":
+        return read_kitti(path, times)
+    if fmt == "euroc":
+        return read_euroc(path)
+    return read_csv(path)
+
+
+def write(
+    path: str | os.PathLike,
+    t: np.ndarray | None,
+    Q: np.ndarray,
+    format: str | None = None,
+    *,
+    like: PoseFile | None = None,
+    times: str | os.PathLike | None = None,
+    overwrite: bool = False,
+) -> str:
+    """Write poses ``Q`` ``(N, 8)`` at times ``t`` in ``format`` (default: ``like``'s format,
+    else ``tum``); ``like``: the input, whose stamps and decimal places are kept; ``times``:
+    KITTI's times file. Returns the format written."""
+    fmt = format or (like.format if like is not None else "tum")
+    if fmt not in FORMATS:
+        raise ValueError(f"io.write: unknown format {format!r}; known: {', '.join(FORMATS)}")
+    if fmt == "tum":
+        write_tum(path, t, Q, overwrite, like)
+    elif fmt == "kitti":
+        write_kitti(path, Q, t if times is not None else None, times, overwrite, like)
+    elif fmt == "euroc":
+        write_euroc(path, t, Q, overwrite, like)
+    else:
+        write_csv(path, t, Q, overwrite, like)
+    return fmt

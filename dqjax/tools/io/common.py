@@ -1,0 +1,255 @@
+"""What every trajectory format shares: the :class:`PoseFile` a reader returns, the checks of
+its rows (errors name the file and the line), the digits of the input that a writer keeps,
+and atomic writes that never replace a file unless asked.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = ["PoseFile", "FormatError", "Digits", "poses_from", "digits_of", "atomic_write"]
+
+#: A quaternion whose norm is within this of 1 is normalised; a farther one is an error.
+NORMALIZE_TOL = 1e-3
+
+
+class FormatError(ValueError):
+    """A malformed trajectory file: the message starts with ``path:line:``."""
+
+
+class Digits(NamedTuple):
+    """How the input wrote its numbers, per column group (the timestamps, the translations,
+    the rotation's entries): a format spec such as ``".6f"`` or ``".18e"`` (the most decimal
+    places seen, fixed or exponent notation); ``None``: not known (the writer's default,
+    ``".9f"``)."""
+
+    time: str | None = None
+    translation: str | None = None
+    rotation: str | None = None
+
+    def specs(self) -> tuple[str, str, str]:
+        return tuple(".9f" if v is None else v for v in self)  # type: ignore[return-value]
+
+
+#: The unit of each format's stamps as written (a stamp is reused only in the same unit).
+STAMP_UNIT = {"tum": "s", "kitti": "s", "csv": "s", "euroc": "ns"}
+
+
+class PoseFile(NamedTuple):
+    """A trajectory read from a file.
+
+    ``t`` ``(N,)`` seconds (float64) or ``None`` (a format without times, e.g. KITTI with no
+    times file); ``Q`` ``(N, 8)`` unit dual quaternions (float64), signs made continuous;
+    ``format``: the format's name; ``stamps``: the timestamps as written in the file (strings,
+    so that nanosecond stamps survive a round trip exactly), or ``None``; ``digits``: the
+    decimal places of the input (:class:`Digits`), which the writers keep.
+    """
+
+    t: np.ndarray | None
+    Q: np.ndarray
+    format: str = "tum"
+    stamps: tuple[str, ...] | None = None
+    digits: Digits = Digits()
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return len(self.Q)
+
+    def select(self, index: slice | np.ndarray) -> PoseFile:
+        """The poses ``index`` (a slice or indices), their stamps with them."""
+        idx = np.arange(len(self.Q))[index]
+        return PoseFile(
+            None if self.t is None else self.t[idx],
+            self.Q[idx],
+            self.format,
+            None if self.stamps is None else tuple(self.stamps[i] for i in idx),
+            self.digits,
+        )
+
+
+def _decimals(s: str) -> int:
+    m = s.lower().split("e")[0]
+    return len(m.split(".")[1]) if "." in m else 0
+
+
+def digits_of(fields: Sequence[Sequence[str]], groups: Sequence[Sequence[int]]) -> Digits:
+    """The format spec of each group of columns (indices into each row of ``fields``), from
+    the first 200 rows: the most decimal places, in exponent notation if any field uses it;
+    ``None`` for an empty group."""
+    rows = fields[:200]
+    out: list[str | None] = []
+    for cols in groups:
+        cells = [r[c] for r in rows for c in cols]
+        if not cells:
+            out.append(None)
+            continue
+        places = max(_decimals(c) for c in cells)
+        out.append(f".{places}{'e' if any('e' in c.lower() for c in cells) else 'f'}")
+    return Digits(*out)
+
+
+def poses_from(
+    path: str | os.PathLike,
+    lines: np.ndarray,
+    t: np.ndarray | None,
+    r_wxyz: np.ndarray,
+    trans: np.ndarray,
+    normalize_tol: float = NORMALIZE_TOL,
+) -> np.ndarray:
+    """Dual quaternions ``(N, 8)`` from rotations (``(N, 4)`` wxyz) and translations, after the
+    checks every format shares: finite values, a quaternion near unit length (normalised),
+    timestamps that do not decrease (equal ones are simultaneous samples). ``lines`` ``(N,)``
+    are the rows' line numbers, for the messages."""
+    if len(r_wxyz) == 0:
+        raise FormatError(f"{path}: no poses (an empty file)")
+    vals = np.column_stack([r_wxyz, trans] + ([] if t is None else [t]))
+    bad = ~np.all(np.isfinite(vals), axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise FormatError(f"{path}:{lines[k]}: NaN or Inf")
+    n = np.linalg.norm(r_wxyz, axis=1)
+    far = np.abs(n - 1) > normalize_tol
+    if far.any():
+        k = int(np.argmax(far))
+        raise FormatError(
+            f"{path}:{lines[k]}: quaternion norm {n[k]:.6g} is not 1 (tolerance {normalize_tol}; "
+            "nearer ones are normalised)"
+        )
+    if t is not None and len(t) > 1:
+        d = np.diff(t)
+        if np.any(d < 0):
+            k = int(np.argmax(d < 0))
+            raise FormatError(
+                f"{path}:{lines[k + 1]}: timestamp {float(t[k + 1])!r} is before the previous one "
+                f"{float(t[k])!r} (timestamps must not decrease)"
+            )
+    return dq_from_rt(np.asarray(r_wxyz, np.float64) / n[:, None], trans)
+
+
+# Float64 NumPy conversions: files are read and written exactly whatever JAX's dtype is.
+
+
+def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def dq_from_rt(r: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``(N, 8)`` poses from unit quaternions ``(N, 4)`` wxyz and translations ``(N, 3)``
+    (``s = 1/2 t r``), signs made continuous along the trajectory; float64."""
+    r = np.asarray(r, np.float64)
+    t = np.asarray(t, np.float64)
+    tq = np.concatenate([np.zeros((len(t), 1)), t], axis=1)
+    Q = np.concatenate([r, 0.5 * _qmul(tq, r)], axis=1)
+    flip = np.sum(Q[1:, :4] * Q[:-1, :4], axis=1) < 0
+    sign = np.concatenate([[1.0], np.where(flip, -1.0, 1.0)]).cumprod()
+    return Q * sign[:, None]
+
+
+def rt_from_dq(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit quaternions ``(N, 4)`` wxyz and translations ``(N, 3)`` (``t = 2 vec(s conj r)``)."""
+    r, s = Q[:, :4], Q[:, 4:]
+    rc = r * np.array([1.0, -1.0, -1.0, -1.0])
+    return r, 2 * _qmul(s, rc)[:, 1:]
+
+
+def quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(N, 3, 3)`` to unit quaternions wxyz (scipy, float64)."""
+    xyzw = Rotation.from_matrix(R).as_quat()
+    return xyzw[:, [3, 0, 1, 2]]
+
+
+def matrix_from_quat(r: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(N, 4)`` wxyz to rotation matrices ``(N, 3, 3)`` (float64)."""
+    return Rotation.from_quat(r[:, [1, 2, 3, 0]]).as_matrix()
+
+
+def split_rt(Q: np.ndarray, func: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations ``(N, 4)`` wxyz and translations ``(N, 3)`` of poses ``(N, 8)`` to write."""
+    Q = np.asarray(Q, np.float64)
+    if Q.ndim != 2 or Q.shape[1] != 8:
+        raise ValueError(f"{func}: poses must be (N, 8), got {Q.shape}")
+    if not np.all(np.isfinite(Q)):
+        raise ValueError(f"{func}: the poses hold NaN or Inf; nothing written")
+    n = np.linalg.norm(Q[:, :4], axis=1)
+    if np.any(np.abs(n - 1) > NORMALIZE_TOL):
+        k = int(np.argmax(np.abs(n - 1)))
+        raise ValueError(f"{func}: pose {k} is not a unit dual quaternion (|r| = {n[k]:.6g})")
+    return rt_from_dq(Q)
+
+
+def check_times(t: np.ndarray | None, n: int, func: str) -> np.ndarray | None:
+    if t is None:
+        return None
+    t = np.asarray(t, np.float64)
+    if t.shape != (n,):
+        raise ValueError(f"{func}: timestamps must be ({n},) like the poses, got {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"{func}: the timestamps hold NaN or Inf; nothing written")
+    return t
+
+
+def same_stamps(t: np.ndarray, like: PoseFile | None, unit: str) -> bool:
+    """Whether ``t`` is ``like``'s times and its stamps are written in ``unit``."""
+    return (
+        like is not None
+        and like.stamps is not None
+        and like.t is not None
+        and STAMP_UNIT.get(like.format) == unit
+        and len(like.t) == len(t)
+        and bool(np.array_equal(like.t, t))
+    )
+
+
+def stamps_for(t: np.ndarray, like: PoseFile | None, spec: str) -> list[str]:
+    """The timestamps (seconds) to write: the input's own strings when ``t`` is the input's
+    times (a smoothed trajectory at its input's times), else ``t`` formatted by ``spec``."""
+    if same_stamps(t, like, "s"):
+        return list(like.stamps)  # type: ignore[union-attr, arg-type]
+    return [f"{v:{spec}}" for v in t]
+
+
+def atomic_write(path: str | os.PathLike, text: str, overwrite: bool = False) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed into
+    place: a failed or killed write leaves no partial output and the old file intact. An
+    existing ``path`` is replaced only with ``overwrite``."""
+    path = os.fspath(path)
+    if os.path.exists(path) and not overwrite:
+        raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --force) to replace it")
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def numbers(path: str | os.PathLike, no: int, parts: Sequence[str]) -> list[float]:
+    """The fields of line ``no`` as floats, or a :class:`FormatError` naming the field."""
+    out = []
+    for k, p in enumerate(parts):
+        try:
+            out.append(float(p))
+        except ValueError:
+            raise FormatError(f"{path}:{no}: column {k + 1} is not a number: {p!r}") from None
+    return out

@@ -1,0 +1,177 @@
+"""Figures of trajectories and their errors (matplotlib: the optional extra
+``pip install "dqjax[notebooks]"``; nothing else in dqjax imports it).
+
+Each function returns a ``matplotlib.figure.Figure`` and, given ``path``, also writes it (PNG
+by the file's extension, 150 dpi). Poses are ``(N, 8)`` dual quaternions, times in seconds,
+translations in the trajectory's unit (labelled ``unit``, metres by default), angles in
+degrees.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..geometry import dualquat
+from . import metrics
+
+__all__ = ["trajectory", "boxplots", "errors_over_time"]
+
+#: Colours for the estimates, in order (colour-blind safe; the truth is black, the input grey).
+COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
+
+
+def _pyplot():
+    try:
+        import matplotlib.pyplot as plt  # headless: matplotlib falls back to Agg itself
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError('dqjax.plot needs matplotlib: pip install "dqjax[notebooks]"') from e
+    return plt
+
+
+def _save(fig: Any, path: str | None) -> Any:
+    if path is not None:
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+    return fig
+
+
+def _rt(Q: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Translations ``(N, 3)`` and unwrapped roll/pitch/yaw ``(N, 3)`` in degrees."""
+    Q = np.asarray(Q, np.float64)
+    if Q.ndim != 2 or Q.shape[-1] != 8:
+        raise ValueError(f"dqjax.plot: poses must be (N, 8), got {Q.shape}")
+    r, t = (np.asarray(a) for a in dualquat.to_rt(Q))
+    xyzw = np.concatenate([r[:, 1:], r[:, :1]], axis=1)
+    rpy = Rotation.from_quat(xyzw).as_euler("xyz")  # extrinsic x-y-z: roll, pitch, yaw
+    return t, np.degrees(np.unwrap(rpy, axis=0))
+
+
+def trajectory(
+    t: Any,
+    estimates: Mapping[str, Any],
+    *,
+    truth: Any = None,
+    noisy: Any = None,
+    t_truth: Any = None,
+    unit: str = "m",
+    title: str | None = None,
+    path: str | None = None,
+) -> Any:
+    """A trajectory at a glance (the paper's Fig. 4, in two dimensions): the top view
+    (x-y), x/y/z over time and roll/pitch/yaw over time.
+
+    ``estimates`` maps names to ``(N, 8)`` poses at times ``t`` ``(N,)``; ``noisy`` (the
+    input, grey points) shares those times; ``truth`` (black) has its own times ``t_truth``
+    (default ``t``).
+    """
+    plt = _pyplot()
+    t = np.asarray(t, np.float64)
+    tt = t if t_truth is None else np.asarray(t_truth, np.float64)
+    fig = plt.figure(figsize=(13, 6.5), layout="constrained")
+    grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
+    top = fig.add_subplot(grid[:, 0])
+    xyz = [fig.add_subplot(grid[i, 1]) for i in range(3)]
+    rpy = [fig.add_subplot(grid[i, 2]) for i in range(3)]
+    series: list[tuple[str, np.ndarray, Any, dict]] = []
+    if noisy is not None:
+        series.append(("input", t, noisy, dict(ls="none", marker=".", ms=2.5, color="0.6")))
+    if truth is not None:
+        series.append(("truth", tt, truth, dict(color="k", lw=1.2)))
+    for k, (name, Q) in enumerate(estimates.items()):
+        series.append((name, t, Q, dict(color=COLOURS[k % len(COLOURS)], lw=1.0)))
+    for name, times, Q, style in series:
+        p, a = _rt(Q)
+        top.plot(p[:, 0], p[:, 1], label=name, **style)
+        for i in range(3):
+            xyz[i].plot(times, p[:, i], **style)
+            rpy[i].plot(times, a[:, i], **style)
+    top.set(xlabel=f"x [{unit}]", ylabel=f"y [{unit}]", title="top view")
+    top.set_aspect("equal", adjustable="datalim")
+    top.legend(loc="best", fontsize=8)
+    for i, c in enumerate("xyz"):
+        xyz[i].set_ylabel(f"{c} [{unit}]")
+    for i, c in enumerate(("roll", "pitch", "yaw")):
+        rpy[i].set_ylabel(f"{c} [deg]")
+    for a in (xyz[-1], rpy[-1]):
+        a.set_xlabel("time [s]")
+    for a in xyz[:-1] + rpy[:-1]:
+        a.tick_params(labelbottom=False)
+    xyz[0].set_title("position over time")
+    rpy[0].set_title("orientation over time (unwrapped)")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def boxplots(
+    errors: Mapping[str, Mapping[str, Any]],
+    *,
+    kinds: Sequence[tuple[str, str]] | None = None,
+    title: str | None = None,
+    log: bool = True,
+    path: str | None = None,
+) -> Any:
+    """Box plots of per-pose errors by method (the paper's Fig. 5): one panel per error
+    kind, one box per method (median, quartiles, whiskers at 1.5 IQR, outliers as points).
+
+    ``errors[method][kind]`` is an array of per-pose errors; ``kinds`` lists
+    ``(kind, axis label)`` in panel order (default: every kind of the first method, the
+    label being the kind). NaNs are left out. ``log`` puts the values on a log axis.
+    """
+    plt = _pyplot()
+    methods = list(errors)
+    if not methods:
+        raise ValueError("dqjax.plot.boxplots: no methods")
+    if kinds is None:
+        kinds = [(k, k) for k in errors[methods[0]]]
+    fig, axes = plt.subplots(
+        1, len(kinds), figsize=(4.2 * len(kinds), 4.2 + 0.09 * max(map(len, methods))),
+        layout="constrained", squeeze=False,
+    )  # fmt: skip
+    for ax, (kind, label) in zip(axes[0], kinds, strict=True):
+        data = []
+        for m in methods:
+            v = np.asarray(errors[m][kind], np.float64).ravel()
+            v = v[np.isfinite(v)]
+            data.append(np.maximum(v, 1e-12) if log else v)
+        ax.boxplot(data, flierprops=dict(marker=".", ms=1.5, alpha=0.4), widths=0.6)
+        ax.set_xticks(range(1, len(methods) + 1), methods, rotation=45, ha="right")
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def errors_over_time(
+    t: Any,
+    estimates: Mapping[str, Any],
+    truth: Any,
+    *,
+    unit: str = "m",
+    title: str | None = None,
+    path: str | None = None,
+) -> Any:
+    """Translation error and rotation angle error of each estimate against ``truth`` (the
+    same times ``t``), over time."""
+    plt = _pyplot()
+    t = np.asarray(t, np.float64)
+    fig, (at, ar) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, layout="constrained")
+    for k, (name, Q) in enumerate(estimates.items()):
+        ang, dist = (np.asarray(e) for e in metrics.pose_errors(np.asarray(Q), np.asarray(truth)))
+        c = COLOURS[k % len(COLOURS)]
+        at.plot(t, dist, color=c, lw=0.8, label=name)
+        ar.plot(t, np.degrees(ang), color=c, lw=0.8, label=name)
+    at.set_ylabel(f"translation error [{unit}]")
+    ar.set(ylabel="rotation error [deg]", xlabel="time [s]")
+    at.legend(loc="upper right", fontsize=8)
+    for a in (at, ar):
+        a.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
