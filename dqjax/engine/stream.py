@@ -31,30 +31,28 @@ UNROLL_MIN = 1 << 16
 
 
 def _block(
-    blk: Array,
-    tblk: Array | None,
+    P: Array,
+    Pt: Array | None,
+    b0: Any,
     a0: Any,
     filt: LocalFit,
     weights: Array,
     bw: Array | None,
-    n: Any,
+    n: int,
+    gb: int,
     L: int,
     opts: Opts,
 ) -> Array:
-    """One block of a streamed call: padded poses ``blk`` ``(gb, L + reach, 8)`` (and their
-    times) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses (both traced)."""
-    m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L)
+    """One block of a streamed call: trajectories ``b0 .. b0 + gb``, centres ``a0 .. a0 + L``."""
+    lo, hi = windows.reach(opts.offs)
+    size = L + lo + hi
+    blk = jax.lax.dynamic_slice(P, (b0, a0, 0), (gb, size, 8))
+    tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
+    m = windows.mask(n, opts.offs, weights, P.dtype, a0, L)
     return smooth_block(blk, tblk, m, filt, bw, opts)
 
 
-_block_jit = jax.jit(_block, static_argnames=("L", "opts"))
-
-
-def bucket(k: int, least: int = 1) -> int:
-    """The power of two at or above ``k`` (and ``least``): streamed blocks come in these sizes,
-    so that sequences and batches of nearby sizes share one compiled kernel (the padding is
-    masked out, the result is exact)."""
-    return max(least, 1 << max(0, int(k) - 1).bit_length())
+_block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "opts"))
 
 
 def run(
@@ -79,21 +77,13 @@ def run(
         Pt = None if tf is None else windows.pad(tf, lo, hi)
         return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, bw, opts).reshape(shape)
     opts = opts._replace(unroll=b * n >= UNROLL_MIN)
-    L = min(bucket(n, 64), CHUNK)
-    gb = min(bucket(b), max(1, CHUNK // L))
+    L = min(n, CHUNK)
+    gb = min(b, max(1, CHUNK // L))
     nb, na = -(-b // gb), -(-n // L)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
-    size = jnp.asarray(n, jnp.int32)  # traced: every length in a bucket shares the kernel
-    w = L + lo + hi
-
-    def block(i: int, j: int) -> Array:  # fixed-shape slices: one kernel for any N and B
-        # dynamic_slice: the offsets are operands, so every block shares one slicing kernel
-        blk = jax.lax.dynamic_slice(P, (i * gb, j * L, 0), (gb, w, 8))
-        tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (i * gb, j * L), (gb, w))
-        return _block_jit(blk, tblk, jnp.asarray(j * L, jnp.int32), *args, size, L=L, opts=opts)
-
+    block = lambda i, j: _block_jit(P, Pt, i * gb, j * L, *args, n=n, gb=gb, L=L, opts=opts)
     out = [jnp.concatenate([block(i, j) for j in range(na)], axis=1) for i in range(nb)]
     return jnp.concatenate(out, axis=0)[:b, :n].reshape(shape)
