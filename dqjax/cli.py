@@ -1,11 +1,20 @@
-"""Command line: ``dqjax demo`` (the built-in example), ``dqjax smooth IN OUT`` and
-``dqjax tune EST... --truth GT... -o tuned.json``."""
+"""Command line: ``dqjax demo`` (the built-in example), ``dqjax smooth IN [OUT]``, ``dqjax
+eval EST GT``, ``dqjax plot FILE... -o fig.png`` and ``dqjax tune EST... --truth GT... -o
+tuned.json``. Files in any format of :mod:`dqjax.io` (guessed unless ``--format``). Exit
+status 0 on success, 2 on bad input or usage, with a one-line message on stderr (the
+traceback with ``--debug``).
+
+Compiled kernels are kept in JAX's persistent compilation cache, so that a second run does
+not compile again: ``$DQJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/dqjax/jax``, else
+``~/.cache/dqjax/jax``; ``--no-cache`` or ``DQJAX_NO_CACHE=1`` turns it off."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -57,26 +66,38 @@ def _demo(args: argparse.Namespace) -> int:
     wanted = set(args.methods.split(",")) if args.methods else known
     if wanted - known:
         raise ValueError(f"--methods: unknown {sorted(wanted - known)}; known: {sorted(known)}")
+    outs = {}
+    if args.plot:
+        _check_output(args.plot, [], False)
     if "default" in wanted:
         t0 = time.perf_counter()
         out = np.asarray(smooth(data.noisy, timestamps=data.t))
         row("default", "split", out, f"{time.perf_counter() - t0:.2f}")
+        outs["default"] = out
     for name, space, filt in rows:
         if name.rstrip("*") not in wanted:
             continue
         t0 = time.perf_counter()
         out = np.asarray(jax.block_until_ready(smooth(data.noisy, filt)))
         row(name, space, out, f"{time.perf_counter() - t0:.2f}")
+        outs[f"{space} {name}"] = out
     print("(default: dqjax.filters.Auto, each block's bandwidth chosen from the data;")
     print(" * placement=1: the centre placed along the line by time, see README; times")
     print(" include compiling each configuration once)")
-    if args.plot:
-        one = data.noisy[0]
-        _plot(args.plot, data, {
-            "default": np.asarray(smooth(one, timestamps=data.t[0])),
-            "dual IRLS": np.asarray(smooth(one, filters.IRLS(args.window))),
-        })  # fmt: skip
+    if not args.no_plot:  # trajectory 0: the default and the paper's dual IRLS, if computed
+        shown = [k for k in ("default", "dual irls") if k in outs] or list(outs)[:2]
+        _plot(args.plot or _free("dqjax-demo.png"), data, {k: outs[k][0] for k in shown})
     return 0
+
+
+def _free(path: str) -> str:
+    """``path``, or the first ``stem-N.ext`` that does not exist (the demo never replaces a
+    file)."""
+    stem, ext = os.path.splitext(path)
+    k = 1
+    while os.path.exists(path):
+        path, k = f"{stem}-{k}{ext}", k + 1
+    return path
 
 
 def _plot(path: str, data, estimates: dict) -> None:
@@ -93,51 +114,241 @@ def _plot(path: str, data, estimates: dict) -> None:
     print(f"wrote {path}")
 
 
-def _read(path: str, drop_first: bool):
+def cache_dir() -> str | None:
+    """Where the command line keeps JAX's persistent compilation cache (module doc), or
+    ``None`` when ``DQJAX_NO_CACHE`` is set."""
+    if os.environ.get("DQJAX_NO_CACHE", "") not in ("", "0"):
+        return None
+    if os.environ.get("DQJAX_CACHE_DIR"):
+        return os.environ["DQJAX_CACHE_DIR"]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "dqjax", "jax")
+
+
+def _use_cache(enabled: bool) -> None:
+    path = cache_dir() if enabled else None
+    if path is None:
+        return
+    import jax
+
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:  # a read-only home: run without the cache
+        print(f"dqjax: compilation cache off ({path}: {e.strerror})", file=sys.stderr)
+        return
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def _read(path: str, fmt: str | None = None, drop_first: bool = False, times: str | None = None):
+    """A trajectory file (:func:`dqjax.io.read`), its first pose dropped if asked."""
     from . import io
 
-    f = io.read_tum(path)
+    f = io.read(path, fmt, times=times)
     if drop_first:
-        if len(f.t) < 3:
+        if len(f.Q) < 3:
             raise ValueError(f"{path}: too few poses to drop the first")
-        f = io.PoseFile(f.t[1:], f.Q[1:])
+        f = f.select(np.arange(1, len(f.Q)))
     return f
+
+
+def _check_output(out: str, inputs: list[str], force: bool) -> None:
+    """Refuse an output that is one of the inputs (even with --force) or that exists."""
+    for i in inputs:
+        if (
+            os.path.exists(out)
+            and os.path.samefile(out, i)
+            or os.path.abspath(out) == os.path.abspath(i)
+        ):
+            raise ValueError(f"the output {out} is the input {i}; write elsewhere")
+    if os.path.exists(out) and not force:
+        raise FileExistsError(f"{out} exists; pass --force to replace it")
+
+
+def _make_filter(args: argparse.Namespace, step: float):
+    """The filter that --filter/--window/--bandwidth/--space/--params describe, and words."""
+    from . import filters
+
+    method = args.filter
+    if args.params:
+        if method or args.window or args.space or args.bandwidth:
+            raise ValueError(
+                "--params gives the whole filter: drop --filter/--window/--bandwidth/--space"
+            )
+        filt = filters.load(args.params)
+        return filt, f"{type(filt).__name__} from {args.params}"
+    if method in (None, "auto"):
+        if args.window or args.space or args.bandwidth:
+            raise ValueError(
+                "the default filter chooses its own bandwidths: --window, --bandwidth and "
+                "--space need --filter"
+            )
+        return filters.Auto(), "default"
+    if method == "kalman":
+        if args.window or args.space or args.bandwidth:
+            raise ValueError("--filter kalman has no window, bandwidth or space")
+        return filters.Kalman(), "kalman"
+    kw: dict = dict(space=args.space or "dual", window=args.window or 19)
+    if args.bandwidth is not None:
+        if not args.bandwidth > 0:
+            raise ValueError(f"--bandwidth must be positive (seconds), got {args.bandwidth}")
+        if method != "loess":
+            raise ValueError("--bandwidth is the loess kernel's half-width: use --filter loess")
+        kw["bandwidth"] = args.bandwidth
+        if args.window is None:  # gather the whole kernel: its half-width in samples
+            kw["window"] = 2 * max(1, int(np.ceil(args.bandwidth / step - 1e-3))) + 1
+    filt = filters.make(method, **kw)
+    return filt, f"{method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
 
 
 def _smooth_file(args: argparse.Namespace) -> int:
     from . import filters, io, smooth
 
-    f = _read(args.input, False)
+    out_path = args.output_opt or args.output
+    if out_path is None:
+        raise ValueError("give the output file (OUT or -o OUT)")
+    if args.output_opt and args.output:
+        raise ValueError("give the output once (OUT or -o OUT, not both)")
+    _check_output(out_path, [args.input], args.force)
+    f = _read(args.input, args.format, times=args.times)
+    if args.format is None:  # the guess, reported
+        print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
     t = None if args.no_timestamps else f.t
-    if args.params:
-        filt = filters.load(args.params)
-        if args.method or args.window or args.space:
-            raise ValueError("--params gives the whole filter: drop --method/--window/--space")
-        what = f"{type(filt).__name__} from {args.params}"
-    elif args.method in (None, "auto"):
-        if args.window or args.space:
-            raise ValueError(
-                "the default filter chooses its own bandwidths: --window and --space need --method"
-            )
-        filt = filters.Auto()
-    else:
-        kw = (
-            {}
-            if args.method == "kalman"
-            else dict(space=args.space or "dual", window=args.window or 19)
-        )
-        filt = filters.make(args.method, **kw)
-        what = f"{args.method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
-    if os.path.exists(args.output) and not args.force:
-        raise FileExistsError(f"{args.output} exists; pass --force to replace it")
-    if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
+    if args.bandwidth is not None and t is None:
+        raise ValueError("--bandwidth is in seconds: it needs timestamps")
+    filt, what = _make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
+    t_out = f.t
+    if args.at:
+        if t is None:
+            raise ValueError("--at needs the input's timestamps")
+        t_out = _query_times(args.at)
+        out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate)
+        what += f", at the {len(t_out)} times of {args.at}"
+    elif isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
         out, choice = filt.choose_and_smooth(f.Q, t)
         what = f"default: {choice}"
     else:
         out = smooth(f.Q, filt, timestamps=t)
-    io.write_tum(args.output, f.t, np.asarray(out), overwrite=args.force)
-    print(f"smoothed {len(f.t)} poses ({what}) -> {args.output}")
+    fmt = io.write(out_path, t_out, np.asarray(out), args.out_format, like=f, overwrite=args.force)
+    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
     return 0
+
+
+def _query_times(path: str) -> np.ndarray:
+    """The times of ``--at``: a file of one time per line (seconds), or a trajectory file
+    in any format (its timestamps)."""
+    from . import io
+
+    with open(path, encoding="utf-8") as fh:
+        first = next((ln.strip() for ln in fh if ln.strip() and not ln.startswith("#")), "")
+    if first and len(first.replace(",", " ").split()) == 1:
+        return io.read_times(path)[0]
+    g = io.read(path)
+    if g.t is None:
+        raise ValueError(f"--at {path}: a {g.format} file without timestamps")
+    return g.t
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import json
+
+    from . import metrics
+
+    est = _read(args.estimate, args.format, args.drop_first)
+    gt = _read(args.truth, args.truth_format)
+    for f, p in ((est, args.estimate), (gt, args.truth)):
+        if f.t is None:
+            raise ValueError(f"{p}: no timestamps ({f.format}); eval matches samples by time")
+    r = metrics.report(
+        est.t, est.Q, gt.t, gt.Q, align=args.align, delta=args.delta,
+        delta_seconds=args.delta_seconds, tol=args.tol,
+    )  # fmt: skip
+    if args.json:
+        print(json.dumps(r.as_dict(), indent=2))
+        return 0
+    print(
+        f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
+        f"({gt.format}, {len(gt.Q)} poses): {r.matched} matched within {args.tol} s, "
+        f"aligned {r.align}" + (f" (scale {r.scale:.4f})" if r.align == "sim3" else "")
+    )
+    print(f"{'':<22} {'RMSE':>10} {'mean':>10} {'median':>10} {'max':>10}")
+    deg = 180 / np.pi
+    for name, s, k in (
+        ("ATE translation", r.ate_t, 1.0),
+        ("ATE rotation [deg]", r.ate_r, deg),
+        (f"RPE {r.delta} transl.", r.rpe_t, 1.0),
+        (f"RPE {r.delta} rot [deg]", r.rpe_r, deg),
+    ):
+        s = s.scaled(k)
+        print(f"{name:<22} {s.rmse:10.5f} {s.mean:10.5f} {s.median:10.5f} {s.max:10.5f}")
+    print("(translation in the files' length unit)")
+    return 0
+
+
+def _plot_files(args: argparse.Namespace) -> int:
+    from . import metrics
+    from .tools import plot
+    from .tune.runs import match
+
+    _check_output(args.output, list(args.files) + ([args.truth] if args.truth else []), args.force)
+    files = [_read(p, args.format) for p in args.files]
+    gt = _read(args.truth, args.truth_format) if args.truth else None
+    if gt is not None and gt.t is not None and all(f.t is not None for f in files):
+        lo = min(f.t[0] for f in files)
+        hi = max(f.t[-1] for f in files)
+        span = (gt.t >= lo - 0.02 * (hi - lo)) & (gt.t <= hi + 0.02 * (hi - lo))
+        if span.sum() >= 2:  # the ground truth over the estimates' span only
+            gt = gt.select(np.flatnonzero(span))
+    est = {}
+    for p, f in zip(args.files, files, strict=True):
+        t = np.arange(len(f.Q), dtype=np.float64) if f.t is None else f.t
+        Q = np.asarray(f.Q, np.float64)
+        if gt is not None and gt.t is not None and f.t is not None and args.align != "none":
+            ie, ig = match(f.t, gt.t, args.tol)
+            if len(ie) < 3:
+                raise ValueError(f"{p}: only {len(ie)} samples within {args.tol} s of the truth")
+            T = metrics.alignment(Q[ie], np.asarray(gt.Q, np.float64)[ig], args.align)
+            Q = metrics.apply_alignment(T, Q)
+        est[os.path.basename(p)] = (t, Q)
+    unit = "s" if all(f.t is not None for f in files) else "samples"
+    title = args.title or ", ".join(os.path.basename(p) for p in args.files)
+    fig = plot.trajectory(
+        None, est, truth=None if gt is None else gt.Q, t_truth=None if gt is None else gt.t,
+        title=title, time_unit=unit,
+    )  # fmt: skip
+    written = [args.output]
+    _save_atomic(fig, args.output)
+    if gt is not None:
+        err = {}
+        for name, (t, Q) in est.items():
+            ie, ig = match(t, gt.t, args.tol)
+            if len(ie) == 0:
+                raise ValueError(f"{name}: no sample within {args.tol} s of the ground truth")
+            err[name] = (t[ie], Q[ie], np.asarray(gt.Q)[ig])
+        base, ext = os.path.splitext(args.output)
+        epath = f"{base}_errors{ext or '.png'}"
+        _check_output(epath, list(args.files) + [args.truth], args.force)
+        fig2 = plot.errors_over_time(None, err, None, title=title + f" (aligned {args.align})")
+        _save_atomic(fig2, epath)
+        written.append(epath)
+    print("wrote " + ", ".join(written))
+    return 0
+
+
+def _save_atomic(fig, path: str) -> None:
+    """Write a matplotlib figure through a temporary file in the same folder, then rename."""
+    import tempfile
+
+    folder = os.path.dirname(os.path.abspath(path))
+    ext = os.path.splitext(path)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=".dqjax-", suffix=ext, dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext[1:])
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _figures_table(names, before, after) -> None:
@@ -171,10 +382,9 @@ def _tune(args: argparse.Namespace) -> int:
             f"{len(args.estimates)} estimates but {len(args.truth)} ground truths: give one "
             "--truth per estimate, in the same order"
         )
-    if os.path.exists(args.output) and not args.force:
-        raise FileExistsError(f"{args.output} exists; pass --force to replace it")
-    est = [_read(p, args.drop_first) for p in args.estimates]
-    gt = [_read(p, False) for p in args.truth]
+    _check_output(args.output, list(args.estimates) + list(args.truth), args.force)
+    est = [_read(p, args.format, args.drop_first) for p in args.estimates]
+    gt = [_read(p) for p in args.truth]
     freeze = list(args.freeze or [])
     if args.start:
         start = filters.load(args.start)
@@ -216,9 +426,20 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="dqjax", description=__doc__)
+    from .tools.io import FORMATS
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="a traceback on errors")
+    common.add_argument(
+        "--no-cache", action="store_true", help="do not use the persistent compilation cache"
+    )
+    p = argparse.ArgumentParser(
+        prog="dqjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = p.add_subparsers(dest="cmd", required=True)
-    d = sub.add_parser("demo", help="smooth the built-in synthetic example and print errors")
+    d = sub.add_parser(
+        "demo", parents=[common], help="smooth the built-in synthetic example and print errors"
+    )
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--trajectories", type=int, default=4)
     d.add_argument("--n", type=int, default=500, help="poses per trajectory")
@@ -228,32 +449,98 @@ def main(argv: list[str] | None = None) -> int:
         metavar="A,B",
         help="only these rows (default, pca, wpca, irls, loess, kalman; default: all)",
     )
-    d.add_argument("--plot", metavar="PNG", help="also plot one trajectory (needs matplotlib)")
+    d.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="where the figure of one trajectory goes (default dqjax-demo.png, or the next "
+        "free dqjax-demo-N.png; needs matplotlib)",
+    )
+    d.add_argument("--no-plot", action="store_true", help="no figure")
     d.set_defaults(func=_demo)
-    s = sub.add_parser("smooth", help="smooth a TUM trajectory file")
-    s.add_argument("input")
-    s.add_argument("output")
+
+    def formats(q: argparse.ArgumentParser, what: str = "input") -> None:
+        q.add_argument("--format", choices=FORMATS, help=f"the {what} format (default: guessed)")
+
+    s = sub.add_parser("smooth", parents=[common], help="smooth a trajectory file")
+    s.add_argument("input", metavar="IN")
+    s.add_argument("output", metavar="OUT", nargs="?")
+    s.add_argument("-o", dest="output_opt", metavar="OUT", help="the output file (or OUT)")
+    formats(s)
+    s.add_argument("--out-format", choices=FORMATS, help="the output format (default: the input's)")
+    s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
     s.add_argument(
+        "--filter",
         "--method",
+        dest="filter",
         choices=["auto", "loess", "pca", "wpca", "irls", "kalman"],
         help="default: auto, each block's bandwidth chosen from the data",
     )
     s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
+    s.add_argument("--window", type=int, help="poses per window (default 19)")
+    s.add_argument(
+        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
+    )
+    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
+    s.add_argument(
+        "--at",
+        metavar="TIMES",
+        help="the smoothed trajectory at these times instead (a file of one time per line, "
+        "or a trajectory whose timestamps to use; loess or the default)",
+    )
+    s.add_argument(
+        "--extrapolate", action="store_true", help="with --at: allow times outside IN's span"
+    )
     s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
-    s.add_argument("--space", choices=["dual", "split"], help="with --method (default dual)")
-    s.add_argument("--window", type=int, help="with --method (default 19)")
-    s.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
+    s.add_argument("--force", action="store_true", help="replace OUT if it exists")
     s.set_defaults(func=_smooth_file)
-    t = sub.add_parser("tune", help="learn a filter from estimates and their ground truth")
-    t.add_argument("estimates", nargs="+", metavar="EST", help="TUM estimate files")
+
+    e = sub.add_parser(
+        "eval", parents=[common], help="ATE and RPE of an estimate against a ground truth"
+    )
+    e.add_argument("estimate", metavar="EST")
+    e.add_argument("truth", metavar="GT")
+    formats(e, "estimate")
+    e.add_argument("--truth-format", choices=FORMATS, help="GT's format (default: guessed)")
+    e.add_argument("--align", choices=["se3", "sim3", "none"], default="se3")
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
+    g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")
+    e.add_argument(
+        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+    )
+    e.add_argument("--drop-first", action="store_true", help="drop EST's first pose")
+    e.add_argument("--json", action="store_true", help="print the figures as JSON")
+    e.set_defaults(func=_eval)
+
+    q = sub.add_parser("plot", parents=[common], help="plot trajectory files")
+    q.add_argument("files", nargs="+", metavar="FILE")
+    q.add_argument("-o", "--output", required=True, metavar="PNG")
+    q.add_argument("--truth", metavar="GT", help="a ground truth: drawn, and the error plotted")
+    formats(q)
+    q.add_argument("--truth-format", choices=FORMATS, help="GT's format (default: guessed)")
+    q.add_argument(
+        "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
+    )
+    q.add_argument(
+        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+    )
+    q.add_argument("--title")
+    q.add_argument("--force", action="store_true", help="replace the figure if it exists")
+    q.set_defaults(func=_plot_files)
+
+    t = sub.add_parser(
+        "tune", parents=[common], help="learn a filter from estimates and their ground truth"
+    )
+    t.add_argument("estimates", nargs="+", metavar="EST", help="estimate files")
     t.add_argument(
         "--truth",
         nargs="+",
         required=True,
         metavar="GT",
-        help="one TUM ground-truth file per estimate, in the same order",
+        help="one ground-truth file per estimate, in the same order",
     )
     t.add_argument("-o", "--output", required=True, metavar="JSON")
+    formats(t)
     t.add_argument(
         "--loss",
         default="rpe",
@@ -293,12 +580,32 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
     t.set_defaults(func=_tune)
-    args = p.parse_args(argv)
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as e:  # usage errors (2, argparse's message printed) and --help (0)
+        return int(e.code or 0)
+    _use_cache(not args.no_cache)
+    # a terminated run unwinds (SystemExit), so that a write in progress removes its
+    # temporary file; the output is renamed into place only when complete
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         return args.func(args)
-    except (ValueError, FileExistsError, FileNotFoundError) as e:
-        print(f"dqjax: error: {e}", file=sys.stderr)
+    except (ValueError, OSError, ImportError) as e:
+        if args.debug:
+            raise
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if isinstance(e, OSError) and e.filename and e.strerror:
+            msg = f"{e.filename}: {e.strerror}"
+        print(f"dqjax: error: {msg}", file=sys.stderr)
         return 2
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 if __name__ == "__main__":

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .checks import is_concrete
 from .engine.data import prepare
-from .filters import Auto, Filter, make
+from .filters import Auto, Filter, Loess, make
 
 __all__ = ["smooth", "prepare"]  # prepare: the data checks, from dqjax.engine.data
 
@@ -17,6 +20,9 @@ def smooth(
     filt: Filter | None = None,
     *,
     timestamps: Float[ArrayLike, "*batch N"] | None = None,
+    at: Float[ArrayLike, "*batch M"] | None = None,
+    twist: bool = False,
+    extrapolate: bool = False,
     normalize: bool = False,
     unit_tol: float | None = None,
     method: str | None = None,
@@ -35,6 +41,13 @@ def smooth(
         samples). The kernel is then over time:
         neighbours farther than the kernel half-width (across a gap) get no weight; the
         Kalman filter steps by the time differences.
+      at: query times ``(M,)`` or ``(..., M)`` seconds, on the timestamps' clock: the
+        smoothed trajectory there instead of at the samples, ``(..., M, 8)`` (a filter that
+        fits a curve in time: ``Loess`` or the default). Queries outside the samples' span
+        are an error unless ``extrapolate=True`` (the end fits continued).
+      twist: with ``at``, also return the body twist ``(..., M, 6)`` at each query: the
+        angular velocity (rad/s) and the linear velocity (length units/s), both in the
+        body frame (``2 S^-1 dS/dt``): ``(poses, twist)``.
 
     Other arguments:
       normalize: project ``Q`` onto the manifold first instead of rejecting non-unit input.
@@ -61,4 +74,70 @@ def smooth(
     elif not isinstance(filt, Filter):
         raise TypeError(f"smooth: filt must be a dqjax.filters filter, got {type(filt)!r}")
     Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
-    return filt.astype(Q.dtype).apply(Q, t, concrete)
+    filt = filt.astype(Q.dtype)
+    if at is None:
+        if twist or extrapolate:
+            raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
+        return filt.apply(Q, t, concrete)
+    if t is None:
+        raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
+    tq = _queries(at, timestamps, Q, extrapolate)
+    n = Q.shape[-2]
+    Qf, tf = Q.reshape(-1, n, 8), jnp.broadcast_to(t, Q.shape[:-1]).reshape(-1, n)
+    tqf = tq.reshape(Qf.shape[0], -1)
+    if isinstance(filt, Auto):  # the choice of each trajectory, then its fit at the queries
+        choices = filt.choose(Qf, np.asarray(tf))
+        outs = [c.filter.at(Qf[b : b + 1], tf[b : b + 1], tqf[b : b + 1], twist)
+                for b, c in enumerate(choices)]  # fmt: skip
+        out = (
+            tuple(jnp.concatenate(parts) for parts in zip(*outs, strict=True))
+            if twist
+            else jnp.concatenate(outs)
+        )
+    elif isinstance(filt, Loess):
+        out = filt.at(Qf, tf, tqf, twist)
+    else:
+        raise ValueError(
+            f"smooth: at= needs a filter that fits a curve in time (Loess, or the default); "
+            f"{type(filt).__name__} fits each window at its own sample"
+        )
+    shape = tq.shape
+    if twist:
+        return out[0].reshape(shape + (8,)), out[1].reshape(shape + (6,))
+    return out.reshape(shape + (8,))
+
+
+def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) -> Array:
+    """The query times ``(..., M)`` as offsets from each sequence's first sample, as
+    :func:`prepare` makes the timestamps (in float64 first, when concrete), checked: finite,
+    within the samples' span unless ``extrapolate``."""
+    batch = Q.shape[:-2]
+    if not is_concrete(at) or not is_concrete(timestamps):
+        tq = jnp.asarray(at)
+        t0 = jnp.broadcast_to(jnp.asarray(timestamps), Q.shape[:-1])[..., :1]
+        tq = jnp.broadcast_to(tq, batch + tq.shape[-1:]) if tq.ndim >= 1 else tq
+        return (tq - t0).astype(Q.dtype)
+    tq = np.asarray(at, np.float64)
+    if tq.ndim == 0 or tq.shape[-1] == 0:
+        raise ValueError(f"smooth: at= must be query times (M,) or (..., M), got {tq.shape}")
+    try:
+        tq = np.broadcast_to(tq, batch + tq.shape[-1:])
+    except ValueError:
+        raise ValueError(
+            f"smooth: at= must have shape (M,) or {batch + ('M',)}, got {tq.shape}"
+        ) from None
+    bad = np.flatnonzero(~np.isfinite(tq).reshape(-1))
+    if bad.size:
+        raise ValueError(f"smooth: at= has NaN/Inf (query {bad[0]} of the flattened queries)")
+    t64 = np.broadcast_to(np.asarray(timestamps, np.float64), Q.shape[:-1])
+    lo, hi = t64[..., :1], t64[..., -1:]
+    if not extrapolate:
+        out = (tq < lo) | (tq > hi)
+        if out.any():
+            k = int(np.flatnonzero(out.reshape(-1))[0])
+            raise ValueError(
+                f"smooth: at= query {k} ({float(tq.reshape(-1)[k])!r} s) lies outside the samples' "
+                f"span [{float(lo.min())!r}, {float(hi.max())!r}] s; pass extrapolate=True to "
+                "continue the end fits"
+            )
+    return jnp.asarray((tq - lo).astype(Q.dtype))

@@ -1,12 +1,31 @@
 """Shared test set-up: float64 is enabled so that both dtypes can be exercised; every math
-test takes the ``dtype`` fixture and builds its inputs in that dtype (dqjax preserves it)."""
+test takes the ``dtype`` fixture and builds its inputs in that dtype (dqjax preserves it).
+
+Compiled kernels go to JAX's persistent compilation cache (``.jax_cache/`` in the
+repository, ignored by git; ``$JAX_COMPILATION_CACHE_DIR`` when set), shared by the two
+xdist workers and the notebook kernels they start, so that a computation compiled by one
+process is loaded by the others. A result never depends on it: an entry is the compiled
+program of the same computation, keyed by its HLO, the compile options and the JAX version.
+"""
 
 from __future__ import annotations
+
+import os
+import pathlib
 
 import jax
 import numpy as np
 import pytest
 
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update(
+    "jax_persistent_cache_min_compile_time_secs",
+    float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
+)
 jax.config.update("jax_enable_x64", True)
 
 # Tolerances per dtype (absolute, for quantities of order one).
@@ -20,3 +39,12 @@ def dtype(request):
 
 def tol(dtype, scale: float = 1.0) -> float:
     return TOL[dtype] * scale
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Each test module's compiled programs are dropped after it (a worker otherwise holds
+    every one, 8 GB by the end of the suite); a later module that needs one again loads it
+    from the persistent cache."""
+    yield
+    jax.clear_caches()

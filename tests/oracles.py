@@ -306,12 +306,15 @@ def slow_loess(
     bandwidth=None,
     max_window=None,
     leave_out=False,
+    at=None,
 ):
     """Plain per-window loess, rotation and translation blocks fitted apart; a block's kernel
     half-width is ``(window // 2 + 1)`` median (positive) steps, or its ``bandwidth``
     (seconds; the gathered window is then ``max_window``). ``window``, ``degree``, ``c``,
     ``blend``, ``bandwidth`` are one value or a (rotation, translation) pair. Returns
-    (N, 4, 4) smoothed pose matrices."""
+    (N, 4, 4) smoothed pose matrices; with ``at`` (query times), the (M, 4, 4) fits at those
+    times, each from the window one sample wider on each side around the nearest sample
+    (the first of two equally near), time offsets taken from the query."""
     M = pose_mats(Q)
     N = len(M)
     wins, degs, cs, bls = _two(window), _two(degree), _two(c), _two(blend)
@@ -324,11 +327,16 @@ def slow_loess(
     else:
         bws = list(_two(bandwidth))
     out = []
-    for i in range(N):
-        ks = [k for k in range(-h, 1 if causal else h + 1) if 0 <= i + k < N]
+    if at is None:
+        points = [(i, t[i], range(-h, 1 if causal else h + 1)) for i in range(N)]
+    else:
+        hq = min(h + 1, (N - 1) // 2)
+        points = [(int(np.argmin(np.abs(t - s))), s, range(-hq, hq + 1)) for s in at]
+    for i, s, span in points:
+        ks = [k for k in span if 0 <= i + k < N]
         if leave_out:
             ks = [k for k in ks if k != 0]
-        dt = np.array([t[i + k] - t[i] for k in ks])
+        dt = np.array([t[i + k] - s for k in ks])
         if space == "dual":
             X = np.stack([se3_log_half(np.linalg.inv(M[i]) @ M[i + k]) for k in ks])
             A, T = X[:, :3], X[:, 3:] / scale

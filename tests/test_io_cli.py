@@ -45,11 +45,15 @@ def test_read_tum_names_the_bad_line(tmp_path, line, match):
         io.read_tum(p)
 
 
-def test_cli_demo(capsys):
+def test_cli_demo(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     argv = ["demo", "--trajectories", "1", "--n", "120", "--window", "9"]
     assert main(argv + ["--methods", "default,pca"]) == 0
     out = capsys.readouterr().out
     assert "default" in out and "pca" in out and "input" in out and "irls" not in out
+    assert "wrote dqjax-demo.png" in out and (tmp_path / "dqjax-demo.png").stat().st_size > 1e4
+    assert main(argv + ["--methods", "pca"]) == 0  # never replaces the earlier figure
+    assert "wrote dqjax-demo-1.png" in capsys.readouterr().out
     assert main(argv + ["--methods", "nope"]) == 2
     assert "unknown ['nope']" in capsys.readouterr().err
 

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import tol
+from tests.conftest import tol
 
 from dqjax.fits import lines as pca
 

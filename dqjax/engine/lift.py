@@ -52,6 +52,7 @@ def smooth_block(
     filt: LocalFit,
     bw: Array | None,
     opts: Opts,
+    t_centre: Float[Array, "B L"] | None = None,
 ) -> Float[Array, "B L 8"]:
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
     or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``bw`` the kernel
@@ -59,13 +60,17 @@ def smooth_block(
     one per block). The filter fits the rotation block ``Xr`` and the translation block
     ``Xt`` (``(W, 3, n)`` each: in ``space="dual"`` the two halves of the dual tangent
     coordinates) and returns the fitted tangent points ``(3, n)`` of each; both are scaled
-    by the filter's blend (0: the input, 1: the fit) before they go back."""
+    by the filter's blend (0: the input, 1: the fit) before they go back.
+
+    ``m`` may also be ``(W, B, L)``, a mask per window; ``t_centre`` ``(B, L)``: the times
+    the fits are evaluated at (the centres' own by default), the coordinates staying at the
+    centre poses (:func:`dqjax.smooth` with ``at=``)."""
     P = jnp.asarray(P)
     lo, hi = windows.reach(opts.offs)
     B, L = P.shape[0], P.shape[1] - lo - hi
     W = m.shape[0]
-    m = jnp.broadcast_to(m[:, None, :], (W, B, L)).reshape(W, -1)
-    tau = windows.time_offsets(Pt, opts.offs, B, L, m.dtype)
+    m = (m if m.ndim == 3 else jnp.broadcast_to(m[:, None, :], (W, B, L))).reshape(W, -1)
+    tau = windows.time_offsets(Pt, opts.offs, B, L, m.dtype, t_centre)
     cs = components.unstack(P)
     blend = filt.blend_of(P.dtype)
     if filt.space == "dual":

@@ -86,16 +86,23 @@ def split_rows(p: Array, shape: tuple[int, ...]) -> tuple:
 
 
 def time_offsets(
-    Pt: Float[Array, "B S"] | None, offs: tuple[int, ...], B: int, L: int, dtype: Any
+    Pt: Float[Array, "B S"] | None,
+    offs: tuple[int, ...],
+    B: int,
+    L: int,
+    dtype: Any,
+    centre: Float[Array, "B L"] | None = None,
 ) -> Float[Array, "W n"]:
     """Each neighbour's time offset from its centre, ``(W, B * L)``, from padded timestamps
-    ``Pt`` ``(B, L + lo + hi)``; without timestamps the offsets in samples."""
+    ``Pt`` ``(B, L + lo + hi)``; without timestamps the offsets in samples. ``centre``: the
+    times the fits are evaluated at, when not the centres' own (``smooth(..., at=)``)."""
     W = len(offs)
     if Pt is None:
         k = jnp.asarray(offs, dtype)[:, None, None]
         return jnp.broadcast_to(k, (W, B, L)).reshape(W, -1)
     lo = reach(offs)[0]
-    centre = Pt[:, lo : lo + L]
+    if centre is None:
+        centre = Pt[:, lo : lo + L]
     tau = jnp.stack([Pt[:, lo + k : lo + k + L] - centre for k in offs])
     return tau.reshape(W, -1).astype(dtype)
 

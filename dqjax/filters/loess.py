@@ -11,11 +11,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
 from ..checks import check_window
+from ..engine import query, windows
 from ..engine.lift import Opts
 from ..fits import loess, prior
 from .base import check_choice, check_positive, log
@@ -134,6 +136,32 @@ class Loess(Windowed):
 
     def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
         return self.run(Q, t, concrete, 0.0 if self.leave_out else 1.0)
+
+    def at(self, Q: Array, t: Array, tq: Array, twist: bool = False) -> Array | tuple[Array, Array]:
+        """The fitted curve at the query times: ``Q`` ``(B, N, 8)``, timestamps ``t``
+        ``(B, N)`` and queries ``tq`` ``(B, M)``, both as offsets from each trajectory's first
+        sample (seconds; :func:`dqjax.smooth` with ``at=`` checks and converts them). Each
+        query is fitted from every sample within the kernel half-width of it, as a sample
+        is; returns the poses ``(B, M, 8)``, and with ``twist`` also the body twist ``(B, M,
+        6)`` (radians and length units per second, :func:`dqjax.engine.query.body_twist`)."""
+        owner = "smooth(at=)"
+        if self.causal or self.leave_out or self.h is not None:
+            raise ValueError(
+                f"{owner}: the fit at any time is for a centred Loess with a fixed window or a "
+                "bandwidth (not causal, leave_out or a learnable soft window)"
+            )
+        n = Q.shape[-2]
+        half = windows.reach(self._gather(n, t))[1] + 1  # a query lies up to a step off
+        offs = windows.offsets(min(half, (n - 1) // 2))
+        weights = jnp.ones(len(offs), Q.dtype)
+        bw = self.kernel_halfwidth(t, Q.dtype)
+        opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
+
+        def one(q: Array, tt: Array, s: Array) -> Any:
+            f = lambda s: query.at(q, tt, s, self, weights, bw, opts)
+            return query.body_twist(f, s) if twist else f(s)
+
+        return jax.vmap(one)(Q, t, tq)
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""

@@ -12,10 +12,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
+from scipy.spatial.transform import Rotation
 
 from ..geometry import dualquat
-from ..tune.losses import rpe_terms
+from ..tune.losses import rpe_errors, rpe_terms
 from ..tune.runs import MATCH_TOL, match, pairs
+from .io.common import dq_from_rt, rt_from_dq
 
 __all__ = [
     "Errors",
@@ -29,6 +31,11 @@ __all__ = [
     "ate",
     "rpe",
     "evaluate",
+    "Report",
+    "report",
+    "ALIGN",
+    "alignment",
+    "apply_alignment",
 ]
 
 
@@ -101,19 +108,22 @@ def rmse(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> Errors:
     return Errors(jnp.sqrt(jnp.mean(ang**2)), jnp.sqrt(jnp.mean(dist**2)))
 
 
-def umeyama(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Rigid ``(4, 4)`` transform ``T`` minimising ``sum |T src_k - dst_k|^2`` (no scale)."""
+def umeyama(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
+    """The ``(4, 4)`` transform ``T`` minimising ``sum |T src_k - dst_k|^2`` over points
+    ``(N, 3)``: rigid, or a similarity (``scale=True``: the block ``T[:3, :3]`` is ``s R``)."""
     src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
     ms, md = src.mean(0), dst.mean(0)
     H = (dst - md).T @ (src - ms) / len(src)
-    U, _, Vt = np.linalg.svd(H)
+    U, D, Vt = np.linalg.svd(H)
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0:
         S[2, 2] = -1
     R = U @ S @ Vt
+    var = np.mean(np.sum((src - ms) ** 2, axis=1))
+    k = float(np.trace(np.diag(D) @ S) / var) if scale and var > 0 else 1.0
     T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = md - R @ ms
+    T[:3, :3] = k * R
+    T[:3, 3] = md - k * R @ ms
     return T
 
 
@@ -180,3 +190,116 @@ def evaluate(
     sec = _rpe_pairs(e, r, *pr["1.0 s"]) if "1.0 s" in pr else Errors(np.nan, np.nan)
     figs = (one.translation, one.rotation, sec.translation, sec.rotation)
     return Figures(ate(e, r), *(float(x) for x in figs), len(ie))
+
+
+ALIGN = ("se3", "sim3", "none")
+
+
+def _xyzw(r: np.ndarray) -> np.ndarray:
+    return np.concatenate([r[..., 1:], r[..., :1]], axis=-1)
+
+
+def alignment(est: np.ndarray, ref: np.ndarray, align: str = "se3") -> np.ndarray:
+    """The ``(4, 4)`` transform (:func:`umeyama`) that moves the positions of ``est``
+    ``(N, 8)`` onto those of the matched ``ref`` ``(N, 8)``: ``"se3"`` rigid, ``"sim3"``
+    with scale, ``"none"`` the identity."""
+    if align not in ALIGN:
+        raise ValueError(f"alignment: align must be one of {', '.join(ALIGN)}, got {align!r}")
+    if align == "none":
+        return np.eye(4)
+    _, pe = rt_from_dq(np.asarray(est, np.float64))
+    _, pr = rt_from_dq(np.asarray(ref, np.float64))
+    return umeyama(pe, pr, scale=align == "sim3")
+
+
+def apply_alignment(T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Poses ``Q`` ``(N, 8)`` moved by an :func:`alignment` ``T``: positions ``s R p + c``,
+    rotations ``R r`` (float64 NumPy)."""
+    T = np.asarray(T, np.float64)
+    k = float(np.cbrt(np.linalg.det(T[:3, :3])))
+    r, p = rt_from_dq(np.asarray(Q, np.float64))
+    g = Rotation.from_matrix(T[:3, :3] / k)
+    ra = (g * Rotation.from_quat(_xyzw(r))).as_quat()
+    return dq_from_rt(np.concatenate([ra[:, 3:], ra[:, :3]], axis=1), p @ T[:3, :3].T + T[:3, 3])
+
+
+class Report(NamedTuple):
+    """What ``dqjax eval`` prints: the :class:`Summary` (RMSE, mean, median, max, ...) of
+    the absolute trajectory error after alignment (``ate_t``: position, length unit;
+    ``ate_r``: rotation angle, radians) and of the relative pose error over ``delta``
+    (``rpe_t``, ``rpe_r``), with the ``matched`` sample count, the ``align`` used, its
+    ``scale`` (1 unless sim3) and the ``delta`` in words."""
+
+    ate_t: Summary
+    ate_r: Summary
+    rpe_t: Summary
+    rpe_r: Summary
+    matched: int
+    align: str
+    scale: float
+    delta: str
+
+    def as_dict(self) -> dict:
+        """Plain JSON-ready numbers: rotations in degrees, lengths in the file's unit."""
+        out: dict = {k: getattr(self, k) for k in ("matched", "align", "scale", "delta")}
+        for k, unit in (("ate_t", 1.0), ("ate_r", 180 / np.pi), ("rpe_t", 1.0),
+                        ("rpe_r", 180 / np.pi)):  # fmt: skip
+            out[k] = getattr(self, k).scaled(unit)._asdict()
+        return out
+
+
+def report(
+    t_est: np.ndarray,
+    est: np.ndarray,
+    t_ref: np.ndarray,
+    ref: np.ndarray,
+    *,
+    align: str = "se3",
+    delta: int | None = 1,
+    delta_seconds: float | None = None,
+    tol: float = MATCH_TOL,
+) -> Report:
+    """ATE and RPE of an estimate ``(t_est (N,), est (N, 8))`` against a ground truth
+    ``(t_ref (M,), ref (M, 8))``, samples matched by the nearest timestamp within ``tol``
+    seconds. ``align``: ``"se3"`` (rigid Umeyama alignment of the matched positions),
+    ``"sim3"`` (with scale, for monocular estimates) or ``"none"``; the ATE rotation is the
+    angle of each aligned rotation against the reference's. The RPE is over ``delta``
+    matched samples, or ``delta_seconds`` (pairs nearest to that time apart)."""
+    if align not in ALIGN:
+        raise ValueError(f"report: align must be one of {', '.join(ALIGN)}, got {align!r}")
+    ie, ir = match(t_est, t_ref, tol)
+    if len(ie) < 3:
+        raise ValueError(
+            f"report: only {len(ie)} estimate samples have a ground-truth sample within "
+            f"{tol} s; check that both files use the same clock (or raise the tolerance)"
+        )
+    e = np.asarray(est, np.float64)[ie]
+    r = np.asarray(ref, np.float64)[ir]
+    T = alignment(e, r, align)
+    k = float(np.cbrt(np.linalg.det(T[:3, :3])))
+    ea = apply_alignment(T, e)
+    _, pa = rt_from_dq(ea)
+    rr, pr = rt_from_dq(r)
+    rel = Rotation.from_quat(_xyzw(rr)).inv() * Rotation.from_quat(_xyzw(rt_from_dq(ea)[0]))
+    ang = rel.magnitude()
+    if delta_seconds is not None:
+        pr_ = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (), (float(delta_seconds),))
+        what = f"{float(delta_seconds):g} s"
+    else:
+        d = 1 if delta is None else int(delta)
+        pr_ = pairs(None, len(ie), (d,), ())
+        what = f"{d} frame{'s' if d != 1 else ''}"
+    ((i, j),) = pr_.values()
+    # the RPE of the aligned estimate (invariant to the rigid part; sim3 scales the motion)
+    rel = rpe_errors(jnp.asarray(ea), jnp.asarray(r), i, j)
+    r_ang, r_dist = (np.asarray(x, np.float64) for x in rel)
+    return Report(
+        summary(np.linalg.norm(pa - pr, axis=1)),
+        summary(ang),
+        summary(r_dist),
+        summary(r_ang),
+        len(ie),
+        align,
+        k,
+        what,
+    )

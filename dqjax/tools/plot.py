@@ -49,6 +49,25 @@ def _rt(Q: Any) -> tuple[np.ndarray, np.ndarray]:
     return t, np.degrees(np.unwrap(rpy, axis=0))
 
 
+def _origin(times: Sequence[np.ndarray]) -> float:
+    """Absolute clocks (UNIX stamps) are drawn from the earliest time, others as they are."""
+    t0 = min(float(np.min(t)) for t in times if len(t))
+    return t0 if abs(t0) > 1e5 else 0.0
+
+
+def _time_label(unit: str, t0: float) -> str:
+    return f"time [{unit}]" + (f" since {t0:.3f}" if t0 else "")
+
+
+def _timed(t: Any, Q: Any, name: str) -> tuple[np.ndarray, Any]:
+    """An estimate given as poses at the shared times ``t`` or as a ``(t_k, Q_k)`` pair."""
+    if isinstance(Q, tuple):
+        return np.asarray(Q[0], np.float64), Q[1]
+    if t is None:
+        raise ValueError(f"dqjax.plot: {name!r} needs times: give t or a (t, Q) pair")
+    return t, Q
+
+
 def trajectory(
     t: Any,
     estimates: Mapping[str, Any],
@@ -57,19 +76,23 @@ def trajectory(
     noisy: Any = None,
     t_truth: Any = None,
     unit: str = "m",
+    time_unit: str = "s",
     title: str | None = None,
     path: str | None = None,
 ) -> Any:
     """A trajectory at a glance (the paper's Fig. 4, in two dimensions): the top view
     (x-y), x/y/z over time and roll/pitch/yaw over time.
 
-    ``estimates`` maps names to ``(N, 8)`` poses at times ``t`` ``(N,)``; ``noisy`` (the
-    input, grey points) shares those times; ``truth`` (black) has its own times ``t_truth``
-    (default ``t``).
+    ``estimates`` maps names to ``(N, 8)`` poses at times ``t`` ``(N,)``, or to ``(t_k,
+    Q_k)`` pairs with their own times (``t`` may then be ``None``); ``noisy`` (the input,
+    grey points) shares ``t``; ``truth`` (black) has its own times ``t_truth`` (default
+    ``t``).
     """
     plt = _pyplot()
-    t = np.asarray(t, np.float64)
+    t = None if t is None else np.asarray(t, np.float64)
     tt = t if t_truth is None else np.asarray(t_truth, np.float64)
+    if (truth is not None and tt is None) or (noisy is not None and t is None):
+        raise ValueError("dqjax.plot.trajectory: the truth and the input need their times")
     fig = plt.figure(figsize=(13, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
     top = fig.add_subplot(grid[:, 0])
@@ -81,8 +104,11 @@ def trajectory(
     if truth is not None:
         series.append(("truth", tt, truth, dict(color="k", lw=1.2)))
     for k, (name, Q) in enumerate(estimates.items()):
-        series.append((name, t, Q, dict(color=COLOURS[k % len(COLOURS)], lw=1.0)))
+        times, Q = _timed(t, Q, name)
+        series.append((name, times, Q, dict(color=COLOURS[k % len(COLOURS)], lw=1.0)))
+    t0 = _origin([times for _, times, _, _ in series])
     for name, times, Q, style in series:
+        times = times - t0
         p, a = _rt(Q)
         top.plot(p[:, 0], p[:, 1], label=name, **style)
         for i in range(3):
@@ -96,7 +122,7 @@ def trajectory(
     for i, c in enumerate(("roll", "pitch", "yaw")):
         rpy[i].set_ylabel(f"{c} [deg]")
     for a in (xyz[-1], rpy[-1]):
-        a.set_xlabel("time [s]")
+        a.set_xlabel(_time_label(time_unit, t0))
     for a in xyz[:-1] + rpy[:-1]:
         a.tick_params(labelbottom=False)
     xyz[0].set_title("position over time")
@@ -158,17 +184,27 @@ def errors_over_time(
     path: str | None = None,
 ) -> Any:
     """Translation error and rotation angle error of each estimate against ``truth`` (the
-    same times ``t``), over time."""
+    same times ``t``), over time; or, with ``t`` and ``truth`` ``None``, of each estimate
+    given as a ``(t_k, Q_k, truth_k)`` triple (matched samples)."""
     plt = _pyplot()
-    t = np.asarray(t, np.float64)
     fig, (at, ar) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, layout="constrained")
-    for k, (name, Q) in enumerate(estimates.items()):
-        ang, dist = (np.asarray(e) for e in metrics.pose_errors(np.asarray(Q), np.asarray(truth)))
+    rows = []
+    for name, Q in estimates.items():
+        if isinstance(Q, tuple):
+            rows.append((name, np.asarray(Q[0], np.float64), Q[1], Q[2]))
+        elif t is None or truth is None:
+            raise ValueError(f"dqjax.plot.errors_over_time: {name!r} needs t and truth")
+        else:
+            rows.append((name, np.asarray(t, np.float64), Q, truth))
+    t0 = _origin([r[1] for r in rows])
+    for k, (name, tk, Q, ref) in enumerate(rows):
+        tk = tk - t0
+        ang, dist = (np.asarray(e) for e in metrics.pose_errors(np.asarray(Q), np.asarray(ref)))
         c = COLOURS[k % len(COLOURS)]
-        at.plot(t, dist, color=c, lw=0.8, label=name)
-        ar.plot(t, np.degrees(ang), color=c, lw=0.8, label=name)
+        at.plot(tk, dist, color=c, lw=0.8, label=name)
+        ar.plot(tk, np.degrees(ang), color=c, lw=0.8, label=name)
     at.set_ylabel(f"translation error [{unit}]")
-    ar.set(ylabel="rotation error [deg]", xlabel="time [s]")
+    ar.set(ylabel="rotation error [deg]", xlabel=_time_label("s", t0))
     at.legend(loc="upper right", fontsize=8)
     for a in (at, ar):
         a.grid(alpha=0.3)

@@ -32,7 +32,7 @@ from ..filters import Filter
 from ..geometry import dualquat
 from ..smoothing import smooth
 
-__all__ = ["KINDS", "pose_loss", "rpe_terms", "ate_term", "terms", "make_loss"]
+__all__ = ["KINDS", "pose_loss", "rpe_errors", "rpe_terms", "ate_term", "terms", "make_loss"]
 
 KINDS = ("abs", "mse", "huber", "rpe", "ate")
 
@@ -54,19 +54,28 @@ def pose_loss(
     raise ValueError(f"pose_loss: kind must be 'mse', 'abs' or 'huber', got {kind!r}")
 
 
+def rpe_errors(
+    est: Float[Array, "*b M 8"], truth: Float[Array, "*b M 8"], i: Any, j: Any
+) -> tuple[Array, Array]:
+    """The relative pose error of each index pair ``(i_k, j_k)``: the rotation angle
+    (radians) and translation distance of ``(truth_i^-1 truth_j)^-1 (est_i^-1 est_j)``,
+    shape ``(*b, K)``."""
+    de = dualquat.mul(dualquat.conj(est[..., i, :]), est[..., j, :])
+    dr = dualquat.mul(dualquat.conj(truth[..., i, :]), truth[..., j, :])
+    one = jnp.broadcast_to(dualquat.identity(dtype=est.dtype), de.shape)
+    return dualquat.distance(dualquat.mul(dualquat.conj(dr), de), one)
+
+
 def rpe_terms(
     est: Float[Array, "B M 8"],
     truth: Float[Array, "B M 8"],
     pairs: dict[str, tuple[Any, Any]],
 ) -> dict[str, Array]:
     """``{"<delta> rotation": mean angle^2, "<delta> translation": mean distance^2}`` of
-    the relative pose error over each delta's index pairs."""
+    the relative pose error (:func:`rpe_errors`) over each delta's index pairs."""
     out = {}
     for name, (i, j) in pairs.items():
-        de = dualquat.mul(dualquat.conj(est[..., i, :]), est[..., j, :])
-        dr = dualquat.mul(dualquat.conj(truth[..., i, :]), truth[..., j, :])
-        one = jnp.broadcast_to(dualquat.identity(dtype=est.dtype), de.shape)
-        ang, dist = dualquat.distance(dualquat.mul(dualquat.conj(dr), de), one)
+        ang, dist = rpe_errors(est, truth, i, j)
         out[f"{name} rotation"] = jnp.mean(ang**2)
         out[f"{name} translation"] = jnp.mean(dist**2)
     return out

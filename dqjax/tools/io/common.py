@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -242,6 +242,33 @@ def atomic_write(path: str | os.PathLike, text: str, overwrite: bool = False) ->
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def data_lines(
+    path: str | os.PathLike,
+    columns: Callable[[int], bool],
+    expected: str,
+    comma: bool = False,
+    what: str = "poses",
+) -> tuple[list[list[str]], list[int]]:
+    """The fields of each data line of a text file (blank and ``#`` lines skipped) and the
+    line numbers: split on commas (``comma``) or on white space and commas. A line whose
+    field count fails ``columns`` is a :class:`FormatError` naming the line, ``expected``
+    saying what a line holds; a file without data lines is one too (no ``what``)."""
+    fields, lines = [], []
+    with open(path, encoding="utf-8") as f:
+        for no, line in enumerate(f, start=1):
+            s = line.strip()
+            if not s or s.startswith("#"):
+                continue
+            parts = [p.strip() for p in s.split(",")] if comma else s.replace(",", " ").split()
+            if not columns(len(parts)):
+                raise FormatError(f"{path}:{no}: expected {expected}, got {len(parts)}")
+            fields.append(parts)
+            lines.append(no)
+    if not fields:
+        raise FormatError(f"{path}: no {what} (an empty file)")
+    return fields, lines
 
 
 def numbers(path: str | os.PathLike, no: int, parts: Sequence[str]) -> list[float]:

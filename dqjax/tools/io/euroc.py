@@ -15,6 +15,7 @@ from .common import (
     PoseFile,
     atomic_write,
     check_times,
+    data_lines,
     digits_of,
     numbers,
     poses_from,
@@ -33,26 +34,18 @@ def read_euroc(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) ->
     """Read a EuRoC CSV (module doc); ``t`` in seconds, ``stamps`` the nanoseconds as written.
     Errors name the file and line (fewer than 8 columns, a timestamp that is not an integer
     number of nanoseconds, and the checks of every format)."""
-    fields, lines = [], []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = [p.strip() for p in s.split(",")]
-            if len(parts) < 8:
-                raise FormatError(
-                    f"{path}:{no}: expected at least 8 comma-separated columns (timestamp [ns], "
-                    f"p_x, p_y, p_z, q_w, q_x, q_y, q_z), got {len(parts)}"
-                )
-            if not parts[0].isdigit():
-                raise FormatError(
-                    f"{path}:{no}: the timestamp {parts[0]!r} is not an integer (nanoseconds)"
-                )
-            fields.append(parts[:8])
-            lines.append(no)
-    if not fields:
-        raise FormatError(f"{path}: no poses (an empty file)")
+    fields, lines = data_lines(
+        path,
+        lambda k: k >= 8,
+        "at least 8 comma-separated columns (timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z)",
+        comma=True,
+    )
+    for no, parts in zip(lines, fields, strict=True):
+        if not parts[0].isdigit():
+            raise FormatError(
+                f"{path}:{no}: the timestamp {parts[0]!r} is not an integer (nanoseconds)"
+            )
+    fields = [p[:8] for p in fields]
     a = np.asarray([numbers(path, no, p[1:]) for no, p in zip(lines, fields, strict=True)])
     ns = np.asarray([int(p[0]) for p in fields], dtype=np.int64)
     t = (ns - ns[0]) * 1e-9 + ns[0] * 1e-9  # seconds; the exact stamps are kept as strings

@@ -15,6 +15,7 @@ from .common import (
     PoseFile,
     atomic_write,
     check_times,
+    data_lines,
     digits_of,
     matrix_from_quat,
     numbers,
@@ -33,21 +34,10 @@ ORTHO_TOL = 1e-3
 
 def read_times(path: str | os.PathLike, n: int | None = None) -> tuple[np.ndarray, list[str]]:
     """A times file: one number (seconds) a line; ``n``: the count it must have."""
-    vals, strs, lines = [], [], []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = s.replace(",", " ").split()
-            if len(parts) != 1:
-                raise FormatError(f"{path}:{no}: expected one time per line, got {len(parts)}")
-            vals.append(numbers(path, no, parts)[0])
-            strs.append(parts[0])
-            lines.append(no)
+    fields, lines = data_lines(path, lambda k: k == 1, "one time per line", what="times")
+    vals = [numbers(path, no, p)[0] for no, p in zip(lines, fields, strict=True)]
+    strs = [p[0] for p in fields]
     t = np.asarray(vals, np.float64)
-    if not len(t):
-        raise FormatError(f"{path}: no times (an empty file)")
     if not np.all(np.isfinite(t)):
         raise FormatError(f"{path}:{lines[int(np.argmax(~np.isfinite(t)))]}: NaN or Inf")
     if n is not None and len(t) != n:
@@ -63,21 +53,7 @@ def read_kitti(
     """Read a KITTI poses file (module doc); ``times``: its times file (else ``t`` is
     ``None``: sample indices are the only clock). Errors name the file and line, as for TUM,
     and a matrix that is not a rotation."""
-    fields, lines = [], []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = s.replace(",", " ").split()
-            if len(parts) != 12:
-                raise FormatError(
-                    f"{path}:{no}: expected 12 columns (a 3x4 matrix, row-major), got {len(parts)}"
-                )
-            fields.append(parts)
-            lines.append(no)
-    if not fields:
-        raise FormatError(f"{path}: no poses (an empty file)")
+    fields, lines = data_lines(path, lambda k: k == 12, "12 columns (a 3x4 matrix, row-major)")
     a = np.asarray([numbers(path, no, p) for no, p in zip(lines, fields, strict=True)])
     if not np.all(np.isfinite(a)):
         raise FormatError(f"{path}:{lines[int(np.argmax(~np.all(np.isfinite(a), 1)))]}: NaN or Inf")

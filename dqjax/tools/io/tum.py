@@ -10,10 +10,10 @@ import numpy as np
 from .common import (
     NORMALIZE_TOL,
     Digits,
-    FormatError,
     PoseFile,
     atomic_write,
     check_times,
+    data_lines,
     digits_of,
     numbers,
     poses_from,
@@ -30,21 +30,7 @@ def read_tum(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     """Read a TUM file (module doc). Errors name the file and line: a wrong column count, a
     field that is not a number, NaN/Inf, an empty file, a decreasing timestamp, a quaternion
     far from unit length (nearer than ``normalize_tol`` ones are normalised)."""
-    fields, lines = [], []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = s.replace(",", " ").split()
-            if len(parts) != 8:
-                raise FormatError(
-                    f"{path}:{no}: expected 8 columns (t tx ty tz qx qy qz qw), got {len(parts)}"
-                )
-            fields.append(parts)
-            lines.append(no)
-    if not fields:
-        raise FormatError(f"{path}: no poses (an empty file)")
+    fields, lines = data_lines(path, lambda k: k == 8, "8 columns (t tx ty tz qx qy qz qw)")
     a = np.asarray([numbers(path, no, p) for no, p in zip(lines, fields, strict=True)])
     t = a[:, 0]
     r = a[:, [7, 4, 5, 6]]

@@ -1,0 +1,144 @@
+"""``smooth(..., at=)``: the loess curve evaluated at any time, and its body twist, against a
+plain per-query loop (tests/oracles.py) and against analytic motion (a screw motion and a
+rotation at a constant rate with a straight translation, sampled at irregular times and
+queried between the samples)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dqjax
+from dqjax import dualquat as dq
+from dqjax import filters, io, quat
+from tests.data import data_file, needs_data
+from tests.oracles import pose_mats, slow_loess
+from tests.trajectories import curved
+
+TOL = {np.float32: 3e-4, np.float64: 1e-9}
+
+
+def _irregular(rng, n=90, span=9.0):
+    """Irregular times over ``[0, span]``: a regular grid, each sample moved by up to 40 % of
+    a step (well-posed local quadratics; uniform random times can leave a window nearly
+    one-sided, where a degree-2 fit is ill-conditioned in float32)."""
+    step = span / (n - 1)
+    t = np.arange(n) * step + rng.uniform(-0.4, 0.4, n) * step
+    t[0], t[-1] = 0.0, span
+    return np.sort(t)
+
+
+@pytest.mark.parametrize("space,degree,window", [("dual", 1, 9), ("split", 2, 11), ("dual", 2, 7)])
+def test_at_equals_a_plain_loop(dtype, space, degree, window):
+    rng = np.random.default_rng(3)
+    t = _irregular(rng)
+    Q = np.array(curved(rng, len(t), noise=0.01, speed=0.05))
+    Q[17] = np.asarray(dq.mul(Q[17], dq.exp(np.full(6, 0.2))))  # an outlier
+    tq = np.concatenate([rng.uniform(0, 9, 25), [0.0, 9.0, t[40]]])
+    f = filters.Loess(window, degree=degree, space=space)
+    got = dqjax.smooth(Q.astype(dtype), f, timestamps=t, at=tq)
+    assert got.shape == (len(tq), 8) and got.dtype == dtype
+    ref = slow_loess(Q, t, window=window, degree=degree, space=space, at=tq)
+    np.testing.assert_allclose(pose_mats(np.asarray(got, np.float64)), ref, atol=TOL[dtype] * 5)
+
+
+def test_at_the_samples_is_the_smoothed_trajectory(dtype):
+    rng = np.random.default_rng(5)
+    t = 100.0 + 0.05 * np.arange(70)  # regular: the extra neighbour gets no kernel weight
+    Q = curved(rng, 70, noise=0.01).astype(dtype)
+    f = filters.Loess(9, degree=2, space="split")
+    a = dqjax.smooth(Q, f, timestamps=t, at=t)
+    b = dqjax.smooth(Q, f, timestamps=t)
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=TOL[dtype])
+
+
+def test_a_screw_motion_and_its_twist(dtype):
+    rng = np.random.default_rng(7)
+    xi = np.array([0.3, -0.2, 0.4, 0.5, 1.0, -0.3])  # half the body twist
+    t = _irregular(rng, 120, 10.0)
+    Q = np.asarray(dq.exp(t[:, None] * xi)).astype(dtype)
+    tq = rng.uniform(0, 10, 40)
+    for degree in (1, 2):
+        S, tw = dqjax.smooth(Q, filters.Loess(9, degree=degree), timestamps=t, at=tq, twist=True)
+        ref = np.asarray(dq.exp(tq[:, None] * xi))
+        sign = np.sign(np.sum(np.asarray(S, np.float64) * ref, axis=-1, keepdims=True))
+        np.testing.assert_allclose(np.asarray(S) * sign, ref, atol=TOL[dtype] * 3)
+        np.testing.assert_allclose(
+            np.asarray(tw), np.broadcast_to(2 * xi, tw.shape), atol=TOL[dtype] * 300
+        )
+
+
+def test_split_twist_is_the_body_velocity(dtype):
+    rng = np.random.default_rng(8)
+    a = np.array([0.2, 0.1, -0.3])  # quat.exp(t a): angular velocity 2a
+    v = np.array([1.0, -0.5, 0.25])  # a straight line at constant speed (world frame)
+    t = _irregular(rng, 100, 8.0)
+    r = np.asarray(quat.exp(t[:, None] * a))
+    Q = np.asarray(dq.from_rt(r, t[:, None] * v + 1.0)).astype(dtype)
+    tq = rng.uniform(0, 8, 30)
+    S, tw = dqjax.smooth(Q, filters.Loess(9, space="split"), timestamps=t, at=tq, twist=True)
+    R = np.asarray(dq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))[:, :3, :3]
+    np.testing.assert_allclose(np.asarray(tw)[:, :3], np.broadcast_to(2 * a, (30, 3)),
+                               atol=TOL[dtype] * 300)  # fmt: skip
+    body_v = np.einsum("mji,j->mi", R, v)  # R^T v
+    np.testing.assert_allclose(np.asarray(tw)[:, 3:], body_v, atol=TOL[dtype] * 300)
+
+
+def test_batch_default_filter_and_gradients():
+    rng = np.random.default_rng(9)
+    t = _irregular(rng, 80, 8.0)
+    Q = np.stack([curved(rng, 80, noise=0.01), curved(rng, 80, noise=0.02)])
+    tq = rng.uniform(0, 8, 12)
+    f = filters.Loess(9, bandwidth=0.6, max_window=15)
+    both = dqjax.smooth(Q, f, timestamps=t, at=tq)
+    assert both.shape == (2, 12, 8)
+    for b in range(2):
+        one = dqjax.smooth(Q[b], f, timestamps=t, at=tq)
+        np.testing.assert_allclose(np.asarray(both[b]), np.asarray(one), atol=1e-12)
+    auto = dqjax.smooth(Q, timestamps=t, at=tq)
+    assert auto.shape == (2, 12, 8) and np.all(np.isfinite(np.asarray(auto)))
+    # differentiable in the bandwidth and in the query times, also inside jit
+    loss = lambda g, s: jnp.sum(dqjax.smooth(Q[0], g, timestamps=t, at=s) ** 2)
+    gf, gs = jax.jit(jax.grad(loss, argnums=(0, 1)))(f, jnp.asarray(tq))
+    assert np.all(np.isfinite(np.asarray(gf.bandwidth))) and np.abs(gf.bandwidth).sum() > 0
+    assert np.all(np.isfinite(np.asarray(gs)))
+
+
+def test_bad_queries_are_named():
+    rng = np.random.default_rng(1)
+    t = np.arange(40) * 0.1
+    Q = curved(rng, 40)
+    f = filters.Loess(7)
+    with pytest.raises(ValueError, match=r"query 1 \(4.5 s\) lies outside .*extrapolate=True"):
+        dqjax.smooth(Q, f, timestamps=t, at=[1.0, 4.5])
+    held = dqjax.smooth(Q, f, timestamps=t, at=[1.0, 4.5], extrapolate=True)
+    assert np.all(np.isfinite(np.asarray(held)))
+    with pytest.raises(ValueError, match="NaN"):
+        dqjax.smooth(Q, f, timestamps=t, at=[1.0, np.nan])
+    with pytest.raises(ValueError, match="needs the samples' timestamps"):
+        dqjax.smooth(Q, f, at=[1.0])
+    with pytest.raises(ValueError, match="go with at="):
+        dqjax.smooth(Q, f, timestamps=t, twist=True)
+    with pytest.raises(ValueError, match="fits a curve in time"):
+        dqjax.smooth(Q, filters.PCA(7), timestamps=t, at=[1.0])
+    with pytest.raises(ValueError, match="not causal"):
+        dqjax.smooth(Q, filters.Loess(7, causal=True), timestamps=t, at=[1.0])
+
+
+@needs_data
+def test_a_20_hz_ground_truth_resampled_at_200_hz():
+    g = io.read_tum(data_file("euroc/MH_01_easy_groundtruth.tum"))
+    t, Q = g.t[2000:6000], g.Q[2000:6000]  # 20 s at 200 Hz
+    sub = slice(None, None, 10)  # 20 Hz
+    f = filters.Loess(7, degree=2, space="split")
+    inner = (t > t[sub][1]) & (t < t[sub][-2])
+    S = dqjax.smooth(Q[sub], f, timestamps=t[sub], at=t[inner])
+    ang, dist = (np.asarray(x) for x in dq.distance(S, jnp.asarray(Q[inner])))
+    # the 200 Hz truth between the 20 Hz samples, to a millimetre and a tenth of a degree
+    assert np.sqrt(np.mean(dist**2)) < 1e-3 and np.degrees(np.sqrt(np.mean(ang**2))) < 0.1
+    # the nearest 20 Hz sample, what association by timestamp gives, is far worse
+    near = np.abs(t[inner][:, None] - t[sub][None]).argmin(axis=1)
+    d_near = np.asarray(dq.distance(jnp.asarray(Q[sub][near]), jnp.asarray(Q[inner]))[1])
+    assert np.sqrt(np.mean(d_near**2)) > 5 * np.sqrt(np.mean(dist**2))

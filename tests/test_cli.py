@@ -1,0 +1,273 @@
+"""The command line: ``dqjax eval`` against a plain NumPy oracle, ``plot``, ``smooth``'s
+formats and bandwidth, exit status 2 with a one-line message for each bad input, the input
+untouched and no output left after a failure (a run killed during the write included), and
+the persistent compilation cache."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dqjax import cli, io
+from dqjax.cli import main
+from tests.trajectories import truth_and_noisy
+
+
+def _rt(Q):
+    """Rotation matrices (N, 3, 3) and translations (N, 3) of poses (N, 8), plainly."""
+    Q = np.asarray(Q, np.float64)
+    r, s = Q[:, :4], Q[:, 4:]
+    R = Rotation.from_quat(r[:, [1, 2, 3, 0]]).as_matrix()
+    # t = 2 s r*, the vector part of the quaternion product
+    w1, v1 = s[:, 0], s[:, 1:]
+    w2, v2 = r[:, 0], -r[:, 1:]
+    v = w1[:, None] * v2 + w2[:, None] * v1 + np.cross(v1, v2)
+    return R, 2 * v
+
+
+def _files(folder, n=80, moved=True, scale=1.0):
+    rng = np.random.default_rng(4)
+    G, E = truth_and_noisy(rng, n, noise=0.01)
+    t = 1403636579.0 + 0.05 * np.arange(n)
+    if moved:  # the estimate in its own frame: a rigid motion (and scale) away
+        R0 = Rotation.from_rotvec([0.3, -0.2, 0.5])
+        R, p = _rt(E)
+        p = scale * R0.apply(p) + np.array([1.0, -2.0, 0.5])
+        rq = (R0 * Rotation.from_matrix(R)).as_quat()
+        E = io.common.dq_from_rt(rq[:, [3, 0, 1, 2]], p)
+    folder.mkdir(exist_ok=True)
+    est, gt = folder / "est.tum", folder / "gt.tum"
+    io.write_tum(est, t, E)
+    io.write_tum(gt, t, G)
+    return est, gt, io.read_tum(est), io.read_tum(gt)
+
+
+def _json(capsys, argv):
+    capsys.readouterr()
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_eval_matches_a_plain_loop(tmp_path, capsys):
+    est, gt, e, g = _files(tmp_path, moved=False)
+    out = _json(capsys, ["eval", str(est), str(gt), "--align", "none", "--json", "--no-cache"])
+    Re, pe = _rt(e.Q)
+    Rg, pg = _rt(g.Q)
+    d = np.linalg.norm(pe - pg, axis=1)
+    assert out["matched"] == len(pe)
+    assert out["ate_t"]["rmse"] == pytest.approx(np.sqrt(np.mean(d**2)), rel=1e-9)
+    assert out["ate_t"]["max"] == pytest.approx(d.max(), rel=1e-9)
+    assert out["ate_t"]["median"] == pytest.approx(np.median(d), rel=1e-9)
+    ang = [Rotation.from_matrix(a.T @ b).magnitude() for a, b in zip(Rg, Re, strict=True)]
+    assert out["ate_r"]["mean"] == pytest.approx(np.degrees(np.mean(ang)), rel=1e-6)
+    # RPE over one frame: (G_i^-1 G_j)^-1 (E_i^-1 E_j), with 4x4 matrices
+    M = lambda R, p: np.block([[R, p[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+    Te = [M(a, b) for a, b in zip(Re, pe, strict=True)]
+    Tg = [M(a, b) for a, b in zip(Rg, pg, strict=True)]
+    errs = [
+        np.linalg.inv(np.linalg.inv(Tg[i]) @ Tg[i + 1]) @ (np.linalg.inv(Te[i]) @ Te[i + 1])
+        for i in range(len(Te) - 1)
+    ]
+    rt = np.array([np.linalg.norm(x[:3, 3]) for x in errs])
+    rr = np.array([Rotation.from_matrix(x[:3, :3]).magnitude() for x in errs])
+    assert out["rpe_t"]["rmse"] == pytest.approx(np.sqrt(np.mean(rt**2)), rel=1e-4)
+    assert out["rpe_r"]["rmse"] == pytest.approx(np.degrees(np.sqrt(np.mean(rr**2))), rel=1e-4)
+    assert out["rpe_t"]["n"] == len(errs)
+
+
+def test_eval_alignment_removes_the_frame_and_the_scale(tmp_path, capsys):
+    est, gt, *_ = _files(tmp_path, moved=False)
+    base = _json(capsys, ["eval", str(est), str(gt), "--json"])
+    est2, gt2, *_ = _files(tmp_path / "m")
+    moved = _json(capsys, ["eval", str(est2), str(gt2), "--json"])
+    # a rigid motion of the estimate does not change the aligned figures
+    for k in ("ate_t", "ate_r", "rpe_t", "rpe_r"):
+        assert moved[k]["rmse"] == pytest.approx(base[k]["rmse"], rel=1e-6, abs=1e-9)
+    # nor does a scale, with sim3 (and it is recovered)
+    est3, gt3, *_ = _files(tmp_path / "s", scale=2.5)
+    sim = _json(capsys, ["eval", str(est3), str(gt3), "--json", "--align", "sim3"])
+    sim0 = _json(capsys, ["eval", str(est), str(gt), "--json", "--align", "sim3"])
+    assert abs(sim0["scale"] - 1) < 0.01  # the noise alone
+    assert sim["scale"] == pytest.approx(sim0["scale"] / 2.5, rel=1e-6)
+    for k in ("ate_t", "ate_r", "rpe_t", "rpe_r"):
+        assert sim[k]["rmse"] == pytest.approx(sim0[k]["rmse"], rel=1e-5, abs=1e-9)
+    rigid = _json(capsys, ["eval", str(est3), str(gt3), "--json"])
+    assert rigid["ate_t"]["rmse"] > 5 * base["ate_t"]["rmse"]
+    # the table form and the RPE over seconds
+    assert main(["eval", str(est), str(gt), "--delta-seconds", "0.5"]) == 0
+    text = capsys.readouterr().out
+    assert "ATE translation" in text and "RPE 0.5 s" in text
+
+
+def test_plot_writes_the_figures(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    est, gt, *_ = _files(tmp_path)
+    fig = tmp_path / "fig.png"
+    assert main(["plot", str(est), "--truth", str(gt), "-o", str(fig)]) == 0
+    assert fig.stat().st_size > 10_000 and (tmp_path / "fig_errors.png").stat().st_size > 10_000
+    assert main(["plot", str(est), "-o", str(fig)]) == 2  # exists
+    assert "exists" in capsys.readouterr().err
+    assert main(["plot", str(est), "-o", str(est), "--force"]) == 2  # the input
+    assert "is the input" in capsys.readouterr().err
+    assert io.read_tum(est).Q.shape == (80, 8)
+
+
+def test_smooth_formats_and_bandwidth(tmp_path, capsys):
+    est, _, e, _ = _files(tmp_path, moved=False)
+    out = tmp_path / "s.kitti"
+    argv = ["smooth", str(est), "-o", str(out), "--out-format", "kitti", "--filter", "loess"]
+    assert main(argv + ["--bandwidth", "0.2"]) == 0
+    msg = capsys.readouterr()
+    assert "window 9" in msg.out and "est.tum: tum" in msg.err  # the guess is reported
+    k = io.read_kitti(out)
+    assert k.Q.shape == e.Q.shape and k.t is None
+    for argv2, why in (
+        (["smooth", str(est), str(tmp_path / "a.tum"), "--bandwidth", "0.2"], "need --filter"),
+        (["smooth", str(est), str(tmp_path / "a.tum"), "--filter", "irls", "--bandwidth", "1"],
+         "use --filter loess"),
+        (["smooth", str(est)], "give the output"),
+        (["smooth", str(est), str(tmp_path / "b.tum"), "-o", str(tmp_path / "a.tum")], "once"),
+        (["smooth", "--window"], "expected one argument"),
+    ):  # fmt: skip
+        assert main(argv2) == 2
+        assert why in capsys.readouterr().err
+    assert not (tmp_path / "a.tum").exists()
+
+
+def test_smooth_at_the_times_of_another_file(tmp_path, capsys):
+    est, gt, e, g = _files(tmp_path, n=60, moved=False)
+    times = tmp_path / "times.txt"
+    tq = e.t[5] + 0.013 + 0.1 * np.arange(20)
+    times.write_text("".join(f"{x:.6f}\n" for x in tq))
+    out = tmp_path / "at.tum"
+    argv = ["smooth", str(est), str(out), "--filter", "loess", "--window", "7"]
+    assert main(argv + ["--at", str(times)]) == 0
+    got = io.read_tum(out)
+    np.testing.assert_allclose(got.t, tq, atol=1e-6)
+    import dqjax
+    from dqjax import filters
+
+    ref = dqjax.smooth(e.Q, filters.Loess(7), timestamps=e.t, at=tq)
+    ref = np.asarray(ref)
+    sign = np.sign(np.sum(got.Q[:, :4] * ref[:, :4], axis=1, keepdims=True))
+    np.testing.assert_allclose(got.Q * sign, ref, atol=1e-6)
+    # a trajectory's timestamps; outside the span: exit 2 unless --extrapolate
+    assert main(argv + ["--at", str(gt), "--force"]) == 0
+    assert len(io.read_tum(out).t) == len(g.t)
+    far = tmp_path / "far.txt"
+    far.write_text(f"{e.t[-1] + 5:.6f}\n")
+    assert main(argv + ["--at", str(far), "--force"]) == 2
+    assert "outside the samples' span" in capsys.readouterr().err
+    assert main(argv + ["--at", str(far), "--force", "--extrapolate"]) == 0
+
+
+@pytest.mark.parametrize(
+    "content,what",
+    [
+        ("0.0 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0\n", "bad.tum:2: "),
+        ("0.0 0 0 0 0 0 0 1\n0.1 0 0 x 0 0 0 1\n", "bad.tum:2: "),
+        ("0.0 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 3\n", "bad.tum:2: "),
+        ("0.2 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n", "bad.tum:2: "),
+        ("", "bad.tum: no poses"),
+    ],
+)
+def test_bad_input_exit_2_one_line_input_untouched(tmp_path, capsys, content, what):
+    bad = tmp_path / "bad.tum"
+    bad.write_text(content)
+    out = tmp_path / "out.tum"
+    for argv in (["smooth", str(bad), str(out)], ["eval", str(bad), str(bad)]):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("dqjax: error: ") and what in err and err.count("\n") == 1
+        assert "Traceback" not in err
+    assert bad.read_text() == content and not out.exists()
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # no temporary left
+    with pytest.raises(ValueError):  # --debug: the exception itself
+        main(["smooth", str(bad), str(out), "--debug"])
+
+
+def test_missing_file_and_same_output(tmp_path, capsys):
+    assert main(["smooth", str(tmp_path / "none.tum"), str(tmp_path / "o.tum")]) == 2
+    assert "none.tum: No such file" in capsys.readouterr().err
+    est, *_ = _files(tmp_path)
+    before = est.read_text()
+    link = tmp_path / "link.tum"
+    link.symlink_to(est)
+    for target in (est, link):
+        assert main(["smooth", str(est), str(target), "--force"]) == 2
+        assert "is the input" in capsys.readouterr().err
+    assert est.read_text() == before
+
+
+_KILLED = textwrap.dedent(
+    """
+    import os, sys, time
+    real = os.replace
+    def slow(src, dst):  # the data is written, the rename not yet done
+        open(sys.argv[1] + ".ready", "w").close()
+        time.sleep(60)
+        real(src, dst)
+    os.replace = slow
+    from dqjax.cli import main
+    sys.exit(main(["smooth", sys.argv[2], sys.argv[1], "--filter", "loess", "--window", "5",
+                   "--force", "--no-cache"]))
+    """
+)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_a_run_killed_during_the_write_leaves_the_old_output(tmp_path, sig):
+    est, *_ = _files(tmp_path)
+    out = tmp_path / "out.tum"
+    out.write_text("# the user's earlier result\n")
+    p = subprocess.Popen([sys.executable, "-c", _KILLED, str(out), str(est)])
+    ready = tmp_path / "out.tum.ready"
+    deadline = time.time() + 240
+    while not ready.exists() and p.poll() is None and time.time() < deadline:
+        time.sleep(0.1)
+    assert ready.exists(), "the write did not start"
+    p.send_signal(sig)
+    p.wait(timeout=60)
+    assert p.returncode != 0
+    assert out.read_text() == "# the user's earlier result\n"  # never a partial file
+    left = [q for q in os.listdir(tmp_path) if q.startswith(".")]
+    if sig == signal.SIGTERM:  # a terminated run cleans its temporary file up
+        assert left == []
+
+
+@pytest.mark.slow
+def test_the_persistent_compilation_cache(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("DQJAX_CACHE_DIR", str(tmp_path / "c"))
+    assert cli.cache_dir() == str(tmp_path / "c")
+    monkeypatch.setenv("DQJAX_NO_CACHE", "1")
+    assert cli.cache_dir() is None
+    monkeypatch.delenv("DQJAX_NO_CACHE")
+    monkeypatch.delenv("DQJAX_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert cli.cache_dir() == os.path.join(str(tmp_path / "x"), "dqjax", "jax")
+    # a second process finds the first one's kernels
+    est, *_ = _files(tmp_path)
+    env = dict(os.environ, DQJAX_CACHE_DIR=str(tmp_path / "c"))
+    env.pop("XDG_CACHE_HOME")
+    run = lambda k: subprocess.run(
+        [sys.executable, "-m", "dqjax.cli", "smooth", str(est), str(tmp_path / f"{k}.tum"),
+         "--filter", "irls", "--window", "5"],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    first = run(1)
+    assert first.returncode == 0, first.stderr
+    entries = os.listdir(tmp_path / "c")
+    assert entries, "nothing was cached"
+    assert run(2).returncode == 0
+    assert io.read_tum(tmp_path / "1.tum").Q.tolist() == io.read_tum(tmp_path / "2.tum").Q.tolist()
