@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tests.conftest import tol
 
 from dqjax.fits import lines as pca
+from tests.conftest import tol
 
 
 def _spd(rng, d, n, gap=True):
