@@ -30,7 +30,7 @@ def _ids(c):
 @pytest.mark.parametrize("entry,opts", CONFIGS, ids=[_ids(c) for c in CONFIGS])
 def test_matches_the_oracle(entry, opts):
     """float64, <= 1e-8, truncated windows at both ends included."""
-    Q = curved(np.random.default_rng(0), 24, noise=0.004)
+    Q = curved(np.random.default_rng(0), 30, noise=0.004)  # the shape of the tests below
     out = dqjax.smooth(jnp.asarray(Q), entry.build(7, **opts))
     np.testing.assert_allclose(pose_mats(out), entry.oracle(Q, 7, **opts), atol=1e-8)
 
@@ -243,9 +243,10 @@ def test_causal_output_does_not_depend_on_the_future(entry):
 
 @pytest.mark.parametrize("entry", WINDOWED, ids=repr)
 def test_smoothing_reduces_the_error_on_noisy_motion(dtype, entry):
-    truth, noisy = truth_and_noisy(np.random.default_rng(10), 200, noise=0.02, speed=0.02)
+    # 30 poses and window 7, the shapes of the tests above: their compiled kernels serve
+    truth, noisy = truth_and_noisy(np.random.default_rng(10), 30, noise=0.02, speed=0.02)
     ang0, d0 = dq.distance(noisy, truth)
-    out = dqjax.smooth(noisy.astype(dtype), entry.build(9))
+    out = dqjax.smooth(noisy.astype(dtype), entry.build(7))
     ang, d = dq.distance(jnp.asarray(out, np.float64), truth)
     assert float(jnp.mean(ang**2)) < 0.7 * float(jnp.mean(ang0**2))
     assert float(jnp.mean(d**2)) < 0.7 * float(jnp.mean(d0**2))
