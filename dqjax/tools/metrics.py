@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from ..geometry import dualquat
 from ..tune.losses import rpe_errors, rpe_terms
 from ..tune.runs import MATCH_TOL, match, pairs
-from .io.common import dq_from_rt, rt_from_dq
+from .io.common import dq_from_rt, matrix_from_quat, quat_from_matrix, rt_from_dq
 
 __all__ = [
     "Errors",
@@ -195,8 +195,9 @@ def evaluate(
 ALIGN = ("se3", "sim3", "none")
 
 
-def _xyzw(r: np.ndarray) -> np.ndarray:
-    return np.concatenate([r[..., 1:], r[..., :1]], axis=-1)
+def _scale(T: np.ndarray) -> float:
+    """The scale ``s`` of an :func:`alignment` ``T`` (``T[:3, :3] = s R``)."""
+    return float(np.cbrt(np.linalg.det(T[:3, :3])))
 
 
 def alignment(est: np.ndarray, ref: np.ndarray, align: str = "se3") -> np.ndarray:
@@ -216,11 +217,9 @@ def apply_alignment(T: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Poses ``Q`` ``(N, 8)`` moved by an :func:`alignment` ``T``: positions ``s R p + c``,
     rotations ``R r`` (float64 NumPy)."""
     T = np.asarray(T, np.float64)
-    k = float(np.cbrt(np.linalg.det(T[:3, :3])))
     r, p = rt_from_dq(np.asarray(Q, np.float64))
-    g = Rotation.from_matrix(T[:3, :3] / k)
-    ra = (g * Rotation.from_quat(_xyzw(r))).as_quat()
-    return dq_from_rt(np.concatenate([ra[:, 3:], ra[:, :3]], axis=1), p @ T[:3, :3].T + T[:3, 3])
+    R = T[:3, :3] / _scale(T)
+    return dq_from_rt(quat_from_matrix(R @ matrix_from_quat(r)), p @ T[:3, :3].T + T[:3, 3])
 
 
 class Report(NamedTuple):
@@ -276,12 +275,12 @@ def report(
     e = np.asarray(est, np.float64)[ie]
     r = np.asarray(ref, np.float64)[ir]
     T = alignment(e, r, align)
-    k = float(np.cbrt(np.linalg.det(T[:3, :3])))
     ea = apply_alignment(T, e)
-    _, pa = rt_from_dq(ea)
+    ra, pa = rt_from_dq(ea)
     rr, pr = rt_from_dq(r)
-    rel = Rotation.from_quat(_xyzw(rr)).inv() * Rotation.from_quat(_xyzw(rt_from_dq(ea)[0]))
-    ang = rel.magnitude()
+    # the angle of each aligned rotation against the reference's: of R_ref^T R_aligned
+    rel = np.swapaxes(matrix_from_quat(rr), 1, 2) @ matrix_from_quat(ra)
+    ang = Rotation.from_matrix(rel).magnitude()
     if delta_seconds is not None:
         pr_ = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (), (float(delta_seconds),))
         what = f"{float(delta_seconds):g} s"
@@ -300,6 +299,6 @@ def report(
         summary(r_ang),
         len(ie),
         align,
-        k,
+        _scale(T),
         what,
     )
