@@ -13,7 +13,15 @@ from __future__ import annotations
 import os
 import pathlib
 
-import jax
+# XLA's LLVM back end at optimisation level 0: the suite's programs are small and compiled
+# once each, so compile time is nearly all of its time, and level 0 halves it (results are
+# the same IEEE arithmetic; only the generated loops are less optimised). Before jax starts.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
+    ).strip()
+
+import jax  # noqa: E402
 import numpy as np
 import pytest
 

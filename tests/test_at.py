@@ -97,7 +97,9 @@ def test_batch_default_filter_and_gradients():
     for b in range(2):
         one = dqjax.smooth(Q[b], f, timestamps=t, at=tq)
         np.testing.assert_allclose(np.asarray(both[b]), np.asarray(one), atol=1e-12)
-    auto = dqjax.smooth(Q, timestamps=t, at=tq)
+    # the default filter's path (Auto chooses, then its Loess is evaluated at tq), on a short
+    # grid: the full grid compiles a 51-pose kernel, tested in test_filters and test_real
+    auto = dqjax.smooth(Q, filters.Auto(halfwidths=(1.5, 2.0, 3.0)), timestamps=t, at=tq)
     assert auto.shape == (2, 12, 8) and np.all(np.isfinite(np.asarray(auto)))
     # differentiable in the bandwidth and in the query times, also inside jit
     loss = lambda g, s: jnp.sum(dqjax.smooth(Q[0], g, timestamps=t, at=s) ** 2)

@@ -76,13 +76,14 @@ def test_sign_flips_do_not_change_the_result(dtype, entry):
 @pytest.mark.parametrize("entry", ENTRIES, ids=repr)
 def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     rng = np.random.default_rng(4)
-    Qs = np.stack([curved(rng, 40, noise=0.01) for _ in range(6)]).reshape(2, 3, 40, 8)
+    # 30 poses: the one-trajectory kernels are those of the tests above
+    Qs = np.stack([curved(rng, 30, noise=0.01) for _ in range(6)]).reshape(2, 3, 30, 8)
     f = entry.build(7)
     batched = np.asarray(dqjax.smooth(Qs, f))
-    loop = np.stack([np.asarray(dqjax.smooth(q, f)) for q in Qs.reshape(6, 40, 8)])
-    np.testing.assert_allclose(batched.reshape(6, 40, 8), loop, atol=1e-10)
+    loop = np.stack([np.asarray(dqjax.smooth(q, f)) for q in Qs.reshape(6, 30, 8)])
+    np.testing.assert_allclose(batched.reshape(6, 30, 8), loop, atol=1e-10)
     # jit of vmap: the traced path, one trajectory at a time (one compilation for both)
-    vm = jax.jit(jax.vmap(dqjax.smooth, in_axes=(0, None)))(Qs.reshape(6, 40, 8), f)
+    vm = jax.jit(jax.vmap(dqjax.smooth, in_axes=(0, None)))(Qs.reshape(6, 30, 8), f)
     np.testing.assert_allclose(np.asarray(vm), loop, atol=1e-10)
     # streaming in small blocks (several along each sequence and along the batch, the last
     # one padded) gives the same result
@@ -233,12 +234,13 @@ def test_smooth_without_a_filter_is_the_data_only_choice():
 @pytest.mark.parametrize("entry", ENTRIES, ids=repr)
 def test_causal_output_does_not_depend_on_the_future(entry):
     rng = np.random.default_rng(9)
-    Q = curved(rng, 40, noise=0.01)
+    Q = curved(rng, 30, noise=0.01)  # the oracle test's causal kernels serve
     Q2 = Q.copy()
-    Q2[30:] = np.asarray(dq.mul(Q2[30:], dq.exp(np.full(6, 0.3))))
+    Q2[20:] = np.asarray(dq.mul(Q2[20:], dq.exp(np.full(6, 0.3))))
     f = entry.build(7, causal=True) if entry.windowed else entry.build(7)
     a, b = np.asarray(dqjax.smooth(Q, f)), np.asarray(dqjax.smooth(Q2, f))
-    np.testing.assert_allclose(a[:30], b[:30], atol=1e-12)
+    np.testing.assert_allclose(a[:20], b[:20], atol=1e-12)
+    assert np.abs(a[20:] - b[20:]).max() > 1e-3  # the change does reach the output
 
 
 @pytest.mark.parametrize("entry", WINDOWED, ids=repr)

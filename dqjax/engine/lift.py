@@ -45,6 +45,14 @@ class LocalFit(Protocol):
     ) -> tuple[Array, Array]: ...
 
 
+def _rot_log(rc: tuple, r: tuple) -> tuple:
+    return quat.log_c(quat.mul_c(rc, r))
+
+
+def _difference(t: tuple, u: tuple) -> tuple:
+    return tuple(b - a for a, b in zip(t, u, strict=True))
+
+
 def smooth_block(
     P: Float[Array, "B S 8"],
     Pt: Float[Array, "B S"] | None,
@@ -75,7 +83,7 @@ def smooth_block(
     blend = filt.blend_of(P.dtype)
     if filt.space == "dual":
         x, nbrs = windows.rows(cs, opts.offs, L)
-        X = windows.soa([manifold.log_at_c(x, y) for y in nbrs])  # (W, 6, n)
+        X = windows.per_neighbour(manifold.log_at_c, x, nbrs)  # (W, 6, n)
         pr, pt = filt.fit_blocks(X[:, :3], X[:, 3:], tau, m, bw, opts)
         p = jnp.concatenate([pr * blend[0], pt * blend[1]], axis=0)
         return components.stack(manifold.exp_at_c(x, windows.split_rows(p, (B, L))))
@@ -83,8 +91,8 @@ def smooth_block(
     r, rn = windows.rows(cs[:4], opts.offs, L)
     t, tn = windows.rows(dualquat.translation_c(cs), opts.offs, L)
     rc = quat.conj_c(r)
-    A = windows.soa([quat.log_c(quat.mul_c(rc, y)) for y in rn])
-    T = windows.soa([tuple(a - b for a, b in zip(y, t, strict=True)) for y in tn])
+    A = windows.per_neighbour(_rot_log, rc, rn)
+    T = windows.per_neighbour(_difference, t, tn)
     pr, pt = filt.fit_blocks(A, T, tau, m, bw, opts)
     rot = quat.mul_c(r, quat.exp_c(windows.split_rows(pr * blend[0], (B, L))))
     dt = windows.split_rows(pt * blend[1], (B, L))

@@ -9,8 +9,11 @@ replaced by the nearest end pose and get mask weight ``0`` (a truncated window).
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -24,6 +27,7 @@ __all__ = [
     "pad",
     "rows",
     "soa",
+    "per_neighbour",
     "split_rows",
     "time_offsets",
     "window_for_bandwidth",
@@ -78,6 +82,29 @@ def rows(cs: tuple, offs: tuple[int, ...], length: int) -> tuple[tuple, list[tup
 def soa(rs: list[tuple]) -> Array:
     """``W`` tuples of ``d`` arrays ``(B, L)`` -> ``(W, d, B * L)``."""
     return jnp.stack([jnp.stack([c.reshape(-1) for c in row]) for row in rs])
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def per_neighbour(fn: Callable[[tuple, tuple], tuple], x: tuple, nbrs: list[tuple]) -> Array:
+    """``soa([fn(x, y) for y in nbrs])`` ``(W, d, B * L)``: a componentwise map of each
+    centre ``x`` and each of its neighbours ``nbrs[k]`` (tuples of ``(B, L)`` arrays).
+
+    The value is computed neighbour by neighbour, the fastest form on CPU; its derivatives
+    through one call of ``fn`` over a stacked ``(W, B, L)`` axis, which gives the same
+    numbers from one copy of ``fn``'s graph instead of ``W``: the gradient of the
+    unrolled form compiles several times slower (a giant fused backward pass)."""
+    return soa([fn(x, y) for y in nbrs])
+
+
+@per_neighbour.defjvp
+def _per_neighbour_jvp(fn, primals, tangents):
+    def stacked(x: tuple, nbrs: list[tuple]) -> Array:
+        ys = tuple(jnp.stack(cs) for cs in zip(*nbrs, strict=True))  # d x (W, B, L)
+        out = fn(tuple(c[None] for c in x), ys)
+        W = out[0].shape[0]
+        return jnp.stack([c.reshape(W, -1) for c in out], axis=1)
+
+    return jax.jvp(stacked, primals, tangents)
 
 
 def split_rows(p: Array, shape: tuple[int, ...]) -> tuple:

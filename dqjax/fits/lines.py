@@ -263,7 +263,11 @@ def _init_direction(x: list, ws: list, tr: Array) -> Array:
         - _sum([ws[k] * x[k][i] for k in range(half)])
         for i in range(d)
     ]
-    size = jnp.sqrt(_dot(chord, chord) + tr)
+    # a start only (the converged direction does not depend on it): no derivative, and the
+    # trace clamped, since the one-pass C of identical poses can round to a trace of -1e-47,
+    # whose square root was a NaN start (and a NaN gradient where later code selected past it)
+    chord = [jax.lax.stop_gradient(c) for c in chord]
+    size = jnp.sqrt(jnp.maximum(_dot(chord, chord) + jax.lax.stop_gradient(tr), 0))
     tiny = jnp.finfo(tr.dtype).tiny
     return jnp.stack([c + 1e-3 * size + tiny for c in chord])
 
