@@ -14,8 +14,9 @@ import os
 import pathlib
 
 # XLA's LLVM back end at optimisation level 0: the suite's programs are small and compiled
-# once each, so compile time is nearly all of its time, and level 0 halves it (results are
-# the same IEEE arithmetic; only the generated loops are less optimised). Before jax starts.
+# once each, so compile time is nearly all of its time, and level 0 cuts it by a third to a
+# half (measured: IRLS forward 11.0 -> 7.5 s, dual PCA gradient 25 -> 12 s); results are the
+# same IEEE arithmetic, only the generated loops are less optimised. Before jax starts.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
