@@ -6,11 +6,14 @@ traceback with ``--debug``).
 
 Compiled kernels are kept in JAX's persistent compilation cache, so that a second run does
 not compile again: ``$DQJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/dqjax/jax``, else
-``~/.cache/dqjax/jax``; ``--no-cache`` or ``DQJAX_NO_CACHE=1`` turns it off."""
+``~/.cache/dqjax/jax``; ``--no-cache`` or ``DQJAX_NO_CACHE=1`` turns it off. On CPU the
+kernels are generated with XLA's faster-compiling emitter
+(:func:`dqjax.tools.compilation.fast_compile`; a setting of the flag in ``XLA_FLAGS`` wins)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -114,32 +117,6 @@ def _plot(path: str, data, estimates: dict) -> None:
     print(f"wrote {path}")
 
 
-def cache_dir() -> str | None:
-    """Where the command line keeps JAX's persistent compilation cache (module doc), or
-    ``None`` when ``DQJAX_NO_CACHE`` is set."""
-    if os.environ.get("DQJAX_NO_CACHE", "") not in ("", "0"):
-        return None
-    if os.environ.get("DQJAX_CACHE_DIR"):
-        return os.environ["DQJAX_CACHE_DIR"]
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "dqjax", "jax")
-
-
-def _use_cache(enabled: bool) -> None:
-    path = cache_dir() if enabled else None
-    if path is None:
-        return
-    import jax
-
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError as e:  # a read-only home: run without the cache
-        print(f"dqjax: compilation cache off ({path}: {e.strerror})", file=sys.stderr)
-        return
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-
-
 def _read(path: str, fmt: str | None = None, drop_first: bool = False, times: str | None = None):
     """A trajectory file (:func:`dqjax.io.read`), its first pose dropped if asked."""
     from . import io
@@ -202,7 +179,8 @@ def _make_filter(args: argparse.Namespace, step: float):
 
 
 def _smooth_file(args: argparse.Namespace) -> int:
-    from . import filters, io, smooth
+    from . import io
+    from .engine import stream
 
     out_path = args.output_opt or args.output
     if out_path is None:
@@ -217,6 +195,18 @@ def _smooth_file(args: argparse.Namespace) -> int:
     if args.bandwidth is not None and t is None:
         raise ValueError("--bandwidth is in seconds: it needs timestamps")
     filt, what = _make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
+    bar = stream.progress(f"smoothing {os.path.basename(args.input)}")
+    with contextlib.nullcontext() if args.quiet else bar:
+        out, t_out, what = _smooth_poses(args, f, t, filt, what)
+    fmt = io.write(out_path, t_out, np.asarray(out), args.out_format, like=f, overwrite=args.force)
+    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
+    return 0
+
+
+def _smooth_poses(args: argparse.Namespace, f, t, filt, what: str):
+    """``smooth``'s result for ``dqjax smooth``: the poses, their times and the words."""
+    from . import filters, smooth
+
     t_out = f.t
     if args.at:
         if t is None:
@@ -229,9 +219,7 @@ def _smooth_file(args: argparse.Namespace) -> int:
         what = f"default: {choice}"
     else:
         out = smooth(f.Q, filt, timestamps=t)
-    fmt = io.write(out_path, t_out, np.asarray(out), args.out_format, like=f, overwrite=args.force)
-    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
-    return 0
+    return out, t_out, what
 
 
 def _query_times(path: str) -> np.ndarray:
@@ -259,16 +247,23 @@ def _eval(args: argparse.Namespace) -> int:
     for f, p in ((est, args.estimate), (gt, args.truth)):
         if f.t is None:
             raise ValueError(f"{p}: no timestamps ({f.format}); eval matches samples by time")
+    t_est, Q_est, t_gt, Q_gt = est.t, est.Q, gt.t, gt.Q
+    how = f"matched within {args.tol} s"
+    if args.resample_truth:
+        t_est, Q_est, Q_gt, left = _resample(est, gt, args.resample_truth)
+        t_gt = t_est
+        how = f"GT resampled at EST's times (loess, {args.resample_truth} samples)"
+        how += f", {left} outside GT's span left out" if left else ""
     r = metrics.report(
-        est.t, est.Q, gt.t, gt.Q, align=args.align, delta=args.delta,
+        t_est, Q_est, t_gt, Q_gt, align=args.align, delta=args.delta,
         delta_seconds=args.delta_seconds, tol=args.tol,
     )  # fmt: skip
     if args.json:
-        print(json.dumps(r.as_dict(), indent=2))
+        print(json.dumps({**r.as_dict(), "association": how}, indent=2))
         return 0
     print(
         f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
-        f"({gt.format}, {len(gt.Q)} poses): {r.matched} matched within {args.tol} s, "
+        f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}, "
         f"aligned {r.align}" + (f" (scale {r.scale:.4f})" if r.align == "sim3" else "")
     )
     print(f"{'':<22} {'RMSE':>10} {'mean':>10} {'median':>10} {'max':>10}")
@@ -283,6 +278,28 @@ def _eval(args: argparse.Namespace) -> int:
         print(f"{name:<22} {s.rmse:10.5f} {s.mean:10.5f} {s.median:10.5f} {s.max:10.5f}")
     print("(translation in the files' length unit)")
     return 0
+
+
+def _resample(est, gt, window: int):
+    """The ground truth evaluated at the estimate's timestamps by a degree-2 loess fit over
+    ``window`` samples (``smooth(..., at=)``), instead of the nearest sample: the estimate's
+    samples inside the truth's span, their poses, the truth there, and how many were left
+    out."""
+    from . import filters, smooth
+
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"--resample-truth takes an odd number of samples >= 3, got {window}")
+    if len(gt.Q) < window:
+        raise ValueError(f"--resample-truth {window}: GT has only {len(gt.Q)} poses")
+    inside = (est.t >= gt.t[0]) & (est.t <= gt.t[-1])
+    if inside.sum() < 3:
+        raise ValueError(
+            f"only {int(inside.sum())} estimate samples lie inside GT's time span "
+            f"[{gt.t[0]:.6f}, {gt.t[-1]:.6f}] s; check that both files use the same clock"
+        )
+    t = est.t[inside]
+    ref = smooth(gt.Q, filters.Loess(window, degree=2), timestamps=gt.t, at=t)
+    return t, est.Q[inside], np.asarray(ref), int((~inside).sum())
 
 
 def _plot_files(args: argparse.Namespace) -> int:
@@ -491,6 +508,7 @@ def main(argv: list[str] | None = None) -> int:
         "--extrapolate", action="store_true", help="with --at: allow times outside IN's span"
     )
     s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on a terminal)")
     s.add_argument("--force", action="store_true", help="replace OUT if it exists")
     s.set_defaults(func=_smooth_file)
 
@@ -507,6 +525,16 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")
     e.add_argument(
         "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+    )
+    e.add_argument(
+        "--resample-truth",
+        nargs="?",
+        type=int,
+        const=5,
+        metavar="N",
+        help="evaluate GT at EST's timestamps (a degree-2 loess fit over N samples, default "
+        "5) instead of matching the nearest GT sample within --tol; EST samples outside "
+        "GT's span are left out",
     )
     e.add_argument("--drop-first", action="store_true", help="drop EST's first pose")
     e.add_argument("--json", action="store_true", help="print the figures as JSON")
@@ -584,7 +612,11 @@ def main(argv: list[str] | None = None) -> int:
         args = p.parse_args(argv)
     except SystemExit as e:  # usage errors (2, argparse's message printed) and --help (0)
         return int(e.code or 0)
-    _use_cache(not args.no_cache)
+    from .tools import compilation
+
+    compilation.fast_compile()  # before JAX's first computation
+    if not args.no_cache:
+        compilation.use_cache()
     # a terminated run unwinds (SystemExit), so that a write in progress removes its
     # temporary file; the output is renamed into place only when complete
     main_thread = threading.current_thread() is threading.main_thread()

@@ -13,18 +13,21 @@ from __future__ import annotations
 import os
 import pathlib
 
-# XLA's LLVM back end at optimisation level 0: the suite's programs are small and compiled
-# once each, so compile time is nearly all of its time, and level 0 cuts it by a third to a
-# half (measured: IRLS forward 11.0 -> 7.5 s, dual PCA gradient 25 -> 12 s); results are the
-# same IEEE arithmetic, only the generated loops are less optimised. Before jax starts.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
-    ).strip()
-
-import jax  # noqa: E402
+import jax
 import numpy as np
 import pytest
+
+from dqjax.tools import compilation
+
+# Compile time is nearly all of the suite's time (its programs are small and compiled once
+# each), so XLA's CPU back end generates fusions with its classic emitter
+# (dqjax.tools.compilation.fast_compile: 1.3-2x less compile time, measured; the same
+# results). A setting of the flag in your own XLA_FLAGS wins. The xdist workers inherit the
+# variable from the controller, which sets it; XLA reads it when its backend starts, at the
+# first computation, so it may be set after jax is imported. (LLVM optimisation level 0,
+# which compiled faster still, is not used: with jaxlib 0.10.2 it computed a wrong gradient,
+# 2.4 % off, of a program that level 3 and the eager path compute right.)
+compilation.fast_compile()
 
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")

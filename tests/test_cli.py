@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dqjax import cli, io
+from dqjax import dualquat as dq
+from dqjax import io
 from dqjax.cli import main
+from dqjax.tools import compilation
 from tests.trajectories import truth_and_noisy
 
 
@@ -82,6 +84,33 @@ def test_eval_matches_a_plain_loop(tmp_path, capsys):
     assert out["rpe_t"]["rmse"] == pytest.approx(np.sqrt(np.mean(rt**2)), rel=1e-4)
     assert out["rpe_r"]["rmse"] == pytest.approx(np.degrees(np.sqrt(np.mean(rr**2))), rel=1e-4)
     assert out["rpe_t"]["n"] == len(errs)
+
+
+def test_eval_resamples_the_truth_at_the_estimates_times(tmp_path, capsys):
+    """A 200 Hz ground truth of a screw motion and a 20 Hz estimate halfway between its
+    samples (and beyond its span), displaced by 1 cm: matched to the nearest sample the
+    ATE mixes in 2.5 ms of motion; resampled (loess at the estimate's times) it is the 1 cm
+    and no rotation."""
+    xi = np.array([0.3, 0.2, -0.1, 1.0, -0.5, 0.3])  # 0.75 rad/s, about 2.4 m/s
+    t0 = 1403636579.0
+    tg = np.arange(400) * 0.005  # 2 s
+    te = np.arange(-0.2, 2.3, 0.05) + 0.0025
+    pose = lambda t: np.asarray(dq.exp(t[:, None] * xi))
+    shift = np.array([1.0, 0, 0, 0, 0, 0.005, 0, 0])  # 1 cm along x, in the world
+    io.write_tum(tmp_path / "gt.tum", t0 + tg, pose(tg))
+    io.write_tum(tmp_path / "est.tum", t0 + te, np.asarray(dq.mul(shift, pose(te))))
+    argv = ["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--align", "none"]
+    near = _json(capsys, argv + ["--json"])
+    res = _json(capsys, argv + ["--json", "--resample-truth"])
+    inside = int(np.sum((te >= 0) & (te <= tg[-1])))
+    assert res["matched"] == inside < len(te)
+    assert "resampled" in res["association"] and "left out" in res["association"]
+    assert res["ate_t"]["max"] == pytest.approx(0.01, abs=1e-6)
+    assert res["ate_t"]["rmse"] == pytest.approx(0.01, abs=1e-6)
+    assert res["ate_r"]["max"] < 1e-4  # degrees
+    assert abs(near["ate_t"]["rmse"] - 0.01) > 1e-3 and near["ate_r"]["rmse"] > 0.05
+    assert main(argv + ["--resample-truth", "4"]) == 2
+    assert "odd number" in capsys.readouterr().err
 
 
 def test_eval_alignment_removes_the_frame_and_the_scale(tmp_path, capsys):
@@ -246,16 +275,33 @@ def test_a_run_killed_during_the_write_leaves_the_old_output(tmp_path, sig):
         assert left == []
 
 
+def test_fast_compile_adds_only_flags_this_xla_accepts(tmp_path, monkeypatch):
+    monkeypatch.setenv("DQJAX_CACHE_DIR", str(tmp_path / "c"))
+    # a user's own setting of the flag wins; nothing is added or probed
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    assert compilation.fast_compile() == []
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    # a flag XLA does not know would abort the process: it is tried in a subprocess first
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    assert compilation.fast_compile(("--xla_no_such_flag=1",)) == []
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("xla-flags")]  # cached
+    # a known one is added (this process's XLA has started already: only the variable)
+    monkeypatch.delenv("XLA_FLAGS")
+    assert compilation.fast_compile() == list(compilation.FAST_COMPILE_FLAGS)
+    assert os.environ["XLA_FLAGS"].split() == list(compilation.FAST_COMPILE_FLAGS)
+
+
 @pytest.mark.slow
 def test_the_persistent_compilation_cache(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DQJAX_CACHE_DIR", str(tmp_path / "c"))
-    assert cli.cache_dir() == str(tmp_path / "c")
+    assert compilation.cache_dir() == str(tmp_path / "c")
     monkeypatch.setenv("DQJAX_NO_CACHE", "1")
-    assert cli.cache_dir() is None
+    assert compilation.cache_dir() is None
     monkeypatch.delenv("DQJAX_NO_CACHE")
     monkeypatch.delenv("DQJAX_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
-    assert cli.cache_dir() == os.path.join(str(tmp_path / "x"), "dqjax", "jax")
+    assert compilation.cache_dir() == os.path.join(str(tmp_path / "x"), "dqjax", "jax")
     # a second process finds the first one's kernels
     est, *_ = _files(tmp_path)
     env = dict(os.environ, DQJAX_CACHE_DIR=str(tmp_path / "c"))

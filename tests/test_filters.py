@@ -5,6 +5,8 @@ and gradients against finite differences."""
 
 from __future__ import annotations
 
+import io
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,6 +93,21 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
 
 
+def test_a_streamed_call_reports_its_progress(monkeypatch):
+    """The progress bar of the command line (stream.progress): one update per block, in
+    poses, and the same result. The shapes and blocks of the test above (its kernels)."""
+    Qs = np.stack([curved(np.random.default_rng(4), 30, noise=0.01) for _ in range(6)])
+    f = ENTRIES[0].build(7)
+    monkeypatch.setattr(stream, "CHUNK", 16)
+    plain = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f))
+    log = io.StringIO()
+    with stream.progress("smoothing test", file=log):
+        shown = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f))
+    np.testing.assert_array_equal(shown, plain)
+    text = log.getvalue()
+    assert "smoothing test" in text and "100%" in text and "180/180" in text, text
+
+
 def _learnable(entry, dtype=None):
     """The entry's filter with every leaf in play: a soft window and non-default values."""
     if not entry.windowed:
@@ -123,22 +140,25 @@ TRAJ = {
 }
 
 
+def _perturbed_loss(delta, Q, truth, f):
+    """The loss of the filter's output on the poses ``Q exp(delta)``, against ``truth``."""
+    return _loss(dqjax.smooth(dq.mul(Q, dq.exp(delta)), f), truth)
+
+
+# one jitted gradient for the degenerate-input test and the finite-difference test (12 poses,
+# float64): one compilation per entry serves both
+_grads = jax.jit(jax.grad(_perturbed_loss, argnums=(0, 3)))
+
+
 @pytest.mark.parametrize("entry", ENTRIES, ids=repr)
 def test_gradients_finite_at_degenerate_inputs(dtype, entry):
     """Constant poses, a geodesic, the identity, a turn up to 180 degrees and noise: the
     gradient with respect to the poses and to every leaf is finite (one compilation)."""
     f = _learnable(entry, dtype)
     truth = jnp.asarray(curved(np.random.default_rng(6), 12, noise=0.0), dtype)
-
-    @jax.jit
-    def grads(Q, f):
-        def loss(delta, f):
-            return _loss(dqjax.smooth(dq.mul(Q, dq.exp(delta)), f), truth)
-
-        return jax.grad(loss, argnums=(0, 1))(jnp.zeros((12, 6), dtype), f)
-
+    delta = jnp.zeros((12, 6), dtype)
     for name, make in TRAJ.items():
-        gQ, gf = grads(jnp.asarray(make(), dtype), f)
+        gQ, gf = _grads(delta, jnp.asarray(make(), dtype), truth, f)
         assert isinstance(gf, type(f))
         for leaf in jax.tree_util.tree_leaves((gQ, gf)):
             assert np.all(np.isfinite(leaf)), (name, gf)
@@ -150,18 +170,15 @@ def test_gradients_match_finite_differences(entry):
     """float64: the gradient with respect to the poses (tangent perturbations) and to each
     leaf, against central differences in random directions."""
     rng = np.random.default_rng(7)
-    truth, Q = truth_and_noisy(rng, 14, noise=0.01, speed=0.06)
+    truth, Q = (jnp.asarray(x) for x in truth_and_noisy(rng, 12, noise=0.01, speed=0.06))
     f = _learnable(entry, np.float64)
-
-    @jax.jit
-    def loss(delta, f):
-        return _loss(dqjax.smooth(dq.mul(jnp.asarray(Q), dq.exp(delta)), f), jnp.asarray(truth))
-
-    delta = np.zeros((14, 6))
-    gd, gf = jax.jit(jax.grad(loss, argnums=(0, 1)))(delta, f)
+    loss = jax.jit(_perturbed_loss)
+    delta = np.zeros((12, 6))
+    gd, gf = _grads(delta, Q, truth, f)
     eps = 1e-6
     u = rng.normal(size=delta.shape)
-    fd = (float(loss(delta + eps * u, f)) - float(loss(delta - eps * u, f))) / (2 * eps)
+    fd = float(loss(delta + eps * u, Q, truth, f)) - float(loss(delta - eps * u, Q, truth, f))
+    fd /= 2 * eps
     np.testing.assert_allclose(np.sum(np.asarray(gd) * u), fd, rtol=1e-5, atol=1e-10)
     for name in f.leaf_names:
         x = np.asarray(getattr(f, name))
@@ -170,7 +187,7 @@ def test_gradients_match_finite_differences(entry):
             u = np.tril(u)
 
         def step(s, name=name, x=x, u=u):
-            return float(loss(delta, f.replace(**{name: jnp.asarray(x + s * u)})))
+            return float(loss(delta, Q, truth, f.replace(**{name: jnp.asarray(x + s * u)})))
 
         fd = (step(eps) - step(-eps)) / (2 * eps)
         got = float(np.sum(np.asarray(getattr(gf, name)) * u))
@@ -179,7 +196,10 @@ def test_gradients_match_finite_differences(entry):
             # loess's blocks fitted apart are invariant to it
             assert abs(got) < 1e-9 and abs(fd) < 1e-6
             continue
-        np.testing.assert_allclose(got, fd, rtol=1e-5, atol=1e-10, err_msg=name)
+        # 5e-5: the eigenvector's derivative is the implicit one of the converged direction,
+        # regularised by 1e-6 trace(C) (fits/lines.top_eigvec), a relative bias of 1e-6 over
+        # the eigen-gap (1.6e-5 seen for PCA's log_scale at these poses)
+        np.testing.assert_allclose(got, fd, rtol=5e-5, atol=1e-10, err_msg=name)
         assert abs(fd) > 1e-9, name  # the leaf does move the loss
 
 

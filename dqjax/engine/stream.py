@@ -5,7 +5,10 @@ through one compiled kernel (concrete input).
 
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+import contextvars
+from collections.abc import Iterator
+from typing import IO, Any
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +17,7 @@ from jaxtyping import Array, Float
 from . import windows
 from .lift import LocalFit, Opts, smooth_block
 
-__all__ = ["CHUNK", "run"]
+__all__ = ["CHUNK", "progress", "run"]
 
 # Windows per block when streaming concrete input: small enough for the working set of
 # the kernel (the (19, 6, CHUNK) tangent coordinates and the per-neighbour weights) to stay
@@ -52,6 +55,24 @@ def _block(
     return smooth_block(blk, tblk, m, filt, bw, opts)
 
 
+_PROGRESS: contextvars.ContextVar[tuple[str, IO[str] | None] | None] = contextvars.ContextVar(
+    "dqjax_stream_progress", default=None
+)
+
+
+@contextlib.contextmanager
+def progress(desc: str = "smoothing", file: IO[str] | None = None) -> Iterator[None]:
+    """Within this context a streamed call of more than one block shows a progress bar
+    (tqdm, in poses) as its blocks complete; each block is then waited for before the next
+    is dispatched. On ``file`` when given, else on stderr and only when stderr is a
+    terminal. (The command line's ``smooth`` uses it; ``--quiet`` turns it off.)"""
+    token = _PROGRESS.set((desc, file))
+    try:
+        yield
+    finally:
+        _PROGRESS.reset(token)
+
+
 _block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "opts"))
 
 
@@ -85,5 +106,22 @@ def run(
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
     block = lambda i, j: _block_jit(P, Pt, i * gb, j * L, *args, n=n, gb=gb, L=L, opts=opts)
-    out = [jnp.concatenate([block(i, j) for j in range(na)], axis=1) for i in range(nb)]
+    bar = _PROGRESS.get()
+    if bar is None or nb * na < 2:
+        out = [jnp.concatenate([block(i, j) for j in range(na)], axis=1) for i in range(nb)]
+    else:
+        from tqdm.auto import tqdm
+
+        desc, file = bar
+        out = []
+        with tqdm(
+            total=b * n, desc=desc, unit="pose", unit_scale=True, file=file,
+            disable=None if file is None else False,
+        ) as pb:  # fmt: skip
+            for i in range(nb):
+                row = []
+                for j in range(na):
+                    row.append(block(i, j).block_until_ready())
+                    pb.update(min(gb, b - i * gb) * min(L, n - j * L))
+                out.append(jnp.concatenate(row, axis=1))
     return jnp.concatenate(out, axis=0)[:b, :n].reshape(shape)

@@ -25,9 +25,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["LineFit", "fit_line", "irls_line", "top_eigvec", "ksum", "masked_mean"]
+__all__ = ["LineFit", "fit_line", "irls_line", "top_eigvec", "ksum", "masked_mean", "moments"]
 
 # Power iteration budget: (squarings of C, matrix-vector steps). A squaring costs as much as
 # six steps, so plain steps are cheaper up to powers of about 40. A cold start (the first fit,
@@ -52,9 +53,18 @@ def _sum(xs) -> Array:
     return functools.reduce(operator.add, xs)
 
 
+@jax.custom_jvp
 def ksum(a: Array) -> Array:
-    """Sum over the leading (small, static) axis as unrolled adds."""
+    """Sum over the leading (small, static) axis as unrolled adds; its derivative is the
+    plain reduction (one op, whose transpose is one broadcast: differentiating the unrolled
+    form gives ``W`` slices, each transposed into a zero-padded full-size array)."""
     return _sum([a[k] for k in range(a.shape[0])])
+
+
+@ksum.defjvp
+def _ksum_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
+    (a,), (da,) = primals, tangents
+    return ksum(a), jnp.sum(da, axis=0)
 
 
 def masked_mean(x: Float[Array, "W n"], m: Float[Array, "W n"]) -> Float[Array, " n"]:
@@ -272,6 +282,46 @@ def _init_direction(x: list, ws: list, tr: Array) -> Array:
     return jnp.stack([c + 1e-3 * size + tiny for c in chord])
 
 
+def _moments_unrolled(Z: Array, w: Array) -> tuple[Array, Array, Array]:
+    W, d = Z.shape[0], Z.shape[1]
+    x = [[Z[k, i] for i in range(d)] for k in range(W)]
+    ws = [w[k] for k in range(W)]
+    s1 = [_sum([ws[k] * x[k][i] for k in range(W)]) for i in range(d)]
+    s2 = [[None] * d for _ in range(d)]
+    for i in range(d):
+        for j in range(i, d):
+            s2[i][j] = s2[j][i] = _sum([ws[k] * x[k][i] * x[k][j] for k in range(W)])
+    return _sum(ws), jnp.stack(s1), jnp.stack([jnp.stack(row) for row in s2])
+
+
+def _moments_stacked(Z: Array, w: Array) -> tuple[Array, Array, Array]:
+    d = Z.shape[1]
+    wz = w[:, None] * Z
+    iu, ju = np.triu_indices(d)  # the upper triangle only, then mirrored
+    tri = jnp.sum(wz[:, iu] * Z[:, ju], 0)  # (d (d + 1) / 2, n)
+    pos = np.zeros((d, d), int)
+    pos[iu, ju] = pos[ju, iu] = np.arange(len(iu))
+    return jnp.sum(w, 0), jnp.sum(wz, 0), tri[pos.ravel()].reshape((d, d) + tri.shape[1:])
+
+
+@jax.custom_jvp
+def moments(
+    Z: Float[Array, "W d n"], w: Float[Array, "W n"]
+) -> tuple[Float[Array, " n"], Float[Array, "d n"], Float[Array, "d d n"]]:
+    """The weighted moments of each point set: ``sum_k w_k``, ``sum_k w_k Z_k`` and
+    ``sum_k w_k Z_k Z_k^T``. The value is written out over the ``(n,)`` slices (module
+    doc); the derivatives go through the same sums as reductions over the stacked ``W``
+    axis, the same numbers from a graph whose size does not grow with ``W`` (differentiating
+    the written-out form transposes each of its ``W d`` slices into a zero-padded full-size
+    array)."""
+    return _moments_unrolled(Z, w)
+
+
+@moments.defjvp
+def _moments_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Array]):
+    return moments(*primals), jax.jvp(_moments_stacked, primals, tangents)[1]
+
+
 def fit_line(
     Z: Float[Array, "W d n"],
     w: Float[Array, "W n"],
@@ -288,20 +338,19 @@ def fit_line(
     only, which do not move the top eigenvector beyond rounding.
     """
     W, d = Z.shape[0], Z.shape[1]
-    x = [[Z[k, i] for i in range(d)] for k in range(W)]
-    ws = [w[k] for k in range(W)]
-    sw = _sum(ws)
+    sw, s1, s2 = moments(Z, w)
     inv = 1 / jnp.where(sw > 0, sw, 1)
-    mu = [_sum([ws[k] * x[k][i] for k in range(W)]) * inv for i in range(d)]
+    mu = [s1[i] * inv for i in range(d)]
     C = [[None] * d for _ in range(d)]
     for i in range(d):
         for j in range(i, d):
-            m2 = _sum([ws[k] * x[k][i] * x[k][j] for k in range(W)]) * inv
-            C[i][j] = C[j][i] = m2 - mu[i] * mu[j]
+            C[i][j] = C[j][i] = s2[i, j] * inv - mu[i] * mu[j]
     Ca = jnp.stack([jnp.stack(row) for row in C])
     mu_a = jnp.stack(mu)
     if v0 is None:
-        v0 = _init_direction(x, ws, _trace(C) * sw)
+        Zs, ws = jax.lax.stop_gradient(Z), jax.lax.stop_gradient(w)  # a start (see there)
+        x = [[Zs[k, i] for i in range(d)] for k in range(W)]
+        v0 = _init_direction(x, [ws[k] for k in range(W)], _trace(C) * sw)
         v = top_eigvec(Ca, v0, *_budget(cold, Z.dtype))
     else:
         v = top_eigvec(Ca, v0, *_budget(WARM, Z.dtype))
