@@ -2,8 +2,7 @@
 kernel with this folder as the working directory; they are marked slow (deselect with
 ``-m "not slow"`` while working). The kernels inherit the environment, so they share the
 persistent compilation cache of the test suite (tests/conftest.py): ``.jax_cache/``, and its
-``XLA_FLAGS`` (XLA's classic CPU fusion emitter, which compiles faster and runs no
-slower)."""
+``XLA_FLAGS`` (XLA's classic CPU fusion emitter, which compiles faster)."""
 
 from __future__ import annotations
 

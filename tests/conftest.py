@@ -21,7 +21,7 @@ from dqjax.tools import compilation
 
 # Compile time is nearly all of the suite's time (its programs are small and compiled once
 # each), so XLA's CPU back end generates fusions with its classic emitter
-# (dqjax.tools.compilation.fast_compile: 1.3-2x less compile time, measured; the same
+# (dqjax.tools.compilation.fast_compile: 1.0-2x less compile time, measured; the same
 # results). A setting of the flag in your own XLA_FLAGS wins. The xdist workers inherit the
 # variable from the controller, which sets it; XLA reads it when its backend starts, at the
 # first computation, so it may be set after jax is imported. (LLVM optimisation level 0,
