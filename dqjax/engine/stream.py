@@ -107,21 +107,26 @@ def run(
     args = (filt, weights, bw)
     block = lambda i, j: _block_jit(P, Pt, i * gb, j * L, *args, n=n, gb=gb, L=L, opts=opts)
     bar = _PROGRESS.get()
-    if bar is None or nb * na < 2:
-        out = [jnp.concatenate([block(i, j) for j in range(na)], axis=1) for i in range(nb)]
-    else:
+    pb = None
+    if bar is not None and nb * na > 1:
         from tqdm.auto import tqdm
 
         desc, file = bar
-        out = []
-        with tqdm(
+        pb = tqdm(
             total=b * n, desc=desc, unit="pose", unit_scale=True, file=file,
             disable=None if file is None else False,
-        ) as pb:  # fmt: skip
-            for i in range(nb):
-                row = []
-                for j in range(na):
-                    row.append(block(i, j).block_until_ready())
-                    pb.update(min(gb, b - i * gb) * min(L, n - j * L))
-                out.append(jnp.concatenate(row, axis=1))
+        )  # fmt: skip
+
+    def done(i: int, j: int) -> Array:
+        r = block(i, j)
+        if pb is not None:  # the bar shows completed blocks
+            r.block_until_ready()
+            pb.update(min(gb, b - i * gb) * min(L, n - j * L))
+        return r
+
+    try:
+        out = [jnp.concatenate([done(i, j) for j in range(na)], axis=1) for i in range(nb)]
+    finally:
+        if pb is not None:
+            pb.close()
     return jnp.concatenate(out, axis=0)[:b, :n].reshape(shape)

@@ -348,9 +348,8 @@ def fit_line(
     Ca = jnp.stack([jnp.stack(row) for row in C])
     mu_a = jnp.stack(mu)
     if v0 is None:
-        Zs, ws = jax.lax.stop_gradient(Z), jax.lax.stop_gradient(w)  # a start (see there)
-        x = [[Zs[k, i] for i in range(d)] for k in range(W)]
-        v0 = _init_direction(x, [ws[k] for k in range(W)], _trace(C) * sw)
+        x = [[Z[k, i] for i in range(d)] for k in range(W)]
+        v0 = _init_direction(x, [w[k] for k in range(W)], _trace(C) * sw)
         v = top_eigvec(Ca, v0, *_budget(cold, Z.dtype))
     else:
         v = top_eigvec(Ca, v0, *_budget(WARM, Z.dtype))
