@@ -31,9 +31,8 @@ class Entry:
 
 
 def _line(cls: type, method: str, space: str, **extra: Any) -> Entry:
-    # IRLS at 3 reweighting steps by default here: each configuration compiles its own
-    # unrolled kernel, and 10 steps cost several times the compile time (one oracle
-    # configuration keeps the default 10)
+    # IRLS at 3 reweighting steps by default here: the plain-loop oracle's time grows with
+    # the steps (one oracle configuration keeps the default 10)
     base = {"iters": 3} if method == "irls" else {}
     return Entry(
         f"{method}-{space}",

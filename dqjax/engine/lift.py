@@ -28,7 +28,6 @@ class Opts(NamedTuple):
 
     offs: tuple[int, ...]  # the gathered window's neighbour offsets
     timed: bool = False  # timestamps given
-    unroll: bool = False  # unroll iterations (the compiled forward-only streaming path)
     placed: bool = True  # False: the paper's projection is known to be asked for (placement 0)
     plain_prior: bool = False  # True: the metric is known to be the default D = I (relative)
 

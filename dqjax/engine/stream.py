@@ -25,13 +25,6 @@ __all__ = ["CHUNK", "progress", "run"]
 # poses/s at 2^16, 200-240k at 2^11-2^13; dual PCA 0.86M at 2^16, 1.2M at 2^13.
 CHUNK = 1 << 13
 
-# Iterations (IRLS, the robust loess steps) are unrolled in the streamed kernel only for
-# inputs of at least this many windows. Unrolling doubles the compile time (dual IRLS, window
-# 19, 2-core CPU: 52-56 s against 25-28 s), which a small input never repays; what it buys at
-# run time was measured once as the README's 2.1e5 poses/s, but on 2026-12-16 (200,000 poses,
-# the same machine, busier) the loop ran at 7.8e4 poses/s and the unrolled kernel at 5.8e4.
-UNROLL_MIN = 1 << 16
-
 
 def _block(
     P: Array,
@@ -97,7 +90,6 @@ def run(
         m = windows.mask(n, opts.offs, weights, Q.dtype)
         Pt = None if tf is None else windows.pad(tf, lo, hi)
         return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, bw, opts).reshape(shape)
-    opts = opts._replace(unroll=b * n >= UNROLL_MIN)
     L = min(n, CHUNK)
     gb = min(b, max(1, CHUNK // L))
     nb, na = -(-b // gb), -(-n // L)

@@ -9,11 +9,9 @@ replaced by the nearest end pose and get mask weight ``0`` (a truncated window).
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -84,27 +82,15 @@ def soa(rs: list[tuple]) -> Array:
     return jnp.stack([jnp.stack([c.reshape(-1) for c in row]) for row in rs])
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def per_neighbour(fn: Callable[[tuple, tuple], tuple], x: tuple, nbrs: list[tuple]) -> Array:
     """``soa([fn(x, y) for y in nbrs])`` ``(W, d, B * L)``: a componentwise map of each
-    centre ``x`` and each of its neighbours ``nbrs[k]`` (tuples of ``(B, L)`` arrays).
-
-    The value is computed neighbour by neighbour, the fastest form on CPU; its derivatives
-    through one call of ``fn`` over a stacked ``(W, B, L)`` axis, which gives the same
-    numbers from one copy of ``fn``'s graph instead of ``W``: the gradient of the
-    unrolled form compiles several times slower (a giant fused backward pass)."""
-    return soa([fn(x, y) for y in nbrs])
-
-
-@per_neighbour.defjvp
-def _per_neighbour_jvp(fn, primals, tangents):
-    def stacked(x: tuple, nbrs: list[tuple]) -> Array:
-        ys = tuple(jnp.stack(cs) for cs in zip(*nbrs, strict=True))  # d x (W, B, L)
-        out = fn(tuple(c[None] for c in x), ys)
-        W = out[0].shape[0]
-        return jnp.stack([c.reshape(W, -1) for c in out], axis=1)
-
-    return jax.jvp(stacked, primals, tangents)
+    centre ``x`` and each of its neighbours ``nbrs[k]`` (tuples of ``(B, L)`` arrays), as one
+    call of ``fn`` over a stacked ``(W, B, L)`` axis: one copy of ``fn``'s graph, not ``W``
+    (the compile time of the whole filter was nearly proportional to the number of copies)."""
+    ys = tuple(jnp.stack(cs) for cs in zip(*nbrs, strict=True))  # d x (W, B, L)
+    out = fn(tuple(c[None] for c in x), ys)
+    W = out[0].shape[0]
+    return jnp.stack([c.reshape(W, -1) for c in out], axis=1)
 
 
 def split_rows(p: Array, shape: tuple[int, ...]) -> tuple:

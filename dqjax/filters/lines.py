@@ -149,4 +149,4 @@ class IRLS(WPCA):
         self._set(iters=int(iters), delta=float(delta))
 
     def _line(self, Z: Array, w0: Array, m: Array, opts: Opts) -> lines.LineFit:
-        return lines.irls_line(Z, w0, m, self.iters, self.delta, opts.unroll)
+        return lines.irls_line(Z, w0, m, self.iters, self.delta)

@@ -204,11 +204,14 @@ def fit(
         ]
         return sum(vals) / len(vals)
 
+    # the loss and its gradient, and the update, compiled apart: the last filter's loss on the
+    # whole batch is then one more call of the first (no compilation of the loss alone)
+    value_and_grad = jax.jit(jax.value_and_grad(total))
+
     @jax.jit
-    def step(f, opt_state, idx):
-        val, g = jax.value_and_grad(total)(f, idx)
+    def update(f, opt_state, g):
         updates, opt_state = optimizer.update(g, opt_state, f)
-        return optax.apply_updates(f, updates).project(), opt_state, val
+        return optax.apply_updates(f, updates).project(), opt_state
 
     opt_state = optimizer.init(filt)
     hist: list[float] = []
@@ -225,7 +228,8 @@ def fit(
             idx = jax.random.choice(sub, B, (min(batch_size, B),), replace=False)
         else:
             idx = None  # every trajectory (concrete timestamps: the window can follow them)
-        new, opt_state, val = step(filt, opt_state, idx)
+        val, g = value_and_grad(filt, idx)
+        new, opt_state = update(filt, opt_state, g)
         val = float(val)  # waits for the step
         secs.append(time.perf_counter() - t0)
         if not np.isfinite(val):
@@ -241,7 +245,10 @@ def fit(
             bar.set_postfix(post)
     if bar is not None:
         bar.close()
-    hist.append(float(jax.jit(total, static_argnums=1)(filt, None)))
+    if batch_size is None:
+        hist.append(float(value_and_grad(filt, None)[0]))
+    else:  # the steps saw minibatches: the whole batch is another program
+        hist.append(float(jax.jit(total, static_argnums=1)(filt, None)))
     return FitResult(filt, np.asarray(hist), np.asarray(secs))
 
 
