@@ -108,9 +108,8 @@ def test_cholesky_solve_matches_numpy(dtype, d):
     ref = np.linalg.solve(M, b[..., None])[..., 0]
     Mj = jnp.asarray(np.moveaxis(M, 0, -1), dtype)
     floor = jnp.full((n,), 1e-3, dtype)  # below the smallest eigenvalue (0.1)
-    L, ok = pca._cholesky([[Mj[i, j] for j in range(d)] for i in range(d)], floor)
-    x = pca._cholesky_solve(L, [jnp.asarray(b[:, i], dtype) for i in range(d)])
-    x = np.stack([np.asarray(xi) for xi in x], -1)
+    L, ok = pca._cholesky(Mj, floor)
+    x = np.asarray(pca._cholesky_solve(L, jnp.asarray(b.T, dtype))).T  # (n, d)
     assert x.dtype == dtype
     np.testing.assert_array_equal(np.asarray(ok), np.arange(n) < n - 1)
     assert np.all(np.isfinite(x[:-1]))
