@@ -24,7 +24,6 @@ __all__ = [
     "mask",
     "pad",
     "rows",
-    "soa",
     "per_neighbour",
     "split_rows",
     "time_offsets",
@@ -77,13 +76,8 @@ def rows(cs: tuple, offs: tuple[int, ...], length: int) -> tuple[tuple, list[tup
     return centre, nbrs
 
 
-def soa(rs: list[tuple]) -> Array:
-    """``W`` tuples of ``d`` arrays ``(B, L)`` -> ``(W, d, B * L)``."""
-    return jnp.stack([jnp.stack([c.reshape(-1) for c in row]) for row in rs])
-
-
 def per_neighbour(fn: Callable[[tuple, tuple], tuple], x: tuple, nbrs: list[tuple]) -> Array:
-    """``soa([fn(x, y) for y in nbrs])`` ``(W, d, B * L)``: a componentwise map of each
+    """``fn(x, y)`` for every neighbour ``y``, ``(W, d, B * L)``: a componentwise map of each
     centre ``x`` and each of its neighbours ``nbrs[k]`` (tuples of ``(B, L)`` arrays), as one
     call of ``fn`` over a stacked ``(W, B, L)`` axis: one copy of ``fn``'s graph, not ``W``
     (the compile time of the whole filter was nearly proportional to the number of copies)."""
