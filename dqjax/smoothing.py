@@ -61,9 +61,11 @@ def smooth(
     Inside ``jit``/``vmap``/``grad`` only shapes and static settings are checked.
 
     Called on concrete arrays with a concrete filter, ``smooth`` compiles its kernel once per
-    filter configuration (cached) and streams the windows through it in blocks of about
-    8,192, which keeps the working set in cache. Inside the caller's ``jit``/``grad`` it is
-    one traced computation.
+    filter configuration and block shape (cached) and streams the windows through it in
+    blocks of up to 8,192, which keeps the working set in cache. A block's length is rounded
+    up (powers of two to 1,024, then multiples of 1,024; :func:`dqjax.engine.stream.layout`),
+    so sequences of nearby lengths share one compilation. Inside the caller's
+    ``jit``/``grad`` it is one traced computation.
     """
     if method is not None or options:
         if filt is not None:

@@ -93,6 +93,45 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
 
 
+def test_stream_layout_rounds_the_block_up_to_a_bucket():
+    """Block lengths: powers of two (at least 32) to 1,024, then multiples of 1,024, at
+    most CHUNK, of an equal share of a long sequence; an equal share of the batch."""
+    assert [stream.bucket(n) for n in (1, 30, 32, 33, 600, 1024, 1025, 5000, 9000)] == [
+        32, 32, 32, 64, 1024, 1024, 2048, 5120, stream.CHUNK,
+    ]  # fmt: skip
+    for n, b in [(30, 9), (1000, 9), (10_000, 1), (10_000, 9), (100_000, 3), (200, 100)]:
+        L, gb = stream.layout(n, b)
+        na, nb = -(-n // L), -(-b // gb)
+        assert L in (stream.bucket(L), stream.CHUNK) and L <= stream.CHUNK
+        assert (na - 1) * L < n <= na * L and (nb - 1) * gb < b <= nb * gb
+        assert gb * L <= max(stream.CHUNK, L)
+    assert stream.layout(10_000, 9) == (5120, 1)  # two blocks of 5,120, not 2 x 8,192
+    assert stream.layout(1000, 9) == (1024, 5)  # two blocks of 5 sequences, not 8 + 1
+
+
+def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
+    """Streamed calls compile the block kernel per block shape, not per sequence length:
+    40 and 57 poses (one bucket of 64) compile it at most once (not at all when an earlier
+    test compiled it), and both equal the plain per-window loop."""
+    names = []
+
+    def listener(event, secs, fun_name=None, **kw):
+        if event.endswith("backend_compile_duration"):
+            names.append(str(fun_name))
+
+    entry = ENTRIES[0]
+    f = entry.build(5)
+    Q = curved(np.random.default_rng(11), 57, noise=0.01)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        outs = [np.asarray(dqjax.smooth(Q[:n], f)) for n in (40, 57)]
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert sum("_block" in n for n in names) <= 1, names
+    for out, n in zip(outs, (40, 57), strict=True):
+        np.testing.assert_allclose(pose_mats(out), entry.oracle(Q[:n], 5), atol=1e-8)
+
+
 def test_a_streamed_call_reports_its_progress(monkeypatch):
     """The progress bar of the command line (stream.progress): one update per block, in
     poses, and the same result. The shapes and blocks of the test above (its kernels)."""

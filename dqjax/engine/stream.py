@@ -17,7 +17,7 @@ from jaxtyping import Array, Float
 from . import windows
 from .lift import LocalFit, Opts, smooth_block
 
-__all__ = ["CHUNK", "progress", "run"]
+__all__ = ["CHUNK", "bucket", "layout", "progress", "run"]
 
 # Windows per block when streaming concrete input: small enough for the working set of
 # the kernel (the (19, 6, CHUNK) tangent coordinates and the per-neighbour weights) to stay
@@ -27,24 +27,21 @@ CHUNK = 1 << 13
 
 
 def _block(
-    P: Array,
-    Pt: Array | None,
-    b0: Any,
+    blk: Array,
+    tblk: Array | None,
     a0: Any,
     filt: LocalFit,
     weights: Array,
     bw: Array | None,
-    n: int,
-    gb: int,
+    n: Any,
     L: int,
     opts: Opts,
 ) -> Array:
-    """One block of a streamed call: trajectories ``b0 .. b0 + gb``, centres ``a0 .. a0 + L``."""
-    lo, hi = windows.reach(opts.offs)
-    size = L + lo + hi
-    blk = jax.lax.dynamic_slice(P, (b0, a0, 0), (gb, size, 8))
-    tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
-    m = windows.mask(n, opts.offs, weights, P.dtype, a0, L)
+    """One block of a streamed call: the padded poses ``blk`` ``(gb, L + lo + hi, 8)`` (and
+    timestamps) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses. ``a0`` and
+    ``n`` are traced and the block is sliced by the caller, so that one compiled kernel
+    serves every block, batch size and sequence length with the same block shape."""
+    m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L)
     return smooth_block(blk, tblk, m, filt, bw, opts)
 
 
@@ -66,7 +63,30 @@ def progress(desc: str = "smoothing", file: IO[str] | None = None) -> Iterator[N
         _PROGRESS.reset(token)
 
 
-_block_jit = jax.jit(_block, static_argnames=("n", "gb", "L", "opts"))
+_block_jit = jax.jit(_block, static_argnames=("L", "opts"))
+
+
+def bucket(n: int) -> int:
+    """The block length of a streamed sequence of ``n`` poses: the next power of two (at
+    least 32) up to 1,024, then the next multiple of 1,024, at most :data:`CHUNK`. The
+    kernel is compiled per block length, not per sequence length, so sequences of nearby
+    lengths share one compilation (the padding costs at most as much again below 1,024
+    poses, at most half as much again above)."""
+    if n <= 1024:
+        L = max(32, 1 << (max(n, 1) - 1).bit_length())
+    else:
+        L = -(-n // 1024) * 1024
+    return min(L, CHUNK)
+
+
+def layout(n: int, b: int = 1) -> tuple[int, int]:
+    """The streamed blocks of ``b`` sequences of ``n`` poses: ``(L, gb)``, centres per block
+    along the sequence (:func:`bucket` of an equal share of the sequence, so that 10,000
+    poses are two blocks of 5,120, not of 8,192) and sequences per block (an equal share
+    of the batch, so that 9 sequences of 1,000 are two blocks of 5, not of 8)."""
+    L = bucket(-(-n // -(-n // CHUNK)))
+    most = max(1, CHUNK // L)
+    return L, -(-b // -(-b // most))
 
 
 def run(
@@ -90,14 +110,21 @@ def run(
         m = windows.mask(n, opts.offs, weights, Q.dtype)
         Pt = None if tf is None else windows.pad(tf, lo, hi)
         return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, bw, opts).reshape(shape)
-    L = min(n, CHUNK)
-    gb = min(b, max(1, CHUNK // L))
+    L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
-    block = lambda i, j: _block_jit(P, Pt, i * gb, j * L, *args, n=n, gb=gb, L=L, opts=opts)
+    length = jnp.asarray(n, jnp.int32)
+    size = L + lo + hi
+
+    def block(i: int, j: int) -> Array:
+        b0, a0, z = (jnp.asarray(k, jnp.int32) for k in (i * gb, j * L, 0))
+        blk = jax.lax.dynamic_slice(P, (b0, a0, z), (gb, size, 8))
+        tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
+        return _block_jit(blk, tblk, a0, *args, length, L=L, opts=opts)
+
     bar = _PROGRESS.get()
     pb = None
     if bar is not None and nb * na > 1:

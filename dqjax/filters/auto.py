@@ -40,6 +40,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
+from ..engine import stream
 from ..engine.data import prepare
 from ..geometry import dualquat
 from .base import Filter
@@ -242,15 +243,32 @@ class Auto(Filter):
                 BlockChoice(smoothed, float(bws[k]), noise, reason, bws, scores[b], ses[b])
             )
             rows.append(k)
-        full = base.run(Qk, tk, True)
-        r = full[rows[0], :, :4] if blocks[0].smoothed else Q[:, :4]
-        tr = dualquat.translation(full[rows[1]] if blocks[1].smoothed else Q)
+        chosen = [k for k, b in zip(rows, blocks, strict=True) if b.smoothed]
+        fits = self._full_fits(base, Qk, tk, chosen)
+        r = fits[rows[0]][:, :4] if blocks[0].smoothed else Q[:, :4]
+        tr = dualquat.translation(fits[rows[1]] if blocks[1].smoothed else Q)
         out = dualquat.from_rt(r, tr)
         filt = base.replace(
             bandwidth=np.asarray([blocks[0].bandwidth, blocks[1].bandwidth], Q.dtype),
             blend=np.asarray([float(blocks[0].smoothed), float(blocks[1].smoothed)], Q.dtype),
         )
         return Choice(filt, blocks[0], blocks[1], step), out
+
+    @staticmethod
+    def _full_fits(base: Loess, Qk: Array, tk: np.ndarray, rows: list[int]) -> dict[int, Array]:
+        """The fits ``(N, 8)`` at the chosen half-widths ``rows`` (none when no block is
+        smoothed): only those rows where the streamed kernel of the leave-one-out call
+        serves them as well (one trajectory per block, long sequences), else every row in
+        that kernel's batch (short sequences, where a new batch size would cost a
+        compilation and the rows cost little)."""
+        sel = sorted(set(rows))
+        if not sel:
+            return {}
+        if stream.layout(Qk.shape[1], len(sel))[1] == stream.layout(Qk.shape[1], len(Qk))[1]:
+            out = base.run(Qk[np.asarray(sel)], tk[np.asarray(sel)], True)
+            return {k: out[i] for i, k in enumerate(sel)}
+        out = base.run(Qk, tk, True)
+        return {k: out[k] for k in sel}
 
     def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
         if not concrete or (t is not None and not is_concrete(t)):

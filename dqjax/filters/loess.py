@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window
+from ..checks import check_window, is_concrete
 from ..engine import query, windows
 from ..engine.lift import Opts
 from ..fits import loess, prior
@@ -156,12 +156,8 @@ class Loess(Windowed):
         weights = jnp.ones(len(offs), Q.dtype)
         bw = self.kernel_halfwidth(t, Q.dtype)
         opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
-
-        def one(q: Array, tt: Array, s: Array) -> Any:
-            f = lambda s: query.at(q, tt, s, self, weights, bw, opts)
-            return query.body_twist(f, s) if twist else f(s)
-
-        return jax.vmap(one)(Q, t, tq)
+        concrete = self.is_concrete() and all(is_concrete(x) for x in (Q, t, tq))
+        return (_at_jit if concrete else _at)(Q, t, tq, self, weights, bw, opts, twist)
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
@@ -216,3 +212,19 @@ class Loess(Windowed):
         if self.space == "dual":
             pt = pt / inv
         return pr, pt
+
+
+def _at(
+    Q: Array, t: Array, tq: Array, filt: Loess, weights: Array, bw: Array, opts: Opts, twist: bool
+) -> Array | tuple[Array, Array]:
+    """:meth:`Loess.at` for each trajectory of the batch (one compiled kernel per shape and
+    setting, as the streamed smoothing has; inside a caller's trace it is inlined)."""
+
+    def one(q: Array, tt: Array, s: Array) -> Any:
+        f = lambda s: query.at(q, tt, s, filt, weights, bw, opts)
+        return query.body_twist(f, s) if twist else f(s)
+
+    return jax.vmap(one)(Q, t, tq)
+
+
+_at_jit = jax.jit(_at, static_argnames=("opts", "twist"))

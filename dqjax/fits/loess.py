@@ -13,8 +13,11 @@ an outlier at the centre gets a large residual and (bisquare) no weight.
 
 from __future__ import annotations
 
+from typing import Any
+
+import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from .lines import ksum
 
@@ -32,24 +35,60 @@ def tricube(u: Array) -> Array:
     return (1 - a**3) ** 3
 
 
-def masked_median(x: Float[Array, "W n"], valid: Float[Array, "W n"]) -> Float[Array, " n"]:
-    """Median over the leading axis of the entries where ``valid`` (0 where none is)."""
-    big = jnp.finfo(x.dtype).max
-    s = jnp.sort(jnp.where(valid, x, big), axis=0)
+def _order_key(x: Array) -> Array:
+    """Integers that sort as the floats ``x`` do (their bits, the negatives' magnitude bits
+    flipped): an integer sort is several times faster than XLA's float sort, whose
+    comparator orders NaNs and signed zeros. The map is its own inverse."""
+    it = jnp.int32 if x.dtype.itemsize == 4 else jnp.int64
+    b = x if x.dtype == it else jax.lax.bitcast_convert_type(x, it)
+    return b ^ ((b >> (8 * x.dtype.itemsize - 1)) & jnp.iinfo(it).max)
+
+
+def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
+    """The order keys of ``x`` (the largest key where not ``valid``), the keys of the two
+    middle entries ``(n,)`` and the count of valid entries."""
+    k = _order_key(x)
+    k = jnp.where(valid, k, jnp.iinfo(k.dtype).max)
+    s = jnp.sort(k, axis=0)
     c = jnp.sum(valid, axis=0)
     lo = jnp.clip((c - 1) // 2, 0, x.shape[0] - 1)
     hi = jnp.clip(c // 2, 0, x.shape[0] - 1)
-    a = jnp.take_along_axis(s, lo[None], axis=0)[0]
-    b = jnp.take_along_axis(s, hi[None], axis=0)[0]
-    return jnp.where(c > 0, 0.5 * (a + b), 0)
+    pick = lambda i: jnp.take_along_axis(s, i[None], axis=0)[0]
+    return k, pick(lo), pick(hi), c
+
+
+@jax.custom_jvp
+def masked_median(x: Float[Array, "W n"], valid: Bool[Array, "W n"]) -> Float[Array, " n"]:
+    """Median over the leading axis of the entries where ``valid`` (0 where none is): the
+    mean of the two middle entries of an even count. Its derivative is that of the middle
+    entries (the first of equal ones)."""
+    _, a, b, c = _median_keys(x, valid)
+    value = lambda key: jax.lax.bitcast_convert_type(_order_key(key), x.dtype)
+    return jnp.where(c > 0, 0.5 * (value(a) + value(b)), jnp.zeros((), x.dtype))
+
+
+@masked_median.defjvp
+def _masked_median_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Array]) -> Any:
+    (x, valid), (dx, _) = primals, tangents
+    k, a, b, c = _median_keys(x, valid)
+    at = lambda v, key: jnp.take_along_axis(v, jnp.argmax(k == key[None], axis=0)[None], 0)[0]
+    ok = c > 0
+    zero = jnp.zeros((), x.dtype)
+    return (
+        jnp.where(ok, 0.5 * (at(x, a) + at(x, b)), zero),
+        jnp.where(ok, 0.5 * (at(dx, a) + at(dx, b)), zero),
+    )
 
 
 def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     """Weighted least squares per coordinate; returns the coefficients ``(deg + 1, d, n)``
     and the fitted values at every neighbour ``(W, d, n)``. Degenerate designs fall back to
     the next lower degree (one point: the weighted mean)."""
-    S = [ksum(w * tau**p) for p in range(2 * degree + 1)]  # moments (n,)
-    R = [ksum((w * tau**p)[:, None] * Z) for p in range(degree + 1)]  # (d, n)
+    # Reductions over the window, not ksum's unrolled adds: XLA fuses unrolled adds into
+    # their consumers, which then recompute the window's sums for each of its W neighbours
+    # (W^2 work: a robust step at window 51 took 0.8 s per 8,192 windows, 0.1 s with these).
+    S = [jnp.sum(w * tau**p, axis=0) for p in range(2 * degree + 1)]  # moments (n,)
+    R = [jnp.sum((w * tau**p)[:, None] * Z, axis=0) for p in range(degree + 1)]  # (d, n)
     S0 = jnp.where(S[0] > 0, S[0], 1)
     b_mean = R[0] / S0[None]
     if degree == 0:
