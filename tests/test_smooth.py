@@ -37,8 +37,10 @@ def test_kalman_reduces_error_and_rts_reduces_it_further(dtype):
     erts = err(dqjax.smooth(noisy.astype(dtype), filters.Kalman(rts=True)))
     assert ekf[0] < 0.8 * e0[0] and ekf[1] < 0.8 * e0[1], (e0, ekf)
     assert erts[0] < 0.8 * ekf[0] and erts[1] < 0.8 * ekf[1], (ekf, erts)
-    g = jax.grad(
-        lambda Q: _loss(dqjax.smooth(Q, filters.Kalman(rts=True)), jnp.asarray(truth, dtype))
+    g = jax.jit(  # one compilation (eager grad of the scans compiles each part on its own)
+        jax.grad(
+            lambda Q: _loss(dqjax.smooth(Q, filters.Kalman(rts=True)), jnp.asarray(truth, dtype))
+        )
     )(jnp.asarray(noisy, dtype))
     assert np.all(np.isfinite(g))
 
