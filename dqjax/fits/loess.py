@@ -84,11 +84,8 @@ def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     """Weighted least squares per coordinate; returns the coefficients ``(deg + 1, d, n)``
     and the fitted values at every neighbour ``(W, d, n)``. Degenerate designs fall back to
     the next lower degree (one point: the weighted mean)."""
-    # Reductions over the window, not ksum's unrolled adds: XLA fuses unrolled adds into
-    # their consumers, which then recompute the window's sums for each of its W neighbours
-    # (W^2 work: a robust step at window 51 took 0.8 s per 8,192 windows, 0.1 s with these).
-    S = [jnp.sum(w * tau**p, axis=0) for p in range(2 * degree + 1)]  # moments (n,)
-    R = [jnp.sum((w * tau**p)[:, None] * Z, axis=0) for p in range(degree + 1)]  # (d, n)
+    S = [ksum(w * tau**p) for p in range(2 * degree + 1)]  # moments (n,)
+    R = [ksum((w * tau**p)[:, None] * Z) for p in range(degree + 1)]  # (d, n)
     S0 = jnp.where(S[0] > 0, S[0], 1)
     b_mean = R[0] / S0[None]
     if degree == 0:
