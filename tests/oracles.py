@@ -283,7 +283,9 @@ def _loess_window(X, tau, degree, iters, c):
             break
         e = np.linalg.norm(X - V @ coef, axis=1)
         s = np.median(e[kern > 0])
-        u = e / (c * s) if s > 0 else 0 * e
+        # a scale of rounding size (an exact fit) is no scale: no reweighting
+        floor = 1e3 * np.finfo(np.float64).eps * np.linalg.norm(X[kern > 0], axis=1).max()
+        u = e / (c * s) if s > floor else 0 * e
         rw = np.where(u < 1, (1 - u**2) ** 2, 0.0)
     return coef[0]
 

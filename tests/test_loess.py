@@ -10,6 +10,7 @@ from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.filters import Loess
 from dqjax.tune import make_loss
+from tests.conftest import tol
 from tests.oracles import pose_mats, same_pose, slow_loess
 from tests.trajectories import curved
 
@@ -159,3 +160,46 @@ def test_equal_timestamps_are_simultaneous_samples(filt):
         return  # its smoother pass reaches back along the whole sequence
     ref = np.asarray(dqjax.smooth(Q, filt, timestamps=t))
     assert max(same_pose(a, b) for a, b in zip(out[:18], ref[:18], strict=True)) < 1e-6
+
+
+def test_degree_2_with_two_points_is_their_line_in_both_dtypes(dtype):
+    """A window whose kernel holds two points (a leave-one-out fit at a small bandwidth) has a
+    rank-2 quadratic design: the fit falls back to the line through them. In float32 the
+    normal equations' determinant of such a design is rounding noise above any fixed
+    threshold (the previous cofactor solve returned values 50 off); the orthogonal basis
+    does not lose the digits. Oracle: the two-point line, written plainly."""
+    from dqjax.fits import loess
+
+    rng = np.random.default_rng(3)
+    W, n = 5, 400
+    tau = np.sort(rng.uniform(-1, 1, (W, n)), axis=0)
+    w = np.zeros((W, n))
+    pick = np.stack([rng.choice(W, 2, replace=False) for _ in range(n)], axis=1)
+    w[pick, np.arange(n)] = rng.uniform(0.1, 1, (2, n))
+    Z = rng.normal(size=(W, 3, n)) * 0.1
+    ref = np.zeros((3, n))
+    for j in range(n):
+        k0, k1 = np.flatnonzero(w[:, j])
+        t0, t1 = tau[k0, j], tau[k1, j]
+        ref[:, j] = Z[k0, :, j] + (Z[k1, :, j] - Z[k0, :, j]) * (0 - t0) / (t1 - t0)
+    # the line's value at 0 amplifies rounding by up to |tau| / |t1 - t0|
+    gain = 1 + np.abs(tau).max(0) / np.abs(np.diff(tau[np.sort(pick, 0), np.arange(n)], axis=0))[0]
+    out = loess.fit_loess(*(jnp.asarray(x, dtype) for x in (Z, tau, w)), degree=2, iters=0)
+    err = np.abs(np.asarray(out, np.float64) - ref).max(0) / gain
+    assert err.max() < tol(dtype, 0.2), err.max()
+
+
+def test_float32_fits_do_not_depend_on_the_batch():
+    """Auto's leave-one-out call fits nine bandwidths as one batch; each row equals the same
+    fit run alone, to float32 rounding. (Windows that their polynomial fits exactly, which
+    leave-one-out fits at small bandwidths are, have residuals of rounding size: taken as
+    the robust scale they made the result a function of the summation order, 0.05 off.)"""
+    Q = np.asarray(curved(np.random.default_rng(2), 300, noise=0.01), np.float32)
+    t = np.cumsum(np.random.default_rng(4).uniform(0.8, 1.2, 300)).astype(np.float32)
+    f = Loess(3, degree=2, space="split", bandwidth=1.3, max_window=15)
+    tk = np.stack([t * s for s in (1.0, 0.6, 0.3)])
+    Qk = np.broadcast_to(Q, (3,) + Q.shape)
+    batch = np.asarray(f.run(jnp.asarray(Qk), tk, True, centre=0.0))
+    for k in range(3):
+        one = np.asarray(f.run(jnp.asarray(Qk[k : k + 1]), tk[k : k + 1], True, centre=0.0))[0]
+        assert np.abs(batch[k] - one).max() < 2e-6 * max(1, np.abs(one).max()), k

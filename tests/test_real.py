@@ -124,8 +124,11 @@ def test_real_data_loss_gradients_are_finite_and_match_finite_differences(dtype,
 @pytest.mark.slow
 def test_fit_on_trajectories_of_their_own_lengths_lowers_the_rpe():
     est, gt = _runs(np.random.default_rng(4), (60, 45))
+    # 20 Hz: a half-width of 0.15 s holds 5 samples, more than degree 2's 3 coefficients (at
+    # 0.1 s it holds 3, which the quadratic interpolates: the filter is then the identity,
+    # and its loss flat in the bandwidth)
     start = filters.Loess(
-        3, degree=2, space="split", bandwidth=(0.1, 0.1), max_window=9, blend=(0.5, 0.5)
+        3, degree=2, space="split", bandwidth=(0.15, 0.15), max_window=9, blend=(0.5, 0.5)
     )
     res = tune.fit(start, est, gt, steps=4, progress=False, match_tol=0.002)
     assert res.history[0] == pytest.approx(

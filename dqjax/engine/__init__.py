@@ -5,9 +5,10 @@ tangent space at its centre, hands it to a filter's local fit, and maps the resu
 - :mod:`~dqjax.engine.windows`: offsets, masks, gathered rows, time offsets;
 - :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
 - :mod:`~dqjax.engine.stream`: one piece inside a trace, or streamed blocks of windows
-  through one compiled kernel for concrete input.
+  through one compiled kernel for concrete input;
+- :mod:`~dqjax.engine.compiled`: how those kernels are compiled (a filter's XLA options).
 """
 
-from . import data, lift, stream, windows
+from . import compiled, data, lift, stream, windows
 
-__all__ = ["data", "lift", "stream", "windows"]
+__all__ = ["compiled", "data", "lift", "stream", "windows"]

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from . import windows
+from . import compiled, windows
 from .lift import LocalFit, Opts, smooth_block
 
 __all__ = ["CHUNK", "bucket", "layout", "progress", "run"]
@@ -61,9 +61,6 @@ def progress(desc: str = "smoothing", file: IO[str] | None = None) -> Iterator[N
         yield
     finally:
         _PROGRESS.reset(token)
-
-
-_block_jit = jax.jit(_block, static_argnames=("L", "opts"))
 
 
 def bucket(n: int) -> int:
@@ -116,6 +113,7 @@ def run(
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
+    kernel = compiled.jit(_block, getattr(filt, "compiler_options", ()), ("L", "opts"))
     length = jnp.asarray(n, jnp.int32)
     size = L + lo + hi
 
@@ -123,7 +121,7 @@ def run(
         b0, a0, z = (jnp.asarray(k, jnp.int32) for k in (i * gb, j * L, 0))
         blk = jax.lax.dynamic_slice(P, (b0, a0, z), (gb, size, 8))
         tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
-        return _block_jit(blk, tblk, a0, *args, length, L=L, opts=opts)
+        return kernel(blk, tblk, a0, *args, length, L=L, opts=opts)
 
     bar = _PROGRESS.get()
     pb = None

@@ -27,6 +27,9 @@ class Filter:
 
     _static: ClassVar[tuple[str, ...]] = ()
     _leaves: ClassVar[tuple[str, ...]] = ()
+    # XLA options for the programs that dqjax compiles for this filter
+    # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
+    compiler_options: ClassVar[tuple[tuple[str, str], ...]] = ()
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)

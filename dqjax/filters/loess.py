@@ -17,7 +17,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
-from ..engine import query, windows
+from ..engine import compiled, query, windows
 from ..engine.lift import Opts
 from ..fits import loess, prior
 from .base import check_choice, check_positive, log
@@ -74,6 +74,8 @@ class Loess(Windowed):
 
     _static = Windowed._static + ("degree", "robust", "iters", "relative", "windows", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
+    # its window sums are reductions: XLA's YNN fusions of them are many times slower
+    compiler_options = compiled.PLAIN_REDUCTIONS
 
     def __init__(
         self,
@@ -157,7 +159,10 @@ class Loess(Windowed):
         bw = self.kernel_halfwidth(t, Q.dtype)
         opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
         concrete = self.is_concrete() and all(is_concrete(x) for x in (Q, t, tq))
-        return (_at_jit if concrete else _at)(Q, t, tq, self, weights, bw, opts, twist)
+        if not concrete:
+            return _at(Q, t, tq, self, weights, bw, opts, twist)
+        run = compiled.jit(_at, self.compiler_options, ("opts", "twist"))
+        return run(Q, t, tq, self, weights, bw, opts, twist)
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
@@ -225,6 +230,3 @@ def _at(
         return query.body_twist(f, s) if twist else f(s)
 
     return jax.vmap(one)(Q, t, tq)
-
-
-_at_jit = jax.jit(_at, static_argnames=("opts", "twist"))

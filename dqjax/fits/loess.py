@@ -81,44 +81,54 @@ def _masked_median_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Arra
 
 
 def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
-    """Weighted least squares per coordinate; returns the coefficients ``(deg + 1, d, n)``
-    and the fitted values at every neighbour ``(W, d, n)``. Degenerate designs fall back to
-    the next lower degree (one point: the weighted mean)."""
-    S = [ksum(w * tau**p) for p in range(2 * degree + 1)]  # moments (n,)
-    R = [ksum((w * tau**p)[:, None] * Z) for p in range(degree + 1)]  # (d, n)
-    S0 = jnp.where(S[0] > 0, S[0], 1)
-    b_mean = R[0] / S0[None]
+    """Weighted least squares per coordinate in the basis of the window's orthogonal
+    polynomials (``p0 = 1``, ``p1 = tau - a1``, ``p2 = (tau - a2) p1 - beta``, orthogonal
+    under the weights ``w``; the Stieltjes recurrence), which is the QR factorisation of the
+    weighted design written out: unlike the normal equations (whose cofactors lose all of
+    float32's digits when the kernel holds few points), each coefficient is a ratio of
+    window sums of well-scaled terms. Returns ``b0`` ``(d, n)``, the fit's value at
+    ``tau = 0``, and the fitted values at every neighbour ``(W, d, n)``.
+
+    Degenerate designs fall back to the next lower degree, as the normal equations' rule
+    says: degree 1 where ``det [[S0 S1] [S1 S2]] > rtol S0 S2`` (``S_p = sum w tau^p``), degree
+    2 where also ``det`` of the 3x3 moment matrix ``> rtol S0 S2 S4``; the determinants are
+    ``S0 |p1|^2`` and ``S0 |p1|^2 |p2|^2``. ``rtol`` is ``1e-9``, and ``(1e3 eps)^2`` where that
+    is larger (float32), below which the last digits would be rounding.
+
+    The window sums are reductions over the stacked window axis (not :func:`ksum`'s unrolled
+    adds: XLA fuses those into each consumer, which then adds the window up again for every
+    neighbour, ``W^2`` work; window 51, 8,192 windows, 3 robust steps: 5x the time)."""
+    eps = float(jnp.finfo(Z.dtype).eps)
+    rtol = max(1e-9, (1e3 * eps) ** 2)
+    sum_w = lambda x: jnp.sum(x, axis=0)  # over the window
+    S0 = sum_w(w)
+    inv0 = 1 / jnp.where(S0 > 0, S0, 1)
+    b0 = sum_w(w[:, None] * Z) * inv0[None]  # the weighted mean; 0 where no weight
+    fitted = jnp.broadcast_to(b0[None], Z.shape)
     if degree == 0:
-        coef = [b_mean]
-    else:
-        det1 = S[0] * S[2] - S[1] ** 2
-        ok1 = det1 > 1e-9 * S0 * jnp.maximum(S[2], 1e-30)
-        d1 = jnp.where(ok1, det1, 1)
-        b0_1 = (S[2][None] * R[0] - S[1][None] * R[1]) / d1[None]
-        b1_1 = (S[0][None] * R[1] - S[1][None] * R[0]) / d1[None]
-        coef = [jnp.where(ok1[None], b0_1, b_mean), jnp.where(ok1[None], b1_1, 0)]
-        if degree == 2:
-            # 3x3 normal equations [[S0 S1 S2] [S1 S2 S3] [S2 S3 S4]] b = R, by cofactors
-            a, b_, c, e, f, i = S[0], S[1], S[2], S[2], S[3], S[4]
-            C00 = e * i - f * f
-            C01 = -(b_ * i - c * f)
-            C02 = b_ * f - c * e
-            C11 = a * i - c * c
-            C12 = -(a * f - b_ * c)
-            C22 = a * e - b_ * b_
-            det = a * C00 + b_ * C01 + c * C02
-            ok2 = ok1 & (jnp.abs(det) > 1e-9 * jnp.abs(S0 * e * i) + 1e-300)
-            dd = jnp.where(ok2, det, 1)[None]
-            c0 = (C00[None] * R[0] + C01[None] * R[1] + C02[None] * R[2]) / dd
-            c1 = (C01[None] * R[0] + C11[None] * R[1] + C12[None] * R[2]) / dd
-            c2 = (C02[None] * R[0] + C12[None] * R[1] + C22[None] * R[2]) / dd
-            coef = [
-                jnp.where(ok2[None], c0, coef[0]),
-                jnp.where(ok2[None], c1, coef[1]),
-                jnp.where(ok2[None], c2, 0),
-            ]
-    fitted = sum(coef[p][None] * (tau**p)[:, None] for p in range(len(coef)))
-    return jnp.stack(coef), fitted
+        return b0, fitted
+    a1 = sum_w(w * tau) * inv0
+    p1 = tau - a1[None]  # (W, n)
+    wp1 = w * p1
+    S11 = sum_w(wp1 * p1)
+    S2 = sum_w(w * tau * tau)
+    ok1 = S11 > rtol * S2
+    inv1 = 1 / jnp.where(ok1, S11, 1)
+    c1 = jnp.where(ok1[None], sum_w(wp1[:, None] * Z) * inv1[None], 0)
+    b0 = b0 - c1 * a1[None]  # p1(0) = -a1
+    fitted = fitted + c1[None] * p1[:, None]
+    if degree == 1:
+        return b0, fitted
+    a2 = sum_w(wp1 * p1 * tau) * inv1
+    beta = S11 * inv0
+    p2 = (tau - a2[None]) * p1 - beta[None]
+    wp2 = w * p2
+    S22 = sum_w(wp2 * p2)
+    ok2 = ok1 & (S11 * S22 > rtol * S2 * sum_w(w * (tau * tau) ** 2))
+    c2 = jnp.where(ok2[None], sum_w(wp2[:, None] * Z) / jnp.where(ok2, S22, 1)[None], 0)
+    b0 = b0 + c2 * (a1 * a2 - beta)[None]  # p2(0) = a1 a2 - beta
+    fitted = fitted + c2[None] * p2[:, None]
+    return b0, fitted
 
 
 def fit_loess(
@@ -144,20 +154,36 @@ def fit_loess(
     if c is None:
         c = BISQUARE_C if robust == "bisquare" else HUBER_C
     valid = w0 > 0
-    w = w0
-    coef, fitted = _wls(Z, tau, w, degree)
-    for _ in range(iters):
-        R = Z - fitted
+    if not iters:
+        return _wls(Z, tau, w0, degree)[0]
+    # A window that its polynomial fits exactly (no more points in the kernel than
+    # coefficients: a leave-one-out fit at a small bandwidth) has residuals of rounding size,
+    # whose median is no scale: the robust weights would be noise, and a point weighted out
+    # would change the fit's degree. Below this floor the window is not reweighted (LOWESS
+    # stops its iterations on the same condition).
+    zz = ksum(jnp.moveaxis(Z * Z, 1, 0))  # (W, n)
+    zmax = jnp.sqrt(jnp.max(jnp.where(valid, zz, 0), axis=0))
+    floor = 1e3 * jnp.finfo(Z.dtype).eps * jax.lax.stop_gradient(zmax)
+
+    def reweight(_: int, w: Array) -> Array:
+        """The robust weights ``(W, n)`` of the fit with weights ``w``."""
+        R = Z - _wls(Z, tau, w, degree)[1]
         e2 = ksum(jnp.moveaxis(R * R, 1, 0))  # (W, n)
         pos = e2 > 0
         e = jnp.where(pos, jnp.sqrt(jnp.where(pos, e2, 1)), 0)
         s = masked_median(e, valid)
-        s_ok = s > 0
+        s_ok = s > floor
         u = jnp.where(s_ok[None], e / (c * jnp.where(s_ok, s, 1))[None], 0)
         if robust == "bisquare":
             rw = jnp.where(u < 1, (1 - jnp.minimum(u, 1) ** 2) ** 2, 0)
         else:
             rw = jnp.where(u > 1, 1 / jnp.maximum(u, 1), 1)
-        w = w0 * rw
-        coef, fitted = _wls(Z, tau, w, degree)
-    return coef[0]
+        return w0 * rw
+
+    # A loop, not the steps written out: its carry is the weights, stored once per step.
+    # Written out, XLA fused the weights' computation (residuals, median scale, bisquare)
+    # into each of the next fit's window sums and computed it again in every one (window
+    # 51, 10,240 windows, degree 2: 250 ms a step against 60 ms for a fit); the loop's body
+    # is also compiled once.
+    w = jax.lax.fori_loop(0, iters, reweight, w0)
+    return _wls(Z, tau, w, degree)[0]

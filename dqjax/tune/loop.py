@@ -33,6 +33,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from ..engine import compiled
 from ..engine.data import prepare
 from ..filters import Filter
 from ..smoothing import smooth
@@ -206,7 +207,8 @@ def fit(
 
     # the loss and its gradient, and the update, compiled apart: the last filter's loss on the
     # whole batch is then one more call of the first (no compilation of the loss alone)
-    value_and_grad = jax.jit(jax.value_and_grad(total))
+    options = compiled.supported(tuple(getattr(filt, "compiler_options", ())))
+    value_and_grad = jax.jit(jax.value_and_grad(total), compiler_options=options)
 
     @jax.jit
     def update(f, opt_state, g):
@@ -248,7 +250,7 @@ def fit(
     if batch_size is None:
         hist.append(float(value_and_grad(filt, None)[0]))
     else:  # the steps saw minibatches: the whole batch is another program
-        hist.append(float(jax.jit(total, static_argnums=1)(filt, None)))
+        hist.append(float(jax.jit(total, static_argnums=1, compiler_options=options)(filt, None)))
     return FitResult(filt, np.asarray(hist), np.asarray(secs))
 
 
