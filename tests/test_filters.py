@@ -132,6 +132,36 @@ def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
         np.testing.assert_allclose(pose_mats(out), entry.oracle(Q[:n], 5), atol=1e-8)
 
 
+def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
+    """Loess's kernels are compiled with its XLA options (no YNN reduction fusions), the
+    line filters' with none; an option XLA does not know, or one that XLA_FLAGS sets, is
+    dropped; the options do not change the result."""
+    from dqjax.engine import compiled
+    from dqjax.fits import loess
+
+    assert filters.Loess.compiler_options == compiled.PLAIN_REDUCTIONS
+    assert filters.PCA.compiler_options == ()
+    Q = curved(np.random.default_rng(12), 40, noise=0.01)
+    out = np.asarray(dqjax.smooth(Q, filters.Loess(5)))
+    assert (stream._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
+    oracle = next(e for e in ENTRIES if e.name == "loess-dual").oracle
+    np.testing.assert_allclose(pose_mats(out), oracle(Q, 5), atol=1e-8)
+    assert compiled.supported((("xla_dqjax_no_such_option", "1"),)) is None
+    args = (jnp.ones((9, 3, 64)), jnp.zeros((9, 64)), jnp.ones((9, 64)))
+    fit = lambda Z, t, w: loess.fit_loess(Z, t, w, 2, 1)
+    opts = compiled.supported(compiled.PLAIN_REDUCTIONS)
+    if jax.default_backend() == "cpu" and opts is not None:
+        text = jax.jit(fit, compiler_options=opts).lower(*args).compile().as_text()
+        assert "ynn_fusion" not in text
+    np.testing.assert_allclose(compiled.jit(fit, compiled.PLAIN_REDUCTIONS)(*args), fit(*args))
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_experimental_ynn_fusion_type=reduce")
+    compiled.supported.cache_clear()
+    try:
+        assert compiled.supported(compiled.PLAIN_REDUCTIONS) is None  # the user's flag wins
+    finally:
+        compiled.supported.cache_clear()
+
+
 def test_a_streamed_call_reports_its_progress(monkeypatch):
     """The progress bar of the command line (stream.progress): one update per block, in
     poses, and the same result. The shapes and blocks of the test above (its kernels)."""

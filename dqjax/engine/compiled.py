@@ -49,9 +49,15 @@ def supported(options: Options) -> dict[str, str] | None:
     return keep
 
 
-@functools.cache
+# the jitted kernels, one per (function, options, static argument names)
+KERNELS: dict[tuple[Callable, Options, tuple[str, ...]], Callable] = {}
+
+
 def _jitted(fun: Callable, options: Options, static: tuple[str, ...]) -> Callable:
-    return jax.jit(fun, static_argnames=static, compiler_options=supported(options))
+    key = (fun, options, static)
+    if key not in KERNELS:
+        KERNELS[key] = jax.jit(fun, static_argnames=static, compiler_options=supported(options))
+    return KERNELS[key]
 
 
 def jit(fun: Callable, options: Options = (), static_argnames: tuple[str, ...] = ()) -> Callable:

@@ -23,6 +23,7 @@ __all__ = [
     "reach",
     "mask",
     "pad",
+    "neighbours",
     "rows",
     "per_neighbour",
     "split_rows",
@@ -67,21 +68,29 @@ def pad(x: Array, lo: int, hi: int, extra_b: int = 0, extra_n: int = 0) -> Array
     return jnp.pad(x, widths, mode="edge")
 
 
-def rows(cs: tuple, offs: tuple[int, ...], length: int) -> tuple[tuple, list[tuple]]:
-    """Centre components and, per offset, neighbour components (each ``(B, length)``) from
-    padded components ``(B, length + lo + hi)``."""
+def neighbours(x: Array, offs: tuple[int, ...], length: int) -> Array:
+    """The rows of every offset, ``(W, B, length)``, of padded ``x`` ``(B, length + lo +
+    hi)``: one gather, not ``W`` slices stacked (whose graph, fused into each consumer,
+    grew the compile time with the window: window 51, 5.6 s against 2.5 s at 11)."""
+    lo = reach(offs)[0]
+    idx = lo + np.asarray(offs)[:, None] + np.arange(length)[None, :]  # (W, length)
+    return jnp.moveaxis(x[:, idx], 1, 0)
+
+
+def rows(cs: tuple, offs: tuple[int, ...], length: int) -> tuple[tuple, tuple]:
+    """Centre components ``(B, length)`` and the neighbours' components ``(W, B, length)``
+    (:func:`neighbours`) from padded components ``(B, length + lo + hi)``."""
     lo = reach(offs)[0]
     centre = tuple(c[:, lo : lo + length] for c in cs)
-    nbrs = [tuple(c[:, lo + k : lo + k + length] for c in cs) for k in offs]
-    return centre, nbrs
+    return centre, tuple(neighbours(c, offs, length) for c in cs)
 
 
-def per_neighbour(fn: Callable[[tuple, tuple], tuple], x: tuple, nbrs: list[tuple]) -> Array:
+def per_neighbour(fn: Callable[[tuple, tuple], tuple], x: tuple, ys: tuple) -> Array:
     """``fn(x, y)`` for every neighbour ``y``, ``(W, d, B * L)``: a componentwise map of each
-    centre ``x`` and each of its neighbours ``nbrs[k]`` (tuples of ``(B, L)`` arrays), as one
-    call of ``fn`` over a stacked ``(W, B, L)`` axis: one copy of ``fn``'s graph, not ``W``
-    (the compile time of the whole filter was nearly proportional to the number of copies)."""
-    ys = tuple(jnp.stack(cs) for cs in zip(*nbrs, strict=True))  # d x (W, B, L)
+    centre ``x`` (a tuple of ``(B, L)`` arrays) and its neighbours ``ys`` (``(W, B, L)``
+    each), as one call of ``fn`` over the stacked window axis: one copy of ``fn``'s graph,
+    not ``W`` (the compile time of the whole filter was nearly proportional to the number
+    of copies)."""
     out = fn(tuple(c[None] for c in x), ys)
     W = out[0].shape[0]
     return jnp.stack([c.reshape(W, -1) for c in out], axis=1)
@@ -110,7 +119,7 @@ def time_offsets(
     lo = reach(offs)[0]
     if centre is None:
         centre = Pt[:, lo : lo + L]
-    tau = jnp.stack([Pt[:, lo + k : lo + k + L] - centre for k in offs])
+    tau = neighbours(Pt, offs, L) - centre[None]
     return tau.reshape(W, -1).astype(dtype)
 
 
