@@ -328,6 +328,7 @@ def fit_line(
     w: Float[Array, "W n"],
     v0: Array | None = None,
     cold: tuple[int, int] = COLD,
+    stacked: bool = False,
 ) -> LineFit:
     """Weighted PCA line of each point set: ``mu = sum w Z / sum w``, covariance
     ``C = sum w (Z - mu)(Z - mu)^T / sum w``, ``v`` its top eigenvector. ``v0`` warm-starts
@@ -336,9 +337,10 @@ def fit_line(
     ``C`` is accumulated as ``sum w Z Z^T / sum w - mu mu^T``: one pass over the points (the
     centred form costs several passes on CPU). The window's centre is the origin of ``Z``, so
     the points are of the window's own size and the cancellation is in the small eigenvalues
-    only, which do not move the top eigenvector beyond rounding.
+    only, which do not move the top eigenvector beyond rounding. ``stacked``: the moments as
+    reductions over the window axis (:func:`irls_line`'s refits), not written out.
     """
-    sw, s1, s2 = moments(Z, w)
+    sw, s1, s2 = (_moments_stacked if stacked else moments)(Z, w)
     inv = 1 / jnp.where(sw > 0, sw, 1)
     mu_a = s1 * inv[None]
     # symmetric exactly: s2 is, and mu_i mu_j == mu_j mu_i in floating point
@@ -370,9 +372,13 @@ def irls_line(
 
     The iterations are a ``fori_loop``: measured on CPU (window 19, 6-D, 8192 windows, 10
     iterations) it compiled in a fourteenth of the time of the iterations written out (4 s
-    against 56 s) and ran faster (100 ms against 147 ms).
+    against 56 s) and ran faster (100 ms against 147 ms). The fits sum their moments as
+    reductions (``stacked``), compiled without XLA's YNN fusions (:class:`IRLS`'s
+    ``compiler_options``): dual IRLS on 50,000 poses, window 19, 69k -> 139k poses/s and
+    its first call 4.4 -> 2.7 s against the written-out sums (PCA, one fit a window, is
+    faster with those: 295k against 157k poses/s).
     """
-    fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD)
+    fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD, stacked=True)
     sm = ksum(m)
     inv_count = 1 / jnp.where(sm > 0, sm, 1)
 
@@ -387,6 +393,6 @@ def irls_line(
         # for placing the centre along the line: bounded weights (delta = 1). A point on the
         # line but out of place in time has r ~ 0, so the fit's weight w0 / delta would let
         # it pull the placement; here it counts as much as its prior allows.
-        return fit_line(Z, w, f.v)._replace(w=w0 / jnp.maximum(1, ratio))
+        return fit_line(Z, w, f.v, stacked=True)._replace(w=w0 / jnp.maximum(1, ratio))
 
     return jax.lax.fori_loop(0, iters, lambda _, f: refit(f), fit)
