@@ -2,10 +2,14 @@
 
 Layout: the point sets are stored *structure of arrays*, ``Z`` of shape ``(W, d, n)``: ``W``
 points (the window's neighbours, a static, small number), ``d`` coordinates (3 or 6) and
-``n`` independent sets (all windows of all trajectories). Every sum over the window axis is
-written out as plain adds of slices (``(d, n)`` or ``(n,)``), which XLA fuses into
-vectorised loops over ``n``; on CPU this is many times faster than reductions or batched
-tiny matmuls, which materialise ``(W, d, d, n)`` intermediates. The other small axes stay
+``n`` independent sets (all windows of all trajectories). The sums over the window axis of
+one fit (:func:`fit_line`) are written out as plain adds of slices (``(d, n)`` or ``(n,)``),
+which XLA fuses into vectorised loops over ``n``: under jaxlib 0.10.2's default CPU "YNN"
+reduction fusions, reductions were many times slower (:mod:`dqjax.engine.compiled`). With
+those fusions off the choice is mixed (50,000 poses, window 19, float32, 2-core CPU):
+dual PCA ran at 295k poses/s written out against 157k as reductions, dual IRLS at 69k
+against 139k, so :func:`irls_line`'s refits use reductions (``stacked``) and
+:class:`~dqjax.filters.IRLS` is compiled without the fusions. The other small axes stay
 stacked where a slice per coordinate would only multiply the graph: XLA's compile time grows
 with the graph, nearly in proportion (dual PCA, window 19, 2,000 poses, 2-core CPU: the
 first call compiled in 14 s with every sum written out over ``(n,)`` slices and the power
