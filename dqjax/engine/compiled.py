@@ -1,7 +1,8 @@
-"""How dqjax compiles its own kernels (the streamed blocks, ``smooth(at=)``, the Kalman
-scans, ``tune.fit``'s step): :func:`jit` is :func:`jax.jit` with XLA compile options that a
-filter asks for (its ``compiler_options``), passed per program, so that neither the
-process's ``XLA_FLAGS`` nor a caller's own ``jit`` is touched.
+"""How dqjax compiles its own kernels for a filter (the streamed blocks, ``smooth(at=)``;
+``tune.fit`` passes :func:`supported` options to its own ``jit``): :func:`jit` is
+:func:`jax.jit` with the XLA compile options that the filter asks for (its
+``compiler_options``), passed per program, so that neither the process's ``XLA_FLAGS`` nor a
+caller's own ``jit`` is touched.
 
 The one option in use, :data:`PLAIN_REDUCTIONS`, turns off XLA's CPU "YNN" fusions
 (``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to reductions
@@ -9,8 +10,10 @@ by default: on loess's window sums over ``(W, d, n)`` they are many times slower
 classic loops (measured on the 2-core CPU, float32, window 51, 10,240 windows, degree 2:
 the weighted fit with its fitted values 352 -> 4.9 ms; the robust fit, 3 steps,
 945 -> 83 ms and its compile 1.6 -> 1.0 s; the default filter on 10,000 poses, second
-call, 21 -> 2.0 s). The line filters (PCA, wPCA, IRLS: their sums are written out) and the
-Kalman scans (small matrix products, 2x slower without the fusions) keep the default.
+call, 21 -> 2.0 s). :class:`~dqjax.filters.Loess` (so the default) and
+:class:`~dqjax.filters.IRLS` (its refits' moments are reductions) ask for it; PCA and wPCA
+(their sums are written out) and the Kalman scans (small matrix products, 2x slower
+without the fusions) keep the default.
 
 An option that this jaxlib's XLA does not know is dropped (tried once on a tiny program);
 where ``XLA_FLAGS`` sets the same flag, the user's setting wins. On other back ends the
@@ -62,7 +65,8 @@ def _jitted(fun: Callable, options: Options, static: tuple[str, ...]) -> Callabl
 
 def jit(fun: Callable, options: Options = (), static_argnames: tuple[str, ...] = ()) -> Callable:
     """``jax.jit(fun, static_argnames=...)`` compiled with ``options`` (module doc). The
-    jitted function is made on the first call and kept, one per ``(fun, options)``, so that
+    jitted function is made on the first call and kept in :data:`KERNELS`, one per ``(fun,
+    options, static_argnames)``, so that
     its compilation cache is shared by every caller."""
 
     def call(*args: Any, **kwargs: Any) -> Any:

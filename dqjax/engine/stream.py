@@ -113,7 +113,7 @@ def run(
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
-    kernel = compiled.jit(_block, getattr(filt, "compiler_options", ()), ("L", "opts"))
+    kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
     length = jnp.asarray(n, jnp.int32)
     size = L + lo + hi
 

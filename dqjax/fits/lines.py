@@ -378,9 +378,9 @@ def irls_line(
     iterations) it compiled in a fourteenth of the time of the iterations written out (4 s
     against 56 s) and ran faster (100 ms against 147 ms). The fits sum their moments as
     reductions (``stacked``), compiled without XLA's YNN fusions (:class:`IRLS`'s
-    ``compiler_options``): dual IRLS on 50,000 poses, window 19, 69k -> 139k poses/s and
-    its first call 4.4 -> 2.7 s against the written-out sums (PCA, one fit a window, is
-    faster with those: 295k against 157k poses/s).
+    ``compiler_options``): dual IRLS on 50,000 poses, window 19, about 70k -> 120-139k
+    poses/s (separate runs) and its first call 4.4 -> 2.1-2.7 s against the written-out
+    sums (PCA, one fit a window, is faster with those: 295k against 157k poses/s).
     """
     fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD, stacked=True)
     sm = ksum(m)

@@ -180,10 +180,9 @@ def fit_loess(
             rw = jnp.where(u > 1, 1 / jnp.maximum(u, 1), 1)
         return w0 * rw
 
-    # A loop, not the steps written out: its carry is the weights, stored once per step.
-    # Written out, XLA fused the weights' computation (residuals, median scale, bisquare)
-    # into each of the next fit's window sums and computed it again in every one (window
-    # 51, 10,240 windows, degree 2: 250 ms a step against 60 ms for a fit); the loop's body
-    # is also compiled once.
+    # A loop, not the steps written out: its body is compiled once (the default filter on
+    # 10,000 poses, first call: 9.2 s against 11.6 s written out), and it runs as fast
+    # (second call 1.79 / 1.85 s) now that the reductions are compiled without XLA's YNN
+    # fusions (dqjax.engine.compiled), which had made a step 4x the cost of a fit.
     w = jax.lax.fori_loop(0, iters, reweight, w0)
     return _wls(Z, tau, w, degree)[0]

@@ -207,7 +207,7 @@ def fit(
 
     # the loss and its gradient, and the update, compiled apart: the last filter's loss on the
     # whole batch is then one more call of the first (no compilation of the loss alone)
-    options = compiled.supported(tuple(getattr(filt, "compiler_options", ())))
+    options = compiled.supported(filt.compiler_options)
     value_and_grad = jax.jit(jax.value_and_grad(total), compiler_options=options)
 
     @jax.jit
