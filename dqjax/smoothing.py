@@ -65,7 +65,9 @@ def smooth(
     blocks of up to 8,192, which keeps the working set in cache. A block's length is rounded
     up (powers of two to 1,024, then multiples of 1,024; :func:`dqjax.engine.stream.layout`),
     so sequences of nearby lengths share one compilation. Inside the caller's
-    ``jit``/``grad`` it is one traced computation.
+    ``jit``/``vmap``/``grad`` the same blocks go through :func:`jax.lax.map`, each
+    checkpointed: the speed and the memory per pose of the streamed call, and a gradient
+    that recomputes one block at a time instead of keeping every block's intermediates.
     """
     if method is not None or options:
         if filt is not None:

@@ -16,7 +16,8 @@ import pytest
 import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters
-from dqjax.engine import stream
+from dqjax.engine import compiled, stream
+from tests.conftest import tol
 from tests.oracles import pose_mats, same_pose
 from tests.registry import ENTRIES, WINDOWED
 from tests.trajectories import curved, geodesic, truth_and_noisy
@@ -91,6 +92,30 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     # one padded) gives the same result
     monkeypatch.setattr(stream, "CHUNK", 16)
     np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
+    # inside a trace the same blocks go through lax.map
+    traced = jax.jit(dqjax.smooth)(Qs, f)
+    np.testing.assert_allclose(np.asarray(traced), batched, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["pca-dual", "loess-split"])
+def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(
+    dtype, name, monkeypatch
+):
+    """Inside ``grad`` a sequence longer than a block goes through the blocks one at a time
+    (lax.map, each checkpointed); value and gradient equal those of the sequence in one
+    piece (CHUNK above its length)."""
+    entry = next(e for e in ENTRIES if e.name == name)
+    f = entry.build(5).astype(dtype)
+    Q = curved(np.random.default_rng(13), 70, noise=0.01).astype(dtype)
+    loss = lambda q: jnp.sum(dqjax.smooth(q, f)[..., 4:] ** 2)
+    value_and_grad = lambda: jax.jit(jax.value_and_grad(loss))(Q)
+    v1, g1 = value_and_grad()
+    monkeypatch.setattr(stream, "CHUNK", 32)  # three blocks along the sequence
+    v3, g3 = value_and_grad()
+    atol = tol(dtype, 10)
+    np.testing.assert_allclose(float(v3), float(v1), rtol=tol(dtype))
+    np.testing.assert_allclose(np.asarray(g3), np.asarray(g1), atol=atol * np.abs(g1).max())
+    assert np.isfinite(np.asarray(g3)).all()
 
 
 def test_stream_layout_rounds_the_block_up_to_a_bucket():
@@ -132,23 +157,28 @@ def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
         np.testing.assert_allclose(pose_mats(out), entry.oracle(Q[:n], 5), atol=1e-8)
 
 
+class _PlainLoess(filters.Loess):
+    """Loess whose programs are compiled without XLA's YNN fusions (engine.compiled)."""
+
+    compiler_options = compiled.PLAIN_REDUCTIONS
+
+
 def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
-    """Loess's kernels are compiled with its XLA options (no YNN reduction fusions), the
-    line filters' with none; an option XLA does not know, or one that XLA_FLAGS sets, is
-    dropped; the options do not change the result."""
-    from dqjax.engine import compiled
+    """A filter's XLA options (a subclass of Loess that asks for no YNN reduction fusions)
+    reach the kernel that streams it; the filters themselves ask for none; an option XLA
+    does not know, or one that XLA_FLAGS sets, is dropped; the options do not change the
+    result."""
     from dqjax.fits import loess
 
-    assert filters.Loess.compiler_options == compiled.PLAIN_REDUCTIONS
-    assert filters.PCA.compiler_options == ()
+    assert all(not c.compiler_options for c in (filters.Loess, filters.PCA, filters.IRLS))
     Q = curved(np.random.default_rng(12), 40, noise=0.01)
-    out = np.asarray(dqjax.smooth(Q, filters.Loess(5)))
+    out = np.asarray(dqjax.smooth(Q, _PlainLoess(5)))
     assert (stream._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
     oracle = next(e for e in ENTRIES if e.name == "loess-dual").oracle
     np.testing.assert_allclose(pose_mats(out), oracle(Q, 5), atol=1e-8)
     assert compiled.supported((("xla_dqjax_no_such_option", "1"),)) is None
     args = (jnp.ones((9, 3, 64)), jnp.zeros((9, 64)), jnp.ones((9, 64)))
-    fit = lambda Z, t, w: loess.fit_loess(Z, t, w, 2, 1)
+    fit = lambda Z, t, w: jnp.sum(Z * w[:, None], 0) + loess.fit_loess(Z, t, w, 2, 1)
     opts = compiled.supported(compiled.PLAIN_REDUCTIONS)
     if jax.default_backend() == "cpu" and opts is not None:
         text = jax.jit(fit, compiler_options=opts).lower(*args).compile().as_text()

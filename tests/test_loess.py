@@ -203,3 +203,31 @@ def test_float32_fits_do_not_depend_on_the_batch():
     for k in range(3):
         one = np.asarray(f.run(jnp.asarray(Qk[k : k + 1]), tk[k : k + 1], True, centre=0.0))[0]
         assert np.abs(batch[k] - one).max() < 2e-6 * max(1, np.abs(one).max()), k
+
+
+def test_masked_median_is_numpys_median_of_the_valid_entries(dtype):
+    """The rank-counting median against numpy's, column by column: ties (values drawn from a
+    few levels), negative values and zeros of both signs, odd and even counts, a column with
+    one valid entry and one with none (0). Its derivative is that of the middle entries:
+    half of each for an even count."""
+    from dqjax.fits import loess
+
+    rng = np.random.default_rng(5)
+    W, n = 11, 300
+    x = rng.choice([-2.0, -0.5, -0.0, 0.0, 0.25, 1.0, 3.0], size=(W, n)) * rng.choice(
+        [1.0, 1.0, 1.7], size=(W, n)
+    )
+    valid = rng.uniform(size=(W, n)) < 0.7
+    valid[:, 0] = False
+    valid[:, 1] = np.arange(W) == 4
+    out = np.asarray(loess.masked_median(jnp.asarray(x, dtype), jnp.asarray(valid)))
+    ref = [np.median(x[valid[:, j], j]) if valid[:, j].any() else 0.0 for j in range(n)]
+    np.testing.assert_allclose(out, ref, rtol=0, atol=tol(dtype, 1e-3))
+    # derivative: d/dx of the median is 1/2 at each middle entry (1 at an odd count's)
+    xs = jnp.asarray(rng.permutation(W * n).reshape(W, n), dtype)  # no ties
+    g = np.asarray(jax.grad(lambda v: loess.masked_median(v, jnp.asarray(valid)).sum())(xs))
+    for j in range(2, n):
+        vals = np.asarray(xs)[valid[:, j], j]
+        mids = np.sort(vals)[[(len(vals) - 1) // 2, len(vals) // 2]]
+        want = np.where(valid[:, j], 0.5 * sum(np.asarray(xs)[:, j] == m for m in mids), 0)
+        np.testing.assert_allclose(g[:, j], want, atol=0)

@@ -4,16 +4,14 @@
 ``compiler_options``), passed per program, so that neither the process's ``XLA_FLAGS`` nor a
 caller's own ``jit`` is touched.
 
-The one option in use, :data:`PLAIN_REDUCTIONS`, turns off XLA's CPU "YNN" fusions
-(``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to reductions
-by default: on loess's window sums over ``(W, d, n)`` they are many times slower than the
-classic loops (measured on the 2-core CPU, float32, window 51, 10,240 windows, degree 2:
-the weighted fit with its fitted values 352 -> 4.9 ms; the robust fit, 3 steps,
-945 -> 83 ms and its compile 1.6 -> 1.0 s; the default filter on 10,000 poses, second
-call, 21 -> 2.0 s). :class:`~dqjax.filters.Loess` (so the default) and
-:class:`~dqjax.filters.IRLS` (its refits' moments are reductions) ask for it; PCA and wPCA
-(their sums are written out) and the Kalman scans (small matrix products, 2x slower
-without the fusions) keep the default.
+No filter asks for options at present. :data:`PLAIN_REDUCTIONS` turns off XLA's CPU "YNN"
+fusions (``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to
+reductions by default and which ran loess's window sums over ``(W, d, n)`` many times
+slower; Loess and IRLS asked for it until their window sums became loops
+(:mod:`dqjax.fits.sums`), with which the option makes no difference (100,000 poses, window
+19, float32, 2-core CPU, two alternating rounds: loess 353k / 394k poses/s with it against
+417k / 408k without, IRLS 395k / 407k against 400k / 401k), and a caller's own ``jit``,
+which cannot pass it, gets the same speed.
 
 An option that this jaxlib's XLA does not know is dropped (tried once on a tiny program);
 where ``XLA_FLAGS`` sets the same flag, the user's setting wins. On other back ends the

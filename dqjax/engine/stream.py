@@ -1,17 +1,22 @@
-"""Every window of a batch of sequences through :func:`dqjax.engine.lift.smooth_block`: in
-one piece (inside the caller's trace), or streamed in blocks of about :data:`CHUNK` windows
-through one compiled kernel (concrete input).
+"""Every window of a batch of sequences through :func:`dqjax.engine.lift.smooth_block`, in
+blocks of about :data:`CHUNK` windows with their halo, so that the working set stays in
+cache and the memory of a long sequence is bounded: streamed one block at a time through
+one compiled kernel (concrete input), or, inside the caller's trace (``jit``, ``vmap``,
+``grad``), the same blocks through :func:`jax.lax.map`, each checkpointed for the gradient.
+A batch that fits one block is one piece.
 """
 
 from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 from collections.abc import Iterator
 from typing import IO, Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import compiled, windows
@@ -86,6 +91,37 @@ def layout(n: int, b: int = 1) -> tuple[int, int]:
     return L, -(-b // -(-b // most))
 
 
+def _mapped(P: Array, Pt: Array | None, args: tuple, n: int, L: int, gb: int, opts: Opts) -> Array:
+    """Inside a trace: the blocks of the padded ``P`` ``(nb * gb, na * L + lo + hi, 8)``
+    (and timestamps ``Pt``), each with its halo, gathered into one stacked array and smoothed
+    one after the other by :func:`jax.lax.map` over the same :func:`_block` as the streamed
+    path, so that a long sequence under ``jit`` keeps the block's working set in cache.
+    Each block is checkpointed (:func:`jax.checkpoint`): a gradient keeps only the blocks'
+    inputs and recomputes one block's forward pass at a time, so its memory grows with the
+    sequence as the forward pass's does. Returns ``(nb * gb, na * L, 8)``."""
+    lo, hi = windows.reach(opts.offs)
+    size = L + lo + hi
+    nb, na = P.shape[0] // gb, (P.shape[1] - lo - hi) // L
+    idx = L * np.arange(na)[:, None] + np.arange(size)[None, :]  # (na, size)
+
+    def blocks(x: Array) -> Array:  # (nb * gb, S, ...) -> (nb * na, gb, size, ...)
+        y = x[:, idx].reshape((nb, gb, na, size) + x.shape[2:])
+        return jnp.swapaxes(y, 1, 2).reshape((nb * na, gb, size) + x.shape[2:])
+
+    a0 = jnp.asarray(np.tile(L * np.arange(na), nb), jnp.int32)
+    length = jnp.asarray(n, jnp.int32)
+
+    @functools.partial(jax.checkpoint, prevent_cse=False)
+    def one(x: tuple) -> Array:
+        blk, tblk, a = x
+        return _block(blk, tblk, a, *args, length, L=L, opts=opts)
+
+    xs = (blocks(P), None if Pt is None else blocks(Pt), a0)
+    out = jax.lax.map(one, xs)  # (nb * na, gb, L, 8)
+    out = jnp.swapaxes(out.reshape(nb, na, gb, L, 8), 1, 2)
+    return out.reshape(nb * gb, na * L, 8)
+
+
 def run(
     Q: Float[Array, "*batch N 8"],
     t: Float[Array, "*batch N"] | None,
@@ -103,16 +139,19 @@ def run(
     Qf = Q.reshape(-1, n, 8)
     tf = None if t is None else jnp.broadcast_to(t, shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
-    if not stream:
+    L, gb = layout(n, b)
+    nb, na = -(-b // gb), -(-n // L)
+    if not stream and nb * na == 1:  # inside a trace, one block: in one piece
         m = windows.mask(n, opts.offs, weights, Q.dtype)
         Pt = None if tf is None else windows.pad(tf, lo, hi)
         return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, bw, opts).reshape(shape)
-    L, gb = layout(n, b)
-    nb, na = -(-b // gb), -(-n // L)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
+    if not stream:
+        out = _mapped(P, Pt, args, n, L, gb, opts)
+        return out[:b, :n].reshape(shape)
     kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
     length = jnp.asarray(n, jnp.int32)
     size = L + lo + hi

@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from jaxtyping import Array
 
-from ..engine import compiled
 from ..engine.lift import Opts
 from ..fits import lines, prior
 from .base import leaf
@@ -131,8 +130,6 @@ class IRLS(WPCA):
 
     _static = WPCA._static + ("iters", "delta")
     _leaves = WPCA._leaves
-    # its refits sum the moments as reductions (fits.lines.irls_line), without YNN fusions
-    compiler_options = compiled.PLAIN_REDUCTIONS
 
     def __init__(
         self,

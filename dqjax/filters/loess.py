@@ -74,8 +74,6 @@ class Loess(Windowed):
 
     _static = Windowed._static + ("degree", "robust", "iters", "relative", "windows", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
-    # its window sums are reductions: XLA's YNN fusions of them are many times slower
-    compiler_options = compiled.PLAIN_REDUCTIONS
 
     def __init__(
         self,

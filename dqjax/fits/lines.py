@@ -2,19 +2,15 @@
 
 Layout: the point sets are stored *structure of arrays*, ``Z`` of shape ``(W, d, n)``: ``W``
 points (the window's neighbours, a static, small number), ``d`` coordinates (3 or 6) and
-``n`` independent sets (all windows of all trajectories). The sums over the window axis of
-one fit (:func:`fit_line`) are written out as plain adds of slices (``(d, n)`` or ``(n,)``),
-which XLA fuses into vectorised loops over ``n``: under jaxlib 0.10.2's default CPU "YNN"
-reduction fusions, reductions were many times slower (:mod:`dqjax.engine.compiled`). With
-those fusions off the choice is mixed (50,000 poses, window 19, float32, 2-core CPU):
-dual PCA ran at 295k poses/s written out against 157k as reductions, dual IRLS at 69k
-against 139k, so :func:`irls_line`'s refits use reductions (``stacked``) and
-:class:`~dqjax.filters.IRLS` is compiled without the fusions. The other small axes stay
-stacked where a slice per coordinate would only multiply the graph: XLA's compile time grows
-with the graph, nearly in proportion (dual PCA, window 19, 2,000 poses, 2-core CPU: the
-first call compiled in 14 s with every sum written out over ``(n,)`` slices and the power
-iteration's steps unrolled, 3-4 s with the moments summed over ``(d - i, n)`` rows and the
-steps in a ``fori_loop``, the run time the same).
+``n`` independent sets (all windows of all trajectories). A fit's moments over the window
+axis are one :func:`~dqjax.fits.sums.fold` (a loop over the neighbours; see that module for
+why, with figures); the other small axes (the ``d`` coordinates, the eigen-solver's ``d x d``
+products) are written out as adds of ``(n,)`` slices, where a stacked axis would only
+multiply the graph: XLA's compile time grows with the graph, nearly in proportion (dual
+PCA, window 19, 2,000 poses, 2-core CPU: the first call compiled in 14 s with every sum
+written out over ``(n,)`` slices and the power iteration's steps unrolled, 3-4 s with the
+moments summed over ``(d - i, n)`` rows and the steps in a ``fori_loop``, the run time the
+same).
 
 The top eigenvector uses power iteration on a repeatedly squared, trace-normalised covariance
 (fast, and warm-started across IRLS iterations) and a custom JVP: the exact first-order
@@ -29,7 +25,6 @@ finite (see the comments in the JVP).
 from __future__ import annotations
 
 import functools
-import operator
 from typing import NamedTuple
 
 import jax
@@ -37,7 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["LineFit", "fit_line", "irls_line", "top_eigvec", "ksum", "masked_mean", "moments"]
+from .sums import add, fold, ksum
+
+__all__ = ["LineFit", "fit_line", "irls_line", "top_eigvec", "masked_mean", "moments"]
 
 # Power iteration budget: (squarings of C, matrix-vector steps). A squaring costs as much as
 # six steps, so plain steps are cheaper up to powers of about 40. A cold start (the first fit,
@@ -58,24 +55,6 @@ Vec = list  # list of d arrays of shape (n,)
 Mat = list  # list of d lists of d arrays of shape (n,)
 
 
-def _sum(xs) -> Array:
-    return functools.reduce(operator.add, xs)
-
-
-@jax.custom_jvp
-def ksum(a: Array) -> Array:
-    """Sum over the leading (small, static) axis as unrolled adds; its derivative is the
-    plain reduction (one op, whose transpose is one broadcast: differentiating the unrolled
-    form gives ``W`` slices, each transposed into a zero-padded full-size array)."""
-    return _sum([a[k] for k in range(a.shape[0])])
-
-
-@ksum.defjvp
-def _ksum_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
-    (a,), (da,) = primals, tangents
-    return ksum(a), jnp.sum(da, axis=0)
-
-
 def masked_mean(x: Float[Array, "W n"], m: Float[Array, "W n"]) -> Float[Array, " n"]:
     """Weighted mean over the leading axis: ``sum m x / sum m`` (``0`` where ``sum m == 0``)."""
     sm = ksum(m)
@@ -88,20 +67,20 @@ def _mat(C: Array) -> Mat:
 
 
 def _matvec(C: Mat, v: Vec) -> Vec:
-    return [_sum([C[i][j] * v[j] for j in range(len(v))]) for i in range(len(v))]
+    return [add([C[i][j] * v[j] for j in range(len(v))]) for i in range(len(v))]
 
 
 def _matmul(A: Mat, B: Mat) -> Mat:
     d = len(A)
-    return [[_sum([A[i][j] * B[j][l] for j in range(d)]) for l in range(d)] for i in range(d)]
+    return [[add([A[i][j] * B[j][l] for j in range(d)]) for l in range(d)] for i in range(d)]
 
 
 def _trace(C: Mat) -> Array:
-    return _sum([C[i][i] for i in range(len(C))])
+    return add([C[i][i] for i in range(len(C))])
 
 
 def _dot(u: Vec, v: Vec) -> Array:
-    return _sum([a * b for a, b in zip(u, v, strict=True)])
+    return add([a * b for a, b in zip(u, v, strict=True)])
 
 
 def _power(C: Array, v0: Array, squarings: int, steps: int) -> Array:
@@ -143,14 +122,14 @@ def _top_eigvec_jvp(squarings, steps, primals, tangents):
     v = top_eigvec(C, v0, squarings, steps)
     d = C.shape[0]
     # (d, n) vectors and (d, d, n) matrices, products summed over written-out columns
-    Cv = _sum([C[:, j] * v[j][None] for j in range(d)])
+    Cv = add([C[:, j] * v[j][None] for j in range(d)])
     lam = ksum(v * Cv)
     # dC v: linear in dC, so its transpose is d broadcasts, not d * d zero-padded slices
-    rhs = _sum([dC[:, j] * v[j][None] for j in range(d)])
+    rhs = add([dC[:, j] * v[j][None] for j in range(d)])
     rhs = rhs - v * jnp.sum(v * rhs, axis=0)[None]  # remove the v component
     # C is accumulated in one pass, so rounding can leave it slightly indefinite (a window of
     # identical poses gives a trace of -1e-47 in float64): clamp what must be positive
-    tr = jnp.maximum(_sum([C[i, i] for i in range(d)]), 0)
+    tr = jnp.maximum(add([C[i, i] for i in range(d)]), 0)
     eps = 1e-6 * tr + jnp.sqrt(jnp.finfo(C.dtype).tiny)
     # M = (lam + eps) I - C + lam v v^T has eigenvalues lam + eps and lam - lam_j + eps >= eps
     # when v is the top eigenvector. v comes from a fixed power-iteration budget, though:
@@ -196,7 +175,7 @@ def _cholesky(M: Array, floor: Array) -> tuple[list, Array]:
         # column j of M from row j down, less sum_k L[j:, k] L[j, k] over earlier columns
         c = M[j:, j]
         if j:
-            c = c - _sum([cols[k][j - k :] * cols[k][j - k][None] for k in range(j)])
+            c = c - add([cols[k][j - k :] * cols[k][j - k][None] for k in range(j)])
         piv = c[0]
         ok = ok & (piv >= floor)
         diag = jnp.sqrt(jnp.maximum(piv, floor))
@@ -216,7 +195,7 @@ def _cholesky_solve(cols: list, b: Array) -> Array:
     x: list = [None] * d  # L^T x = y: row j of L^T is column j of L
     for j in reversed(range(d)):
         rest = [cols[j][k - j] * x[k] for k in range(j + 1, d)]
-        x[j] = (y[j] - _sum(rest) if rest else y[j]) / cols[j][0]
+        x[j] = (y[j] - add(rest) if rest else y[j]) / cols[j][0]
     return jnp.stack(x)
 
 
@@ -250,7 +229,7 @@ class LineFit(NamedTuple):
         times (``Z_k = tau_k xi``) gives ``c0 = c1``, so it stays a fixed point for every
         ``lam``. Where the weighted times have no spread (one neighbour) ``c1 = c0``."""
         d = Z.shape[1]
-        s = _sum([(Z[:, i] - self.mu[i][None]) * self.v[i][None] for i in range(d)])  # (W, n)
+        s = add([(Z[:, i] - self.mu[i][None]) * self.v[i][None] for i in range(d)])  # (W, n)
         w = self.w
         S0, S1, S2 = ksum(w), ksum(w * tau), ksum(w * tau * tau)
         T0, T1 = ksum(w * s), ksum(w * tau * s)
@@ -265,8 +244,8 @@ class LineFit(NamedTuple):
         """Distances ``|(Z_k - mu) - v v^T (Z_k - mu)|`` of each point to the line."""
         d = Z.shape[1]
         Zc = [Z[:, i] - self.mu[i][None] for i in range(d)]  # d x (W, n)
-        proj = _sum([Zc[i] * self.v[i][None] for i in range(d)])
-        r2 = _sum([(Zc[i] - proj * self.v[i][None]) ** 2 for i in range(d)])
+        proj = add([Zc[i] * self.v[i][None] for i in range(d)])
+        r2 = add([(Zc[i] - proj * self.v[i][None]) ** 2 for i in range(d)])
         pos = r2 > 0
         return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1)), 0)
 
@@ -288,43 +267,23 @@ def _init_direction(Z: Array, w: Array, tr: Array) -> Array:
     return chord + (1e-3 * size + tiny)[None]
 
 
-def _moments_unrolled(Z: Array, w: Array) -> tuple[Array, Array, Array]:
-    d = Z.shape[1]
-    wz = w[:, None] * Z  # (W, d, n)
-    # the upper triangle by rows: row i holds sum_k w_k Z_ki Z_kj for j >= i
-    rows = [ksum(wz[:, i : i + 1] * Z[:, i:]) for i in range(d)]  # (d - i, n) each
-    s2 = [[None] * d for _ in range(d)]
-    for i in range(d):
-        for j in range(i, d):
-            s2[i][j] = s2[j][i] = rows[i][j - i]
-    return ksum(w), ksum(wz), jnp.stack([jnp.stack(row) for row in s2])
-
-
-def _moments_stacked(Z: Array, w: Array) -> tuple[Array, Array, Array]:
-    d = Z.shape[1]
-    wz = w[:, None] * Z
-    iu, ju = np.triu_indices(d)  # the upper triangle only, then mirrored
-    tri = jnp.sum(wz[:, iu] * Z[:, ju], 0)  # (d (d + 1) / 2, n)
-    pos = np.zeros((d, d), int)
-    pos[iu, ju] = pos[ju, iu] = np.arange(len(iu))
-    return jnp.sum(w, 0), jnp.sum(wz, 0), tri[pos.ravel()].reshape((d, d) + tri.shape[1:])
-
-
-@jax.custom_jvp
 def moments(
     Z: Float[Array, "W d n"], w: Float[Array, "W n"]
 ) -> tuple[Float[Array, " n"], Float[Array, "d n"], Float[Array, "d d n"]]:
     """The weighted moments of each point set: ``sum_k w_k``, ``sum_k w_k Z_k`` and
-    ``sum_k w_k Z_k Z_k^T``. The value is written out over the window (module doc); the
-    derivatives go through the same sums as reductions over the stacked ``W`` axis, the same
-    numbers from a graph whose size does not grow with ``W`` (differentiating the written-out
-    form transposes each of its slices into a zero-padded full-size array)."""
-    return _moments_unrolled(Z, w)
+    ``sum_k w_k Z_k Z_k^T`` (its upper triangle summed, then mirrored), in one
+    :func:`~dqjax.fits.sums.fold` over the window."""
+    d = Z.shape[1]
+    iu, ju = np.triu_indices(d)
 
+    def terms(k: Array) -> tuple[Array, Array, Array]:
+        wz = w[k][None] * Z[k]
+        return w[k], wz, wz[iu] * Z[k][ju]
 
-@moments.defjvp
-def _moments_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Array]):
-    return moments(*primals), jax.jvp(_moments_stacked, primals, tangents)[1]
+    sw, s1, tri = fold(terms, Z.shape[0])
+    pos = np.zeros((d, d), int)
+    pos[iu, ju] = pos[ju, iu] = np.arange(len(iu))
+    return sw, s1, tri[pos.ravel()].reshape((d, d) + tri.shape[1:])
 
 
 def fit_line(
@@ -332,7 +291,6 @@ def fit_line(
     w: Float[Array, "W n"],
     v0: Array | None = None,
     cold: tuple[int, int] = COLD,
-    stacked: bool = False,
 ) -> LineFit:
     """Weighted PCA line of each point set: ``mu = sum w Z / sum w``, covariance
     ``C = sum w (Z - mu)(Z - mu)^T / sum w``, ``v`` its top eigenvector. ``v0`` warm-starts
@@ -341,16 +299,15 @@ def fit_line(
     ``C`` is accumulated as ``sum w Z Z^T / sum w - mu mu^T``: one pass over the points (the
     centred form costs several passes on CPU). The window's centre is the origin of ``Z``, so
     the points are of the window's own size and the cancellation is in the small eigenvalues
-    only, which do not move the top eigenvector beyond rounding. ``stacked``: the moments as
-    reductions over the window axis (:func:`irls_line`'s refits), not written out.
+    only, which do not move the top eigenvector beyond rounding.
     """
-    sw, s1, s2 = (_moments_stacked if stacked else moments)(Z, w)
+    sw, s1, s2 = moments(Z, w)
     inv = 1 / jnp.where(sw > 0, sw, 1)
     mu_a = s1 * inv[None]
     # symmetric exactly: s2 is, and mu_i mu_j == mu_j mu_i in floating point
     Ca = s2 * inv[None, None] - mu_a[:, None] * mu_a[None, :]
     if v0 is None:
-        tr = _sum([Ca[i, i] for i in range(Ca.shape[0])])
+        tr = add([Ca[i, i] for i in range(Ca.shape[0])])
         v0 = _init_direction(Z, w, tr * sw)
         v = top_eigvec(Ca, v0, *_budget(cold, Z.dtype))
     else:
@@ -376,13 +333,9 @@ def irls_line(
 
     The iterations are a ``fori_loop``: measured on CPU (window 19, 6-D, 8192 windows, 10
     iterations) it compiled in a fourteenth of the time of the iterations written out (4 s
-    against 56 s) and ran faster (100 ms against 147 ms). The fits sum their moments as
-    reductions (``stacked``), compiled without XLA's YNN fusions (:class:`IRLS`'s
-    ``compiler_options``): dual IRLS on 50,000 poses, window 19, about 70k -> 120-139k
-    poses/s (separate runs) and its first call 4.4 -> 2.1-2.7 s against the written-out
-    sums (PCA, one fit a window, is faster with those: 295k against 157k poses/s).
+    against 56 s) and ran faster (100 ms against 147 ms).
     """
-    fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD, stacked=True)
+    fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD)
     sm = ksum(m)
     inv_count = 1 / jnp.where(sm > 0, sm, 1)
 
@@ -397,6 +350,6 @@ def irls_line(
         # for placing the centre along the line: bounded weights (delta = 1). A point on the
         # line but out of place in time has r ~ 0, so the fit's weight w0 / delta would let
         # it pull the placement; here it counts as much as its prior allows.
-        return fit_line(Z, w, f.v, stacked=True)._replace(w=w0 / jnp.maximum(1, ratio))
+        return fit_line(Z, w, f.v)._replace(w=w0 / jnp.maximum(1, ratio))
 
     return jax.lax.fori_loop(0, iters, lambda _, f: refit(f), fit)

@@ -1,0 +1,57 @@
+"""Sums over the window axis of the fits' ``(W, ...)`` arrays (:mod:`dqjax.fits.lines`,
+:mod:`dqjax.fits.loess`).
+
+- :func:`fold`: the window sums of several terms at once, as one accumulating
+  :func:`jax.lax.fori_loop` over the neighbours, each term computed from the neighbour's
+  slices inside the loop. The form of the fits' sums over neighbours: its graph does not
+  grow with the window, no ``(W, d, n)`` product is materialised, and XLA compiles it to
+  plain vectorised loops over ``n`` under any compile options. Reductions over the stacked
+  window axis are what jaxlib 0.10.2's CPU "YNN" fusions take by default, and those ran
+  many times slower; written-out adds of slices are fused by XLA into every consumer, which
+  then adds the window up again per neighbour (``W^2`` work) and grows the graph with ``W``.
+  Measured on the 2-core CPU, float32, window 19, 200,000 poses, eager / inside the caller's
+  ``jax.jit`` (poses/s): dual PCA 202k / 147k -> 440k / 760k, dual IRLS 138k / 40k ->
+  294k / 228k, loess (with :func:`dqjax.fits.loess.masked_median`'s rank fold)
+  150k / 81k -> 384k / 680k.
+- :func:`ksum`: a sum over a small static axis (a pose's ``d`` coordinates) as unrolled
+  adds.
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+from collections.abc import Callable, Iterable
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array
+
+__all__ = ["fold", "ksum", "add"]
+
+
+def add(xs: Iterable[Array]) -> Array:
+    """``xs[0] + xs[1] + ...`` (unrolled)."""
+    return functools.reduce(operator.add, xs)
+
+
+def fold(terms: Callable[[Array], tuple[Array, ...]], W: int) -> tuple[Array, ...]:
+    """``sum_k terms(k)`` over ``k = 0 .. W - 1`` for a tuple of terms of fixed shapes
+    (``terms`` takes the traced neighbour index and slices its arrays), accumulated in one
+    ``fori_loop`` (module doc). Reverse-mode differentiable (a fixed trip count)."""
+    step = lambda k, acc: tuple(a + b for a, b in zip(acc, terms(k), strict=True))
+    return jax.lax.fori_loop(1, W, step, tuple(terms(0)))
+
+
+@jax.custom_jvp
+def ksum(a: Array) -> Array:
+    """Sum over the leading (small, static) axis as unrolled adds; its derivative is the
+    plain reduction (one op, whose transpose is one broadcast: differentiating the unrolled
+    form gives one slice per entry, each transposed into a zero-padded full-size array)."""
+    return add([a[k] for k in range(a.shape[0])])
+
+
+@ksum.defjvp
+def _ksum_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
+    (a,), (da,) = primals, tangents
+    return ksum(a), jnp.sum(da, axis=0)
