@@ -98,9 +98,7 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
 
 
 @pytest.mark.parametrize("name", ["pca-dual", "loess-split"])
-def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(
-    dtype, name, monkeypatch
-):
+def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype, name, monkeypatch):
     """Inside ``grad`` a sequence longer than a block goes through the blocks one at a time
     (lax.map, each checkpointed); value and gradient equal those of the sequence in one
     piece (CHUNK above its length)."""

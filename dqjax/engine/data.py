@@ -10,6 +10,7 @@ from jaxtyping import Array, ArrayLike
 
 from ..checks import check_finite, check_timestamps, check_unit, float_array, is_concrete
 from ..geometry import dualquat
+from . import sharded
 
 __all__ = ["prepare"]
 
@@ -32,11 +33,15 @@ def prepare(
         raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
     concrete = is_concrete(Q)
     if concrete:
-        Qn = np.asarray(Q)
-        check_finite(Qn, "Q", func)
+        tol = None
         if not normalize:
             tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
-            check_unit(Qn, tol, func)
+        # a sharded Q is checked where it lies; it is gathered only to name a bad pose
+        if sharded.spec_of(Q) is None or sharded.any_bad(Q, tol):
+            Qn = np.asarray(Q)
+            check_finite(Qn, "Q", func)
+            if tol is not None:
+                check_unit(Qn, tol, func)
     if normalize:
         Q = dualquat.normalize(Q)
     t = None if timestamps is None else _times(timestamps, Q, func)

@@ -22,7 +22,7 @@ from jaxtyping import Array, Float
 from . import compiled, windows
 from .lift import LocalFit, Opts, smooth_block
 
-__all__ = ["CHUNK", "bucket", "layout", "progress", "run"]
+__all__ = ["CHUNK", "bucket", "layout", "map_blocks", "progress", "run"]
 
 # Windows per block when streaming concrete input: small enough for the working set of
 # the kernel (the (19, 6, CHUNK) tangent coordinates and the per-neighbour weights) to stay
@@ -91,14 +91,25 @@ def layout(n: int, b: int = 1) -> tuple[int, int]:
     return L, -(-b // -(-b // most))
 
 
-def _mapped(P: Array, Pt: Array | None, args: tuple, n: int, L: int, gb: int, opts: Opts) -> Array:
+def map_blocks(
+    P: Array,
+    Pt: Array | None,
+    args: tuple,
+    n: Any,
+    L: int,
+    gb: int,
+    opts: Opts,
+    start: Any = 0,
+) -> Array:
     """Inside a trace: the blocks of the padded ``P`` ``(nb * gb, na * L + lo + hi, 8)``
     (and timestamps ``Pt``), each with its halo, gathered into one stacked array and smoothed
     one after the other by :func:`jax.lax.map` over the same :func:`_block` as the streamed
     path, so that a long sequence under ``jit`` keeps the block's working set in cache.
     Each block is checkpointed (:func:`jax.checkpoint`): a gradient keeps only the blocks'
     inputs and recomputes one block's forward pass at a time, so its memory grows with the
-    sequence as the forward pass's does. Returns ``(nb * gb, na * L, 8)``."""
+    sequence as the forward pass's does. ``args`` are ``(filt, weights, bw)``; ``P``'s first
+    centre is the sequence's pose ``start`` (a shard of a longer sequence of ``n`` poses,
+    :mod:`dqjax.engine.sharded`; both may be traced). Returns ``(nb * gb, na * L, 8)``."""
     lo, hi = windows.reach(opts.offs)
     size = L + lo + hi
     nb, na = P.shape[0] // gb, (P.shape[1] - lo - hi) // L
@@ -108,7 +119,7 @@ def _mapped(P: Array, Pt: Array | None, args: tuple, n: int, L: int, gb: int, op
         y = x[:, idx].reshape((nb, gb, na, size) + x.shape[2:])
         return jnp.swapaxes(y, 1, 2).reshape((nb * na, gb, size) + x.shape[2:])
 
-    a0 = jnp.asarray(np.tile(L * np.arange(na), nb), jnp.int32)
+    a0 = start + jnp.asarray(np.tile(L * np.arange(na), nb), jnp.int32)
     length = jnp.asarray(n, jnp.int32)
 
     @functools.partial(jax.checkpoint, prevent_cse=False)
@@ -150,7 +161,7 @@ def run(
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     args = (filt, weights, bw)
     if not stream:
-        out = _mapped(P, Pt, args, n, L, gb, opts)
+        out = map_blocks(P, Pt, args, n, L, gb, opts)
         return out[:b, :n].reshape(shape)
     kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
     length = jnp.asarray(n, jnp.int32)

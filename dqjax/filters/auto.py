@@ -35,12 +35,13 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
-from ..engine import stream
+from ..engine import sharded, stream
 from ..engine.data import prepare
 from ..geometry import dualquat
 from .base import Filter
@@ -278,4 +279,8 @@ class Auto(Filter):
                 "(filt = dqjax.filters.Auto().choose(Q, t).filter) and trace that, or pass "
                 "a filter such as dqjax.filters.Loess()"
             )
-        return jnp.stack([out for _, out in self._choices(Q, t)]).reshape(Q.shape)
+        out = jnp.stack([out for _, out in self._choices(Q, t)]).reshape(Q.shape)
+        placed = sharded.spec_of(Q)
+        # each trajectory's choice is made apart (and a time-sharded one's fits stay
+        # sharded); the batch is then placed as Q is
+        return out if placed is None else jax.device_put(out, placed[0])

@@ -26,7 +26,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
-from ..engine import stream, windows
+from ..engine import sharded, stream, windows
 from ..engine.lift import Opts
 from .base import Filter, check_choice, check_positive, leaf, log
 
@@ -329,4 +329,7 @@ class Windowed(Filter):
         known = self.is_concrete()
         stream_it = concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
+        placed = sharded.spec_of(Q) if stream_it else None
+        if placed is not None:  # on the devices that hold Q
+            return sharded.run(Q, t, self, weights, bw, opts, placed)
         return stream.run(Q, t, self, weights, bw, opts, stream_it)

@@ -65,7 +65,7 @@ def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
         kj = k[j][None]
         return rank + ((kj < k) | ((kj == k) & (j < pos))).astype(jnp.int32)
 
-    rank = jax.lax.fori_loop(0, W, count, jnp.zeros(k.shape, jnp.int32))
+    rank = jax.lax.fori_loop(0, W, count, jnp.zeros_like(k, jnp.int32))
     zero = jnp.zeros((), k.dtype)
     pick = lambda r: jnp.sum(jnp.where(rank == r[None], k, zero), axis=0, dtype=k.dtype)
     return k, pick(lo), pick(hi), c

@@ -1,0 +1,196 @@
+"""Smoothing an array that is sharded over devices (:mod:`jax.sharding`), where it lies.
+
+A concrete ``Q`` ``(..., N, 8)`` whose :class:`~jax.sharding.NamedSharding` splits its batch
+axes, its time axis ``N``, or both, is smoothed by one :func:`jax.shard_map` program: each
+device smooths its own shard through the blocks of :func:`dqjax.engine.stream.map_blocks`,
+and the result has the input's sharding. JAX's sharding is the distributed engine; this
+module only says what each shard needs.
+
+- Batch axes: the trajectories are independent, nothing is exchanged.
+- The time axis (one mesh axis): each shard's windows reach ``lo`` poses into the shard
+  before and ``hi`` into the shard after (the window's reach); those halos are exchanged
+  with :func:`jax.lax.ppermute` between neighbouring devices, the ends of the sequence are
+  edge-padded as on one device, and each shard's windows are masked by their global
+  positions. The result equals the single-device one (the same kernel, the same windows).
+  Each shard must hold at least the window's reach.
+
+What the window is made from (its offsets, weights and kernel half-width, from the
+timestamps) is settled before, from the whole sequence, as on one device. The input checks
+of :func:`dqjax.smooth` run as sharded reductions (:func:`any_bad`), so no step gathers
+the poses on one device.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+from jaxtyping import Array, Float
+
+from . import compiled, stream, windows
+from .lift import LocalFit, Opts
+
+__all__ = ["spec_of", "check", "run", "any_bad"]
+
+
+def spec_of(x: Any) -> tuple[NamedSharding, PartitionSpec] | None:
+    """The sharding and its partition spec (one entry per axis of ``x``) when ``x`` is a
+    concrete array split over more than one device by a :class:`NamedSharding`; else
+    ``None`` (one device, replicated, or not a JAX array)."""
+    s = getattr(x, "sharding", None)
+    if not isinstance(s, NamedSharding) or len(s.device_set) < 2 or s.is_fully_replicated:
+        return None
+    spec = tuple(s.spec) + (None,) * (x.ndim - len(s.spec))
+    return s, PartitionSpec(*spec)
+
+
+def _names(entry: Any) -> tuple[str, ...]:
+    return () if entry is None else (entry,) if isinstance(entry, str) else tuple(entry)
+
+
+def _axis_size(mesh: Any, entry: Any) -> int:
+    return int(np.prod([mesh.shape[a] for a in _names(entry)], dtype=int))
+
+
+def check(Q: Array, spec: PartitionSpec, sharding: NamedSharding, reach: tuple[int, int]) -> None:
+    """Raise ``ValueError`` where the sharding cannot be smoothed in place: the pose axis
+    (8) split, the time axis split over more than one mesh axis, or shards along time shorter
+    than the window's reach."""
+    if spec[-1] is not None:
+        raise ValueError(f"smooth: Q's last axis (the 8 pose coordinates) is sharded: {spec}")
+    time = spec[-2]
+    if len(_names(time)) > 1:
+        raise ValueError(
+            f"smooth: Q's time axis is sharded over several mesh axes {_names(time)}; "
+            "shard it over one"
+        )
+    if time is not None:
+        d = _axis_size(sharding.mesh, time)
+        n_loc = Q.shape[-2] // d
+        if n_loc < max(reach):
+            raise ValueError(
+                f"smooth: each of the {d} shards along time holds {n_loc} poses, fewer than "
+                f"the window reaches ({max(reach)}); use fewer devices along time or a "
+                "smaller window"
+            )
+
+
+def _shard(
+    Q: Array,
+    t: Array | None,
+    filt: LocalFit,
+    weights: Array,
+    bw: Array | None,
+    n: int,
+    time_axis: str | None,
+    devices: int,
+    opts: Opts,
+) -> Array:
+    """One device's shard ``(..., n_loc, 8)``: its halos, its blocks, its centres."""
+    shape = Q.shape
+    n_loc = shape[-2]
+    lo, hi = windows.reach(opts.offs)
+    Qf = Q.reshape(-1, n_loc, 8)
+    tf = None if t is None else t.reshape(-1, n_loc)
+    b = Qf.shape[0]
+    L, gb = stream.layout(n_loc, b)
+    nb, na = -(-b // gb), -(-n_loc // L)
+    if time_axis is None:
+        start = 0
+        pad = lambda x: windows.pad(x, lo, hi, nb * gb - b, na * L - n_loc)
+    else:
+        i = jax.lax.axis_index(time_axis)
+        start = i * n_loc
+
+        def pad(x: Array) -> Array:
+            """The halos from the neighbouring shards (edge values at the sequence's ends),
+            then padding to whole blocks."""
+            parts = [x]
+            if lo:
+                left = jax.lax.ppermute(
+                    x[:, n_loc - lo :], time_axis, [(k, k + 1) for k in range(devices - 1)]
+                )
+                edge = jnp.broadcast_to(x[:, :1], left.shape)
+                parts.insert(0, jnp.where(i == 0, edge, left))
+            if hi:
+                right = jax.lax.ppermute(
+                    x[:, :hi], time_axis, [(k + 1, k) for k in range(devices - 1)]
+                )
+                edge = jnp.broadcast_to(x[:, -1:], right.shape)
+                parts.append(jnp.where(i == devices - 1, edge, right))
+            y = jnp.concatenate(parts, axis=1)
+            return windows.pad(y, 0, 0, nb * gb - b, na * L - n_loc)
+
+    P = pad(Qf)
+    Pt = None if tf is None else pad(tf)
+    out = stream.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start)
+    return out[:b, :n_loc].reshape(shape)
+
+
+def _program(
+    Q: Array,
+    t: Array | None,
+    filt: LocalFit,
+    weights: Array,
+    bw: Array | None,
+    *,
+    mesh: Any,
+    spec: PartitionSpec,
+    opts: Opts,
+) -> Array:
+    n = Q.shape[-2]
+    time_axis = spec[-2]
+    devices = _axis_size(mesh, time_axis)
+    tspec = PartitionSpec(*spec[:-1])
+
+    def body(q: Array, tq: Array | None, f: LocalFit, w: Array, h: Array | None) -> Array:
+        return _shard(q, tq, f, w, h, n, time_axis, devices, opts)
+
+    rep = PartitionSpec()
+    in_specs = (spec, None if t is None else tspec, rep, rep, rep)
+    # check_vma off: the fits start loops from window masks, which do not vary by device
+    return jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=spec, check_vma=False)(
+        Q, t, filt, weights, bw
+    )
+
+
+def run(
+    Q: Float[Array, "*batch N 8"],
+    t: Float[Array, "*batch N"] | None,
+    filt: LocalFit,
+    weights: Float[Array, " W"],
+    bw: Array | None,
+    opts: Opts,
+    sharding: tuple[NamedSharding, PartitionSpec],
+) -> Float[Array, "*batch N 8"]:
+    """:func:`dqjax.engine.stream.run` of a sharded ``Q`` (module doc), on its devices;
+    returns an array with ``Q``'s sharding. Timestamps are placed with the same sharding
+    (less the pose axis)."""
+    named, spec = sharding
+    check(Q, spec, named, windows.reach(opts.offs))
+    if t is not None:
+        t = jax.device_put(
+            jnp.broadcast_to(t, Q.shape[:-1]), NamedSharding(named.mesh, PartitionSpec(*spec[:-1]))
+        )
+    kernel = compiled.jit(_program, filt.compiler_options, ("mesh", "spec", "opts"))
+    return kernel(Q, t, filt, weights, bw, mesh=named.mesh, spec=spec, opts=opts)
+
+
+def any_bad(Q: Array, tol: float | None) -> bool:
+    """For the checks of a sharded ``Q``, on its devices (sharded reductions): whether any
+    pose holds NaN/Inf, or (``tol`` given) is not unit (``|r| = 1`` and ``r . s = 0`` within
+    ``tol``). The caller names the first bad pose only then."""
+    finite, err = compiled.jit(_finite_and_unit)(Q)
+    bad = ~finite if tol is None else ~finite | (err > tol)
+    return bool(bad)
+
+
+def _finite_and_unit(Q: Array) -> tuple[Array, Array]:
+    r, s = Q[..., :4], Q[..., 4:]
+    nr = jnp.sqrt(jnp.sum(r * r, -1))
+    ns = jnp.sqrt(jnp.sum(s * s, -1))
+    err = jnp.maximum(jnp.abs(nr - 1), jnp.abs(jnp.sum(r * s, -1)) / jnp.maximum(1, ns))
+    return jnp.all(jnp.isfinite(Q)), jnp.max(jnp.where(jnp.isnan(err), 0, err))
