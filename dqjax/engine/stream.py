@@ -147,8 +147,12 @@ def run(
     shape = Q.shape
     n = shape[-2]
     lo, hi = windows.reach(opts.offs)
-    Qf = Q.reshape(-1, n, 8)
-    tf = None if t is None else jnp.broadcast_to(t, shape[:-1]).reshape(-1, n)
+    # concrete input on the host (CPU) is staged in NumPy: the padding, the blocks' slices
+    # and the result's assembly then cost no small compilations of their own
+    host = stream and _on_host(Q)
+    xp = np if host else jnp
+    Qf = xp.asarray(Q).reshape(-1, n, 8)
+    tf = None if t is None else xp.broadcast_to(xp.asarray(t), shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
@@ -164,14 +168,13 @@ def run(
         out = map_blocks(P, Pt, args, n, L, gb, opts)
         return out[:b, :n].reshape(shape)
     kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
-    length = jnp.asarray(n, jnp.int32)
+    length = np.int32(n)
     size = L + lo + hi
 
     def block(i: int, j: int) -> Array:
-        b0, a0, z = (jnp.asarray(k, jnp.int32) for k in (i * gb, j * L, 0))
-        blk = jax.lax.dynamic_slice(P, (b0, a0, z), (gb, size, 8))
-        tblk = None if Pt is None else jax.lax.dynamic_slice(Pt, (b0, a0), (gb, size))
-        return kernel(blk, tblk, a0, *args, length, L=L, opts=opts)
+        rows, cols = slice(i * gb, (i + 1) * gb), slice(j * L, j * L + size)
+        tblk = None if Pt is None else Pt[rows, cols]
+        return kernel(P[rows, cols], tblk, np.int32(j * L), *args, length, L=L, opts=opts)
 
     bar = _PROGRESS.get()
     pb = None
@@ -192,8 +195,23 @@ def run(
         return r
 
     try:
-        out = [jnp.concatenate([done(i, j) for j in range(na)], axis=1) for i in range(nb)]
+        parts = [[done(i, j) for j in range(na)] for i in range(nb)]  # dispatched, not waited
     finally:
         if pb is not None:
             pb.close()
-    return jnp.concatenate(out, axis=0)[:b, :n].reshape(shape)
+    if not host:
+        out = jnp.concatenate([jnp.concatenate(row, axis=1) for row in parts], axis=0)
+        return out[:b, :n].reshape(shape)
+    out = np.empty((b, n, 8), P.dtype)
+    for i, row in enumerate(parts):
+        for j, r in enumerate(row):
+            bi, aj = min(gb, b - i * gb), min(L, n - j * L)
+            out[i * gb : i * gb + bi, j * L : j * L + aj] = np.asarray(r)[:bi, :aj]
+            row[j] = None  # the block's buffer is freed once copied
+    return jnp.asarray(out.reshape(shape))
+
+
+def _on_host(x: Any) -> bool:
+    """Whether ``x`` is a NumPy array or a JAX array on CPU devices only."""
+    devices = getattr(x, "devices", None)
+    return devices is None or all(d.platform == "cpu" for d in devices())

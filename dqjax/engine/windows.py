@@ -63,9 +63,9 @@ def mask(
 
 def pad(x: Array, lo: int, hi: int, extra_b: int = 0, extra_n: int = 0) -> Array:
     """Edge-pad ``(B, N, ...)`` along N by the window's reach (plus ``extra_n`` at the end)
-    and along B by ``extra_b``."""
+    and along B by ``extra_b`` (NumPy in, NumPy out)."""
     widths = [(0, extra_b), (lo, extra_n + hi)] + [(0, 0)] * (x.ndim - 2)
-    return jnp.pad(x, widths, mode="edge")
+    return (np if isinstance(x, np.ndarray) else jnp).pad(x, widths, mode="edge")
 
 
 def neighbours(x: Array, offs: tuple[int, ...], length: int) -> Array:

@@ -41,7 +41,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
-from ..engine import sharded, stream
+from ..engine import compiled, sharded, stream
 from ..engine.data import prepare
 from ..geometry import dualquat
 from .base import Filter
@@ -105,6 +105,11 @@ def _score(e2: np.ndarray, trim: float) -> tuple[float, float]:
     s = np.sort(e2)
     keep = s[: max(2, int(math.ceil((1 - trim) * len(s))))]
     return float(keep.mean()), float(keep.std(ddof=1) / math.sqrt(len(keep)))
+
+
+def _assemble(rot: Array, trans: Array) -> Array:
+    """Poses ``(N, 8)`` with the rotation of ``rot`` and the translation of ``trans``."""
+    return dualquat.from_rt(rot[:, :4], dualquat.translation(trans))
 
 
 class Auto(Filter):
@@ -219,9 +224,10 @@ class Auto(Filter):
         # bandwidth's row.
         tt = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
         tk = np.stack([tt * (bws[0] / bw) for bw in bws]).astype(Q.dtype)
-        Qk = jnp.broadcast_to(Q, (len(bws),) + Q.shape)
+        Qk = np.broadcast_to(np.asarray(Q), (len(bws),) + Q.shape)
         loo = base.run(Qk, tk, True, centre=0.0)
-        errs = [np.asarray(e, np.float64) ** 2 for e in dualquat.distance(loo, Qk)]
+        # the bookkeeping's array work in one compiled call each, not op by op
+        errs = [np.asarray(e, np.float64) ** 2 for e in compiled.jit(dualquat.distance)(loo, Q)]
         scores = np.zeros((2, len(bws)))
         ses = np.zeros((2, len(bws)))
         for b in range(2):
@@ -246,9 +252,8 @@ class Auto(Filter):
             rows.append(k)
         chosen = [k for k, b in zip(rows, blocks, strict=True) if b.smoothed]
         fits = self._full_fits(base, Qk, tk, chosen)
-        r = fits[rows[0]][:, :4] if blocks[0].smoothed else Q[:, :4]
-        tr = dualquat.translation(fits[rows[1]] if blocks[1].smoothed else Q)
-        out = dualquat.from_rt(r, tr)
+        rot = fits[rows[0]] if blocks[0].smoothed else Q
+        out = compiled.jit(_assemble)(rot, fits[rows[1]] if blocks[1].smoothed else Q)
         filt = base.replace(
             bandwidth=np.asarray([blocks[0].bandwidth, blocks[1].bandwidth], Q.dtype),
             blend=np.asarray([float(blocks[0].smoothed), float(blocks[1].smoothed)], Q.dtype),

@@ -75,7 +75,12 @@ class WindowOptions(TypedDict, total=False):
 
 def median_step(t: Array) -> Array:
     """The median of the positive time steps of timestamps ``(..., N)`` (repeated timestamps
-    are simultaneous samples and do not count)."""
+    are simultaneous samples and do not count); NaN where there are none. NumPy in, NumPy
+    out."""
+    if isinstance(t, np.ndarray):
+        d = np.diff(t, axis=-1)
+        d = d[d > 0]
+        return np.median(d).astype(t.dtype) if d.size else np.asarray(np.nan, t.dtype)
     d = jnp.diff(t, axis=-1)
     return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan))
 
@@ -324,7 +329,8 @@ class Windowed(Filter):
         offs = self._gather(n, t)
         weights = self.window_weights(offs, Q.dtype)
         if centre != 1.0:
-            weights = weights * jnp.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
+            factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
+            weights = (np if is_concrete(weights) else jnp).asarray(weights) * factors
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
         known = self.is_concrete()
         stream_it = concrete and (t is None or is_concrete(t)) and known

@@ -1,0 +1,375 @@
+"""Speed and scale: poses/s against the sequence length, the window, IRLS's iterations, the
+batch size and the device count, eager and inside ``jax.jit``, and the gradient; the peak
+memory of a long sequence; a roofline estimate from XLA's cost analysis of the block
+kernel beside the machine's measured matmul and copy rates. Every figure is measured in
+this run; ratios are against baselines of the same run (eager against ``jit``, achieved
+against the roofline).
+
+Run: ``python benchmarks/bench_scale.py [--quick] [--sections n,window,iters,batch,grad,
+devices,roofline,memory] [--memory-n 10000000] [--out FILE.json]``. ``--quick`` (a few
+minutes) stops N at 1e5 and the memory run at 1e6 poses. Simulated devices
+(``--xla_force_host_platform_device_count``) and the memory runs each run in a process of
+their own. Float32, window 19 unless a section varies it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+
+import dqjax  # noqa: E402
+from dqjax import filters  # noqa: E402
+
+WINDOW = 19
+
+
+def poses(n: int, b: int = 1, seed: int = 0) -> jax.Array:
+    """``(b, n, 8)`` (or ``(n, 8)`` for ``b == 1``) float32 poses: a smooth motion (turning
+    about a slowly moving axis, along a curve) with uniform noise of 0.01 rad and 0.005
+    units, made a million poses at a time (so that a long sequence costs its own memory
+    only)."""
+    from dqjax.tools.synthetic import axis_angle_to_dq
+
+    rng = np.random.default_rng(seed)
+    out = np.empty((b * n, 8), np.float32)
+    for a in range(0, b * n, 1 << 20):
+        s = np.arange(a, min(a + (1 << 20), b * n), dtype=np.float64) % n / 200.0
+        axis = np.stack([np.cos(0.3 * s), np.sin(0.3 * s), np.full_like(s, 2.0)], 1)
+        axis += rng.uniform(-0.01, 0.01, axis.shape)
+        angle = 1.5 * np.sin(0.5 * s) + rng.uniform(-0.01, 0.01, s.shape)
+        trans = np.stack([np.cos(s), np.sin(s), 0.1 * s], 1) + rng.uniform(-5e-3, 5e-3, (len(s), 3))
+        out[a : a + len(s)] = axis_angle_to_dq(axis, angle, trans)
+    Q = jnp.asarray(out.reshape(b, n, 8))
+    return Q[0] if b == 1 else Q
+
+
+def best(fn, *args, reps: int = 3) -> tuple[float, float]:
+    """(first call, best of ``reps`` later calls) of ``fn(*args)``, seconds."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return first, min(times)
+
+
+def make(name: str, window: int = WINDOW, **kw) -> filters.Filter:
+    return {
+        "pca": filters.PCA,
+        "wpca": filters.WPCA,
+        "irls": filters.IRLS,
+        "loess": filters.Loess,
+    }[name](window, **kw)
+
+
+def rate(n: int, f: filters.Filter, Q: jax.Array, reps: int) -> dict:
+    """Eager and ``jit`` poses/s of ``smooth(Q, f)``, ``n`` poses in all."""
+    eager = best(dqjax.smooth, Q, f, reps=reps)
+    traced = best(jax.jit(dqjax.smooth), Q, f, reps=reps)
+    return {
+        "eager": n / eager[1],
+        "jit": n / traced[1],
+        "jit/eager": eager[1] / traced[1],
+        "first eager s": eager[0],
+        "first jit s": traced[0],
+    }
+
+
+def show(title: str, rows: list[tuple[str, dict]]) -> None:
+    print(f"\n## {title}", flush=True)
+    for name, r in rows:
+        cells = ", ".join(
+            f"{k} {v:,.0f}" if v > 100 else f"{k} {v:.2f}" for k, v in r.items() if v is not None
+        )
+        print(f"  {name}: {cells}", flush=True)
+
+
+def section_n(quick: bool) -> list:
+    sizes = [1_000, 10_000, 100_000] + ([] if quick else [1_000_000, 10_000_000])
+    rows = []
+    for n in sizes:
+        Q = poses(n)
+        for name in ("pca", "irls", "loess"):
+            reps = 3 if n <= 100_000 else 1
+            if n >= 10_000_000:  # eager only: jit's one program would hold every block
+                e = best(dqjax.smooth, Q, make(name), reps=1)
+                rows.append((f"N={n:.0e} {name}", {"eager": n / e[1], "first eager s": e[0]}))
+                continue
+            rows.append((f"N={n:.0e} {name}", rate(n, make(name), Q, reps)))
+    show("poses/s against N (window 19)", rows)
+    return rows
+
+
+def section_window(quick: bool) -> list:
+    n = 50_000 if quick else 200_000
+    Q = poses(n)
+    rows = []
+    for w in (5, 11, 19, 31, 61):
+        for name in ("pca", "loess"):
+            rows.append((f"window {w} {name}", rate(n, make(name, w), Q, 2)))
+    show(f"poses/s against the window ({n:,} poses)", rows)
+    return rows
+
+
+def section_iters(quick: bool) -> list:
+    n = 50_000 if quick else 200_000
+    Q = poses(n)
+    rows = []
+    for it in (0, 2, 5, 10):
+        rows.append((f"IRLS iters {it}", rate(n, make("irls", iters=it), Q, 2)))
+    show(f"dual IRLS against its iterations ({n:,} poses)", rows)
+    return rows
+
+
+def section_batch(quick: bool) -> list:
+    total = 64_000 if quick else 256_000
+    rows = []
+    for b in (1, 8, 64):
+        Q = poses(total // b, b)
+        rows.append((f"{b} x {total // b:,}", rate(total, make("loess"), Q, 2)))
+    show(f"loess against the batch size ({total:,} poses in all)", rows)
+    return rows
+
+
+def section_grad(quick: bool) -> list:
+    from dqjax import dualquat
+
+    rows = []
+    for b, n in ((8, 2000), (1, 50_000 if quick else 200_000)):
+        truth = poses(n, b, seed=1)
+        Q = poses(n, b, seed=1)
+        f = filters.Loess(3, degree=2, space="split", bandwidth=(6.0, 6.0), max_window=41)
+
+        def loss(f, q=Q, g=truth):
+            ang, dist = dualquat.distance(dqjax.smooth(q, f), g)
+            return jnp.mean(ang**2) + jnp.mean(dist**2)
+
+        vg = jax.jit(jax.value_and_grad(loss))
+        value = jax.jit(loss)
+        first, step = best(vg, f)
+        _, fwd = best(value, f)
+        rows.append(
+            (
+                f"loess bandwidths, {b} x {n:,}, window 41",
+                {
+                    "step s": step,
+                    "first step s": first,
+                    "poses/s": b * n / step,
+                    "step/forward": step / fwd,
+                },
+            )
+        )
+    show("value and gradient (the tuning step)", rows)
+    return rows
+
+
+def _child(args: list[str], env: dict | None = None) -> dict:
+    """Run this script's ``--child`` mode in a new process; its last line is JSON."""
+    run = subprocess.run(
+        [sys.executable, os.path.abspath(__file__), "--child", *args],
+        env={**os.environ, **(env or {})}, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    if run.returncode:
+        return {"error": (run.stdout + run.stderr)[-800:]}
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def section_devices(quick: bool) -> list:
+    rows = []
+    n = 100_000 if quick else 400_000
+    for d in (1, 2, 4, 8):
+        flag = f"--xla_force_host_platform_device_count={d}"
+        r = _child(["devices", str(n)], {"XLA_FLAGS": flag})
+        rows.append((f"{d} simulated devices", r))
+    show(f"PCA, 8 x {n // 8:,} poses, sharded over the batch / over time", rows)
+    return rows
+
+
+def child_devices(n: int) -> dict:
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    d = len(jax.devices())
+    Q = poses(n // 8, 8)
+    mesh = Mesh(np.array(jax.devices()), ("d",))
+    f = make("pca")
+    out = {}
+    for name, spec in (("batch", P("d")), ("time", P(None, "d"))):
+        Qs = jax.device_put(Q, NamedSharding(mesh, spec)) if d > 1 else Q
+        first, t = best(dqjax.smooth, Qs, f, reps=2)
+        out[f"{name} poses/s"] = n / t
+    return out
+
+
+def section_memory(quick: bool, n: int | None) -> list:
+    n = n or (1_000_000 if quick else 10_000_000)
+    rows = [(f"{n:,} poses, {m}", _child(["memory", str(n), m])) for m in ("loess", "default")]
+    show("peak resident memory of one long sequence (a process each)", rows)
+    return rows
+
+
+def child_memory(n: int, method: str) -> dict:
+    """Smooth ``n`` poses; the peak RSS, and the result against the same filter run on a
+    slice around the middle (equal away from the slice's ends: the chunked result is the
+    unchunked one)."""
+    Q = poses(n)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    t0 = time.perf_counter()
+    if method == "default":
+        out, choice = filters.Auto().choose_and_smooth(Q)
+        f = choice.filter
+    else:
+        f = make(method)
+        out = dqjax.smooth(Q, f)
+    out = np.asarray(out)
+    secs = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    mid, k, edge = n // 2, 4000, 200
+    part = np.asarray(dqjax.smooth(Q[mid - k : mid + k], f))
+    err = float(np.abs(part[edge:-edge] - out[mid - k + edge : mid + k - edge]).max())
+    return {
+        "peak RSS GB": peak,
+        "input GB": n * 32 / 2**30,
+        "RSS before GB": base,
+        "seconds": secs,
+        "poses/s": n / secs,
+        "max diff to a slice": err,
+    }
+
+
+MOVES = {
+    "broadcast_in_dim", "reshape", "slice", "gather", "concatenate", "transpose", "squeeze",
+    "expand_dims", "dynamic_slice", "dynamic_update_slice", "pad", "convert_element_type",
+    "iota", "copy", "copy_p", "bitcast_convert_type", "scatter-add", "scatter_add", "rev",
+    "stop_gradient", "optimization_barrier", "select_n", "split",
+}  # fmt: skip
+
+
+def count_flops(jaxpr) -> float:
+    """Arithmetic operations of a jaxpr, loops counted by their trip counts (XLA's cost
+    analysis counts a loop body once): one per output element of an elementwise op (a
+    transcendental is one), the inputs of a reduction, ``2 M N K`` for a matrix product;
+    moving data (slices, gathers, broadcasts, selects) counts none."""
+    from jax.extend import core as jcore
+
+    def inner(v):
+        if isinstance(v, jcore.ClosedJaxpr):
+            return v.jaxpr
+        return v if isinstance(v, jcore.Jaxpr) else None
+
+    total = 0.0
+    for eqn in jaxpr.eqns:
+        name = eqn.primitive.name
+        subs = [inner(v) for v in eqn.params.values()]
+        subs = [j for j in subs if j is not None]
+        if name == "cond":
+            total += max(count_flops(inner(b)) for b in eqn.params["branches"])
+        elif name == "scan":
+            total += eqn.params["length"] * count_flops(inner(eqn.params["jaxpr"]))
+        elif name == "while":
+            raise ValueError("a while loop of unknown trip count")
+        elif subs:
+            total += count_flops(subs[0])
+        elif name in MOVES:
+            continue
+        elif name == "dot_general":
+            (lc, _), _ = eqn.params["dimension_numbers"]
+            k = np.prod([eqn.invars[0].aval.shape[i] for i in lc])
+            total += 2 * np.prod(eqn.outvars[0].aval.shape) * k
+        elif name.startswith(("reduce_", "argmax", "argmin", "cum")):
+            total += np.prod(eqn.invars[0].aval.shape)
+        else:
+            total += sum(np.prod(v.aval.shape) for v in eqn.outvars)
+    return float(total)
+
+
+def section_roofline() -> list:
+    """Operations per pose of the smoothing (:func:`count_flops` of its jaxpr under ``jit``,
+    one block of 8,192 poses) and the bytes each pose must move at least (its 8 float32
+    coordinates in and out, 64 bytes), beside this machine's float32 matmul rate and copy
+    bandwidth measured now: the roofline is ``min(peak / flops per pose, bandwidth / bytes
+    per pose)``; the achieved rate is the eager streamed one on 100,000 poses."""
+    a = jnp.ones((2048, 2048), jnp.float32)
+    mm = jax.jit(lambda x: x @ x)
+    _, t = best(mm, a, reps=5)
+    peak = 2 * 2048**3 / t
+    big = jnp.ones((64 * 2**20,), jnp.float32)
+    cp = jax.jit(lambda x: x * 1.0001)
+    _, t = best(cp, big, reps=5)
+    bw = 2 * big.nbytes / t
+    rows = [("machine", {"matmul GFLOP/s": peak / 1e9, "copy GB/s": bw / 1e9})]
+    n, blk = 100_000, 8192
+    Q = poses(n)
+    for name in ("pca", "irls", "loess"):
+        f = make(name)
+        jaxpr = jax.make_jaxpr(lambda q, f=f: dqjax.smooth(q, f))(Q[:blk]).jaxpr
+        flops = count_flops(jaxpr) / blk
+        byts = 64.0
+        attain = min(peak / flops, bw / byts)
+        _, t = best(dqjax.smooth, Q, f, reps=2)
+        rows.append(
+            (
+                name,
+                {
+                    "flops/pose": flops,
+                    "bytes/pose": byts,
+                    "flops/byte": flops / byts,
+                    "roofline poses/s": attain,
+                    "achieved poses/s": n / t,
+                    "achieved/roofline": (n / t) / attain,
+                    "achieved GFLOP/s": flops * n / t / 1e9,
+                },
+            )
+        )
+    show("roofline (operations counted in the jaxpr; machine rates measured now)", rows)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sections", default="n,window,iters,batch,grad,devices,roofline,memory")
+    ap.add_argument("--memory-n", type=int, default=None)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--child", nargs="+", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        kind, *rest = args.child
+        r = (
+            child_devices(int(rest[0]))
+            if kind == "devices"
+            else child_memory(int(rest[0]), rest[1])
+        )
+        print(json.dumps(r))
+        return
+    print(f"jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} CPUs")
+    results = {}
+    for s in args.sections.split(","):
+        if s == "roofline":
+            results[s] = section_roofline()
+        elif s == "memory":
+            results[s] = section_memory(args.quick, args.memory_n)
+        else:
+            results[s] = globals()[f"section_{s}"](args.quick)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(results, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
