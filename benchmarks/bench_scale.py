@@ -78,13 +78,18 @@ def make(name: str, window: int = WINDOW, **kw) -> filters.Filter:
 
 
 def rate(n: int, f: filters.Filter, Q: jax.Array, reps: int) -> dict:
-    """Eager and ``jit`` poses/s of ``smooth(Q, f)``, ``n`` poses in all."""
+    """Eager and ``jit`` poses/s of ``smooth(Q, f)``, ``n`` poses in all: ``jit`` closes over
+    the filter (its settings are constants, as in ``jax.jit(lambda q: smooth(q, f))``);
+    "filter traced" passes it as an argument, so that its leaves are traced and the
+    shortcuts that known values allow (a default metric, no placement) are not taken."""
     eager = best(dqjax.smooth, Q, f, reps=reps)
-    traced = best(jax.jit(dqjax.smooth), Q, f, reps=reps)
+    traced = best(jax.jit(lambda q: dqjax.smooth(q, f)), Q, reps=reps)
+    leaves = best(jax.jit(dqjax.smooth), Q, f, reps=reps)
     return {
         "eager": n / eager[1],
         "jit": n / traced[1],
         "jit/eager": eager[1] / traced[1],
+        "jit, filter traced": n / leaves[1],
         "first eager s": eager[0],
         "first jit s": traced[0],
     }
@@ -94,7 +99,9 @@ def show(title: str, rows: list[tuple[str, dict]]) -> None:
     print(f"\n## {title}", flush=True)
     for name, r in rows:
         cells = ", ".join(
-            f"{k} {v:,.0f}" if v > 100 else f"{k} {v:.2f}" for k, v in r.items() if v is not None
+            str(v) if isinstance(v, str) else f"{k} {v:,.0f}" if v > 100 else f"{k} {v:.2f}"
+            for k, v in r.items()
+            if v is not None
         )
         print(f"  {name}: {cells}", flush=True)
 
@@ -191,7 +198,7 @@ def _child(args: list[str], env: dict | None = None) -> dict:
 
 def section_devices(quick: bool) -> list:
     rows = []
-    n = 100_000 if quick else 400_000
+    n = 8 * (12_800 if quick else 51_200)  # a whole number of poses per device along time
     for d in (1, 2, 4, 8):
         flag = f"--xla_force_host_platform_device_count={d}"
         r = _child(["devices", str(n)], {"XLA_FLAGS": flag})

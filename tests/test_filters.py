@@ -155,22 +155,16 @@ def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
         np.testing.assert_allclose(pose_mats(out), entry.oracle(Q[:n], 5), atol=1e-8)
 
 
-class _PlainLoess(filters.Loess):
-    """Loess whose programs are compiled without XLA's YNN fusions (engine.compiled)."""
-
-    compiler_options = compiled.PLAIN_REDUCTIONS
-
-
 def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
-    """A filter's XLA options (a subclass of Loess that asks for no YNN reduction fusions)
-    reach the kernel that streams it; the filters themselves ask for none; an option XLA
-    does not know, or one that XLA_FLAGS sets, is dropped; the options do not change the
-    result."""
+    """Loess's kernels are compiled with its XLA options (no YNN reduction fusions), the
+    line filters' with none; an option XLA does not know, or one that XLA_FLAGS sets, is
+    dropped; the options do not change the result."""
     from dqjax.fits import loess
 
-    assert all(not c.compiler_options for c in (filters.Loess, filters.PCA, filters.IRLS))
+    assert filters.Loess.compiler_options == compiled.PLAIN_REDUCTIONS
+    assert filters.PCA.compiler_options == filters.IRLS.compiler_options == ()
     Q = curved(np.random.default_rng(12), 40, noise=0.01)
-    out = np.asarray(dqjax.smooth(Q, _PlainLoess(5)))
+    out = np.asarray(dqjax.smooth(Q, filters.Loess(5)))
     assert (stream._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
     oracle = next(e for e in ENTRIES if e.name == "loess-dual").oracle
     np.testing.assert_allclose(pose_mats(out), oracle(Q, 5), atol=1e-8)

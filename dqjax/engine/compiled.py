@@ -4,14 +4,18 @@
 ``compiler_options``), passed per program, so that neither the process's ``XLA_FLAGS`` nor a
 caller's own ``jit`` is touched.
 
-No filter asks for options at present. :data:`PLAIN_REDUCTIONS` turns off XLA's CPU "YNN"
-fusions (``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to
-reductions by default and which ran loess's window sums over ``(W, d, n)`` many times
-slower; Loess and IRLS asked for it until their window sums became loops
-(:mod:`dqjax.fits.sums`), with which the option makes no difference (100,000 poses, window
-19, float32, 2-core CPU, two alternating rounds: loess 353k / 394k poses/s with it against
-417k / 408k without, IRLS 395k / 407k against 400k / 401k), and a caller's own ``jit``,
-which cannot pass it, gets the same speed.
+The one option in use, :data:`PLAIN_REDUCTIONS`, turns off XLA's CPU "YNN" fusions
+(``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to reductions
+by default and which run window sums over ``(W, d, n)`` many times slower. The forward
+fits no longer reduce over the window (their sums are loops, :mod:`dqjax.fits.sums`) and
+run alike with and without the option (100,000 poses, window 19, float32, 2-core CPU, two
+alternating rounds: loess 353k / 394k poses/s with it against 417k / 408k without), but a
+gradient transposes every broadcast along the window into such a reduction.
+:class:`~dqjax.filters.Loess` (so the default, and ``tune.fit`` of loess) asks for the
+option: its tuning step (learnable bandwidths, 8 x 2,000 poses, window 41) took 0.46 s
+with it against 4.7 s without. PCA's and IRLS's gradients ran faster with the fusions
+(soft window of 21, 8 x 2,000 poses: PCA 0.16 / 0.21 s, IRLS 2.1 / 5.1 s with / without),
+and the Kalman scans' small matrix products too, so they keep the default.
 
 An option that this jaxlib's XLA does not know is dropped (tried once on a tiny program);
 where ``XLA_FLAGS`` sets the same flag, the user's setting wins. On other back ends the

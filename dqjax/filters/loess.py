@@ -74,6 +74,9 @@ class Loess(Windowed):
 
     _static = Windowed._static + ("degree", "robust", "iters", "relative", "windows", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
+    # its gradient's window sums (the transposes of broadcasts along the window) are
+    # reductions, which XLA's YNN fusions run many times slower (dqjax.engine.compiled)
+    compiler_options = compiled.PLAIN_REDUCTIONS
 
     def __init__(
         self,

@@ -276,11 +276,12 @@ def moments(
     d = Z.shape[1]
     iu, ju = np.triu_indices(d)
 
-    def terms(k: Array) -> tuple[Array, Array, Array]:
-        wz = w[k][None] * Z[k]
-        return w[k], wz, wz[iu] * Z[k][ju]
+    def terms(x: tuple[Array, Array]) -> tuple[Array, Array, Array]:
+        wk, zk = x
+        wz = wk[None] * zk
+        return wk, wz, wz[iu] * zk[ju]
 
-    sw, s1, tri = fold(terms, Z.shape[0])
+    sw, s1, tri = fold(terms, w, Z)
     pos = np.zeros((d, d), int)
     pos[iu, ju] = pos[ju, iu] = np.arange(len(iu))
     return sw, s1, tri[pos.ravel()].reshape((d, d) + tri.shape[1:])

@@ -113,37 +113,29 @@ def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     polynomial (each needs the sums of the one before)."""
     eps = float(jnp.finfo(Z.dtype).eps)
     rtol = max(1e-9, (1e3 * eps) ** 2)
-    W = Z.shape[0]
-    if degree == 0:
-        S0, SZ = fold(lambda k: (w[k], w[k][None] * Z[k]), W)
-    elif degree == 1:
-        S0, SZ, S1, S2 = fold(
-            lambda k: (w[k], w[k][None] * Z[k], w[k] * tau[k], w[k] * tau[k] ** 2), W
-        )
-    else:
-        S0, SZ, S1, S2, S4 = fold(
-            lambda k: (
-                w[k],
-                w[k][None] * Z[k],
-                w[k] * tau[k],
-                w[k] * tau[k] ** 2,
-                w[k] * tau[k] ** 4,
-            ),
-            W,
-        )
+
+    extra = (0, 2, 3)[degree]  # the moments S1, S2 (degree 1 and 2) and S4 (degree 2)
+
+    def t1(x: tuple) -> tuple:
+        wk, zk, tk = x
+        return (wk, wk[None] * zk) + (wk * tk, wk * tk**2, wk * tk**4)[:extra]
+
+    S0, SZ, *St = fold(t1, w, Z, tau)
     inv0 = 1 / jnp.where(S0 > 0, S0, 1)
     b0 = SZ * inv0[None]  # the weighted mean; 0 where no weight
     fitted = jnp.broadcast_to(b0[None], Z.shape)
     if degree == 0:
         return b0, fitted
+    S1, S2 = St[:2]
     a1 = S1 * inv0
     p1 = tau - a1[None]  # (W, n)
 
-    def t2(k):
-        wp = w[k] * p1[k]
-        return wp * p1[k], wp[None] * Z[k], wp * p1[k] * tau[k]
+    def t2(x: tuple) -> tuple:
+        wk, zk, tk, pk = x
+        wp = wk * pk
+        return wp * pk, wp[None] * zk, wp * pk * tk
 
-    S11, SpZ, S11t = fold(t2, W)
+    S11, SpZ, S11t = fold(t2, w, Z, tau, p1)
     ok1 = S11 > rtol * S2
     inv1 = 1 / jnp.where(ok1, S11, 1)
     c1 = jnp.where(ok1[None], SpZ * inv1[None], 0)
@@ -155,12 +147,13 @@ def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     beta = S11 * inv0
     p2 = (tau - a2[None]) * p1 - beta[None]
 
-    def t3(k):
-        wp = w[k] * p2[k]
-        return wp * p2[k], wp[None] * Z[k]
+    def t3(x: tuple) -> tuple:
+        wk, zk, pk = x
+        wp = wk * pk
+        return wp * pk, wp[None] * zk
 
-    S22, Sp2Z = fold(t3, W)
-    ok2 = ok1 & (S11 * S22 > rtol * S2 * S4)
+    S22, Sp2Z = fold(t3, w, Z, p2)
+    ok2 = ok1 & (S11 * S22 > rtol * S2 * St[2])
     c2 = jnp.where(ok2[None], Sp2Z / jnp.where(ok2, S22, 1)[None], 0)
     b0 = b0 + c2 * (a1 * a2 - beta)[None]  # p2(0) = a1 a2 - beta
     fitted = fitted + c2[None] * p2[:, None]

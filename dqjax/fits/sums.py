@@ -35,12 +35,31 @@ def add(xs: Iterable[Array]) -> Array:
     return functools.reduce(operator.add, xs)
 
 
-def fold(terms: Callable[[Array], tuple[Array, ...]], W: int) -> tuple[Array, ...]:
-    """``sum_k terms(k)`` over ``k = 0 .. W - 1`` for a tuple of terms of fixed shapes
-    (``terms`` takes the traced neighbour index and slices its arrays), accumulated in one
-    ``fori_loop`` (module doc). Reverse-mode differentiable (a fixed trip count)."""
-    step = lambda k, acc: tuple(a + b for a, b in zip(acc, terms(k), strict=True))
-    return jax.lax.fori_loop(1, W, step, tuple(terms(0)))
+def fold(terms: Callable[[tuple[Array, ...]], tuple[Array, ...]], *xs: Array) -> tuple[Array, ...]:
+    """``sum_k terms((x[k] for x in xs))`` over the leading (window) axis ``k`` of the
+    arrays ``xs`` ``(W, ...)``: a tuple of sums of fixed shapes, accumulated in one
+    ``fori_loop`` (module doc). ``terms`` sees the neighbour's slices only (it must not close
+    over traced values: pass them in ``xs``, broadcast along the window where shared).
+
+    Its derivative is the same sum taken over the stacked window axis (the terms' JVP
+    mapped over ``W`` and reduced), so that reverse mode transposes one broadcast, not a
+    loop of ``W`` small steps (the loess tuning step, 8 x 2,000 poses, window 41: 2.3 s
+    through the loop's transpose)."""
+    return _fold(terms, xs)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _fold(terms: Callable, xs: tuple[Array, ...]) -> tuple[Array, ...]:
+    at = lambda k: tuple(x[k] for x in xs)
+    step = lambda k, acc: tuple(a + b for a, b in zip(acc, terms(at(k)), strict=True))
+    return jax.lax.fori_loop(1, xs[0].shape[0], step, tuple(terms(at(0))))
+
+
+@_fold.defjvp
+def _fold_jvp(terms: Callable, primals: tuple, tangents: tuple) -> tuple:
+    (xs,), (dxs,) = primals, tangents
+    each = jax.vmap(lambda s, ds: jax.jvp(terms, (s,), (ds,))[1])(xs, dxs)
+    return _fold(terms, xs), tuple(jnp.sum(d, axis=0) for d in each)
 
 
 @jax.custom_jvp
