@@ -207,6 +207,23 @@ def test_auto_leaves_exact_motion_alone_and_smooths_noise():
         jax.jit(lambda q: dqjax.smooth(q))(noisy)
 
 
+def test_auto_on_a_long_sequence_fits_its_candidates_one_at_a_time(monkeypatch):
+    """Where a sequence streams one trajectory per block, Auto runs its candidates apart (one
+    fit and its errors held at a time): the same choice and result as the nine as one batch
+    (float64: only the blocks' boundaries differ). CHUNK = 128 makes 300 poses long."""
+    from dqjax.engine import stream
+
+    truth, noisy = truth_and_noisy(np.random.default_rng(8), 300, noise=0.03, speed=0.01)
+    t = np.arange(300) * 0.05
+    together, c1 = filters.Auto().choose_and_smooth(noisy, t)
+    monkeypatch.setattr(stream, "CHUNK", 128)
+    assert stream.layout(300, 9)[1] == 1  # one trajectory per block: apart
+    apart, c2 = filters.Auto().choose_and_smooth(noisy, t)
+    assert str(c1) == str(c2)
+    np.testing.assert_allclose(c2.rotation.scores, c1.rotation.scores, rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(apart), np.asarray(together), atol=1e-12)
+
+
 def test_filters_round_trip_through_json(tmp_path):
     fs = [
         filters.Loess((5, 9), degree=(2, 1), blend=(0.2, 1.0), robust_c=(4.0, 5.0)),

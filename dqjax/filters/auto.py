@@ -223,16 +223,33 @@ class Auto(Filter):
         # space the blocks are fitted apart, so the result takes each block from its
         # bandwidth's row.
         tt = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
-        tk = np.stack([tt * (bws[0] / bw) for bw in bws]).astype(Q.dtype)
-        Qk = np.broadcast_to(np.asarray(Q), (len(bws),) + Q.shape)
-        loo = base.run(Qk, tk, True, centre=0.0)
+        times = lambda k: (tt * (bws[0] / bws[k])).astype(Q.dtype)
+        Qn = np.asarray(Q)
+        K = len(bws)
         # the bookkeeping's array work in one compiled call each, not op by op
-        errs = [np.asarray(e, np.float64) ** 2 for e in compiled.jit(dualquat.distance)(loo, Q)]
-        scores = np.zeros((2, len(bws)))
-        ses = np.zeros((2, len(bws)))
-        for b in range(2):
-            for k in range(len(bws)):
-                scores[b, k], ses[b, k] = _score(errs[b][k], self.trim)
+        sq_errors = lambda fit: [
+            np.asarray(e, np.float64) ** 2 for e in compiled.jit(dualquat.distance)(fit, Q)
+        ]
+        scores = np.zeros((2, K))
+        ses = np.zeros((2, K))
+        # A long sequence streams one trajectory per block: then each candidate's rows run
+        # apart through the same kernel and blocks (the same numbers), and only one
+        # candidate's fit and errors are held at a time (10,000,000 poses: not 9 copies).
+        apart = stream.layout(n, K)[1] == 1
+        if apart:
+            for k in range(K):
+                loo = base.run(Qn[None], times(k)[None], True, centre=0.0)[0]
+                errs = sq_errors(loo)
+                del loo
+                for b in range(2):
+                    scores[b, k], ses[b, k] = _score(errs[b], self.trim)
+        else:
+            Qk = np.broadcast_to(Qn, (K,) + Q.shape)
+            tk = np.stack([times(k) for k in range(K)])
+            errs = sq_errors(base.run(Qk, tk, True, centre=0.0))
+            for b in range(2):
+                for k in range(K):
+                    scores[b, k], ses[b, k] = _score(errs[b][k], self.trim)
         blocks, rows = [], []
         floors = (self.rotation_floor, self.translation_floor)
         for b in range(2):
@@ -251,7 +268,10 @@ class Auto(Filter):
             )
             rows.append(k)
         chosen = [k for k, b in zip(rows, blocks, strict=True) if b.smoothed]
-        fits = self._full_fits(base, Qk, tk, chosen)
+        if apart:
+            fits = {k: base.run(Qn[None], times(k)[None], True)[0] for k in sorted(set(chosen))}
+        else:
+            fits = self._full_fits(base, Qk, tk, chosen)
         rot = fits[rows[0]] if blocks[0].smoothed else Q
         out = compiled.jit(_assemble)(rot, fits[rows[1]] if blocks[1].smoothed else Q)
         filt = base.replace(
@@ -263,10 +283,10 @@ class Auto(Filter):
     @staticmethod
     def _full_fits(base: Loess, Qk: Array, tk: np.ndarray, rows: list[int]) -> dict[int, Array]:
         """The fits ``(N, 8)`` at the chosen half-widths ``rows`` (none when no block is
-        smoothed): only those rows where the streamed kernel of the leave-one-out call
-        serves them as well (one trajectory per block, long sequences), else every row in
-        that kernel's batch (short sequences, where a new batch size would cost a
-        compilation and the rows cost little)."""
+        smoothed) of a sequence short enough for its candidates to share blocks: only those
+        rows where the kernel of the leave-one-out call serves them as well, else every row
+        in that kernel's batch (where a new batch size would cost a compilation and the
+        rows cost little)."""
         sel = sorted(set(rows))
         if not sel:
             return {}
