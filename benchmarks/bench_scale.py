@@ -232,30 +232,35 @@ def section_memory(quick: bool, n: int | None) -> list:
 
 def child_memory(n: int, method: str) -> dict:
     """Smooth ``n`` poses; the peak RSS, and the result against the same filter run on a
-    slice around the middle (equal away from the slice's ends: the chunked result is the
-    unchunked one)."""
+    slice of 8,000 poses around the middle, away from the slice's ends: the chunked result
+    against an unchunked one. (The default's slice is smoothed by its chosen Loess, whose
+    kernel takes time over each candidate's bandwidth where the choice scaled the times
+    instead: the same fit, rounded differently, and a robust fit's discrete steps, a
+    degree's fallback or a median's order, can turn on such rounding in a rare window.)"""
     Q = poses(n)
+    t = None  # the sample index as time (float32 offsets of 200 Hz seconds would round)
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     t0 = time.perf_counter()
     if method == "default":
-        out, choice = filters.Auto().choose_and_smooth(Q)
+        out, choice = filters.Auto().choose_and_smooth(Q, t)
         f = choice.filter
     else:
         f = make(method)
-        out = dqjax.smooth(Q, f)
+        out = dqjax.smooth(Q, f, timestamps=t)
     out = np.asarray(out)
     secs = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     mid, k, edge = n // 2, 4000, 200
     part = np.asarray(dqjax.smooth(Q[mid - k : mid + k], f))
-    err = float(np.abs(part[edge:-edge] - out[mid - k + edge : mid + k - edge]).max())
+    diff = np.abs(part[edge:-edge] - out[mid - k + edge : mid + k - edge]).max(-1)
     return {
         "peak RSS GB": peak,
         "input GB": n * 32 / 2**30,
         "RSS before GB": base,
         "seconds": secs,
         "poses/s": n / secs,
-        "max diff to a slice": err,
+        "max diff to a slice": float(diff.max()),
+        "share > 1e-5": float(np.mean(diff > 1e-5)),
     }
 
 

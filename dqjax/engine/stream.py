@@ -173,7 +173,13 @@ def run(
 
     def block(i: int, j: int) -> Array:
         rows, cols = slice(i * gb, (i + 1) * gb), slice(j * L, j * L + size)
-        tblk = None if Pt is None else Pt[rows, cols]
+        tblk = None
+        if Pt is not None:
+            # timestamps from the block's first centre, taken in their own precision
+            # before the kernel's dtype (the fits see time differences only): float32
+            # offsets from a long sequence's start would round (1e-3 s at 10,000 s)
+            tblk = Pt[rows, cols]
+            tblk = (tblk - tblk[:, lo : lo + 1]).astype(P.dtype)
         return kernel(P[rows, cols], tblk, np.int32(j * L), *args, length, L=L, opts=opts)
 
     bar = _PROGRESS.get()
@@ -194,21 +200,35 @@ def run(
             pb.update(min(gb, b - i * gb) * min(L, n - j * L))
         return r
 
+    if not host:
+        try:
+            parts = [[done(i, j) for j in range(na)] for i in range(nb)]
+        finally:
+            if pb is not None:
+                pb.close()
+        out = jnp.concatenate([jnp.concatenate(row, axis=1) for row in parts], axis=0)
+        return out[:b, :n].reshape(shape)
+    # on the host: each block is copied into the result as the next one runs, so that at
+    # most two blocks' buffers are held beside it
+    res = np.empty((b, n, 8), P.dtype)
+    pending: list[tuple[int, int, Array]] = []
+
+    def land(i: int, j: int, r: Array) -> None:
+        bi, aj = min(gb, b - i * gb), min(L, n - j * L)
+        res[i * gb : i * gb + bi, j * L : j * L + aj] = np.asarray(r)[:bi, :aj]
+
     try:
-        parts = [[done(i, j) for j in range(na)] for i in range(nb)]  # dispatched, not waited
+        for i in range(nb):
+            for j in range(na):
+                pending.append((i, j, done(i, j)))
+                if len(pending) > 1:
+                    land(*pending.pop(0))
+        for p in pending:
+            land(*p)
     finally:
         if pb is not None:
             pb.close()
-    if not host:
-        out = jnp.concatenate([jnp.concatenate(row, axis=1) for row in parts], axis=0)
-        return out[:b, :n].reshape(shape)
-    out = np.empty((b, n, 8), P.dtype)
-    for i, row in enumerate(parts):
-        for j, r in enumerate(row):
-            bi, aj = min(gb, b - i * gb), min(L, n - j * L)
-            out[i * gb : i * gb + bi, j * L : j * L + aj] = np.asarray(r)[:bi, :aj]
-            row[j] = None  # the block's buffer is freed once copied
-    return jnp.asarray(out.reshape(shape))
+    return jnp.asarray(res.reshape(shape))
 
 
 def _on_host(x: Any) -> bool:

@@ -223,7 +223,9 @@ class Auto(Filter):
         # space the blocks are fitted apart, so the result takes each block from its
         # bandwidth's row.
         tt = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
-        times = lambda k: (tt * (bws[0] / bws[k])).astype(Q.dtype)
+        # in float64: the streamed blocks take each block's times from its first centre
+        # before Q's dtype (float32 times of a long sequence would round)
+        times = lambda k: tt * (bws[0] / bws[k])
         Qn = np.asarray(Q)
         K = len(bws)
         # the bookkeeping's array work in one compiled call each, not op by op
