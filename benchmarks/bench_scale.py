@@ -155,6 +155,7 @@ def section_batch(quick: bool) -> list:
 
 def section_grad(quick: bool) -> list:
     from dqjax import dualquat
+    from dqjax.engine import compiled
 
     rows = []
     for b, n in ((8, 2000), (1, 50_000 if quick else 200_000)):
@@ -166,8 +167,10 @@ def section_grad(quick: bool) -> list:
             ang, dist = dualquat.distance(dqjax.smooth(q, f), g)
             return jnp.mean(ang**2) + jnp.mean(dist**2)
 
-        vg = jax.jit(jax.value_and_grad(loss))
-        value = jax.jit(loss)
+        # compiled as tune.fit compiles its step: with the filter's XLA options
+        opts = compiled.supported(f.compiler_options)
+        vg = jax.jit(jax.value_and_grad(loss), compiler_options=opts)
+        value = jax.jit(loss, compiler_options=opts)
         first, step = best(vg, f)
         _, fwd = best(value, f)
         rows.append(
