@@ -46,7 +46,10 @@ def float_array(x: Any, size: int, name: str, func: str) -> Array:
 
 
 def is_concrete(x: Any) -> bool:
-    """True when ``x`` holds values (not a tracer inside a transformation)."""
+    """True when ``x`` holds values (not a tracer inside a transformation). A JAX array is
+    not copied to the host to tell (a sharded one would be gathered)."""
+    if isinstance(x, jax.Array):
+        return not isinstance(x, jax.core.Tracer)
     try:
         np.asarray(x)
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):

@@ -43,7 +43,10 @@ def main() -> int:
         ref = np.asarray(dqjax.smooth(Q, filt, timestamps=times))
         for mesh, spec in places:
             Qs = jax.device_put(Q, NamedSharding(mesh, spec))
-            out = dqjax.smooth(Qs, filt, timestamps=times)
+            # no implicit copy of the sharded poses to the host (the default's bookkeeping
+            # fetches its scores and errors explicitly; the explicit fetch below is the test's)
+            with jax.transfer_guard_device_to_host("disallow"):
+                out = dqjax.smooth(Qs, filt, timestamps=times)
             err = float(np.abs(np.asarray(out) - ref).max())
             name = type(filt).__name__ if filt else "default"
             print(f"{np.dtype(dtype).name} {name} {spec} timed={timed}: {err:.1e}, "

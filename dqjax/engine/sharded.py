@@ -173,7 +173,8 @@ def run(
     check(Q, spec, named, windows.reach(opts.offs))
     if t is not None:
         t = jax.device_put(
-            jnp.broadcast_to(t, Q.shape[:-1]), NamedSharding(named.mesh, PartitionSpec(*spec[:-1]))
+            jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]),
+            NamedSharding(named.mesh, PartitionSpec(*spec[:-1])),
         )
     kernel = compiled.jit(_program, filt.compiler_options, ("mesh", "spec", "opts"))
     return kernel(Q, t, filt, weights, bw, mesh=named.mesh, spec=spec, opts=opts)
@@ -183,9 +184,8 @@ def any_bad(Q: Array, tol: float | None) -> bool:
     """For the checks of a sharded ``Q``, on its devices (sharded reductions): whether any
     pose holds NaN/Inf, or (``tol`` given) is not unit (``|r| = 1`` and ``r . s = 0`` within
     ``tol``). The caller names the first bad pose only then."""
-    finite, err = compiled.jit(_finite_and_unit)(Q)
-    bad = ~finite if tol is None else ~finite | (err > tol)
-    return bool(bad)
+    finite, err = jax.device_get(compiled.jit(_finite_and_unit)(Q))  # two scalars
+    return bool(not finite or (tol is not None and err > tol))
 
 
 def _finite_and_unit(Q: Array) -> tuple[Array, Array]:

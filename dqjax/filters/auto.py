@@ -226,11 +226,14 @@ class Auto(Filter):
         # in float64: the streamed blocks take each block's times from its first centre
         # before Q's dtype (float32 times of a long sequence would round)
         times = lambda k: tt * (bws[0] / bws[k])
-        Qn = np.asarray(Q)
+        # a sharded sequence stays where it lies (its fits run sharded); else NumPy
+        placed = sharded.spec_of(Q) is not None
+        Qn = Q if placed else jax.device_get(Q)
         K = len(bws)
         # the bookkeeping's array work in one compiled call each, not op by op
         sq_errors = lambda fit: [
-            np.asarray(e, np.float64) ** 2 for e in compiled.jit(dualquat.distance)(fit, Q)
+            np.asarray(e, np.float64) ** 2
+            for e in jax.device_get(compiled.jit(dualquat.distance)(fit, Q))
         ]
         scores = np.zeros((2, K))
         ses = np.zeros((2, K))
@@ -246,7 +249,7 @@ class Auto(Filter):
                 for b in range(2):
                     scores[b, k], ses[b, k] = _score(errs[b], self.trim)
         else:
-            Qk = np.broadcast_to(Qn, (K,) + Q.shape)
+            Qk = (jnp if placed else np).broadcast_to(Qn, (K,) + Q.shape)
             tk = np.stack([times(k) for k in range(K)])
             errs = sq_errors(base.run(Qk, tk, True, centre=0.0))
             for b in range(2):
