@@ -37,8 +37,8 @@ WINDOW = 19
 
 def poses(n: int, b: int = 1, seed: int = 0) -> jax.Array:
     """``(b, n, 8)`` (or ``(n, 8)`` for ``b == 1``) float32 poses: a smooth motion (turning
-    about a slowly moving axis, along a curve) with uniform noise of 0.01 rad and 0.005
-    units, made a million poses at a time (so that a long sequence costs its own memory
+    about a slowly moving axis, along a bounded curve, so that float32 keeps its digits on
+    long sequences) with uniform noise of 0.01 rad and 0.005 units, made a million poses at a time (so that a long sequence costs its own memory
     only)."""
     from dqjax.tools.synthetic import axis_angle_to_dq
 
@@ -49,7 +49,8 @@ def poses(n: int, b: int = 1, seed: int = 0) -> jax.Array:
         axis = np.stack([np.cos(0.3 * s), np.sin(0.3 * s), np.full_like(s, 2.0)], 1)
         axis += rng.uniform(-0.01, 0.01, axis.shape)
         angle = 1.5 * np.sin(0.5 * s) + rng.uniform(-0.01, 0.01, s.shape)
-        trans = np.stack([np.cos(s), np.sin(s), 0.1 * s], 1) + rng.uniform(-5e-3, 5e-3, (len(s), 3))
+        trans = np.stack([np.cos(s), np.sin(s), 0.5 * np.sin(0.1 * s)], 1)
+        trans += rng.uniform(-5e-3, 5e-3, (len(s), 3))
         out[a : a + len(s)] = axis_angle_to_dq(axis, angle, trans)
     Q = jnp.asarray(out.reshape(b, n, 8))
     return Q[0] if b == 1 else Q
