@@ -4,11 +4,13 @@ tangent space at its centre, hands it to a filter's local fit, and maps the resu
 - :mod:`~dqjax.engine.data`: the checks of the poses and timestamps every entry point makes;
 - :mod:`~dqjax.engine.windows`: offsets, masks, gathered rows, time offsets;
 - :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
-- :mod:`~dqjax.engine.stream`: one piece inside a trace, or streamed blocks of windows
-  through one compiled kernel for concrete input;
+- :mod:`~dqjax.engine.stream`: blocks of windows with their halo, streamed through one
+  compiled kernel for concrete input, through ``lax.map`` inside a trace;
+- :mod:`~dqjax.engine.sharded`: an input sharded over devices, smoothed where it lies
+  (``shard_map``, halos by ``ppermute``);
 - :mod:`~dqjax.engine.compiled`: how those kernels are compiled (a filter's XLA options).
 """
 
-from . import compiled, data, lift, stream, windows
+from . import compiled, data, lift, sharded, stream, windows
 
-__all__ = ["compiled", "data", "lift", "stream", "windows"]
+__all__ = ["compiled", "data", "lift", "sharded", "stream", "windows"]
