@@ -87,7 +87,8 @@ def smooth(
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)
     n = Q.shape[-2]
-    Qf, tf = Q.reshape(-1, n, 8), jnp.broadcast_to(t, Q.shape[:-1]).reshape(-1, n)
+    Qf = Q.reshape(-1, n, 8)
+    tf = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
     if isinstance(filt, Auto):  # the choice of each trajectory, then its fit at the queries
         choices = filt.choose(Qf, np.asarray(tf))

@@ -231,3 +231,26 @@ def test_masked_median_is_numpys_median_of_the_valid_entries(dtype):
         mids = np.sort(vals)[[(len(vals) - 1) // 2, len(vals) // 2]]
         want = np.where(valid[:, j], 0.5 * sum(np.asarray(xs)[:, j] == m for m in mids), 0)
         np.testing.assert_allclose(g[:, j], want, atol=0)
+
+
+def test_float32_keeps_the_time_steps_of_samples_far_from_the_first(monkeypatch):
+    """Timestamps are offsets from a sequence's first sample; 20,000 s on (an hour-long
+    recording's later samples, here after a gap) a float32 offset resolves only 2e-3 s, a
+    third of a 200 Hz step. The streamed blocks take their times from their own first centre
+    in float64, so that a block of samples far from the first keeps its steps: the float32
+    result equals the float64 one to float32 rounding (2.8e-6, with the gap or without;
+    with float32 offsets 0.097). CHUNK = 128 puts the gap at a block boundary, as a block
+    of a long recording spans 41 s, not the recording."""
+    from dqjax.engine import stream
+
+    monkeypatch.setattr(stream, "CHUNK", 128)
+    n = 400
+    Q = curved(np.random.default_rng(9), n, noise=0.01)
+    t = np.arange(n) / 200.0
+    t[128:] += 20_000.0
+    # no robust steps: their discrete decisions differ between the dtypes on noisy data
+    f = filters.Loess(3, bandwidth=0.03, max_window=15, iters=0)
+    ref = np.asarray(dqjax.smooth(Q, f, timestamps=t))
+    out = np.asarray(dqjax.smooth(Q.astype(np.float32), f, timestamps=t))
+    err = max(same_pose(a, b) for a, b in zip(out, ref, strict=True))
+    assert err < 3e-5, err

@@ -24,7 +24,8 @@ def prepare(
 ) -> tuple[Array, Array | None, bool]:
     """The checks of :func:`smooth`: returns ``Q`` as a float array (projected onto the
     manifold with ``normalize``), the timestamps as offsets from each sequence's first sample
-    in ``Q``'s dtype (or ``None``), and whether ``Q`` is concrete."""
+    (or ``None``): float64 NumPy when they are concrete, else in ``Q``'s dtype; and whether
+    ``Q`` is concrete."""
     Q = float_array(Q, 8, "Q", func)
     if Q.ndim < 2:
         raise ValueError(f"{func}: Q must have shape (..., N, 8), got {Q.shape}")
@@ -49,8 +50,9 @@ def prepare(
 
 
 def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
-    """Timestamps ``(..., N)`` as offsets from each sequence's first sample in ``Q``'s dtype
-    (epoch times lose their sub-second digits in float32: the shift is made in float64)."""
+    """Timestamps ``(..., N)`` as offsets from each sequence's first sample: float64 NumPy
+    when concrete (epoch times lose their sub-second digits in float32, and so do the
+    offsets of a long sequence), else in ``Q``'s dtype."""
     if is_concrete(timestamps):
         t64 = np.asarray(timestamps, np.float64)
         if t64.shape != Q.shape[:-1]:
@@ -61,8 +63,10 @@ def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
                     f"{func}: timestamps must have shape {Q.shape[:-1]} (..., N), got {t64.shape}"
                 ) from None
         check_timestamps(t64, func)
-        # NumPy: stays concrete inside a trace (the gathered window can follow it)
-        return (t64 - t64[..., :1]).astype(Q.dtype)
+        # NumPy, float64: stays concrete inside a trace (the gathered window can follow it),
+        # and keeps its digits on long sequences (float32 offsets 10,000 s from the start
+        # resolve 1e-3 s); consumers take differences first, then Q's dtype
+        return t64 - t64[..., :1]
     t = jnp.asarray(timestamps)
     if t.shape != Q.shape[:-1]:
         raise ValueError(

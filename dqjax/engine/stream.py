@@ -152,7 +152,9 @@ def run(
     host = stream and _on_host(Q)
     xp = np if host else jnp
     Qf = xp.asarray(Q).reshape(-1, n, 8)
-    tf = None if t is None else xp.broadcast_to(xp.asarray(t), shape[:-1]).reshape(-1, n)
+    # on the host the times keep their precision until each block's own offsets are taken
+    tt = None if t is None else (xp.asarray(t) if host else jnp.asarray(t, Q.dtype))
+    tf = None if tt is None else xp.broadcast_to(tt, shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)

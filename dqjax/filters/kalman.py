@@ -64,9 +64,10 @@ class Kalman(Filter):
     # Operations.
     def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
         dt = None
-        if t is not None:
-            dt = jnp.diff(t, axis=-1) / median_step(t)
-            dt = jnp.concatenate([jnp.ones_like(t[..., :1]), dt], axis=-1)
+        if t is not None:  # the differences in the times' own precision, then Q's dtype
+            xp = np if isinstance(t, np.ndarray) else jnp
+            dt = xp.diff(t, axis=-1) / median_step(t)
+            dt = jnp.asarray(xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1), Q.dtype)
         noise = self.noise
         if concrete and self.is_concrete() and (t is None or is_concrete(t)):
             # one compiled call: op-by-op dispatch around the scan costs about 2x
