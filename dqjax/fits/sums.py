@@ -43,8 +43,11 @@ def fold(terms: Callable[[tuple[Array, ...]], tuple[Array, ...]], *xs: Array) ->
 
     Its derivative is the same sum taken over the stacked window axis (the terms' JVP
     mapped over ``W`` and reduced), so that reverse mode transposes one broadcast, not a
-    loop of ``W`` small steps (the loess tuning step, 8 x 2,000 poses, window 41: 2.3 s
-    through the loop's transpose)."""
+    loop of ``W`` small steps. Measured on the loess tuning step (8 x 2,000 poses, window
+    41, single runs): without the YNN fusions 0.46 s this way against 0.56 s through the
+    loop's transpose; with them 4.7 s against 2.2 s, which is why
+    :class:`~dqjax.filters.Loess` compiles its programs without them
+    (:mod:`dqjax.engine.compiled`)."""
     return _fold(terms, xs)
 
 
