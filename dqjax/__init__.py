@@ -8,15 +8,38 @@ Layers, each importing only the ones above it:
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
 - ``dqjax.tune``: learning a filter from ground truth (optax);
 - ``dqjax.tools`` (``io``, ``metrics``, ``synthetic``, ``plot``) and the command line.
+
+Every name below is imported on first use (:mod:`dqjax._lazy`): ``import dqjax`` starts no
+compiler and imports JAX only when a JAX computation is asked for.
 """
 
-from . import engine, filters, fits, geometry, tools, tune
-from .geometry import components, dualquat, manifold, quat, series
-from .smoothing import smooth
-from .tools import io, metrics, plot, synthetic
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ._lazy import attach
 
 __version__ = "0.1.0"
 
+_NAMES = {
+    "components": ".geometry.components",
+    "dualquat": ".geometry.dualquat",
+    "manifold": ".geometry.manifold",
+    "quat": ".geometry.quat",
+    "series": ".geometry.series",
+    "engine": ".engine",
+    "filters": ".filters",
+    "fits": ".fits",
+    "geometry": ".geometry",
+    "tools": ".tools",
+    "tune": ".tune",
+    "io": ".tools.io",
+    "metrics": ".tools.metrics",
+    "plot": ".tools.plot",
+    "synthetic": ".tools.synthetic",
+    "smooth": ".smoothing:smooth",
+}
+__getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
     "components",
     "dualquat",
@@ -36,3 +59,9 @@ __all__ = [
     "tune",
     "__version__",
 ]
+
+if TYPE_CHECKING:
+    from . import engine, filters, fits, geometry, tools, tune
+    from .geometry import components, dualquat, manifold, quat, series
+    from .smoothing import smooth
+    from .tools import io, metrics, plot, synthetic

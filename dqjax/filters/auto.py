@@ -33,7 +33,7 @@ or ``1`` (smoothed) per block; :meth:`Auto.choose` returns the choice and its ev
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -44,7 +44,9 @@ from ..checks import is_concrete
 from ..engine import compiled, sharded, stream
 from ..engine.data import prepare
 from ..geometry import dualquat
+from . import choice as evidence
 from .base import Filter
+from .choice import BlockChoice, Choice
 from .loess import Loess
 from .window import median_step
 
@@ -52,59 +54,6 @@ __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "ROTATION_FLOOR"]
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 ROTATION_FLOOR = math.radians(0.25)
-
-
-class BlockChoice(NamedTuple):
-    """What :class:`Auto` chose for one block: ``smoothed`` (or left as it is),
-    ``bandwidth`` (the kernel half-width, seconds, or samples without timestamps),
-    ``noise`` (the RMS leave-one-out error at the best half-width: radians or length
-    units), ``reason`` (in words), and the evidence: ``bandwidths`` and their ``scores``
-    (mean squared leave-one-out error) and standard errors ``se``."""
-
-    smoothed: bool
-    bandwidth: float
-    noise: float
-    reason: str
-    bandwidths: np.ndarray
-    scores: np.ndarray
-    se: np.ndarray
-
-
-class Choice(NamedTuple):
-    """The choice for one trajectory: the :class:`Loess` ``filter`` that applies it, the
-    ``rotation`` and ``translation`` :class:`BlockChoice`, and the median time ``step``."""
-
-    filter: Loess
-    rotation: BlockChoice
-    translation: BlockChoice
-    step: float
-
-    def tunable(self, reach: float = 3.0) -> Loess:
-        """The chosen filter as a starting point for :func:`dqjax.tune.fit`: the same
-        bandwidths and blend, gathering ``reach`` times the wider bandwidth (9 to 41
-        poses) so that the bandwidths can grow."""
-        bw = float(np.max(np.asarray(self.filter.bandwidth)))
-        half = int(np.clip(math.ceil(reach * bw / self.step), 4, 20))
-        return self.filter.replace(max_window=2 * half + 1)
-
-    def __str__(self) -> str:
-        def one(name: str, b: BlockChoice, unit: str, k: float) -> str:
-            what = f"smoothed, bandwidth {b.bandwidth:.3g}" if b.smoothed else "left as it is"
-            return f"{name}: {what} ({b.reason}; apparent noise {b.noise * k:.3g} {unit})"
-
-        return "; ".join(
-            [
-                one("rotation", self.rotation, "deg", 180 / math.pi),
-                one("translation", self.translation, "units", 1.0),
-            ]
-        )
-
-
-def _score(e2: np.ndarray, trim: float) -> tuple[float, float]:
-    """Trimmed mean of squared errors and its standard error."""
-    s = np.sort(e2)
-    keep = s[: max(2, int(math.ceil((1 - trim) * len(s))))]
-    return float(keep.mean()), float(keep.std(ddof=1) / math.sqrt(len(keep)))
 
 
 def _assemble(rot: Array, trans: Array) -> Array:
@@ -246,6 +195,10 @@ class Auto(Filter):
             raise ValueError(f"Auto: N = {n} poses are too few to choose a bandwidth (need 7)")
         return win, hw
 
+    @property
+    def _floors(self) -> tuple[float | None, float | None]:
+        return (self.rotation_floor, self.translation_floor)
+
     def _base(self, n: int, bandwidth: float, dtype: Any) -> Loess:
         return Loess(
             3,
@@ -255,30 +208,6 @@ class Auto(Filter):
             max_window=self._grid(n)[0],
             dtype=dtype,
         )
-
-    def _decide(
-        self, scores: np.ndarray, ses: np.ndarray, bws: np.ndarray
-    ) -> tuple[list[BlockChoice], list[int]]:
-        """Each block's choice from its scores ``(2, K)`` and standard errors at the
-        bandwidths ``bws`` ``(K,)``, and the chosen row of each."""
-        blocks, rows = [], []
-        floors = (self.rotation_floor, self.translation_floor)
-        for b in range(2):
-            best = int(np.argmin(scores[b]))
-            k = int(np.flatnonzero(scores[b] <= scores[b, best] + ses[b, best]).max())
-            noise = math.sqrt(scores[b, best])
-            # the evidence: the best half-width predicts better than the narrowest by 1 %
-            if scores[b, 0] - scores[b, best] <= 0.01 * scores[b, 0]:
-                smoothed, reason = False, "no benefit from averaging at any bandwidth"
-            elif floors[b] is not None and noise < floors[b]:
-                smoothed, reason = False, "apparent noise below the floor"
-            else:
-                smoothed, reason = True, "widest bandwidth within one standard error of the best"
-            blocks.append(
-                BlockChoice(smoothed, float(bws[k]), noise, reason, bws, scores[b], ses[b])
-            )
-            rows.append(k)
-        return blocks, rows
 
     def _finish(
         self, base: Loess, Q: Array, fits: dict[int, Array], blocks: list, rows: list, step: float
@@ -292,16 +221,6 @@ class Auto(Filter):
             blend=np.asarray([float(blocks[0].smoothed), float(blocks[1].smoothed)], Q.dtype),
         )
         return Choice(filt, blocks[0], blocks[1], step), out
-
-    def _scores(self, errs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Scores and standard errors ``(2, K)`` from the squared errors of each block
-        ``(K, N)``."""
-        K = len(errs[0])
-        scores, ses = np.zeros((2, K)), np.zeros((2, K))
-        for b in range(2):
-            for k in range(K):
-                scores[b, k], ses[b, k] = _score(errs[b][k], self.trim)
-        return scores, ses
 
     def _group(self, Q: np.ndarray, t: np.ndarray | None) -> list[tuple[Choice, Array]]:
         """The choices of ``G`` short trajectories ``Q`` ``(G, N, 8)``: the leave-one-out
@@ -332,8 +251,8 @@ class Auto(Filter):
         errs = _sq_errors(base.run(Qk, tk, True, centre=0.0), Qk)
         picks, chosen = [], set()
         for g in range(G):
-            scores, ses = self._scores([e[g * K : (g + 1) * K] for e in errs])
-            blocks, rows = self._decide(scores, ses, bws[g])
+            sc, ses = evidence.scores([e[g * K : (g + 1) * K] for e in errs], self.trim)
+            blocks, rows = evidence.decide(sc, ses, bws[g], self._floors)
             picks.append((blocks, rows))
             chosen |= {g * K + k for k, bl in zip(rows, blocks, strict=True) if bl.smoothed}
         fits = self._full_fits(base, Qk, tk, sorted(chosen))
@@ -377,12 +296,13 @@ class Auto(Filter):
                 del loo
                 for b in range(2):
                     errs[b].append(e[b][0])
-            scores, ses = self._scores(errs)
+            sc, ses = evidence.scores(errs, self.trim)
         else:
             Qk = (jnp if placed else np).broadcast_to(Qn, (K,) + Q.shape)
             tk = np.stack([times(k) for k in range(K)])
-            scores, ses = self._scores(_sq_errors(base.run(Qk, tk, True, centre=0.0), Q))
-        blocks, rows = self._decide(scores, ses, bws)
+            loo = base.run(Qk, tk, True, centre=0.0)
+            sc, ses = evidence.scores(_sq_errors(loo, Q), self.trim)
+        blocks, rows = evidence.decide(sc, ses, bws, self._floors)
         chosen = [k for k, b in zip(rows, blocks, strict=True) if b.smoothed]
         if apart:
             fits = {k: base.run(Qn[None], times(k)[None], True)[0] for k in sorted(set(chosen))}

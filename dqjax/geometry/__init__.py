@@ -3,13 +3,26 @@ free functions over arrays with any leading batch axes.
 
 - :mod:`~dqjax.geometry.components`: the component (structure-of-arrays) form the algebra is
   written on;
+- :mod:`~dqjax.geometry.algebra`: the products, the angle, the pose distance and the
+  relative pose error over any array library (JAX or NumPy), shared by the losses and the
+  evaluation;
 - :mod:`~dqjax.geometry.series`: the small-angle series and their per-dtype switch points;
 - :mod:`~dqjax.geometry.quat`, :mod:`~dqjax.geometry.dualquat`: the algebra, exp and log;
 - :mod:`~dqjax.geometry.manifold`: exp/log at a base point (left-trivialised tangent spaces).
 
-Each module is re-exported at the top level (``from dqjax import dualquat``).
+Each module is re-exported at the top level (``from dqjax import dualquat``) and imported on
+first use.
 """
 
-from . import components, dualquat, manifold, quat, series
+from __future__ import annotations
 
-__all__ = ["components", "dualquat", "manifold", "quat", "series"]
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+_NAMES = {m: f".{m}" for m in ("algebra", "components", "dualquat", "manifold", "quat", "series")}
+__getattr__, __dir__ = attach(__name__, _NAMES)
+__all__ = ["algebra", "components", "dualquat", "manifold", "quat", "series"]
+
+if TYPE_CHECKING:
+    from . import algebra, components, dualquat, manifold, quat, series

@@ -21,7 +21,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..checks import float_array, last_axis
-from . import quat, series
+from . import algebra, quat, series
+from .algebra import conj_c, from_rt_c, mul_c, translation_c
 from .components import Comps, stack, unstack
 
 __all__ = [
@@ -68,22 +69,10 @@ def identity(shape: tuple[int, ...] = (), dtype=None) -> DQ:
     return jnp.zeros((*shape, 8), dtype).at[..., 0].set(1)
 
 
-def mul_c(P: Comps, Q: Comps) -> Comps:
-    """:func:`mul` on 8-component tuples."""
-    r1, s1, r2, s2 = P[:4], P[4:], Q[:4], Q[4:]
-    a, b = quat.mul_c(r1, s2), quat.mul_c(s1, r2)
-    return quat.mul_c(r1, r2) + tuple(x + y for x, y in zip(a, b, strict=True))
-
-
 def mul(P: DQ, Q: DQ) -> DQ:
     """Product ``P Q = r_P r_Q + eps (r_P s_Q + s_P r_Q)``: the pose ``P`` after ``Q``."""
     P, Q = _dq(P, "dualquat.mul", "P"), _dq(Q, "dualquat.mul")
     return stack(mul_c(unstack(P), unstack(Q)))
-
-
-def conj_c(Q: Comps) -> Comps:
-    """:func:`conj` on 8-component tuples."""
-    return (Q[0], -Q[1], -Q[2], -Q[3], Q[4], -Q[5], -Q[6], -Q[7])
 
 
 def conj(Q: DQ) -> DQ:
@@ -112,13 +101,6 @@ def normalize(Q: DQ) -> DQ:
     return jnp.concatenate([r / n, s / n - rs * r / (n2 * n)], axis=-1)
 
 
-def from_rt_c(r: Comps, t: Comps) -> Comps:
-    """:func:`from_rt` on components: 4 rotation + 3 translation -> 8."""
-    zero = jnp.zeros_like(t[0])
-    s = quat.mul_c((zero, *t), r)
-    return tuple(r) + tuple(0.5 * c for c in s)
-
-
 def from_rt(r: Float[Array, "*batch 4"], t: Vec3) -> DQ:
     """Pose from a unit quaternion ``r`` ``(..., 4)`` and a translation ``t`` ``(..., 3)``."""
     r = jnp.asarray(r)
@@ -129,12 +111,6 @@ def from_rt(r: Float[Array, "*batch 4"], t: Vec3) -> DQ:
     r = jnp.broadcast_to(r, (*shape, 4))
     t = jnp.broadcast_to(t, (*shape, 3))
     return stack(from_rt_c(unstack(r), unstack(t)))
-
-
-def translation_c(Q: Comps) -> Comps:
-    """:func:`translation` on 8-component tuples -> 3."""
-    _, x, y, z = quat.mul_c(Q[4:], quat.conj_c(Q[:4]))
-    return (2 * x, 2 * y, 2 * z)
 
 
 def translation(Q: DQ) -> Vec3:
@@ -277,10 +253,7 @@ def distance(Q0: DQ, Q1: DQ) -> tuple[Float[Array, "*batch"], Float[Array, "*bat
     """``(angle, dist)``: rotation angle between the poses (radians, ``[0, pi]``) and the
     Euclidean distance between their translations (length unit)."""
     Q0, Q1 = _dq(Q0, "dualquat.distance", "Q0"), _dq(Q1, "dualquat.distance", "Q1")
-    ang = quat.angle(Q0[..., :4], Q1[..., :4])
-    dt = translation(Q0) - translation(Q1)
-    _, n, zero = series.safe_norm(dt)
-    return ang, jnp.where(zero, 0.0, n)
+    return algebra.distance(*jnp.broadcast_arrays(Q0, Q1))
 
 
 def align(Q: DQ, ref: DQ) -> DQ:

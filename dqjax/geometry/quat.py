@@ -15,7 +15,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..checks import float_array, last_axis
-from . import series
+from . import algebra, series
+from .algebra import qconj_c as conj_c
+from .algebra import qmul_c as mul_c
 from .components import Comps, stack, unstack
 
 __all__ = [
@@ -58,27 +60,10 @@ def identity(shape: tuple[int, ...] = (), dtype=None) -> Quat:
     return jnp.zeros((*shape, 4), dtype).at[..., 0].set(1)
 
 
-def mul_c(p: Comps, q: Comps) -> Comps:
-    """Hamilton product on component tuples ``(w, x, y, z)``."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    )
-
-
 def mul(p: Quat, q: Quat) -> Quat:
     """Hamilton product ``p q``. Shapes ``(..., 4)`` broadcast together."""
     p, q = _q(p, "quat.mul", "p"), _q(q, "quat.mul")
     return stack(mul_c(unstack(p), unstack(q)))
-
-
-def conj_c(q: Comps) -> Comps:
-    """:func:`conj` on component tuples."""
-    return (q[0], -q[1], -q[2], -q[3])
 
 
 def conj(q: Quat) -> Quat:
@@ -256,8 +241,7 @@ def angle(q0: Quat, q1: Quat) -> Float[Array, "*batch"]:
     Uses ``2 atan2(|vec|, |w|)`` of ``q0^-1 q1``, accurate at small and large angles.
     """
     d = mul(conj(_q(q0, "quat.angle", "q0")), _q(q1, "quat.angle", "q1"))
-    _, n, zero = series.safe_norm(d[..., 1:])
-    return jnp.where(zero, 0.0, 2 * jnp.arctan2(n, jnp.abs(d[..., 0])))
+    return algebra.rotation_angle(d)
 
 
 def from_xyzw(q: Float[Array, "*batch 4"]) -> Quat:

@@ -23,6 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .algebra import safe_norm
+
 __all__ = [
     "sinc_sq",
     "cos_sq",
@@ -175,19 +177,3 @@ def asin_beta(
     small = y < ser.threshold(y.dtype)
     s_safe = jnp.where(small, jnp.ones_like(s), s)
     return jnp.where(small, ser.poly(y), (phi * c - s_safe) / (s_safe * s_safe * s_safe))
-
-
-def safe_norm(
-    v: Float[Array, "*b n"], eps2: float | None = None
-) -> tuple[Float[Array, "*b"], Float[Array, "*b"], Float[Array, "*b"]]:
-    """Norm of the last axis with a finite gradient at zero.
-
-    Returns ``(n2, n, zero)`` where ``n2 = |v|^2``, ``n`` is ``|v|`` where ``n2 > eps2`` and
-    ``1`` elsewhere (safe to divide by), and ``zero`` is the boolean mask ``n2 <= eps2``.
-    """
-    n2 = jnp.sum(v * v, axis=-1)
-    if eps2 is None:
-        eps2 = float(jnp.finfo(v.dtype).tiny)
-    zero = n2 <= eps2
-    n = jnp.sqrt(jnp.where(zero, jnp.ones_like(n2), n2))
-    return n2, n, zero

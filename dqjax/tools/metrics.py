@@ -3,21 +3,27 @@
 Conventions follow the trajectory-evaluation tools people use: the absolute trajectory error
 (ATE) compares positions after a rigid (Umeyama/Horn) alignment of the estimate to the
 reference; the relative pose error (RPE) compares the motion over ``delta`` samples.
+
+NumPy (float64 where noted): an evaluation compiles nothing. The formulas are those of the
+differentiable losses (:mod:`dqjax.tune.losses`), written once in
+:mod:`dqjax.geometry.algebra` over both array libraries; :func:`pose_errors` and
+:func:`rmse` keep JAX input in JAX (so they also serve inside a traced loss).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import jax.numpy as jnp
+import array_api_compat
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
 from scipy.spatial.transform import Rotation
 
-from ..geometry import dualquat
-from ..tune.losses import rpe_errors, rpe_terms
+from ..geometry import algebra
 from ..tune.runs import MATCH_TOL, match, pairs
 from .io.common import dq_from_rt, matrix_from_quat, quat_from_matrix, rt_from_dq
+
+if TYPE_CHECKING:  # jaxtyping's Array would import JAX
+    from jaxtyping import Array, ArrayLike, Float
 
 __all__ = [
     "Errors",
@@ -46,11 +52,31 @@ class Errors(NamedTuple):
     translation: Array
 
 
+def _poses(est: Any, ref: Any, func: str) -> tuple[Any, Any]:
+    """``est`` and ``ref`` as arrays of one library (JAX if either is, else NumPy), of
+    shape ``(..., 8)``, broadcast together."""
+    jax_in = array_api_compat.is_jax_array(est) or array_api_compat.is_jax_array(ref)
+    if jax_in:
+        import jax.numpy as jnp
+
+        est, ref = jnp.asarray(est), jnp.asarray(ref)
+    else:
+        est, ref = np.asarray(est), np.asarray(ref)
+        if not np.issubdtype(np.result_type(est, ref), np.floating):
+            est, ref = est.astype(np.float64), ref.astype(np.float64)
+    for name, x in (("est", est), ("ref", ref)):
+        if x.ndim == 0 or x.shape[-1] != 8:
+            raise ValueError(f"metrics.{func}: {name} must have shape (..., 8), got {x.shape}")
+    xp = algebra.namespace(est, ref)
+    return tuple(xp.broadcast_arrays(est, ref))
+
+
 def pose_errors(
     est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]
 ) -> tuple[Float[Array, "*b N"], Float[Array, "*b N"]]:
-    """Per-pose geodesic rotation angle (radians) and translation distance."""
-    return dualquat.distance(est, ref)
+    """Per-pose geodesic rotation angle (radians) and translation distance: NumPy arrays
+    for NumPy input, JAX arrays for JAX input."""
+    return algebra.distance(*_poses(est, ref, "pose_errors"))
 
 
 def axis_errors(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> np.ndarray:
@@ -105,7 +131,8 @@ def summary(values: ArrayLike) -> Summary:
 def rmse(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> Errors:
     """RMSE of the rotation angle and of the translation error over all poses."""
     ang, dist = pose_errors(est, ref)
-    return Errors(jnp.sqrt(jnp.mean(ang**2)), jnp.sqrt(jnp.mean(dist**2)))
+    xp = algebra.namespace(ang)
+    return Errors(xp.sqrt(xp.mean(ang**2)), xp.sqrt(xp.mean(dist**2)))
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
@@ -129,8 +156,8 @@ def umeyama(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray
 
 def ate(est: np.ndarray, ref: np.ndarray, align: bool = True) -> float:
     """Absolute trajectory error: RMSE of positions after rigid alignment of ``est``."""
-    pe = np.asarray(dualquat.translation(jnp.asarray(est)))
-    pr = np.asarray(dualquat.translation(jnp.asarray(ref)))
+    pe = rt_from_dq(np.asarray(est, np.float64))[1]
+    pr = rt_from_dq(np.asarray(ref, np.float64))[1]
     if align:
         T = umeyama(pe, pr)
         pe = pe @ T[:3, :3].T + T[:3, 3]
@@ -146,9 +173,10 @@ def rpe(est: np.ndarray, ref: np.ndarray, delta: int = 1) -> Errors:
 
 def _rpe_pairs(est: np.ndarray, ref: np.ndarray, i: np.ndarray, j: np.ndarray) -> Errors:
     """The RPE over the index pairs ``(i, j)`` (the terms of :func:`dqjax.tune.losses.rpe_terms`
-    as root mean squares)."""
-    t = rpe_terms(jnp.asarray(est)[None], jnp.asarray(ref)[None], {"d": (i, j)})
-    return Errors(jnp.sqrt(t["d rotation"]), jnp.sqrt(t["d translation"]))
+    as root mean squares), float64."""
+    est, ref = np.asarray(est, np.float64), np.asarray(ref, np.float64)
+    ang, dist = algebra.relative_errors(est, ref, np.asarray(i), np.asarray(j))
+    return Errors(float(np.sqrt(np.mean(ang**2))), float(np.sqrt(np.mean(dist**2))))
 
 
 class Figures(NamedTuple):
@@ -290,8 +318,7 @@ def report(
         what = f"{d} frame{'s' if d != 1 else ''}"
     ((i, j),) = pr_.values()
     # the RPE of the aligned estimate (invariant to the rigid part; sim3 scales the motion)
-    rel = rpe_errors(jnp.asarray(ea), jnp.asarray(r), i, j)
-    r_ang, r_dist = (np.asarray(x, np.float64) for x in rel)
+    r_ang, r_dist = algebra.relative_errors(ea, r, np.asarray(i), np.asarray(j))
     return Report(
         summary(np.linalg.norm(pa - pr, axis=1)),
         summary(ang),

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..geometry import dualquat
 from . import metrics
+from .io.common import rt_from_dq
 
 __all__ = ["trajectory", "boxplots", "errors_over_time"]
 
@@ -38,12 +38,14 @@ def _save(fig: Any, path: str | None) -> Any:
     return fig
 
 
-def _rt(Q: Any) -> tuple[np.ndarray, np.ndarray]:
+def _rt(Q: Any, name: str = "poses") -> tuple[np.ndarray, np.ndarray]:
     """Translations ``(N, 3)`` and unwrapped roll/pitch/yaw ``(N, 3)`` in degrees."""
     Q = np.asarray(Q, np.float64)
     if Q.ndim != 2 or Q.shape[-1] != 8:
-        raise ValueError(f"dqjax.plot: poses must be (N, 8), got {Q.shape}")
-    r, t = (np.asarray(a) for a in dualquat.to_rt(Q))
+        raise ValueError(f"dqjax.plot: {name} must be poses (N, 8), got shape {Q.shape}")
+    if len(Q) == 0:
+        raise ValueError(f"dqjax.plot: {name} has no poses (an empty selection?)")
+    r, t = rt_from_dq(Q)
     xyzw = np.concatenate([r[:, 1:], r[:, :1]], axis=1)
     rpy = Rotation.from_quat(xyzw).as_euler("xyz")  # extrinsic x-y-z: roll, pitch, yaw
     return t, np.degrees(np.unwrap(rpy, axis=0))
@@ -51,8 +53,17 @@ def _rt(Q: Any) -> tuple[np.ndarray, np.ndarray]:
 
 def _origin(times: Sequence[np.ndarray]) -> float:
     """Absolute clocks (UNIX stamps) are drawn from the earliest time, others as they are."""
+    if not any(len(t) for t in times):
+        raise ValueError("dqjax.plot: nothing to draw (every series is empty)")
     t0 = min(float(np.min(t)) for t in times if len(t))
     return t0 if abs(t0) > 1e5 else 0.0
+
+
+def _check_times(times: np.ndarray, Q: Any, name: str) -> None:
+    """A series' times must be one per pose."""
+    n = len(np.asarray(Q))
+    if np.shape(times) != (n,):
+        raise ValueError(f"dqjax.plot: {name} has {n} poses but times of shape {np.shape(times)}")
 
 
 def _time_label(unit: str, t0: float) -> str:
@@ -93,11 +104,6 @@ def trajectory(
     tt = t if t_truth is None else np.asarray(t_truth, np.float64)
     if (truth is not None and tt is None) or (noisy is not None and t is None):
         raise ValueError("dqjax.plot.trajectory: the truth and the input need their times")
-    fig = plt.figure(figsize=(13, 6.5), layout="constrained")
-    grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
-    top = fig.add_subplot(grid[:, 0])
-    xyz = [fig.add_subplot(grid[i, 1]) for i in range(3)]
-    rpy = [fig.add_subplot(grid[i, 2]) for i in range(3)]
     series: list[tuple[str, np.ndarray, Any, dict]] = []
     if noisy is not None:
         series.append(("input", t, noisy, dict(ls="none", marker=".", ms=2.5, color="0.6")))
@@ -106,10 +112,20 @@ def trajectory(
     for k, (name, Q) in enumerate(estimates.items()):
         times, Q = _timed(t, Q, name)
         series.append((name, times, Q, dict(color=COLOURS[k % len(COLOURS)], lw=1.0)))
+    if not series:
+        raise ValueError("dqjax.plot.trajectory: nothing to draw (no estimates, truth or input)")
+    for name, times, Q, _ in series:
+        _rt(Q, repr(name))
+        _check_times(times, Q, repr(name))
     t0 = _origin([times for _, times, _, _ in series])
+    fig = plt.figure(figsize=(13, 6.5), layout="constrained")
+    grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
+    top = fig.add_subplot(grid[:, 0])
+    xyz = [fig.add_subplot(grid[i, 1]) for i in range(3)]
+    rpy = [fig.add_subplot(grid[i, 2]) for i in range(3)]
     for name, times, Q, style in series:
         times = times - t0
-        p, a = _rt(Q)
+        p, a = _rt(Q, repr(name))
         top.plot(p[:, 0], p[:, 1], label=name, **style)
         for i in range(3):
             xyz[i].plot(times, p[:, i], **style)
@@ -162,6 +178,8 @@ def boxplots(
         for m in methods:
             v = np.asarray(errors[m][kind], np.float64).ravel()
             v = v[np.isfinite(v)]
+            if v.size == 0:
+                raise ValueError(f"dqjax.plot.boxplots: {m!r} has no finite {kind!r} errors")
             data.append(np.maximum(v, 1e-12) if log else v)
         ax.boxplot(data, flierprops=dict(marker=".", ms=1.5, alpha=0.4), widths=0.6)
         ax.set_xticks(range(1, len(methods) + 1), methods, rotation=45, ha="right")
@@ -187,7 +205,8 @@ def errors_over_time(
     same times ``t``), over time; or, with ``t`` and ``truth`` ``None``, of each estimate
     given as a ``(t_k, Q_k, truth_k)`` triple (matched samples)."""
     plt = _pyplot()
-    fig, (at, ar) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, layout="constrained")
+    if not estimates:
+        raise ValueError("dqjax.plot.errors_over_time: no estimates to draw")
     rows = []
     for name, Q in estimates.items():
         if isinstance(Q, tuple):
@@ -196,7 +215,16 @@ def errors_over_time(
             raise ValueError(f"dqjax.plot.errors_over_time: {name!r} needs t and truth")
         else:
             rows.append((name, np.asarray(t, np.float64), Q, truth))
+    for name, tk, Q, ref in rows:
+        _rt(Q, repr(name))
+        _check_times(tk, Q, repr(name))
+        if np.shape(ref) != np.shape(Q):
+            raise ValueError(
+                f"dqjax.plot.errors_over_time: {name!r} has poses {np.shape(Q)} but a truth "
+                f"of shape {np.shape(ref)}"
+            )
     t0 = _origin([r[1] for r in rows])
+    fig, (at, ar) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, layout="constrained")
     for k, (name, tk, Q, ref) in enumerate(rows):
         tk = tk - t0
         ang, dist = (np.asarray(e) for e in metrics.pose_errors(np.asarray(Q), np.asarray(ref)))

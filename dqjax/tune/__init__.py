@@ -1,12 +1,26 @@
 """Learning filters from ground truth: :func:`fit` (the loop), :mod:`~dqjax.tune.losses`
 (pose-by-pose, relative and absolute trajectory errors) and :mod:`~dqjax.tune.runs`
-(estimates and ground truths matched by time)."""
+(estimates and ground truths matched by time; NumPy). Imported on first use, so that
+:mod:`~dqjax.tune.runs` serves the NumPy evaluation without JAX or optax."""
 
-from . import losses, runs
-from .loop import FitResult, fit, run_loss
-from .losses import make_loss, pose_loss
-from .runs import Run, match
+from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+_NAMES = {
+    "losses": ".losses",
+    "runs": ".runs",
+    "FitResult": ".loop:FitResult",
+    "fit": ".loop:fit",
+    "run_loss": ".loop:run_loss",
+    "make_loss": ".losses:make_loss",
+    "pose_loss": ".losses:pose_loss",
+    "Run": ".runs:Run",
+    "match": ".runs:match",
+}
+__getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
     "FitResult",
     "Run",
@@ -18,3 +32,9 @@ __all__ = [
     "run_loss",
     "runs",
 ]
+
+if TYPE_CHECKING:
+    from . import losses, runs
+    from .loop import FitResult, fit, run_loss
+    from .losses import make_loss, pose_loss
+    from .runs import Run, match

@@ -29,7 +29,7 @@ import optax
 from jaxtyping import Array, ArrayLike, Float
 
 from ..filters import Filter
-from ..geometry import dualquat
+from ..geometry import algebra, dualquat
 from ..smoothing import smooth
 
 __all__ = ["KINDS", "pose_loss", "rpe_errors", "rpe_terms", "ate_term", "terms", "make_loss"]
@@ -60,10 +60,7 @@ def rpe_errors(
     """The relative pose error of each index pair ``(i_k, j_k)``: the rotation angle
     (radians) and translation distance of ``(truth_i^-1 truth_j)^-1 (est_i^-1 est_j)``,
     shape ``(*b, K)``."""
-    de = dualquat.mul(dualquat.conj(est[..., i, :]), est[..., j, :])
-    dr = dualquat.mul(dualquat.conj(truth[..., i, :]), truth[..., j, :])
-    one = jnp.broadcast_to(dualquat.identity(dtype=est.dtype), de.shape)
-    return dualquat.distance(dualquat.mul(dualquat.conj(dr), de), one)
+    return algebra.relative_errors(jnp.asarray(est), jnp.asarray(truth), i, j)
 
 
 def rpe_terms(

@@ -13,6 +13,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ...geometry import algebra
+from ...geometry.components import stack, unstack
+
 __all__ = ["PoseFile", "FormatError", "Digits", "poses_from", "digits_of", "atomic_write"]
 
 #: A quaternion whose norm is within this of 1 is normalised; a farther one is an error.
@@ -134,27 +137,12 @@ def poses_from(
 # Float64 NumPy conversions: files are read and written exactly whatever JAX's dtype is.
 
 
-def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
-
-
 def dq_from_rt(r: np.ndarray, t: np.ndarray) -> np.ndarray:
     """``(N, 8)`` poses from unit quaternions ``(N, 4)`` wxyz and translations ``(N, 3)``
     (``s = 1/2 t r``), signs made continuous along the trajectory; float64."""
     r = np.asarray(r, np.float64)
     t = np.asarray(t, np.float64)
-    tq = np.concatenate([np.zeros((len(t), 1)), t], axis=1)
-    Q = np.concatenate([r, 0.5 * _qmul(tq, r)], axis=1)
+    Q = stack(algebra.from_rt_c(unstack(r), unstack(t)))
     flip = np.sum(Q[1:, :4] * Q[:-1, :4], axis=1) < 0
     sign = np.concatenate([[1.0], np.where(flip, -1.0, 1.0)]).cumprod()
     return Q * sign[:, None]
@@ -162,9 +150,7 @@ def dq_from_rt(r: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def rt_from_dq(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit quaternions ``(N, 4)`` wxyz and translations ``(N, 3)`` (``t = 2 vec(s conj r)``)."""
-    r, s = Q[:, :4], Q[:, 4:]
-    rc = r * np.array([1.0, -1.0, -1.0, -1.0])
-    return r, 2 * _qmul(s, rc)[:, 1:]
+    return Q[:, :4], stack(algebra.translation_c(unstack(Q)))
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:

@@ -1,0 +1,75 @@
+"""The command line: one module per command, each defining its arguments and its run.
+
+    dqjax demo                          the built-in synthetic example, with errors
+    dqjax smooth IN OUT                 smooth a trajectory file (the default filter)
+    dqjax eval EST GT                   ATE and RPE of an estimate against a ground truth
+    dqjax plot FILE... -o fig.png       draw trajectories (and their errors)
+    dqjax tune EST... --truth GT... -o tuned.json
+                                        learn a filter from estimates and their truth
+
+Files may be TUM, KITTI, EuRoC or CSV (guessed unless --format is given). Exit status 0 on
+success and 2 on bad input, with a one-line message (the traceback with --debug). Compiled
+kernels are kept in a compilation cache (DQJAX_CACHE_DIR, else ~/.cache/dqjax/jax), so a
+second run does not compile again; --no-cache or DQJAX_NO_CACHE=1 turns it off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+from . import demo, plot, smooth, tune
+from . import eval as evaluate
+
+__all__ = ["main", "parser"]
+
+COMMANDS = (demo, smooth, evaluate, plot, tune)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of every command (each module adds its own)."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show the traceback on errors")
+    common.add_argument("--no-cache", action="store_true", help="do not use the compilation cache")
+    p = argparse.ArgumentParser(
+        prog="dqjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    for command in COMMANDS:
+        command.add(sub, common)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs the command line on ``argv`` (default ``sys.argv[1:]``); the exit status."""
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as e:  # usage errors (2, argparse's message printed) and --help (0)
+        return int(e.code or 0)
+    # a terminated run unwinds (SystemExit), so that a write in progress removes its
+    # temporary file; an output is renamed into place only when complete
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    try:
+        return args.run(args)
+    except (ValueError, OSError, ImportError) as e:
+        if args.debug:
+            raise
+        print(f"dqjax: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _one_line(e: Exception) -> str:
+    if isinstance(e, OSError) and e.filename and e.strerror:
+        return f"{e.filename}: {e.strerror}"
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)

@@ -1,0 +1,5 @@
+"""``python -m dqjax.cli``: the command line."""
+
+from . import main
+
+raise SystemExit(main())

@@ -1,0 +1,81 @@
+"""What the commands share: reading a trajectory file, refusing to overwrite, writing a
+figure atomically, names a reader can tell apart, and JAX's set-up for the commands that
+compute with it. Nothing here imports JAX: ``dqjax eval`` runs without it."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..tools.io import FORMATS
+
+__all__ = ["add_format", "check_output", "labels", "read", "save_figure", "start_jax"]
+
+
+def add_format(p: argparse.ArgumentParser, what: str = "input", flag: str = "--format") -> None:
+    """The ``--format`` option (or ``flag``) of a command that reads ``what``."""
+    p.add_argument(flag, choices=FORMATS, help=f"the {what} format (default: guessed)")
+
+
+def start_jax(args: argparse.Namespace) -> None:
+    """Before a command's first JAX computation: XLA's faster-compiling CPU emitter and the
+    persistent compilation cache (unless ``--no-cache``)."""
+    from ..tools import compilation
+
+    compilation.fast_compile()
+    if not args.no_cache:
+        compilation.use_cache()
+
+
+def read(path: str, fmt: str | None = None, drop_first: bool = False, times: str | None = None):
+    """A trajectory file (:func:`dqjax.io.read`), its first pose dropped if asked."""
+    from ..tools import io
+
+    f = io.read(path, fmt, times=times)
+    if drop_first:
+        if len(f.Q) < 3:
+            raise ValueError(f"{path}: too few poses to drop the first")
+        f = f.select(np.arange(1, len(f.Q)))
+    return f
+
+
+def check_output(out: str, inputs: Sequence[str], force: bool) -> None:
+    """Refuses an output that is one of the inputs (even with ``--force``) or that exists."""
+    for i in inputs:
+        same = os.path.exists(out) and os.path.exists(i) and os.path.samefile(out, i)
+        if same or os.path.abspath(out) == os.path.abspath(i):
+            raise ValueError(f"the output {out} is the input {i}; write elsewhere")
+    if os.path.exists(out) and not force:
+        raise FileExistsError(f"{out} exists; pass --force to replace it")
+
+
+def save_figure(fig: Any, path: str) -> None:
+    """Writes a matplotlib figure through a temporary file in the same folder, then renames
+    it into place (a failed write leaves nothing)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    ext = os.path.splitext(path)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=".dqjax-", suffix=ext, dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext[1:])
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def labels(paths: Sequence[str]) -> list[str]:
+    """Names for ``paths`` that tell them apart: the file names, or, where two files share
+    a name, as many trailing folders as make them differ."""
+    parts = [os.path.normpath(p).split(os.sep) for p in paths]
+    depth = 1
+    while True:
+        names = [os.sep.join(q[-depth:]) for q in parts]
+        if len(set(names)) == len(names) or depth >= max(map(len, parts)):
+            return names
+        depth += 1

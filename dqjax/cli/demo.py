@@ -1,0 +1,139 @@
+"""``dqjax demo``: the paper's synthetic protocol (Sec. 5.1) smoothed by the default and by
+the paper's filters, with each one's errors and time, and a figure of one trajectory."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from .common import check_output, start_jax
+
+__all__ = ["add", "run"]
+
+METHODS = ("default", "pca", "wpca", "irls", "loess", "kalman")
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    d = sub.add_parser(
+        "demo", parents=[common], help="smooth the built-in synthetic example and print errors"
+    )
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--trajectories", type=int, default=4)
+    d.add_argument("--n", type=int, default=500, help="poses per trajectory")
+    d.add_argument("--window", type=int, default=19)
+    d.add_argument(
+        "--methods",
+        metavar="A,B",
+        help=f"only these rows ({', '.join(METHODS)}; default: all)",
+    )
+    d.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="where the figure of one trajectory goes (default dqjax-demo.png, or the next "
+        "free dqjax-demo-N.png; needs matplotlib)",
+    )
+    d.add_argument("--no-plot", action="store_true", help="no figure")
+    d.set_defaults(run=run)
+
+
+def _filters(window: int) -> list[tuple[str, str, Any]]:
+    """The rows after the default: ``(name, space, filter)``."""
+    from .. import filters
+
+    rows = [
+        (name, space, cls(window, space=space))
+        for name, cls in [("pca", filters.PCA), ("wpca", filters.WPCA), ("irls", filters.IRLS)]
+        for space in ("dual", "split")
+    ]
+    rows += [("loess", space, filters.Loess(window, space=space)) for space in ("dual", "split")]
+    return rows + [
+        ("wpca*", "dual", filters.WPCA(window, placement=1.0)),
+        ("irls*", "dual", filters.IRLS(window, placement=1.0)),
+        ("kalman", "", filters.Kalman()),
+    ]
+
+
+def _row(name: str, space: str, est: Any, truth: Any, seconds: float | None) -> None:
+    from ..tools import metrics
+
+    e = metrics.rmse(est, truth)
+    ang, dist = metrics.pose_errors(est, truth)
+    dt = "" if seconds is None else f"{seconds:.2f}"
+    print(
+        f"{name:<8} {space:<6} {np.degrees(float(e.rotation)):9.3f} "
+        f"{np.degrees(float(np.median(ang))):9.3f} {float(e.translation):10.5f} "
+        f"{float(np.median(dist)):10.5f} {dt:>8}"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    start_jax(args)
+    import jax
+
+    from .. import smooth
+    from ..tools import synthetic
+
+    wanted = set(args.methods.split(",")) if args.methods else set(METHODS)
+    if wanted - set(METHODS):
+        raise ValueError(f"--methods: unknown {sorted(wanted - set(METHODS))}; known: {METHODS}")
+    if args.plot:
+        check_output(args.plot, [], False)
+    seeds = list(range(args.seed, args.seed + args.trajectories))
+    data = synthetic.paper_batch(seeds, n=args.n)
+    print(
+        f"dqjax demo: the paper's synthetic protocol (Sec. 5.1), {len(seeds)} trajectories x "
+        f"{args.n} poses, uniform noise 0.02, 5% outliers; window {args.window}; "
+        f"backend {jax.default_backend()}"
+    )
+    print(
+        f"{'method':<8} {'space':<6} {'rot RMSE':>9} {'rot med':>9} {'tr RMSE':>10} "
+        f"{'tr med':>10} {'time':>8}"
+    )
+    print(f"{'':<15} {'[deg]':>9} {'[deg]':>9} {'[units]':>10} {'[units]':>10} {'[s]':>8}")
+    _row("input", "", data.noisy, data.truth, None)
+    rows = [("default", "split", None)] + _filters(args.window)
+    outs = {}
+    for name, space, filt in rows:
+        if name.rstrip("*") not in wanted:
+            continue
+        t0 = time.perf_counter()
+        kw = {"timestamps": data.t} if filt is None else {}
+        out = np.asarray(jax.block_until_ready(smooth(data.noisy, filt, **kw)))
+        _row(name, space, out, data.truth, time.perf_counter() - t0)
+        outs["default" if filt is None else f"{space} {name}"] = out
+    print("(default: dqjax.filters.Auto, each block's bandwidth chosen from the data;")
+    print(" * placement=1: the centre placed along the line by time, see README; times")
+    print(" include compiling each configuration once)")
+    if not args.no_plot:  # trajectory 0: the default and the paper's dual IRLS, if computed
+        shown = [k for k in ("default", "dual irls") if k in outs] or list(outs)[:2]
+        _figure(args.plot or _free("dqjax-demo.png"), data, {k: outs[k][0] for k in shown})
+    return 0
+
+
+def _free(path: str) -> str:
+    """``path``, or the first ``stem-N.ext`` that does not exist (the demo never replaces a
+    file)."""
+    stem, ext = os.path.splitext(path)
+    k = 1
+    while os.path.exists(path):
+        path, k = f"{stem}-{k}{ext}", k + 1
+    return path
+
+
+def _figure(path: str, data: Any, estimates: dict) -> None:
+    from ..tools import plot
+
+    try:
+        plot.trajectory(
+            data.t[0], estimates, truth=data.truth[0], noisy=data.noisy[0], path=path,
+            title="dqjax demo: the paper's synthetic protocol, trajectory 0",
+        )  # fmt: skip
+    except ImportError as e:
+        print(f"--plot: {e}", file=sys.stderr)
+        return
+    print(f"wrote {path}")

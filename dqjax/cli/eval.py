@@ -1,0 +1,109 @@
+"""``dqjax eval EST GT``: the absolute and relative pose errors of an estimate against a
+ground truth, matched by timestamp and aligned (rigidly by default). NumPy only: no JAX is
+imported unless ``--resample-truth`` asks for a loess fit of the truth."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from .common import add_format, read, start_jax
+
+__all__ = ["add", "run"]
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    e = sub.add_parser(
+        "eval", parents=[common], help="ATE and RPE of an estimate against a ground truth"
+    )
+    e.add_argument("estimate", metavar="EST")
+    e.add_argument("truth", metavar="GT")
+    add_format(e, "estimate")
+    add_format(e, "ground truth", "--truth-format")
+    e.add_argument("--align", choices=["se3", "sim3", "none"], default="se3")
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
+    g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")
+    e.add_argument(
+        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+    )
+    e.add_argument(
+        "--resample-truth",
+        nargs="?",
+        type=int,
+        const=5,
+        metavar="N",
+        help="evaluate GT at EST's timestamps (a degree-2 loess fit over N samples, default "
+        "5) instead of matching the nearest GT sample within --tol; EST samples outside "
+        "GT's span are left out",
+    )
+    e.add_argument("--drop-first", action="store_true", help="drop EST's first pose")
+    e.add_argument("--json", action="store_true", help="print the figures as JSON")
+    e.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..tools import metrics
+
+    est = read(args.estimate, args.format, args.drop_first)
+    gt = read(args.truth, args.truth_format)
+    for f, p in ((est, args.estimate), (gt, args.truth)):
+        if f.t is None:
+            raise ValueError(f"{p}: no timestamps ({f.format}); eval matches samples by time")
+    t_est, Q_est, t_gt, Q_gt = est.t, est.Q, gt.t, gt.Q
+    how = f"matched within {args.tol} s"
+    if args.resample_truth:
+        start_jax(args)
+        t_est, Q_est, Q_gt, left = _resample(est, gt, args.resample_truth)
+        t_gt = t_est
+        how = f"GT resampled at EST's times (loess, {args.resample_truth} samples)"
+        how += f", {left} outside GT's span left out" if left else ""
+    r = metrics.report(
+        t_est, Q_est, t_gt, Q_gt, align=args.align, delta=args.delta,
+        delta_seconds=args.delta_seconds, tol=args.tol,
+    )  # fmt: skip
+    if args.json:
+        print(json.dumps({**r.as_dict(), "association": how}, indent=2))
+        return 0
+    print(
+        f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
+        f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}, "
+        f"aligned {r.align}" + (f" (scale {r.scale:.4f})" if r.align == "sim3" else "")
+    )
+    print(f"{'':<22} {'RMSE':>10} {'mean':>10} {'median':>10} {'max':>10}")
+    deg = 180 / np.pi
+    for name, s, k in (
+        ("ATE translation", r.ate_t, 1.0),
+        ("ATE rotation [deg]", r.ate_r, deg),
+        (f"RPE {r.delta} transl.", r.rpe_t, 1.0),
+        (f"RPE {r.delta} rot [deg]", r.rpe_r, deg),
+    ):
+        s = s.scaled(k)
+        print(f"{name:<22} {s.rmse:10.5f} {s.mean:10.5f} {s.median:10.5f} {s.max:10.5f}")
+    print("(translation in the files' length unit)")
+    return 0
+
+
+def _resample(est: Any, gt: Any, window: int):
+    """The ground truth evaluated at the estimate's timestamps by a degree-2 loess fit over
+    ``window`` samples (``smooth(..., at=)``), instead of the nearest sample: the estimate's
+    samples inside the truth's span, their poses, the truth there, and how many were left
+    out."""
+    from .. import filters, smooth
+
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"--resample-truth takes an odd number of samples >= 3, got {window}")
+    if len(gt.Q) < window:
+        raise ValueError(f"--resample-truth {window}: GT has only {len(gt.Q)} poses")
+    inside = (est.t >= gt.t[0]) & (est.t <= gt.t[-1])
+    if inside.sum() < 3:
+        raise ValueError(
+            f"only {int(inside.sum())} estimate samples lie inside GT's time span "
+            f"[{gt.t[0]:.6f}, {gt.t[-1]:.6f}] s; check that both files use the same clock"
+        )
+    t = est.t[inside]
+    ref = smooth(gt.Q, filters.Loess(window, degree=2), timestamps=gt.t, at=t)
+    return t, est.Q[inside], np.asarray(ref), int((~inside).sum())

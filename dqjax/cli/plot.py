@@ -1,0 +1,105 @@
+"""``dqjax plot FILE... -o fig.png``: trajectories at a glance (top view, position and
+orientation over time), aligned onto a ground truth when one is given (``--truth``), with a
+second figure of their errors over time."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+import numpy as np
+
+from .common import add_format, check_output, labels, read, save_figure
+
+__all__ = ["add", "run"]
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    q = sub.add_parser("plot", parents=[common], help="plot trajectory files")
+    q.add_argument("files", nargs="+", metavar="FILE")
+    q.add_argument("-o", "--output", required=True, metavar="PNG")
+    q.add_argument("--truth", metavar="GT", help="a ground truth: drawn, and the error plotted")
+    add_format(q)
+    add_format(q, "ground truth", "--truth-format")
+    q.add_argument(
+        "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
+    )
+    q.add_argument(
+        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+    )
+    q.add_argument("--title")
+    q.add_argument("--force", action="store_true", help="replace the figure if it exists")
+    q.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..tools import plot
+
+    inputs = list(args.files) + ([args.truth] if args.truth else [])
+    check_output(args.output, inputs, args.force)
+    files = [read(p, args.format) for p in args.files]
+    gt = read(args.truth, args.truth_format) if args.truth else None
+    timed = gt is not None and gt.t is not None and all(f.t is not None for f in files)
+    if timed:
+        gt = _over_span(gt, files)
+    est = _aligned(args, files, gt if timed else None)
+    unit = "s" if all(f.t is not None for f in files) else "samples"
+    title = args.title or ", ".join(est)
+    fig = plot.trajectory(
+        None, est, truth=None if gt is None else gt.Q, t_truth=None if gt is None else gt.t,
+        title=title, time_unit=unit,
+    )  # fmt: skip
+    written = [args.output]
+    save_figure(fig, args.output)
+    if gt is not None:
+        base, ext = os.path.splitext(args.output)
+        epath = f"{base}_errors{ext or '.png'}"
+        check_output(epath, inputs, args.force)
+        fig = plot.errors_over_time(
+            None, _matched(args, est, gt), None, title=f"{title} (aligned {args.align})"
+        )
+        save_figure(fig, epath)
+        written.append(epath)
+    print("wrote " + ", ".join(written))
+    return 0
+
+
+def _over_span(gt: Any, files: list) -> Any:
+    """The ground truth over the estimates' time span only (2 % either side)."""
+    lo, hi = min(f.t[0] for f in files), max(f.t[-1] for f in files)
+    span = (gt.t >= lo - 0.02 * (hi - lo)) & (gt.t <= hi + 0.02 * (hi - lo))
+    return gt.select(np.flatnonzero(span)) if span.sum() >= 2 else gt
+
+
+def _aligned(args: argparse.Namespace, files: list, gt: Any) -> dict[str, tuple]:
+    """Each file's ``(t, Q)`` by its label, aligned onto ``gt`` (timed) unless
+    ``--align none``."""
+    from ..tools import metrics
+    from ..tune.runs import match
+
+    est = {}
+    for name, p, f in zip(labels(args.files), args.files, files, strict=True):
+        t = np.arange(len(f.Q), dtype=np.float64) if f.t is None else f.t
+        Q = np.asarray(f.Q, np.float64)
+        if gt is not None and args.align != "none":
+            ie, ig = match(f.t, gt.t, args.tol)
+            if len(ie) < 3:
+                raise ValueError(f"{p}: only {len(ie)} samples within {args.tol} s of the truth")
+            T = metrics.alignment(Q[ie], np.asarray(gt.Q, np.float64)[ig], args.align)
+            Q = metrics.apply_alignment(T, Q)
+        est[name] = (t, Q)
+    return est
+
+
+def _matched(args: argparse.Namespace, est: dict, gt: Any) -> dict[str, tuple]:
+    """Each estimate's ``(t, Q, truth)`` at its samples matched to the ground truth."""
+    from ..tune.runs import match
+
+    err = {}
+    for name, (t, Q) in est.items():
+        ie, ig = match(t, gt.t, args.tol)
+        if len(ie) == 0:
+            raise ValueError(f"{name}: no sample within {args.tol} s of the ground truth")
+        err[name] = (t[ie], Q[ie], np.asarray(gt.Q)[ig])
+    return err

@@ -1,0 +1,151 @@
+"""``dqjax smooth IN OUT``: a trajectory file smoothed (the default filter, one given by
+``--filter``, or one saved by ``dqjax tune``), written in the input's format and precision
+(or ``--out-format``), optionally at other times (``--at``)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from ..tools.io import FORMATS
+from .common import add_format, check_output, read, start_jax
+
+__all__ = ["add", "run"]
+
+FILTERS = ("auto", "loess", "pca", "wpca", "irls", "kalman")
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    s = sub.add_parser("smooth", parents=[common], help="smooth a trajectory file")
+    s.add_argument("input", metavar="IN")
+    s.add_argument("output", metavar="OUT", nargs="?")
+    s.add_argument("-o", dest="output_opt", metavar="OUT", help="the output file (or OUT)")
+    add_format(s)
+    s.add_argument("--out-format", choices=FORMATS, help="the output format (default: the input's)")
+    s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
+    s.add_argument(
+        "--filter",
+        "--method",
+        dest="filter",
+        choices=FILTERS,
+        help="default: auto, each block's bandwidth chosen from the data",
+    )
+    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
+    s.add_argument("--window", type=int, help="poses per window (default 19)")
+    s.add_argument(
+        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
+    )
+    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
+    s.add_argument(
+        "--at",
+        metavar="TIMES",
+        help="the smoothed trajectory at these times instead (a file of one time per line, "
+        "or a trajectory whose timestamps to use; loess or the default)",
+    )
+    s.add_argument(
+        "--extrapolate", action="store_true", help="with --at: allow times outside IN's span"
+    )
+    s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on a terminal)")
+    s.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    s.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..tools import io
+
+    out_path = args.output_opt or args.output
+    if out_path is None:
+        raise ValueError("give the output file (OUT or -o OUT)")
+    if args.output_opt and args.output:
+        raise ValueError("give the output once (OUT or -o OUT, not both)")
+    check_output(out_path, [args.input], args.force)
+    f = read(args.input, args.format, times=args.times)
+    if args.format is None:  # the guess, reported
+        print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
+    t = None if args.no_timestamps else f.t
+    if args.bandwidth is not None and t is None:
+        raise ValueError("--bandwidth is in seconds: it needs timestamps")
+    start_jax(args)
+    from ..engine import stream
+
+    filt, what = make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
+    bar = stream.progress(f"smoothing {os.path.basename(args.input)}")
+    with contextlib.nullcontext() if args.quiet else bar:
+        out, t_out, what = _smoothed(args, f, t, filt, what)
+    fmt = io.write(out_path, t_out, np.asarray(out), args.out_format, like=f, overwrite=args.force)
+    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
+    return 0
+
+
+def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
+    """The filter that ``--filter``/``--window``/``--bandwidth``/``--space``/``--params``
+    describe, and its description in words."""
+    from .. import filters
+
+    method, shaped = args.filter, bool(args.window or args.space or args.bandwidth)
+    if args.params:
+        if method or shaped:
+            raise ValueError(
+                "--params gives the whole filter: drop --filter/--window/--bandwidth/--space"
+            )
+        filt = filters.load(args.params)
+        return filt, f"{type(filt).__name__} from {args.params}"
+    if method in (None, "auto"):
+        if shaped:
+            raise ValueError(
+                "the default filter chooses its own bandwidths: --window, --bandwidth and "
+                "--space need --filter"
+            )
+        return filters.Auto(), "default"
+    if method == "kalman":
+        if shaped:
+            raise ValueError("--filter kalman has no window, bandwidth or space")
+        return filters.Kalman(), "kalman"
+    kw: dict = dict(space=args.space or "dual", window=args.window or 19)
+    if args.bandwidth is not None:
+        if not args.bandwidth > 0:
+            raise ValueError(f"--bandwidth must be positive (seconds), got {args.bandwidth}")
+        if method != "loess":
+            raise ValueError("--bandwidth is the loess kernel's half-width: use --filter loess")
+        kw["bandwidth"] = args.bandwidth
+        if args.window is None:  # gather the whole kernel: its half-width in samples
+            kw["window"] = 2 * max(1, int(np.ceil(args.bandwidth / step - 1e-3))) + 1
+    filt = filters.make(method, **kw)
+    return filt, f"{method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
+
+
+def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str):
+    """The smoothed poses, their times and the words for the summary line."""
+    from .. import filters, smooth
+
+    if args.at:
+        if t is None:
+            raise ValueError("--at needs the input's timestamps")
+        t_out = _query_times(args.at)
+        out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate)
+        return out, t_out, what + f", at the {len(t_out)} times of {args.at}"
+    if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
+        out, choice = filt.choose_and_smooth(f.Q, t)
+        return out, f.t, f"default: {choice}"
+    return smooth(f.Q, filt, timestamps=t), f.t, what
+
+
+def _query_times(path: str) -> np.ndarray:
+    """The times of ``--at``: a file of one time per line (seconds), or a trajectory file
+    in any format (its timestamps)."""
+    from ..tools import io
+
+    with open(path, encoding="utf-8") as fh:
+        first = next((ln.strip() for ln in fh if ln.strip() and not ln.startswith("#")), "")
+    if first and len(first.replace(",", " ").split()) == 1:
+        return io.read_times(path)[0]
+    g = io.read(path)
+    if g.t is None:
+        raise ValueError(f"--at {path}: a {g.format} file without timestamps")
+    return g.t

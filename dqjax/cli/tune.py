@@ -1,0 +1,145 @@
+"""``dqjax tune EST... --truth GT... -o tuned.json``: a filter learned (optax) from
+estimates and their ground truth, started from the data-only choice on the first estimate
+(or ``--start``), with a table of each run's figures before and after, saved as JSON for
+``dqjax smooth --params``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+import numpy as np
+
+from .common import add_format, check_output, labels, read, start_jax
+
+__all__ = ["add", "run"]
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    t = sub.add_parser(
+        "tune", parents=[common], help="learn a filter from estimates and their ground truth"
+    )
+    t.add_argument("estimates", nargs="+", metavar="EST", help="estimate files")
+    t.add_argument(
+        "--truth",
+        nargs="+",
+        required=True,
+        metavar="GT",
+        help="one ground-truth file per estimate, in the same order",
+    )
+    t.add_argument("-o", "--output", required=True, metavar="JSON")
+    add_format(t)
+    t.add_argument(
+        "--loss",
+        default="rpe",
+        choices=["rpe", "ate", "abs"],
+        help="rpe (default): relative pose error over 1 frame and 1 s",
+    )
+    t.add_argument("--steps", type=int, default=100)
+    t.add_argument("--lr", type=float, default=0.02, help="adam learning rate")
+    t.add_argument(
+        "--tol",
+        type=float,
+        default=0.005,
+        help="seconds within which samples are matched (default 0.005)",
+    )
+    t.add_argument(
+        "--start",
+        metavar="JSON",
+        help="start from a saved filter (default: the data-only choice on the first estimate)",
+    )
+    t.add_argument(
+        "--drop-first",
+        action="store_true",
+        help="drop each estimate's first pose (a start-up identity in VIO output)",
+    )
+    t.add_argument(
+        "--freeze",
+        nargs="+",
+        metavar="LEAF",
+        help="leaves to keep, e.g. blend[0] (the rotation's blend) or bandwidth",
+    )
+    t.add_argument(
+        "--free",
+        action="store_true",
+        help="also learn a block the data-only choice leaves alone (by default "
+        "its blend stays 0: smoothing learned there on one run did not transfer)",
+    )
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
+    t.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if len(args.estimates) != len(args.truth):
+        raise ValueError(
+            f"{len(args.estimates)} estimates but {len(args.truth)} ground truths: give one "
+            "--truth per estimate, in the same order"
+        )
+    check_output(args.output, list(args.estimates) + list(args.truth), args.force)
+    est = [read(p, args.format, args.drop_first) for p in args.estimates]
+    gt = [read(p) for p in args.truth]
+    start_jax(args)
+    import jax
+    import optax
+
+    from .. import filters, tune
+
+    start, freeze = _start(args, est)
+    print(
+        f"tuning {type(start).__name__} on {len(est)} run(s), loss {args.loss}, {args.steps} "
+        f"steps, frozen: {', '.join(freeze) or 'nothing'} (backend {jax.default_backend()})"
+    )
+    res = tune.fit(
+        start, est, gt, loss=args.loss, steps=args.steps, freeze=freeze,
+        optimizer=optax.adam(args.lr), match_tol=args.tol, progress=not args.quiet,
+    )  # fmt: skip
+    print(f"loss {res.history[0]:.4f} -> {res.history[-1]:.4f} (rpe/ate: 1 is the raw estimate)")
+    _table(labels(args.estimates), est, gt, res.filter, args.tol)
+    note = f"dqjax tune --loss {args.loss} --steps {args.steps} on " + ", ".join(
+        os.path.basename(p) for p in args.estimates
+    )
+    filters.save(res.filter, args.output, note=note, overwrite=args.force)
+    print(f"{res.filter}\n-> {args.output}")
+    return 0
+
+
+def _start(args: argparse.Namespace, est: list) -> tuple[Any, list[str]]:
+    """The filter tuning starts from, and the leaves it keeps frozen."""
+    from .. import filters
+
+    freeze = list(args.freeze or [])
+    if args.start:
+        return filters.load(args.start), freeze
+    choice = filters.Auto().choose(est[0].Q, est[0].t)
+    print(f"start: the data-only choice on {os.path.basename(args.estimates[0])}: {choice}")
+    if not args.free:  # a block the data gave no evidence to smooth stays as it is
+        blocks = (choice.rotation, choice.translation)
+        freeze += [f"blend[{b}]" for b, c in enumerate(blocks) if not c.smoothed]
+    return choice.tunable(), freeze
+
+
+def _table(names: list[str], est: list, gt: list, filt: Any, tol: float) -> None:
+    """Each run's figures, raw, and the tuned filter's as ratios to them."""
+    from .. import smooth
+    from ..tools import metrics
+
+    width = max(8, *map(len, names))
+    cols = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot")
+    print(f"{'run':<{width}} {'':<7} " + " ".join(f"{c:>9}" for c in cols))
+    for name, e, g in zip(names, est, gt, strict=True):
+        out = np.asarray(smooth(e.Q, filt, timestamps=e.t))
+        b = metrics.evaluate(e.t, e.Q, g.t, g.Q, tol)
+        r = metrics.evaluate(e.t, out, g.t, g.Q, tol).ratios(b)
+        deg = np.degrees
+        print(
+            f"{name:<{width}} {'raw':<7} {b.ate:9.4f} {b.rpe1_t:9.5f} {deg(b.rpe1_r):9.4f} "
+            f"{b.rpe1s_t:9.5f} {deg(b.rpe1s_r):9.4f}"
+        )
+        print(
+            f"{'':<{width}} {'ratio':<7} {r.ate:9.3f} {r.rpe1_t:9.3f} {r.rpe1_r:9.3f} "
+            f"{r.rpe1s_t:9.3f} {r.rpe1s_r:9.3f}"
+        )
+    print("(ATE and RPE translation in the files' length unit, rotation in degrees; ratio:")
+    print(" tuned / raw, below 1 is better)")
