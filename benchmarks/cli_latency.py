@@ -30,6 +30,8 @@ PAIR = ("euroc/MH_01_easy_vio_stereo_estimate.tum", "euroc/MH_01_easy_groundtrut
 # the floors of issue 26: (command, at most this many times evo_ape's median)
 FLOORS = {"dqjax eval": 2.0, "dqjax smooth (warm)": 2.5, "dqjax smooth (cold)": 5.0}
 IMPORT_FLOOR = 0.5  # seconds that `import dqjax` may add to `import jax`
+# `import dqjax` imports its modules on first use: this row touches every one of them
+EVERY = "import dqjax; [getattr(dqjax, name) for name in dqjax.__all__]"
 
 
 def _dqjax() -> list[str]:
@@ -59,9 +61,11 @@ def commands(est: str, gt: str, work: pathlib.Path) -> dict[str, tuple[list[str]
     rows: dict[str, tuple[list[str], object]] = {
         "python -c 'import jax'": ([sys.executable, "-c", "import jax"], lambda k: base),
         "python -c 'import dqjax'": ([sys.executable, "-c", "import dqjax"], lambda k: base),
+        "import dqjax, every module": ([sys.executable, "-c", EVERY], lambda k: base),
         "dqjax eval": ([*_dqjax(), "eval", est, gt], lambda k: base),
         "dqjax smooth (warm)": (
-            [*_dqjax(), "smooth", "--quiet", "--force", est, out], lambda k: warm
+            [*_dqjax(), "smooth", "--quiet", "--force", est, out],
+            lambda k: warm,
         ),
         "dqjax smooth (cold)": ([*_dqjax(), "smooth", "--quiet", "--force", est, out], cold),
     }
@@ -74,7 +78,9 @@ def commands(est: str, gt: str, work: pathlib.Path) -> dict[str, tuple[list[str]
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=5, help="rounds (each command once a round)")
-    p.add_argument("--data", default=os.environ.get("DQJAX_DATA", str(HERE.parent.parent / "shared" / "data")))
+    p.add_argument(
+        "--data", default=os.environ.get("DQJAX_DATA", str(HERE.parent.parent / "shared" / "data"))
+    )
     args = p.parse_args()
     est, gt = (pathlib.Path(args.data) / f for f in PAIR)
     if not est.exists() or not gt.exists():
@@ -101,8 +107,11 @@ def _report(times: dict[str, list[float]], runs: int) -> None:
     for name, v in times.items():
         ratio = f"{med[name] / evo:10.2f}" if evo else f"{'-':>10}"
         print(f"{name:<28} {med[name]:8.2f} {min(v):8.2f} {max(v):8.2f} {ratio}")
-    extra = med["python -c 'import dqjax'"] - med["python -c 'import jax'"]
+    jax = med["python -c 'import jax'"]
+    extra = med["python -c 'import dqjax'"] - jax
     print(f"\nimport dqjax - import jax: {extra:+.2f} s (floor: at most +{IMPORT_FLOOR} s)")
+    every = med["import dqjax, every module"] - jax
+    print(f"import dqjax and every module - import jax: {every:+.2f} s")
     if not evo:
         print("evo not installed (pip install 'dqjax[bench]'): no ratios to evo_ape")
         return

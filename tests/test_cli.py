@@ -317,3 +317,51 @@ def test_the_persistent_compilation_cache(tmp_path, monkeypatch, capsys):
     assert entries, "nothing was cached"
     assert run(2).returncode == 0
     assert io.read_tum(tmp_path / "1.tum").Q.tolist() == io.read_tum(tmp_path / "2.tum").Q.tolist()
+
+
+def test_help_is_plain_words_and_every_command_is_listed(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for cmd in ("demo", "smooth", "eval", "plot", "tune"):
+        assert f"dqjax {cmd}" in out
+    for markup in ("``", ":func:", ":mod:", ":class:"):
+        assert markup not in out, f"--help shows reStructuredText markup {markup!r}"
+
+
+def test_import_and_eval_start_no_jax(tmp_path):
+    """``import dqjax`` imports no JAX (and so compiles nothing); ``dqjax eval`` runs on
+    NumPy alone and prints the same figures as in a process that has JAX loaded."""
+    est, gt, *_ = _files(tmp_path / "f")
+    code = textwrap.dedent(
+        f"""
+        import sys
+        import dqjax
+        assert "jax" not in sys.modules, "import dqjax imported jax"
+        from dqjax.cli import main
+        assert main(["eval", {str(est)!r}, {str(gt)!r}, "--json"]) == 0
+        assert "jax" not in sys.modules, "dqjax eval imported jax"
+        """
+    )
+    env = {k: v for k, v in os.environ.items() if k != "JAX_PLATFORMS"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    with_jax = subprocess.run(
+        [sys.executable, "-c", "import jax, sys; from dqjax.cli import main; "
+         f"sys.exit(main(['eval', {str(est)!r}, {str(gt)!r}, '--json']))"],
+        capture_output=True, text=True, env=env,
+    )  # fmt: skip
+    assert with_jax.returncode == 0, with_jax.stderr
+    assert json.loads(r.stdout) == json.loads(with_jax.stdout)
+
+
+def test_tune_table_names_runs_apart(tmp_path):
+    from dqjax.cli.common import labels
+
+    same = [
+        f"../shared/data/euroc/MH_04_difficult_vislam_realtime_run{k}_estimate.tum"
+        for k in range(5)
+    ]
+    assert labels(same) == [os.path.basename(p) for p in same]
+    twins = [os.path.join(d, "run", "est.tum") for d in "ab"] + ["c.tum"]
+    assert labels(twins) == twins  # the folders that tell the two apart
+    assert len(set(labels(["x/e.tum", "y/e.tum"]))) == 2

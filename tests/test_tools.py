@@ -74,3 +74,48 @@ def test_figures_have_labelled_axes_and_legends(tmp_path):
     assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["m1", "m2"]
     fig = plot.errors_over_time(traj.t, {"noisy": traj.noisy}, traj.truth)
     assert fig.axes[1].get_xlabel() == "time [s]"
+
+
+def test_plots_refuse_empty_or_mismatched_input():
+    pytest.importorskip("matplotlib")
+    d = synthetic.paper_trajectory(1, n=40)
+    none = slice(0, 0)
+    with pytest.raises(ValueError, match="no poses"):
+        plot.trajectory(d.t[none], {"a": d.truth[none]}, truth=d.truth[none], noisy=d.noisy[none])
+    with pytest.raises(ValueError, match="nothing to draw"):
+        plot.trajectory(d.t, {})
+    with pytest.raises(ValueError, match="40 poses but times of shape"):
+        plot.trajectory(d.t[:3], {"a": d.truth})
+    with pytest.raises(ValueError, match="no poses"):
+        plot.errors_over_time(d.t[none], {"a": d.truth[none]}, d.truth[none])
+    with pytest.raises(ValueError, match="no estimates"):
+        plot.errors_over_time(d.t, {}, d.truth)
+    with pytest.raises(ValueError, match="no finite"):
+        plot.boxplots({"a": {"rotation": np.array([np.nan])}})
+
+
+def test_metrics_give_numpy_for_numpy_and_jax_for_jax(dtype):
+    import jax.numpy as jnp
+
+    d = synthetic.paper_trajectory(2, n=60)
+    est, ref = np.asarray(d.noisy, dtype), np.asarray(d.truth, dtype)
+    ang, dist = metrics.pose_errors(est, ref)
+    assert isinstance(ang, np.ndarray) and ang.dtype == dtype
+
+    # oracle: scipy's rotation angle and the plain translation distance
+    def rt(Q):
+        r, s = Q[:, :4].astype(np.float64), Q[:, 4:].astype(np.float64)
+        R = Rotation.from_quat(r[:, [1, 2, 3, 0]])
+        t = 2 * (s[:, :1] * -r[:, 1:] + r[:, :1] * s[:, 1:] + np.cross(s[:, 1:], -r[:, 1:]))
+        return R, t
+
+    (Re, te), (Rr, tr) = rt(est), rt(ref)
+    tol = 1e-4 if dtype == np.float32 else 1e-9
+    np.testing.assert_allclose(ang, (Rr.inv() * Re).magnitude(), atol=tol)
+    np.testing.assert_allclose(dist, np.linalg.norm(te - tr, axis=1), atol=tol)
+    ja, jd = metrics.pose_errors(jnp.asarray(est), jnp.asarray(ref))
+    assert not isinstance(ja, np.ndarray)
+    np.testing.assert_allclose(np.asarray(ja), ang, atol=tol)
+    np.testing.assert_allclose(np.asarray(jd), dist, atol=tol)
+    with pytest.raises(ValueError, match=r"shape \(\.\.\., 8\)"):
+        metrics.pose_errors(est[:, :7], ref[:, :7])

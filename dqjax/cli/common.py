@@ -23,13 +23,16 @@ def add_format(p: argparse.ArgumentParser, what: str = "input", flag: str = "--f
 
 
 def start_jax(args: argparse.Namespace) -> None:
-    """Before a command's first JAX computation: XLA's faster-compiling CPU emitter and the
-    persistent compilation cache (unless ``--no-cache``)."""
+    """Before a command's first JAX computation: the persistent compilation cache (unless
+    ``--no-cache``), for every kernel, the small ones too (a command's run is short, and
+    each small compilation costs it 10-20 ms). XLA's faster-compiling CPU emitter
+    (:func:`dqjax.tools.compilation.fast_compile`, which the test suite uses) is not: its
+    probe of the flag costs a first run a second, and ``dqjax smooth`` of 3,682 poses ran
+    no faster with it (benchmarks/README.md)."""
     from ..tools import compilation
 
-    compilation.fast_compile()
     if not args.no_cache:
-        compilation.use_cache()
+        compilation.use_cache(min_compile_seconds=0.0)
 
 
 def read(path: str, fmt: str | None = None, drop_first: bool = False, times: str | None = None):

@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import array_api_compat
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..geometry import algebra
+from ..geometry.components import stack, unstack
 from ..tune.runs import MATCH_TOL, match, pairs
 from .io.common import dq_from_rt, matrix_from_quat, quat_from_matrix, rt_from_dq
 
@@ -307,8 +307,7 @@ def report(
     ra, pa = rt_from_dq(ea)
     rr, pr = rt_from_dq(r)
     # the angle of each aligned rotation against the reference's: of R_ref^T R_aligned
-    rel = np.swapaxes(matrix_from_quat(rr), 1, 2) @ matrix_from_quat(ra)
-    ang = Rotation.from_matrix(rel).magnitude()
+    ang = algebra.rotation_angle(stack(algebra.qmul_c(algebra.qconj_c(unstack(rr)), unstack(ra))))
     if delta_seconds is not None:
         pr_ = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (), (float(delta_seconds),))
         what = f"{float(delta_seconds):g} s"

@@ -11,7 +11,6 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ...geometry import algebra
 from ...geometry.components import stack, unstack
@@ -155,12 +154,16 @@ def rt_from_dq(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(N, 3, 3)`` to unit quaternions wxyz (scipy, float64)."""
+    from scipy.spatial.transform import Rotation  # imported here: only matrices need it
+
     xyzw = Rotation.from_matrix(R).as_quat()
     return xyzw[:, [3, 0, 1, 2]]
 
 
 def matrix_from_quat(r: np.ndarray) -> np.ndarray:
     """Unit quaternions ``(N, 4)`` wxyz to rotation matrices ``(N, 3, 3)`` (float64)."""
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_quat(r[:, [1, 2, 3, 0]]).as_matrix()
 
 
