@@ -1,5 +1,6 @@
-"""The notebooks are kept in git without outputs, and each one is run (executed by nbmake in
-the same test command; see ``notebooks/conftest.py``)."""
+"""The notebooks are kept in git with their outputs (figures and tables, so that they read on
+a repository page without running), and each one is run again by nbmake in the same test
+command (``notebooks/conftest.py``; nbmake does not write the outputs back)."""
 
 from __future__ import annotations
 
@@ -22,12 +23,16 @@ def test_the_notebooks_are_there():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_outputs_are_stripped(path):
+def test_notebooks_are_stored_with_their_outputs(path):
     nb = json.loads(path.read_text())
-    for i, cell in enumerate(nb["cells"]):
-        if cell["cell_type"] == "code":
-            assert cell.get("outputs") == [], f"{path.name} cell {i} has outputs: strip them"
-            assert cell.get("execution_count") is None, f"{path.name} cell {i} has a count"
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    counts = [c.get("execution_count") for c in code]
+    assert all(isinstance(k, int) for k in counts), f"{path.name}: a cell was not run"
+    assert counts == sorted(counts), f"{path.name}: cells run out of order"
+    outputs = [o for c in code for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"], f"{path.name}: an error"
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert images, f"{path.name}: stored without its figures"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

@@ -28,3 +28,21 @@ def test_readme_example_runs(i, capsys):
         code = code.replace("../shared/data", str(DATA))
     exec(compile(code, f"README.md example {i + 1}", "exec"), {"__name__": "readme"})
     assert capsys.readouterr().out.strip(), "the example prints its result"
+
+
+def test_readme_is_a_guide_with_its_picture():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 260, "README.md is a user's guide: history goes to benchmarks/"
+    pictures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert pictures, "README.md shows its picture near the top"
+    assert text.index(pictures[0]) < len(text) // 5
+    for p in pictures:
+        assert (README.parent / p).is_file(), f"README.md's picture {p} is missing"
+    heads = [h for h in re.findall(r"^## (.+)$", text, flags=re.M)]
+    assert heads == [
+        "Install and the two commands",
+        "Using it",
+        "Reproducing the paper",
+        "Beside the peers",
+        "Where to find the rest",
+    ]
