@@ -144,3 +144,64 @@ def test_a_20_hz_ground_truth_resampled_at_200_hz():
     near = np.abs(t[inner][:, None] - t[sub][None]).argmin(axis=1)
     d_near = np.asarray(dq.distance(jnp.asarray(Q[sub][near]), jnp.asarray(Q[inner]))[1])
     assert np.sqrt(np.mean(d_near**2)) > 5 * np.sqrt(np.mean(dist**2))
+
+
+def _screw_oracle(xi, t):
+    """The poses ``(M, 4, 4)`` of the screw motion ``exp(t 2 xi)`` (``xi`` half the body
+    twist, the convention of ``dualquat.log``), by scipy's matrix exponential."""
+    from scipy.linalg import expm
+
+    w, v = 2 * xi[:3], 2 * xi[3:]
+    A = np.zeros((4, 4))
+    A[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
+    A[:3, 3] = v
+    return np.stack([expm(s * A) for s in t])
+
+
+@pytest.mark.parametrize(
+    "filt",
+    [
+        None,  # the default
+        filters.Loess(9),
+        filters.Loess(11, degree=2, space="split"),
+        filters.Loess((5, 19), degree=2),
+    ],
+    ids=["default", "dual-1", "split-2", "dual-5-19"],
+)
+@pytest.mark.parametrize("blend", [0.0, (0.0, 1.0), (1.0, 0.0), 0.5, 1.0])
+def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, filt, blend):
+    """An exact screw motion at 400 uniformly random times in 10 s, queried half-way between
+    samples: a block left alone (blend 0, or the default leaving it) is the motion itself
+    there (the geodesic between the bracketing samples), not the nearest sample (up to 0.04
+    units and 2 degrees off here); a smoothed block is within ten times its error at the
+    samples or 1 % of the nearest sample's (a split-space fit of the helix is exact nowhere,
+    and where samples are far apart its kernel is widened)."""
+    rng = np.random.default_rng(11)
+    xi = np.array([0.2, -0.1, 0.15, 0.3, 0.1, -0.2])
+    t = np.sort(rng.uniform(0, 10, 400))
+    Q = np.asarray(dq.exp(t[:, None] * xi)).astype(dtype)
+    tq = (0.5 * (t[1:] + t[:-1]))[5:-5]
+    if filt is None:
+        if blend != 1.0:
+            pytest.skip("the default chooses its own blend")
+        c = filters.Auto().choose(Q, t)
+        left = (not c.rotation.smoothed, not c.translation.smoothed)
+    else:
+        filt = filt.replace(blend=np.broadcast_to(np.asarray(blend, dtype), (2,)))
+        left = tuple(np.broadcast_to(np.asarray(blend), (2,)) == 0)
+
+    def errors(S, times):  # rotation matrix and translation, each block's largest error
+        M = np.asarray(dq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))
+        ref = _screw_oracle(xi, times)
+        return np.max(np.abs(M[:, :3, :3] - ref[:, :3, :3])), np.max(
+            np.abs(M[:, :3, 3] - ref[:, :3, 3])
+        )
+
+    at_queries = errors(dqjax.smooth(Q, filt, timestamps=t, at=tq), tq)
+    at_samples = errors(dqjax.smooth(Q, filt, timestamps=t), t)
+    nearest = np.abs(t[:, None] - tq[None, :]).argmin(axis=0)
+    old = errors(Q[nearest], tq)  # what the nearest sample would give
+    for b in range(2):
+        smoothed = max(10 * at_samples[b], 0.01 * old[b])
+        bound = 10 * TOL[dtype] + (0.0 if left[b] else smoothed)
+        assert at_queries[b] <= bound, (b, at_queries, at_samples)

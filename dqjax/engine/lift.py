@@ -20,7 +20,7 @@ from jaxtyping import Array, Float
 from ..geometry import components, dualquat, manifold, quat
 from . import windows
 
-__all__ = ["Opts", "LocalFit", "smooth_block"]
+__all__ = ["Opts", "LocalFit", "smooth_block", "toward"]
 
 
 class Opts(NamedTuple):
@@ -61,6 +61,7 @@ def smooth_block(
     bw: Array | None,
     opts: Opts,
     t_centre: Float[Array, "B L"] | None = None,
+    blend: Array | None = None,
 ) -> Float[Array, "B L 8"]:
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
     or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``bw`` the kernel
@@ -72,7 +73,8 @@ def smooth_block(
 
     ``m`` may also be ``(W, B, L)``, a mask per window; ``t_centre`` ``(B, L)``: the times
     the fits are evaluated at (the centres' own by default), the coordinates staying at the
-    centre poses (:func:`dqjax.smooth` with ``at=``)."""
+    centre poses (:func:`dqjax.smooth` with ``at=``); ``blend`` ``(2,)``: instead of the
+    filter's."""
     P = jnp.asarray(P)
     lo, hi = windows.reach(opts.offs)
     B, L = P.shape[0], P.shape[1] - lo - hi
@@ -80,7 +82,7 @@ def smooth_block(
     m = (m if m.ndim == 3 else jnp.broadcast_to(m[:, None, :], (W, B, L))).reshape(W, -1)
     tau = windows.time_offsets(Pt, opts.offs, B, L, m.dtype, t_centre)
     cs = components.unstack(P)
-    blend = filt.blend_of(P.dtype)
+    blend = filt.blend_of(P.dtype) if blend is None else blend
     if filt.space == "dual":
         x, nbrs = windows.rows(cs, opts.offs, L)
         X = windows.per_neighbour(manifold.log_at_c, x, nbrs)  # (W, 6, n)
@@ -98,4 +100,24 @@ def smooth_block(
     rot = quat.mul_c(r, quat.exp_c(windows.split_rows(pr * blend[0], (B, L))))
     dt = windows.split_rows(pt * blend[1], (B, L))
     tr = tuple(a + b for a, b in zip(t, dt, strict=True))
+    return components.stack(dualquat.from_rt_c(rot, tr))
+
+
+def toward(
+    B: Float[Array, "*b 8"], F: Float[Array, "*b 8"], blend: Float[Array, " 2"], space: str
+) -> Float[Array, "*b 8"]:
+    """Each pose ``B`` moved toward its fit ``F`` by ``blend`` (rotation, translation) in
+    the filter's ``space``, as :func:`smooth_block` moves a centre: ``B exp(blend log(B^-1
+    F))`` per block of the dual coordinates, or the rotation ``r_B exp(blend_0 log(r_B^-1
+    r_F))`` and the translation ``t_B + blend_1 (t_F - t_B)`` apart (``"split"``)."""
+    b, f = components.unstack(B), components.unstack(F)
+    if space == "dual":
+        p = manifold.log_at_c(b, f)
+        p = tuple(c * blend[i // 3] for i, c in enumerate(p))
+        return components.stack(manifold.exp_at_c(b, p))
+    rb = b[:4]
+    step = tuple(c * blend[0] for c in _rot_log(quat.conj_c(rb), f[:4]))
+    rot = quat.mul_c(rb, quat.exp_c(step))
+    tb, tf = dualquat.translation_c(b), dualquat.translation_c(f)
+    tr = tuple(x + blend[1] * (y - x) for x, y in zip(tb, tf, strict=True))
     return components.stack(dualquat.from_rt_c(rot, tr))
