@@ -1,16 +1,26 @@
-"""Real estimates against their ground truth: what smoothing does to real VIO output.
+"""Real estimates against their ground truth: what the default filter does on every kind of
+real estimate in the data folder, beside what a well-chosen filter could do.
 
-For every ``*_estimate.tum`` with a ``*_groundtruth.tum`` beside it under the data folder
-(default ``../shared/data``): the estimate (first row, a start-up identity, dropped) is
-matched to the ground truth by time (nearest sample within 5 ms) and each row of the table
-gives the ratios to the raw estimate of ATE (after rigid alignment) and of the RPE over one
-frame and over one second, translation and rotation (below 1 is better). Rows:
+    python benchmarks/real_estimates.py [--data ../shared/data] [--steps 100] [--runs NAME...]
 
-- ``default``: ``dqjax.smooth(Q, timestamps=t)`` (the data-only choice, dqjax.filters.Auto);
-- ``Loess()`` (window 19, degree 1, the default before this benchmark) and fixed windows;
-- ``tuned on X``: ``dqjax tune`` (RPE loss) on the other run, applied to this one.
+Every ``<sequence>_<estimator>_estimate.tum`` with a ``<sequence>_groundtruth.tum`` beside it
+(under ``$DQJAX_DATA``, else ``../shared/data``) is a run; the first row of a VIO estimate
+(``_vio_``), a start-up identity, is dropped. Each estimate is matched to its ground truth
+by time (nearest sample within 5 ms), and each figure is a ratio to the raw estimate's (below
+1 is better): ATE (after rigid alignment), RPE over one frame and over one second,
+translation and rotation. Rows:
 
-Run: ``python benchmarks/real_estimates.py [--data DIR] [--steps 100]``.
+- ``default``: ``dqjax.smooth(Q, timestamps=t)`` (the data-only choice, ``filters.Auto``);
+- ``tuned``: ``dqjax tune`` (RPE loss) on other runs of the same estimator, applied here:
+  for an estimator with numbered runs, trained on the first three and applied to the rest;
+  otherwise trained on the other sequence;
+- ``best``: the best fixed ``Loess`` chosen *with* the ground truth, one block at a time
+  (the other block left as it is): kernel half-widths of 1.5, 2, 3, 4, 6, 8, 12, 16 and 24
+  median steps, degree 1 or 2, split space, or the block left alone when nothing helps.
+
+``captured`` is ``(1 - default) / (1 - best)`` of the one-frame RPE of each block. At the
+end, the floors of issue 27, each with its figure, and the default's time against the time
+of the ``Loess`` it chose.
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ from __future__ import annotations
 import argparse
 import glob
 import os
+import re
 import sys
 import tempfile
 import time
@@ -30,80 +41,186 @@ import dqjax  # noqa: E402
 from dqjax import filters, io, metrics  # noqa: E402
 from dqjax.cli import main as cli  # noqa: E402
 
+HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot")
 
-def pairs_in(data: str) -> list[tuple[str, str, str]]:
+
+def runs_in(data: str) -> list[dict]:
+    """Every estimate with its ground truth: name, sequence, estimator, group, paths."""
     out = []
     for est in sorted(glob.glob(os.path.join(data, "**", "*_estimate.tum"), recursive=True)):
-        stem = os.path.basename(est).split("_vio")[0].replace("_estimate.tum", "")
-        gts = glob.glob(os.path.join(os.path.dirname(est), stem + "*groundtruth.tum"))
-        if gts:
-            out.append((stem, est, gts[0]))
+        folder, base = os.path.split(est)
+        for gt in sorted(glob.glob(os.path.join(folder, "*_groundtruth.tum"))):
+            seq = os.path.basename(gt)[: -len("_groundtruth.tum")]
+            if base.startswith(seq + "_"):
+                estimator = base[len(seq) + 1 : -len("_estimate.tum")]
+                group = re.sub(r"_run\d+$", "", estimator)
+                out.append(dict(name=base[: -len("_estimate.tum")], seq=seq,
+                                estimator=estimator, group=group, est=est, gt=gt))  # fmt: skip
+                break
     return out
 
 
-def main() -> None:
-    here = os.path.dirname(os.path.abspath(__file__))
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--data", default=os.path.join(here, "..", "..", "shared", "data"))
-    ap.add_argument("--steps", type=int, default=100)
-    args = ap.parse_args()
-    runs = pairs_in(args.data)
-    if not runs:
-        raise SystemExit(f"no estimate/ground-truth pairs under {args.data}")
-    loaded = {}
-    for name, pe, pg in runs:
-        e = io.read_tum(pe)
-        loaded[name] = (io.PoseFile(e.t[1:], e.Q[1:]), io.read_tum(pg), pe, pg)
-    tmp = tempfile.mkdtemp(prefix="dqjax-real-")
-    tuned = {}
-    for name, (_, _, pe, pg) in loaded.items():
-        out = os.path.join(tmp, f"{name}.json")
-        t0 = time.perf_counter()
-        code = cli(
-            [
-                "tune",
-                pe,
-                "--truth",
-                pg,
-                "-o",
-                out,
-                "--drop-first",
-                "--quiet",
-                "--steps",
-                str(args.steps),
-            ]
-        )
-        assert code == 0
-        tuned[name] = filters.load(out)
-        print(f"[tuned on {name} in {time.perf_counter() - t0:.0f} s: {tuned[name]}]\n")
-    rows = [
-        ("default (Auto)", None),
-        ("Loess() w19 d1", filters.Loess()),
-        ("Loess(5, degree=2)", filters.Loess(5, degree=2)),
-        ("Loess(19, degree=2)", filters.Loess(19, degree=2)),
-    ]
-    hdr = f"{'':<26} {'ATE':>6} {'RPE1 t':>7} {'RPE1 r':>7} {'RPE1s t':>8} {'RPE1s r':>8}"
-    for name, (e, g, _, _) in loaded.items():
-        raw = metrics.evaluate(e.t, e.Q, g.t, g.Q)
-        print(
-            f"{name}: {len(e.t)} poses, {raw.matched} matched; raw ATE {raw.ate:.4f} m, "
-            f"RPE1 {raw.rpe1_t * 1e3:.2f} mm / {np.degrees(raw.rpe1_r):.4f} deg, "
-            f"RPE1s {raw.rpe1s_t * 1e3:.1f} mm / {np.degrees(raw.rpe1s_r):.3f} deg"
-        )
-        print(hdr)
-        todo = rows + [(f"tuned on {o}", f) for o, f in tuned.items() if o != name]
-        for label, filt in todo:
+def figures(e, g, Q) -> np.ndarray:
+    f = metrics.evaluate(e.t, Q, g.t, g.Q)
+    return np.asarray(f[:5])
+
+
+def best_of_grid(e, g, raw: np.ndarray) -> tuple[list[float], list[str]]:
+    """The truth-chosen best one-frame RPE ratio of each block, and its filter in words."""
+    step = float(np.median(np.diff(e.t)))
+    best, what = [1.0, 1.0], ["leave", "leave"]
+    win = 2 * int(np.ceil(HALFWIDTHS[-1] + 1)) + 1
+    for degree in (1, 2):
+        for h in HALFWIDTHS:
+            for b, col in ((0, 2), (1, 1)):  # rotation: RPE1 rot; translation: RPE1 t
+                blend = (1.0, 0.0) if b == 0 else (0.0, 1.0)
+                f = filters.Loess(win, degree=degree, space="split", bandwidth=h * step,
+                                  blend=blend)  # fmt: skip
+                r = figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
+                if r[col] < best[b]:
+                    best[b], what[b] = float(r[col]), f"degree {degree}, {h:g} steps"
+    return best, what
+
+
+def tune_groups(runs: list[dict], steps: int, tmp: str) -> dict[str, tuple]:
+    """The tuned filter that applies to each run, and what it was trained on."""
+    by_group: dict[str, list[dict]] = {}
+    for r in runs:
+        by_group.setdefault(r["group"], []).append(r)
+    applied: dict[str, tuple] = {}
+    for group, members in by_group.items():
+        numbered = all(re.search(r"_run\d+$", m["estimator"]) for m in members)
+        if numbered and len(members) > 3:
+            plans = [(members[:3], members[3:])]
+        elif len(members) > 1:
+            plans = [([o for o in members if o is not m], [m]) for m in members]
+        else:
+            continue
+        for train, test in plans:
+            out = os.path.join(tmp, f"{group}-{test[0]['name']}.json")
+            argv = ["tune", *[m["est"] for m in train], "--truth", *[m["gt"] for m in train],
+                    "-o", out, "--quiet", "--steps", str(steps)]  # fmt: skip
+            if "_vio_" in "_" + group + "_":
+                argv.append("--drop-first")
             t0 = time.perf_counter()
-            out = np.asarray(dqjax.smooth(e.Q, filt, timestamps=e.t))
-            dt = time.perf_counter() - t0
-            r = metrics.evaluate(e.t, out, g.t, g.Q).ratios(raw)
-            print(
-                f"{label:<26} {r.ate:6.3f} {r.rpe1_t:7.3f} {r.rpe1_r:7.3f} {r.rpe1s_t:8.3f} "
-                f"{r.rpe1s_r:8.3f}   ({dt:.1f} s)"
+            assert cli(argv) == 0, argv
+            names = ", ".join(m["name"] for m in train)
+            print(f"[tuned on {names} in {time.perf_counter() - t0:.0f} s]")
+            for m in test:
+                applied[m["name"]] = (filters.load(out), names)
+    return applied
+
+
+def main() -> int:
+    here = os.path.dirname(os.path.abspath(__file__))
+    default_data = os.environ.get("DQJAX_DATA", os.path.join(here, "..", "..", "shared", "data"))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=default_data)
+    ap.add_argument("--steps", type=int, default=100, help="dqjax tune's steps")
+    ap.add_argument("--runs", nargs="*", help="only runs whose name contains one of these")
+    args = ap.parse_args()
+    runs = runs_in(args.data)
+    if args.runs:
+        runs = [r for r in runs if any(k in r["name"] for k in args.runs)]
+    if not runs:
+        print(f"skipped: no estimate/ground-truth pairs under {args.data}")
+        return 0
+    tuned = tune_groups(runs, args.steps, tempfile.mkdtemp(prefix="dqjax-real-"))
+    results = {}
+    for r in runs:
+        e, g = io.read_tum(r["est"]), io.read_tum(r["gt"])
+        if "_vio_" in f"_{r['estimator']}_":
+            e = e.select(np.arange(1, len(e.Q)))
+        raw = figures(e, g, e.Q)
+        t0 = time.perf_counter()
+        S, choice = filters.Auto().choose_and_smooth(e.Q, e.t)
+        S = np.asarray(S)
+        t_first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        np.asarray(filters.Auto().choose_and_smooth(e.Q, e.t)[0])
+        t_default = time.perf_counter() - t0
+        dqjax.smooth(e.Q, choice.filter, timestamps=e.t)  # compiled once
+        t0 = time.perf_counter()
+        np.asarray(dqjax.smooth(e.Q, choice.filter, timestamps=e.t))
+        t_chosen = time.perf_counter() - t0
+        rows = {"default": figures(e, g, S) / raw}
+        if r["name"] in tuned:
+            f, on = tuned[r["name"]]
+            rows[f"tuned on {on}"] = (
+                figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
             )
-        c = filters.Auto().choose(e.Q, e.t)
-        print(f"default chose: {c}\n")
+        best, what = best_of_grid(e, g, raw)
+        results[r["name"]] = dict(run=r, rows=rows, best=best, what=what,
+                                  times=(t_default, t_chosen))  # fmt: skip
+        _print_run(r, e, raw, rows, best, what, choice, (t_first, t_default, t_chosen))
+    _floors(results)
+    return 0
+
+
+def _captured(value: float, best: float) -> str:
+    return "-" if best >= 1.0 else f"{100 * (1 - value) / (1 - best):.0f} %"
+
+
+def _print_run(r, e, raw, rows, best, what, choice, times) -> None:
+    print(f"\n{r['name']}: {len(e.Q)} poses; raw ATE {raw[0]:.4f}, RPE1 {raw[1] * 1e3:.2f} mm / "
+          f"{np.degrees(raw[2]):.4f} deg, RPE1s {raw[3] * 1e3:.1f} mm / {np.degrees(raw[4]):.3f} deg")  # fmt: skip
+    print(f"{'':<44} " + " ".join(f"{n:>9}" for n in NAMES))
+    for label, v in rows.items():
+        print(f"{label[:44]:<44} " + " ".join(f"{x:9.3f}" for x in v))
+    print(f"{'best (truth-chosen, per block)':<44} {'':>9} {best[1]:9.3f} {best[0]:9.3f}"
+          f"   (translation: {what[1]}; rotation: {what[0]})")  # fmt: skip
+    d = rows["default"]
+    print(f"captured by the default: translation {_captured(d[1], best[1])}, rotation "
+          f"{_captured(d[2], best[0])}; default {times[0]:.2f} s (first call), then "
+          f"{times[1]:.3f} s, its Loess {times[2]:.3f} s ({times[1] / times[2]:.0f}x)")  # fmt: skip
+    print(f"default chose: {choice}")
+
+
+def _floors(results: dict) -> None:
+    print("\nFloors (issue 27):")
+    worst = max((float(np.max(v["rows"]["default"])), n) for n, v in results.items())
+    print(
+        f"- no harm: the default's largest ratio {worst[0]:.3f} ({worst[1]}); floor 1.01: "
+        f"{'met' if worst[0] <= 1.01 else 'NOT met'}"
+    )
+    for label, key, col, floor, b in (
+        ("translation, 20 Hz runs", lambda g: "keyframes" not in g, 1, 0.75, 1),
+        ("rotation, real-time runs", lambda g: "realtime" in g, 2, 0.50, 0),
+    ):
+        fr = []
+        for n, v in results.items():
+            if key(v["run"]["group"]) and v["best"][b] < 1.0:
+                fr.append(((1 - v["rows"]["default"][col]) / (1 - v["best"][b]), n))
+        if fr:
+            lo = min(fr)
+            print(f"- {label}: least captured {100 * lo[0]:.0f} % ({lo[1]}); floor "
+                  f"{100 * floor:.0f} %: {'met' if lo[0] >= floor else 'NOT met'}")  # fmt: skip
+    stereo = [
+        v["rows"]["default"][2] for v in results.values() if v["run"]["group"] == "vio_stereo"
+    ]
+    if stereo:
+        print(
+            f"- stereo VIO rotation: at most {max(stereo):.3f}; floor 1.005: "
+            f"{'met' if max(stereo) <= 1.005 else 'NOT met'}"
+        )
+    for n, v in results.items():
+        t = [(k, x) for k, x in v["rows"].items() if k.startswith("tuned")]
+        if "realtime" in v["run"]["group"] and t:
+            x = t[0][1]
+            cap = [(1 - x[1]) / (1 - v["best"][1]), (1 - x[2]) / (1 - v["best"][0])]
+            ok = min(cap) >= 0.9 and float(np.max(x)) <= 1.01
+            print(
+                f"- tuned, {n}: captured {100 * cap[1]:.0f} % / {100 * cap[0]:.0f} % "
+                f"(rotation / translation), largest ratio {float(np.max(x)):.3f}: "
+                f"{'met' if ok else 'NOT met'}"
+            )
+    ratio = max(v["times"][0] / v["times"][1] for v in results.values())
+    print(
+        f"- the default against the Loess it chose (second calls): at most {ratio:.1f}x; "
+        f"floor 5x: {'met' if ratio <= 5 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
