@@ -11,9 +11,10 @@ by time (nearest sample within 5 ms), and each figure is a ratio to the raw esti
 translation and rotation. Rows:
 
 - ``default``: ``dqjax.smooth(Q, timestamps=t)`` (the data-only choice, ``filters.Auto``);
-- ``tuned``: ``dqjax tune`` (RPE loss) on other runs of the same estimator, applied here:
-  for an estimator with numbered runs, trained on the first three and applied to the rest;
-  otherwise trained on the other sequence;
+- ``tuned``: ``dqjax tune`` (RPE loss; it starts from each block chosen with the truth of
+  its training runs) on other runs of the same estimator, applied here: for an estimator
+  with numbered runs, trained on the first three and applied to the rest; otherwise trained
+  on the other sequence;
 - ``best``: the best fixed ``Loess`` chosen *with* the ground truth, one block at a time
   (the other block left as it is): kernel half-widths of 1.5, 2, 3, 4, 6, 8, 12, 16 and 24
   median steps, degree 1 or 2, split space, or the block left alone when nothing helps.
@@ -40,8 +41,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import dqjax  # noqa: E402
 from dqjax import filters, io, metrics  # noqa: E402
 from dqjax.cli import main as cli  # noqa: E402
+from dqjax.tune import start  # noqa: E402
 
-HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot")
 
 
@@ -66,21 +67,13 @@ def figures(e, g, Q) -> np.ndarray:
     return np.asarray(f[:5])
 
 
-def best_of_grid(e, g, raw: np.ndarray) -> tuple[list[float], list[str]]:
-    """The truth-chosen best one-frame RPE ratio of each block, and its filter in words."""
-    step = float(np.median(np.diff(e.t)))
-    best, what = [1.0, 1.0], ["leave", "leave"]
-    win = 2 * int(np.ceil(HALFWIDTHS[-1] + 1)) + 1
-    for degree in (1, 2):
-        for h in HALFWIDTHS:
-            for b, col in ((0, 2), (1, 1)):  # rotation: RPE1 rot; translation: RPE1 t
-                blend = (1.0, 0.0) if b == 0 else (0.0, 1.0)
-                f = filters.Loess(win, degree=degree, space="split", bandwidth=h * step,
-                                  blend=blend)  # fmt: skip
-                r = figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
-                if r[col] < best[b]:
-                    best[b], what[b] = float(r[col]), f"degree {degree}, {h:g} steps"
-    return best, what
+def best_of_grid(e, g) -> tuple[list[float], list[str]]:
+    """The truth-chosen best one-frame RPE ratio of each block, and its filter in words
+    (:func:`dqjax.tune.start.best_of_grid`, the grid ``dqjax tune`` starts from)."""
+    rot = start.best_of_grid([e], [g], 0, (2,))  # RPE1 rot
+    tr = start.best_of_grid([e], [g], 1, (1,))  # RPE1 t
+    say = lambda b: f"degree {b.degree}, {b.halfwidth:g} steps" if b.smoothed else "leave"
+    return [rot.score, tr.score], [say(rot), say(tr)]
 
 
 def tune_groups(runs: list[dict], steps: int, tmp: str) -> dict[str, tuple]:
@@ -150,7 +143,7 @@ def main() -> int:
             rows[f"tuned on {on}"] = (
                 figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
             )
-        best, what = best_of_grid(e, g, raw)
+        best, what = best_of_grid(e, g)
         results[r["name"]] = dict(run=r, rows=rows, best=best, what=what,
                                   times=(t_default, t_chosen))  # fmt: skip
         _print_run(r, e, raw, rows, best, what, choice, (t_first, t_default, t_chosen))

@@ -335,3 +335,43 @@ def test_cli_tune_then_smooth_with_the_params(tmp_path, capsys):
     ref = np.asarray(dqjax.smooth(io.read_tum(paths[0][0]).Q, timestamps=te))
     got = io.read_tum(tmp_path / "auto.tum")
     assert max(same_pose(a, b) for a, b in zip(got.Q, ref, strict=True)) < 1e-6
+
+
+@pytest.mark.slow
+def test_tuning_starts_from_each_block_chosen_with_the_truth():
+    """``tune.start.from_truth`` picks, per block, the candidate of its grid with the lowest
+    mean RPE ratio (computed here plainly, candidate by candidate), and leaves a block alone
+    when no candidate beats the raw estimate: here the rotation, which is exact."""
+    from dqjax.tune import start
+
+    rng = np.random.default_rng(12)
+    est, gt = [], []
+    for k, n in enumerate((120, 100)):
+        te = 0.2 * k + np.arange(n) / 20.0
+        truth = curved(rng, n, noise=0.0)
+        noise = np.zeros((n, 6))
+        noise[:, 3:] = 0.01 * rng.normal(size=(n, 3))  # translation noise only
+        est.append(io.PoseFile(te, np.asarray(dq.mul(truth, dq.exp(noise)))))
+        gt.append(io.PoseFile(te, truth))
+    hw = (1.5, 3.0, 6.0)
+    filt, (rot, tr) = start.from_truth(est, gt, halfwidths=hw, degrees=(1, 2))
+    assert not rot.smoothed and float(filt.blend[0]) == 0.0
+    # the median step as from_truth takes it (a kernel edge on a sample is sensitive to it)
+    step = float(np.median(np.concatenate([np.diff(e.t) for e in est])))
+    scores = {}
+    for degree in (1, 2):
+        for h in hw:
+            f = filters.Loess(3, degree=degree, space="split", bandwidth=h * step,
+                              blend=(0.0, 1.0), max_window=2 * 7 + 1)  # fmt: skip
+            ratios = []
+            for e, g in zip(est, gt, strict=True):
+                raw = metrics.evaluate(e.t, e.Q, g.t, g.Q)
+                out = metrics.evaluate(
+                    e.t, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t)), g.t, g.Q
+                )
+                ratios += [out.rpe1_t / raw.rpe1_t, out.rpe1s_t / raw.rpe1s_t]
+            scores[(degree, h)] = np.mean(ratios)
+    (d, h), s = min(scores.items(), key=lambda kv: kv[1])
+    assert tr.smoothed and (tr.degree, tr.halfwidth) == (d, h)
+    np.testing.assert_allclose(tr.score, s, rtol=1e-6)
+    assert float(filt.blend[1]) == 1.0 and np.isclose(float(filt.bandwidth[1]), h * step)

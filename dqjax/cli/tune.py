@@ -1,7 +1,7 @@
 """``dqjax tune EST... --truth GT... -o tuned.json``: a filter learned (optax) from
-estimates and their ground truth, started from the data-only choice on the first estimate
-(or ``--start``), with a table of each run's figures before and after, saved as JSON for
-``dqjax smooth --params``."""
+estimates and their ground truth, started from each block chosen with the truth
+(:mod:`dqjax.tune.start`; or ``--start``), with a table of each run's figures before and
+after, saved as JSON for ``dqjax smooth --params``."""
 
 from __future__ import annotations
 
@@ -47,7 +47,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--start",
         metavar="JSON",
-        help="start from a saved filter (default: the data-only choice on the first estimate)",
+        help="start from a saved filter (default: each block chosen with the ground truth "
+        "from a grid of loess bandwidths and degrees, or left alone where none helps)",
     )
     t.add_argument(
         "--drop-first",
@@ -63,8 +64,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--free",
         action="store_true",
-        help="also learn a block the data-only choice leaves alone (by default "
-        "its blend stays 0: smoothing learned there on one run did not transfer)",
+        help="also learn a block that no starting candidate improved (by default its "
+        "blend stays 0)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("--force", action="store_true", help="overwrite OUTPUT if it exists")
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .. import filters, tune
 
-    start, freeze = _start(args, est)
+    start, freeze = _start(args, est, gt)
     print(
         f"tuning {type(start).__name__} on {len(est)} run(s), loss {args.loss}, {args.steps} "
         f"steps, frozen: {', '.join(freeze) or 'nothing'} (backend {jax.default_backend()})"
@@ -105,19 +106,21 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _start(args: argparse.Namespace, est: list) -> tuple[Any, list[str]]:
-    """The filter tuning starts from, and the leaves it keeps frozen."""
+def _start(args: argparse.Namespace, est: list, gt: list) -> tuple[Any, list[str]]:
+    """The filter tuning starts from, and the leaves it keeps frozen: ``--start``, or each
+    block decided from the truth (:func:`dqjax.tune.start.from_truth`)."""
     from .. import filters
+    from ..tune import start
 
     freeze = list(args.freeze or [])
     if args.start:
         return filters.load(args.start), freeze
-    choice = filters.Auto().choose(est[0].Q, est[0].t)
-    print(f"start: the data-only choice on {os.path.basename(args.estimates[0])}: {choice}")
-    if not args.free:  # a block the data gave no evidence to smooth stays as it is
-        blocks = (choice.rotation, choice.translation)
-        freeze += [f"blend[{b}]" for b, c in enumerate(blocks) if not c.smoothed]
-    return choice.tunable(), freeze
+    filt, blocks = start.from_truth(est, gt, tol=args.tol)
+    for name, b in zip(("rotation", "translation"), blocks, strict=True):
+        print(f"start, {name}: {b}")
+    if not args.free:  # a block that no candidate improved stays as it is
+        freeze += [f"blend[{k}]" for k, b in enumerate(blocks) if not b.smoothed]
+    return filt, freeze
 
 
 def _table(names: list[str], est: list, gt: list, filt: Any, tol: float) -> None:

@@ -1,6 +1,7 @@
 """Compilation settings for programs that start JAX themselves (the command line, the test
 suite, benchmarks): JAX's persistent compilation cache and XLA's faster-compiling CPU code
-generator. A library import changes neither; call these before the first computation.
+generator. A library import changes neither; call these before the first computation. The
+command line uses the cache only (``dqjax.cli.common.start_jax``); the test suite both.
 
 - :func:`use_cache` keeps compiled kernels in JAX's persistent compilation cache, so that a
   second run does not compile again: ``$DQJAX_CACHE_DIR``, else

@@ -12,6 +12,8 @@ from .._lazy import attach
 _NAMES = {
     "losses": ".losses",
     "runs": ".runs",
+    "start": ".start",
+    "from_truth": ".start:from_truth",
     "FitResult": ".loop:FitResult",
     "fit": ".loop:fit",
     "run_loss": ".loop:run_loss",
@@ -31,10 +33,13 @@ __all__ = [
     "pose_loss",
     "run_loss",
     "runs",
+    "start",
+    "from_truth",
 ]
 
 if TYPE_CHECKING:
-    from . import losses, runs
+    from . import losses, runs, start
     from .loop import FitResult, fit, run_loss
     from .losses import make_loss, pose_loss
     from .runs import Run, match
+    from .start import from_truth
