@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import metrics
 from .io.common import rt_from_dq
@@ -47,6 +46,8 @@ def _rt(Q: Any, name: str = "poses") -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"dqjax.plot: {name} has no poses (an empty selection?)")
     r, t = rt_from_dq(Q)
     xyzw = np.concatenate([r[:, 1:], r[:, :1]], axis=1)
+    from scipy.spatial.transform import Rotation  # here: importing dqjax.plot stays light
+
     rpy = Rotation.from_quat(xyzw).as_euler("xyz")  # extrinsic x-y-z: roll, pitch, yaw
     return t, np.degrees(np.unwrap(rpy, axis=0))
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..geometry import dualquat, quat
 
@@ -59,6 +58,8 @@ def paper_trajectory(
     angles = rng.uniform(0, 2 * np.pi, knots)
     trans = rng.uniform(0, 1, (knots, 3))
     s = np.arange(n, dtype=np.float64)
+    from scipy.interpolate import CubicSpline  # here: `import dqjax` stays light
+
     ax = CubicSpline(kt, axes)(s)
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
     an = CubicSpline(kt, angles)(s)
