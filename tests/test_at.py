@@ -158,17 +158,18 @@ def _screw_oracle(xi, t):
     return np.stack([expm(s * A) for s in t])
 
 
+BLENDS = (0.0, (0.0, 1.0), (1.0, 0.0), 0.5, 1.0)
+LOESS_AT = {
+    "dual-1": filters.Loess(9),
+    "split-2": filters.Loess(11, degree=2, space="split"),
+    "dual-5-19": filters.Loess((5, 19), degree=2),
+}
+CASES = [("default", None, 1.0)] + [(k, f, b) for k, f in LOESS_AT.items() for b in BLENDS]
+
+
 @pytest.mark.parametrize(
-    "filt",
-    [
-        None,  # the default
-        filters.Loess(9),
-        filters.Loess(11, degree=2, space="split"),
-        filters.Loess((5, 19), degree=2),
-    ],
-    ids=["default", "dual-1", "split-2", "dual-5-19"],
+    "filt,blend", [c[1:] for c in CASES], ids=[f"{c[0]}-{c[2]}" for c in CASES]
 )
-@pytest.mark.parametrize("blend", [0.0, (0.0, 1.0), (1.0, 0.0), 0.5, 1.0])
 def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, filt, blend):
     """An exact screw motion at 400 uniformly random times in 10 s, queried half-way between
     samples: a block left alone (blend 0, or the default leaving it) is the motion itself
@@ -181,9 +182,7 @@ def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, fil
     t = np.sort(rng.uniform(0, 10, 400))
     Q = np.asarray(dq.exp(t[:, None] * xi)).astype(dtype)
     tq = (0.5 * (t[1:] + t[:-1]))[5:-5]
-    if filt is None:
-        if blend != 1.0:
-            pytest.skip("the default chooses its own blend")
+    if filt is None:  # the default chooses its own blend
         c = filters.Auto().choose(Q, t)
         left = (not c.rotation.smoothed, not c.translation.smoothed)
     else:
