@@ -1,4 +1,4 @@
-"""The command line: one module per command, each defining its arguments and its run.
+"""dqjax: smooth, evaluate, plot and tune trajectories of rigid-body poses.
 
     dqjax demo                          the built-in synthetic example, with errors
     dqjax smooth IN OUT                 smooth a trajectory file (the default filter)
@@ -12,6 +12,9 @@ success and 2 on bad input, with a one-line message (the traceback with --debug)
 kernels are kept in a compilation cache (DQJAX_CACHE_DIR, else ~/.cache/dqjax/jax), so a
 second run does not compile again; --no-cache or DQJAX_NO_CACHE=1 turns it off.
 """
+
+# One module per command (demo, smooth, eval, plot, tune), each defining its arguments
+# (`add`) and its run (`run`); this module's docstring is the top-level --help.
 
 from __future__ import annotations
 
