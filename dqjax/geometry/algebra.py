@@ -27,6 +27,7 @@ __all__ = [
     "from_rt_c",
     "translation_c",
     "safe_norm",
+    "length",
     "rotation_angle",
     "distance",
     "relative_errors",
@@ -90,6 +91,13 @@ def safe_norm(v: Any, eps2: float | None = None) -> tuple[Any, Any, Any]:
     return n2, n, zero
 
 
+def length(v: Any) -> Any:
+    """``|v|`` over the last axis, ``0`` where ``v`` is zero, with a finite gradient there."""
+    _, n, zero = safe_norm(v)
+    xp = namespace(n)
+    return xp.where(zero, xp.zeros_like(n), n)
+
+
 def rotation_angle(d: Any) -> Any:
     """The rotation angle (radians, ``[0, pi]``) of quaternions ``d`` ``(..., 4)``:
     ``2 atan2(|vec|, |w|)``, accurate at small and large angles."""
@@ -103,9 +111,7 @@ def distance(P: Any, Q: Any) -> tuple[Any, Any]:
     ``[0, pi]``) and the distance between their translations (length unit)."""
     p, q = unstack(P), unstack(Q)
     ang = rotation_angle(stack(qmul_c(qconj_c(p[:4]), q[:4])))
-    dt = stack(translation_c(p)) - stack(translation_c(q))
-    _, n, zero = safe_norm(dt)
-    return ang, namespace(n).where(zero, namespace(n).zeros_like(n), n)
+    return ang, length(stack(translation_c(p)) - stack(translation_c(q)))
 
 
 def relative_errors(est: Any, truth: Any, i: Any, j: Any) -> tuple[Any, Any]:
@@ -117,6 +123,4 @@ def relative_errors(est: Any, truth: Any, i: Any, j: Any) -> tuple[Any, Any]:
     de = mul_c(conj_c(take(e, i)), take(e, j))
     dr = mul_c(conj_c(take(r, i)), take(r, j))
     d = mul_c(conj_c(dr), de)
-    ang = rotation_angle(stack(d[:4]))
-    _, n, zero = safe_norm(stack(translation_c(d)))
-    return ang, namespace(n).where(zero, namespace(n).zeros_like(n), n)
+    return rotation_angle(stack(d[:4])), length(stack(translation_c(d)))

@@ -37,13 +37,24 @@ def _save(fig: Any, path: str | None) -> Any:
     return fig
 
 
-def _rt(Q: Any, name: str = "poses") -> tuple[np.ndarray, np.ndarray]:
-    """Translations ``(N, 3)`` and unwrapped roll/pitch/yaw ``(N, 3)`` in degrees."""
+def _poses(Q: Any, times: Any, name: str) -> np.ndarray:
+    """``Q`` as float64 poses ``(N, 8)``, ``N > 0``, with one time per pose (``times``
+    ``(N,)``), or an error that names the series."""
     Q = np.asarray(Q, np.float64)
     if Q.ndim != 2 or Q.shape[-1] != 8:
         raise ValueError(f"dqjax.plot: {name} must be poses (N, 8), got shape {Q.shape}")
     if len(Q) == 0:
         raise ValueError(f"dqjax.plot: {name} has no poses (an empty selection?)")
+    if np.shape(times) != (len(Q),):
+        raise ValueError(
+            f"dqjax.plot: {name} has {len(Q)} poses but times of shape {np.shape(times)}"
+        )
+    return Q
+
+
+def _rt(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Translations ``(N, 3)`` and unwrapped roll/pitch/yaw ``(N, 3)`` in degrees of poses
+    ``(N, 8)`` checked by :func:`_poses`."""
     r, t = rt_from_dq(Q)
     xyzw = np.concatenate([r[:, 1:], r[:, :1]], axis=1)
     from scipy.spatial.transform import Rotation  # here: importing dqjax.plot stays light
@@ -58,13 +69,6 @@ def _origin(times: Sequence[np.ndarray]) -> float:
         raise ValueError("dqjax.plot: nothing to draw (every series is empty)")
     t0 = min(float(np.min(t)) for t in times if len(t))
     return t0 if abs(t0) > 1e5 else 0.0
-
-
-def _check_times(times: np.ndarray, Q: Any, name: str) -> None:
-    """A series' times must be one per pose."""
-    n = len(np.asarray(Q))
-    if np.shape(times) != (n,):
-        raise ValueError(f"dqjax.plot: {name} has {n} poses but times of shape {np.shape(times)}")
 
 
 def _time_label(unit: str, t0: float) -> str:
@@ -115,18 +119,17 @@ def trajectory(
         series.append((name, times, Q, dict(color=COLOURS[k % len(COLOURS)], lw=1.0)))
     if not series:
         raise ValueError("dqjax.plot.trajectory: nothing to draw (no estimates, truth or input)")
-    for name, times, Q, _ in series:
-        _rt(Q, repr(name))
-        _check_times(times, Q, repr(name))
+    drawn = []  # every series checked and converted before a figure is made
+    for name, times, Q, style in series:
+        drawn.append((name, times, *_rt(_poses(Q, times, repr(name))), style))
     t0 = _origin([times for _, times, _, _ in series])
     fig = plt.figure(figsize=(13, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
     top = fig.add_subplot(grid[:, 0])
     xyz = [fig.add_subplot(grid[i, 1]) for i in range(3)]
     rpy = [fig.add_subplot(grid[i, 2]) for i in range(3)]
-    for name, times, Q, style in series:
+    for name, times, p, a, style in drawn:
         times = times - t0
-        p, a = _rt(Q, repr(name))
         top.plot(p[:, 0], p[:, 1], label=name, **style)
         for i in range(3):
             xyz[i].plot(times, p[:, i], **style)
@@ -217,8 +220,7 @@ def errors_over_time(
         else:
             rows.append((name, np.asarray(t, np.float64), Q, truth))
     for name, tk, Q, ref in rows:
-        _rt(Q, repr(name))
-        _check_times(tk, Q, repr(name))
+        _poses(Q, tk, repr(name))
         if np.shape(ref) != np.shape(Q):
             raise ValueError(
                 f"dqjax.plot.errors_over_time: {name!r} has poses {np.shape(Q)} but a truth "
