@@ -354,3 +354,15 @@ def slow_loess(
             R = M[i][:3, :3] @ Rotation.from_rotvec(2 * pa).as_matrix()
             out.append(pose_matrix(R, M[i][:3, 3] + pt))
     return np.stack(out)
+
+
+def rpe_oracle(est, ref, i, j):
+    """Plain loop: mean squared angle and translation of (ref_i^-1 ref_j)^-1 (est_i^-1 est_j)."""
+    E, R = pose_mats(est), pose_mats(ref)
+    a2, t2 = [], []
+    for p, q in zip(i, j, strict=True):
+        err = np.linalg.inv(np.linalg.inv(R[p]) @ R[q]) @ (np.linalg.inv(E[p]) @ E[q])
+        c = np.clip((np.trace(err[:3, :3]) - 1) / 2, -1, 1)
+        a2.append(np.arccos(c) ** 2)
+        t2.append(np.sum(err[:3, 3] ** 2))
+    return np.mean(a2), np.mean(t2)

@@ -14,20 +14,8 @@ import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters, io, metrics, tune
 from dqjax.cli import main
-from tests.oracles import pose_mats, same_pose
+from tests.oracles import rpe_oracle, same_pose
 from tests.trajectories import curved, truth_and_noisy
-
-
-def _rpe_oracle(est, ref, i, j):
-    """Plain loop: mean squared angle and translation of (ref_i^-1 ref_j)^-1 (est_i^-1 est_j)."""
-    E, R = pose_mats(est), pose_mats(ref)
-    a2, t2 = [], []
-    for p, q in zip(i, j, strict=True):
-        err = np.linalg.inv(np.linalg.inv(R[p]) @ R[q]) @ (np.linalg.inv(E[p]) @ E[q])
-        c = np.clip((np.trace(err[:3, :3]) - 1) / 2, -1, 1)
-        a2.append(np.arccos(c) ** 2)
-        t2.append(np.sum(err[:3, 3] ** 2))
-    return np.mean(a2), np.mean(t2)
 
 
 def test_match_pairs_nearest_samples_within_the_tolerance():
@@ -52,7 +40,7 @@ def test_rpe_and_ate_terms_match_plain_loops(dtype):
     got = tune.losses.rpe_terms(jnp.asarray(est[None], dtype), jnp.asarray(ref[None], dtype), pr)
     tol = 1e-4 if dtype == np.float32 else 1e-10
     for name, (i, j) in pr.items():
-        a2, t2 = _rpe_oracle(est, ref, i, j)
+        a2, t2 = rpe_oracle(est, ref, i, j)
         np.testing.assert_allclose(float(got[f"{name} rotation"]), a2, rtol=tol * 10, atol=tol**2)
         np.testing.assert_allclose(
             float(got[f"{name} translation"]), t2, rtol=tol * 10, atol=tol**2

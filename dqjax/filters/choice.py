@@ -1,8 +1,7 @@
-"""What the default filter (:class:`~dqjax.filters.Auto`) decides for one trajectory, from
-the leave-one-out errors of its candidate bandwidths, and the record of that decision:
-:class:`BlockChoice` (one block: rotation or translation) and :class:`Choice` (both, with
-the :class:`~dqjax.filters.Loess` that applies them). The method and its reasons are in
-:mod:`dqjax.filters.auto`; this module is NumPy only."""
+"""What the default filter (:class:`~dqjax.filters.Auto`) decides for one block from its
+evidence (:mod:`dqjax.filters.risk`), and the record of that decision: :class:`BlockChoice`
+(one block: rotation or translation) and :class:`Choice` (both, with the
+:class:`~dqjax.filters.Loess` that applies them). NumPy only."""
 
 from __future__ import annotations
 
@@ -12,24 +11,27 @@ from typing import NamedTuple
 import numpy as np
 
 from .loess import Loess
+from .risk import Evidence
 
-__all__ = ["BlockChoice", "Choice", "scores", "decide"]
+__all__ = ["BlockChoice", "Choice", "decide"]
 
 
 class BlockChoice(NamedTuple):
-    """What :class:`Auto` chose for one block: ``smoothed`` (or left as it is),
-    ``bandwidth`` (the kernel half-width, seconds, or samples without timestamps),
-    ``noise`` (the RMS leave-one-out error at the best half-width: radians or length
-    units), ``reason`` (in words), and the evidence: ``bandwidths`` and their ``scores``
-    (mean squared leave-one-out error) and standard errors ``se``."""
+    """What :class:`Auto` chose for one block: ``smoothed`` (or left as it is), the
+    ``degree`` and ``bandwidth`` (the kernel half-width, seconds, or samples without
+    timestamps), ``noise`` (the RMS noise of the increments, radians or length units per
+    step), ``reason`` (in words), and the evidence: each candidate's ``degrees``,
+    ``bandwidths`` and ``scores`` (the worst predicted one-frame RPE ratio to the raw over
+    the noise models; ``nan`` where the sampling cannot score it)."""
 
     smoothed: bool
+    degree: int
     bandwidth: float
     noise: float
     reason: str
+    degrees: np.ndarray
     bandwidths: np.ndarray
     scores: np.ndarray
-    se: np.ndarray
 
 
 class Choice(NamedTuple):
@@ -51,8 +53,13 @@ class Choice(NamedTuple):
 
     def __str__(self) -> str:
         def one(name: str, b: BlockChoice, unit: str, k: float) -> str:
-            what = f"smoothed, bandwidth {b.bandwidth:.3g}" if b.smoothed else "left as it is"
-            return f"{name}: {what} ({b.reason}; apparent noise {b.noise * k:.3g} {unit})"
+            what = (
+                f"smoothed, degree {b.degree}, bandwidth {b.bandwidth:.3g}"
+                if b.smoothed
+                else "left as it is"
+            )
+            noise = "" if not np.isfinite(b.noise) else f"; noise {b.noise * k:.3g} {unit} a step"
+            return f"{name}: {what} ({b.reason}{noise})"
 
         return "; ".join(
             [
@@ -62,45 +69,24 @@ class Choice(NamedTuple):
         )
 
 
-def _score(e2: np.ndarray, trim: float) -> tuple[float, float]:
-    """Trimmed mean of squared errors and its standard error."""
-    s = np.sort(e2)
-    keep = s[: max(2, int(math.ceil((1 - trim) * len(s))))]
-    return float(keep.mean()), float(keep.std(ddof=1) / math.sqrt(len(keep)))
-
-
-def scores(errs: list[np.ndarray], trim: float) -> tuple[np.ndarray, np.ndarray]:
-    """Scores and standard errors ``(2, K)`` from the squared errors of each block
-    ``(K, N)``: the mean of each row with the largest ``trim`` fraction left out."""
-    K = len(errs[0])
-    out, ses = np.zeros((2, K)), np.zeros((2, K))
-    for b in range(2):
-        for k in range(K):
-            out[b, k], ses[b, k] = _score(errs[b][k], trim)
-    return out, ses
-
-
-def decide(
-    scores: np.ndarray,
-    ses: np.ndarray,
-    bws: np.ndarray,
-    floors: tuple[float | None, float | None],
-) -> tuple[list[BlockChoice], list[int]]:
-    """Each block's choice from its scores ``(2, K)`` and standard errors at the
-    bandwidths ``bws`` ``(K,)`` (rotation and translation ``floors``: radians and length
-    units, or ``None``), and the chosen row of each."""
-    blocks, rows = [], []
-    for b in range(2):
-        best = int(np.argmin(scores[b]))
-        k = int(np.flatnonzero(scores[b] <= scores[b, best] + ses[b, best]).max())
-        noise = math.sqrt(scores[b, best])
-        # the evidence: the best half-width predicts better than the narrowest by 1 %
-        if scores[b, 0] - scores[b, best] <= 0.01 * scores[b, 0]:
-            smoothed, reason = False, "no benefit from averaging at any bandwidth"
-        elif floors[b] is not None and noise < floors[b]:
-            smoothed, reason = False, "apparent noise below the floor"
-        else:
-            smoothed, reason = True, "widest bandwidth within one standard error of the best"
-        blocks.append(BlockChoice(smoothed, float(bws[k]), noise, reason, bws, scores[b], ses[b]))
-        rows.append(k)
-    return blocks, rows
+def decide(ev: Evidence, step: float, gain: float) -> BlockChoice:
+    """One block's choice from its :class:`~dqjax.filters.risk.Evidence` (half-widths in
+    steps of ``step`` seconds): the candidate of least predicted one-frame RPE (of least
+    leave-one-out pose error where the poses' noise is white), smoothed where the least
+    predicted RPE ratio plus its standard error is at most ``1 - gain``."""
+    degs = np.asarray([d for d, _ in ev.candidates])
+    bws = np.asarray([h * step for _, h in ev.candidates])
+    record = lambda on, i, why: BlockChoice(on, int(degs[i]), float(bws[i]), ev.noise, why, degs,
+                                            bws, ev.ratios)  # fmt: skip
+    if ev.reason:
+        return record(False, 0, ev.reason)
+    b = int(np.nanargmin(ev.ratios))
+    best, se = float(ev.ratios[b]), float(ev.se[b])
+    white = ev.white and not np.isnan(ev.level).all()
+    i = int(np.nanargmin(ev.level)) if white else b
+    said = f"predicted one-frame RPE {best:.2f} +- {se:.2f} of the raw at best"
+    if best + se > 1 - gain:
+        return record(False, b, f"{said}: not below {1 - gain:.2f}")
+    if white:
+        return record(True, i, f"{said}; white noise: the least leave-one-out pose error")
+    return record(True, i, said)

@@ -11,6 +11,7 @@ from .._lazy import attach
 
 _NAMES = {
     "losses": ".losses",
+    "loop": ".loop",
     "runs": ".runs",
     "start": ".start",
     "from_truth": ".start:from_truth",
@@ -28,6 +29,7 @@ __all__ = [
     "Run",
     "fit",
     "losses",
+    "loop",
     "make_loss",
     "match",
     "pose_loss",
@@ -38,7 +40,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from . import losses, runs, start
+    from . import losses, loop, runs, start
     from .loop import FitResult, fit, run_loss
     from .losses import make_loss, pose_loss
     from .runs import Run, match

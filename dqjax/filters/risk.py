@@ -1,0 +1,324 @@
+"""The evidence behind the default filter's choice (:class:`~dqjax.filters.Auto`): each
+candidate local polynomial smoother's predicted one-frame relative pose error, from the data
+alone. NumPy, float64.
+
+**The model.** A block's increments ``d_i = x_{i+1} - x_i`` (translation: the step of the
+position, length units; rotation: the rotation vector of ``r_i^-1 r_{i+1}``, radians) are a
+true motion ``v`` plus an estimation noise ``n``: ``d = v + n``. The one-frame RPE is the error
+of the increments. In the interior of an evenly sampled sequence a local polynomial fit of
+the poses is a fixed linear filter ``k`` (its equivalent kernel, :func:`kernel`), and
+filtering commutes with differencing, so the smoothed increments are ``k * d``. With
+``gamma`` the noise's autocovariance, the risk of ``k`` (the mean squared increment error
+after smoothing) is
+
+    R(k) = E |k * d - d|^2 + 2 sum_j k_j gamma(j) - gamma(0),
+
+and leaving the block alone has ``R = gamma(0)``: Mallows' C_p (Stein's unbiased risk) of a
+linear smoother, written for correlated noise. The first term is read off the data, from the
+increments' autocovariance ``Gamma_d``; only ``gamma`` needs a model.
+
+**The noise.** An estimator's error is shared by neighbouring poses (its filter state, its
+map), so the noise of the increments is correlated over a few samples, while the true motion
+is smooth at the sampling rate. The second differences ``u = d_{i+1} - d_i`` remove most of
+the motion: their autocovariance is ``2 gamma(j) - gamma(j-1) - gamma(j+1)`` plus what is
+left of the motion, smooth in the lag (an even quadratic ``c_0 + c_2 j^2`` over the few lags
+used). With ``gamma`` zero beyond
+``L`` lags (moving-average noise of order ``L``), ``gamma(0 .. L)`` and ``c_0, c_2`` are the
+least-squares fit of ``Gamma_u`` at lags ``0 .. L + 7``. ``L`` is not known: a candidate's
+predicted ratio is the root of the mean of ``R / gamma(0)`` over ``L = 1 .. 4``
+(:data:`NOISE_ORDERS`). Its standard error is the jackknife's over :data:`PARTS` contiguous
+parts of the sequence (the statistics are sums over the parts). Leave-one-out
+cross-validation of the poses, the choice before, reads noise that neighbours share as
+signal, and saw no benefit where smoothing takes a third off the RPE (Opsomer, Wang & Yang
+2001).
+
+**White noise.** Where the poses' own noise is nearer white (the increments' lag-one noise
+correlation ``-1/2``) than a random walk (``0``), the error of the poses themselves is
+estimable too, and is what such data are judged by: leave-one-out prediction of the poses
+by each (linear) candidate, its largest :data:`TRIM` fraction left out, outlying poses
+replaced by a pilot's prediction as the robust fit gives them no weight.
+
+**Sampling.** The model is of an evenly sampled sequence. A step within :data:`STEP_TOL` of
+a whole number of median steps keeps the grid (a dropped sample is a missing one); any
+other step breaks it, and no statistic spans a break. A candidate is scored only where every
+lag it needs has at least :data:`MIN_PAIRS` pairs and a tenth of the increments: keyframes
+0.1-2.1 s apart have neither.
+
+References: Mallows (1973), *Technometrics* 15; Stein (1981), *Annals of Statistics* 9;
+Hall, Kay & Titterington (1990), *Biometrika* 77 (noise from differences); Hart (1991),
+*JRSS B* 53, and Opsomer, Wang & Yang (2001), *Statistical Science* 16 (bandwidths under
+correlated errors); Efron (1982) (the jackknife).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..fits.loess import BISQUARE_C
+
+__all__ = [
+    "NOISE_ORDERS",
+    "STEP_TOL",
+    "MIN_PAIRS",
+    "PARTS",
+    "TRIM",
+    "Grid",
+    "grid",
+    "kernel",
+    "Evidence",
+    "evidence",
+]
+
+NOISE_ORDERS = (1, 2, 3, 4)
+STEP_TOL = 0.1
+MIN_PAIRS = 32
+PARTS = 8
+TRIM = 0.05
+_EXTRA = 6  # lags of Gamma_u beyond L + 1 in the noise fit
+
+
+class Grid(NamedTuple):
+    """Where the increments lie on the even grid: ``pos`` ``(N - 1,)`` each increment's grid
+    index, ``ok`` ``(N - 1,)`` whether it spans exactly one step, ``size`` the grid's
+    length."""
+
+    pos: np.ndarray
+    ok: np.ndarray
+    size: int
+
+
+def grid(t: np.ndarray | None, n: int, reach: int) -> Grid:
+    """The grid of ``n`` samples at times ``t`` (seconds, or ``None``: evenly sampled): a
+    step of ``m`` median steps (within :data:`STEP_TOL`) advances it by ``m``; any other
+    breaks it by more than ``reach`` lags."""
+    if t is None:
+        return Grid(np.arange(n - 1), np.ones(n - 1, bool), n - 1)
+    dt = np.diff(np.asarray(t, np.float64))
+    pos_dt = dt[dt > 0]
+    step = float(np.median(pos_dt)) if pos_dt.size else 1.0
+    m = np.rint(dt / step)
+    on = (m >= 1) & (np.abs(dt / step - m) <= STEP_TOL)
+    adv = np.where(on, m, reach + 2).astype(np.int64)
+    pos = np.concatenate([[0], np.cumsum(adv[:-1])])
+    return Grid(pos, on & (m == 1), int(pos[-1]) + 1 if n > 1 else 0)
+
+
+def _on_grid(x: np.ndarray, g: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` ``(N - 1, c)`` placed on the grid (zeros where missing) and its mask."""
+    ok = g.ok
+    X = np.zeros((g.size, x.shape[1]))
+    M = np.zeros(g.size)
+    X[g.pos[ok]] = x[ok]
+    M[g.pos[ok]] = 1.0
+    return X, M
+
+
+def _acov(X: np.ndarray, M: np.ndarray, lags: int, parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sums of lagged products (summed over components) of a gridded series at lags
+    ``0 .. lags`` and the number of pairs behind each, ``(parts, lags + 1)`` each: one row
+    per contiguous part of the grid (a pair belongs to the part of its first element)."""
+    n = len(M)
+    S, C = np.zeros((parts, lags + 1)), np.zeros((parts, lags + 1))
+    part = np.minimum(np.arange(n) * parts // max(n, 1), parts - 1)
+    for j in range(min(lags, n - 1) + 1):
+        S[:, j] = np.bincount(part[: n - j], np.einsum("ik,ik->i", X[: n - j], X[j:]), parts)
+        C[:, j] = np.bincount(part[: n - j], M[: n - j] * M[j:], parts)
+    return S, C
+
+
+def kernel(h: float, degree: int) -> np.ndarray:
+    """The equivalent kernel ``(2J + 1,)`` of a local polynomial of ``degree`` with the
+    tricube weight of half-width ``h`` samples, at an interior sample of an even grid."""
+    J = max(1, int(math.ceil(h)) - 1)  # the tricube weight is zero from h on
+    j = np.arange(-J, J + 1, dtype=np.float64)
+    w = np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
+    X = np.stack([j**p for p in range(degree + 1)], 1)
+    return np.linalg.solve(X.T @ (w[:, None] * X), (X * w[:, None]).T)[0]
+
+
+def _design(L: int, lags: int) -> np.ndarray:
+    """The map ``(gamma(0 .. L), c_0, c_2) -> Gamma_u(0 .. lags - 1)`` of moving-average
+    noise of order ``L`` and the motion's part ``c_0 + c_2 (j / lags)^2`` (module doc)."""
+    rows = []
+    for j in range(lags):
+        r = np.zeros(L + 3)
+        for lag, coef in ((j, 2.0), (j - 1, -1.0), (j + 1, -1.0)):
+            if abs(lag) <= L:
+                r[abs(lag)] += coef
+        r[-2:] = 1.0, (j / lags) ** 2
+        rows.append(r)
+    return np.asarray(rows)
+
+
+def _noise(Gu: np.ndarray, L: int, w: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """``gamma(0 .. L)`` of moving-average noise of order ``L`` fitted to ``Gamma_u`` (lags
+    ``0 .. len(Gu) - 1``; weights ``w``), and the weighted residual sum of squares."""
+    A = _design(L, len(Gu))
+    sw = np.ones(len(Gu)) if w is None else np.sqrt(w)
+    x, *_ = np.linalg.lstsq(A * sw[:, None], Gu * sw, rcond=None)
+    return x[: L + 1], float(np.sum(((A @ x - Gu) * sw) ** 2))
+
+
+def _terms(k: np.ndarray, lags: int) -> tuple[np.ndarray, np.ndarray]:
+    """The coefficients of ``R(k)`` (module doc) as two dot products: ``a`` ``(lags + 1,)``
+    with ``Gamma_d`` (``E |k * d - d|^2 = sum_l a_l Gamma_d(l)``, ``a`` the autocorrelation
+    of ``k - delta``) and ``b`` ``(lags + 1,)`` with ``gamma`` (``2 sum_j k_j gamma(j) -
+    gamma(0)`` over both signs of ``j``)."""
+    J = len(k) // 2
+    c = k.copy()
+    c[J] -= 1.0
+    full = np.correlate(c, c, "full")[2 * J :]  # lags 0 .. 2J
+    a = np.zeros(lags + 1)
+    a[: len(full)] = full * np.where(np.arange(len(full)) > 0, 2.0, 1.0)
+    b = np.zeros(lags + 1)
+    b[: J + 1] = 2 * k[J:] * np.where(np.arange(J + 1) > 0, 2.0, 1.0)
+    b[0] -= 1.0
+    return a, b
+
+
+class Evidence(NamedTuple):
+    """One block's evidence: ``candidates`` ``[(degree, half-width in steps), ...]``, their
+    predicted one-frame RPE ratio to the raw ``ratios`` (``nan`` where the sampling cannot
+    score it) and its standard error ``se``; ``white`` where the poses' noise is nearer
+    white than a random walk, and then ``level`` each candidate's leave-one-out prediction
+    error of the poses (trimmed mean square; else ``nan``); ``noise`` the RMS noise of the
+    increments (the least of the noise models; radians or length units a step);
+    ``reason`` where nothing could be scored (else ``""``)."""
+
+    candidates: list[tuple[int, float]]
+    ratios: np.ndarray
+    se: np.ndarray
+    white: bool
+    level: np.ndarray
+    noise: float
+    reason: str
+
+
+def _level_cv(X: np.ndarray, M: np.ndarray, ks: list) -> np.ndarray:
+    """Each candidate's leave-one-out prediction error of the poses, ``(K,)``: the poses
+    ``x`` rebuilt from the gridded increments, ``|(k * x - x) / (1 - k_0)|^2`` at each pose
+    whose window is complete (a linear smoother's leave-one-out residual), the mean with the
+    largest :data:`TRIM` fraction left out (``nan`` where too few windows are complete, or
+    the kernel is the identity)."""
+    x = np.concatenate([np.zeros((1, X.shape[1])), np.cumsum(X, 0)])  # pose before each
+    have = np.concatenate([[0.0], np.cumsum(M)])
+
+    def loo(k: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        J = len(k) // 2
+        n = len(x) - 2 * J
+        full = (have[2 * J : 2 * J + n] - have[:n]) == 2 * J  # increments i - J .. i + J - 1
+        fit = sum(k[j] * x[j : j + n] for j in range(2 * J + 1))
+        return (fit - x[J : J + n]) / (1 - k[J]), full
+
+    # outlying poses (a pilot's leave-one-out residual past the robust fit's cut-off) are
+    # replaced by the pilot's prediction, as the robust fit gives them no weight
+    pilot = kernel(8.0, 2)
+    J0 = len(pilot) // 2
+    if len(x) > 2 * J0:
+        r, full = loo(pilot, x)
+        e = np.linalg.norm(r, axis=1)
+        far = full & (e > BISQUARE_C * np.median(e[full])) if full.any() else full
+        x = x.copy()
+        x[J0 : J0 + len(r)][far] += r[far]
+    out = np.full(len(ks), np.nan)
+    for i, k in enumerate(ks):
+        J = len(k) // 2
+        if len(x) <= 2 * J or 1 - k[J] < 1e-9:
+            continue
+        r, full = loo(k, x)
+        if full.sum() < MIN_PAIRS:
+            continue
+        e2 = np.sum(r**2, axis=1)[full]
+        out[i] = float(np.sort(e2)[: max(2, int(math.ceil((1 - TRIM) * len(e2))))].mean())
+    return out
+
+
+def _weights(Gu: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """Akaike weights ``(len(NOISE_ORDERS),)`` of the noise models, from their fits to
+    ``Gamma_u`` weighted by the variances ``var`` of its lags (the criterion: the weighted
+    residual plus twice the parameters)."""
+    w = 1.0 / np.maximum(var, np.max(var) * 1e-12 + 1e-300)
+    aic = np.asarray([_noise(Gu, L, w)[1] + 2 * (L + 3) for L in NOISE_ORDERS])
+    e = np.exp(-0.5 * (aic - aic.min()))
+    return e / e.sum()
+
+
+def _ratios(
+    Gd: np.ndarray,
+    Gu: np.ndarray,
+    terms: tuple[np.ndarray, np.ndarray],
+    ok: np.ndarray,
+    weights: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """Each candidate's predicted ratio (``nan`` where not ``ok``): the root of the mean,
+    over the noise models with ``weights``, of ``R / gamma(0)`` (``terms``: :func:`_terms`
+    of every candidate, ``(K, lags + 1)`` each); and the least ``gamma(0)`` of the
+    models."""
+    A, B = terms
+    gams = [_noise(Gu, L)[0] for L in NOISE_ORDERS]
+    g0 = min(float(x[0]) for x in gams)
+    if not g0 > 0:
+        return np.full(len(A), np.nan), g0
+    a = A @ Gd
+    r = np.stack([(a + B[:, : len(x)] @ x) / x[0] for x in gams])  # (models, K)
+    return np.where(ok, np.sqrt(weights @ np.maximum(r, 0.0)), np.nan), g0
+
+
+def evidence(
+    d: np.ndarray,
+    g: Grid,
+    halfwidths: tuple[float, ...],
+    degrees: tuple[int, ...],
+    eps: float,
+    noise_from: np.ndarray | None = None,
+) -> Evidence:
+    """The evidence for one block from its increments ``d`` ``(N - 1, 3)`` on the grid
+    ``g``; ``eps`` is the input's rounding (a noise below it is none); ``noise_from``: the
+    increments ``(N - 1, 3)`` whose second differences give the noise (default ``d``; the
+    translation's in the body frame, where a screw motion's are constant)."""
+    cands = [(deg, float(h)) for deg in degrees for h in halfwidths]
+    ks = [kernel(h, deg) for deg, h in cands]
+    lags = max(2 * (len(k) // 2) for k in ks)
+    X, M = _on_grid(d, g)
+    Sd, Cd = _acov(X, M, lags, PARTS)
+    Xn = X if noise_from is None else _on_grid(noise_from, g)[0]
+    U = Xn[1:] - Xn[:-1]
+    MU = M[1:] * M[:-1]
+    Su, Cu = _acov(U * MU[:, None], MU, max(NOISE_ORDERS) + 1 + _EXTRA, PARTS)
+    nan = np.full(len(cands), np.nan)
+    none = lambda noise, why: Evidence(cands, nan, nan, False, nan, noise, why)
+    enough = lambda c: c >= max(MIN_PAIRS, 0.1 * g.ok.sum())
+    cd, cu = Cd.sum(0), Cu.sum(0)
+    few = "too few evenly spaced samples to tell noise from motion"
+    if not enough(cu).all():
+        return none(float("nan"), few)
+    ok = np.asarray([enough(cd[: len(k)]).all() for k in ks])
+    mean = lambda S, C: S / np.maximum(C, 1.0)
+    Gu = mean(Su.sum(0), cu)
+    # the jackknife: each part left out in turn (the sums are additive over the parts)
+    out = lambda S, C, p: mean(S.sum(0) - S[p], C.sum(0) - C[p])
+    jvar = lambda x: (PARTS - 1) / PARTS * np.sum((x - x.mean(0)) ** 2, axis=0)
+    Gu_j = [out(Su, Cu, p) for p in range(PARTS)]
+    wts = _weights(Gu, jvar(np.stack(Gu_j)))
+    terms = tuple(np.stack(x) for x in zip(*(_terms(k, lags) for k in ks), strict=True))
+    ratios, g0 = _ratios(mean(Sd.sum(0), cd), Gu, terms, ok, wts)
+    noise = math.sqrt(max(g0, 0.0))
+    if not g0 > (1e3 * eps) ** 2 * max(Sd[:, 0].sum() / max(cd[0], 1.0), 0.0):
+        return none(noise, "no noise in the increments")
+    if np.isnan(ratios).all():
+        return none(noise, few)
+    jack = np.stack(
+        [_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)]
+    )
+    se = np.sqrt(jvar(jack))
+    # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
+    # the poses' noise is shared with neighbours, or a random walk) and no power at
+    # frequency zero (all of it for a random walk); nearer the first on both counts
+    gm = [_noise(Gu, L)[0] for L in NOISE_ORDERS]
+    lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
+    zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
+    white = lag1 < -0.25 and zero < 0.5
+    return Evidence(cands, ratios, se, white, _level_cv(X, M, ks) if white else nan, noise, "")
