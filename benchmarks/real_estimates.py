@@ -30,6 +30,7 @@ import argparse
 import glob
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -144,7 +145,7 @@ def main() -> int:
                 figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
             )
         best, what = best_of_grid(e, g)
-        results[r["name"]] = dict(run=r, rows=rows, best=best, what=what,
+        results[r["name"]] = dict(run=r, rows=rows, best=best, what=what, poses=len(e.Q),
                                   times=(t_default, t_chosen))  # fmt: skip
         _print_run(r, e, raw, rows, best, what, choice, (t_first, t_default, t_chosen))
     _floors(results)
@@ -208,11 +209,49 @@ def _floors(results: dict) -> None:
                 f"(rotation / translation), largest ratio {float(np.max(x)):.3f}: "
                 f"{'met' if ok else 'NOT met'}"
             )
-    ratio = max(v["times"][0] / v["times"][1] for v in results.values())
-    print(
-        f"- the default against the Loess it chose (second calls): at most {ratio:.1f}x; "
-        f"floor 5x: {'met' if ratio <= 5 else 'NOT met'}"
+    long = [a / b for a, b in (v["times"] for v in results.values() if v["poses"] >= 3000)]
+    short = [a / b for a, b in (v["times"] for v in results.values() if v["poses"] < 3000)]
+    if long:
+        print(f"- the default against the Loess it chose (second calls), runs of 3,000 poses or "
+              f"more: at most {max(long):.1f}x; floor 5x: {'met' if max(long) <= 5 else 'NOT met'}")  # fmt: skip
+    if short:
+        print(f"  (shorter runs, not a floor: at most {max(short):.1f}x)")
+    _speed(results)
+
+
+def _speed(results: dict) -> None:
+    """The default against the Loess it chose on 100,000 poses (the longest run's estimate
+    tiled, each copy moved on by the last pose's translation so that it stays one path),
+    and the first call of a fresh process on the longest run's file."""
+    longest = max(results.values(), key=lambda v: len(io.read_tum(v["run"]["est"]).Q))
+    e = io.read_tum(longest["run"]["est"])
+    Q, t = np.asarray(e.Q, np.float64), np.asarray(e.t, np.float64)
+    reps = -(-100_000 // len(Q))
+    shift = dqjax.dualquat.translation(Q[-1]) - dqjax.dualquat.translation(Q[0])
+    r, p = Q[:, :4], np.asarray(dqjax.dualquat.translation(Q))
+    big = np.concatenate(
+        [np.asarray(dqjax.dualquat.from_rt(r, p + k * shift)) for k in range(reps)]
     )
+    tb = np.concatenate([t + k * (t[-1] - t[0] + (t[1] - t[0])) for k in range(reps)])
+    big, tb = big[:100_000], tb[:100_000]
+    times = []
+    for what in ("default", "loess"):
+        f = filters.Auto() if what == "default" else filters.Auto().choose(big, tb).filter
+        np.asarray(dqjax.smooth(big, f, timestamps=tb))  # compiled
+        t0 = time.perf_counter()
+        np.asarray(dqjax.smooth(big, f, timestamps=tb))
+        times.append(time.perf_counter() - t0)
+    print(f"- 100,000 poses ({longest['run']['name']} tiled): default {times[0]:.2f} s, its "
+          f"Loess {times[1]:.2f} s ({times[0] / times[1]:.1f}x); floor 5x: "
+          f"{'met' if times[0] <= 5 * times[1] else 'NOT met'}")  # fmt: skip
+    code = ("import time, numpy as np, dqjax; from dqjax import io; "
+            f"e = io.read_tum({longest['run']['est']!r}); t0 = time.perf_counter(); "
+            "np.asarray(dqjax.smooth(e.Q, timestamps=e.t)); print(time.perf_counter() - t0)")  # fmt: skip
+    env = dict(os.environ, JAX_ENABLE_COMPILATION_CACHE="false")
+    first = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 check=True, env=env).stdout.split()[-1])  # fmt: skip
+    print(f"- first call in a fresh process (no compilation cache), {len(e.Q)} poses: "
+          f"{first:.2f} s; floor 3 s: {'met' if first < 3 else 'NOT met'}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -170,83 +170,13 @@ def test_a_window_per_block_is_a_bandwidth_per_block():
         filters.Loess((5, 9), max_window=11)
 
 
-def test_auto_leaves_exact_motion_alone_and_smooths_noise():
-    """A geodesic sampled exactly has no noise: both blocks are left as they are (the
-    output is the input). Strong white noise on a slow motion: both are smoothed, and the
-    error drops."""
-    n = 120
-    Q = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
-    t = np.arange(n) * 0.05
-    c = filters.Auto().choose(Q, t)
-    assert not c.rotation.smoothed and not c.translation.smoothed
-    np.testing.assert_allclose(np.asarray(dqjax.smooth(Q, timestamps=t)), Q, atol=1e-12)
-    truth, noisy = truth_and_noisy(np.random.default_rng(7), n, noise=0.03, speed=0.01)
-    c = filters.Auto().choose(noisy, t)
-    assert c.rotation.smoothed and c.translation.smoothed, str(c)
-    assert "smoothed, bandwidth" in str(c)
-    out = dqjax.smooth(noisy, timestamps=t)
-    e0, e1 = metrics.rmse(noisy, truth), metrics.rmse(out, truth)
-    assert float(e1.rotation) < 0.6 * float(e0.rotation)
-    assert float(e1.translation) < 0.6 * float(e0.translation)
-    # the choice is a Loess that reproduces the output when applied
-    again = dqjax.smooth(noisy, c.filter, timestamps=t)
-    np.testing.assert_allclose(np.asarray(again), np.asarray(out), atol=1e-9)
-    with pytest.raises(ValueError, match="cannot run inside jit"):
-        jax.jit(lambda q: dqjax.smooth(q))(noisy)
-
-
-def test_auto_on_a_long_sequence_fits_its_candidates_one_at_a_time(monkeypatch):
-    """Where a sequence streams one trajectory per block, Auto runs its candidates apart (one
-    fit and its errors held at a time): the same choice and result as the nine as one batch
-    (float64: only the blocks' boundaries differ). CHUNK = 128 makes 300 poses long."""
-    from dqjax.engine import stream
-
-    truth, noisy = truth_and_noisy(np.random.default_rng(8), 300, noise=0.03, speed=0.01)
-    t = np.arange(300) * 0.05
-    together, c1 = filters.Auto().choose_and_smooth(noisy, t)
-    monkeypatch.setattr(stream, "CHUNK", 128)
-    assert stream.layout(300, 9)[1] == 1  # one trajectory per block: apart
-    apart, c2 = filters.Auto().choose_and_smooth(noisy, t)
-    assert str(c1) == str(c2)
-    np.testing.assert_allclose(c2.rotation.scores, c1.rotation.scores, rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(apart), np.asarray(together), atol=1e-12)
-
-
-def test_auto_chooses_a_batch_of_short_trajectories_as_each_alone(monkeypatch):
-    """Short trajectories are chosen in groups (every candidate of every trajectory in one
-    call, then only the chosen fits): the same choices and output as each trajectory alone.
-    The time steps differ by powers of two (so the scaled times are exactly those of the
-    trajectory alone), one trajectory is an exact motion (nothing smoothed), and groups of
-    two (GROUP_POSES) make three groups of five trajectories."""
-    from dqjax.filters import auto
-
-    n, rng = 120, np.random.default_rng(11)
-    t = np.arange(n) * 0.05
-    exact = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
-    Qs = [truth_and_noisy(rng, n, noise=0.03, speed=0.01)[1] for _ in range(4)] + [exact]
-    ts = [t, 2 * t, 0.5 * t, t, 4 * t]
-    Q, T = np.stack(Qs), np.stack(ts)
-    alone = [filters.Auto().choose_and_smooth(q, s) for q, s in zip(Qs, ts, strict=True)]
-    monkeypatch.setattr(auto, "GROUP_POSES", 2 * 9 * n)
-    out, choices = filters.Auto().choose_and_smooth(Q, T)
-    assert [str(c) for c in choices] == [str(c) for _, c in alone]
-    assert not choices[4].rotation.smoothed and choices[0].rotation.smoothed
-    for b, (o, c) in enumerate(alone):
-        np.testing.assert_allclose(np.asarray(out[b]), np.asarray(o), atol=1e-12)
-        np.testing.assert_allclose(choices[b].translation.scores, c.translation.scores, rtol=1e-9)
-        assert choices[b].step == c.step
-    np.testing.assert_allclose(
-        np.asarray(dqjax.smooth(Q, timestamps=T)), np.asarray(out), atol=1e-12
-    )
-
-
 def test_filters_round_trip_through_json(tmp_path):
     fs = [
         filters.Loess((5, 9), degree=(2, 1), blend=(0.2, 1.0), robust_c=(4.0, 5.0)),
         filters.Loess(3, bandwidth=(0.1, 0.3), max_window=11, space="split"),
         filters.IRLS(7, max_window=11, metric=np.eye(6) * 2, placement=0.5),
         filters.Kalman(rts=True),
-        filters.Auto(rotation_floor=0.01),
+        filters.Auto(gain=(0.3, 0.05), degrees=(2,)),
     ]
     Q = curved(np.random.default_rng(8), 30, noise=0.01)
     for k, f in enumerate(fs):

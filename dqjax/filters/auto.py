@@ -6,30 +6,35 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    error, so the choice predicts the one-frame RPE of each candidate
    :class:`~dqjax.filters.Loess` (degree 1 or 2, kernel half-widths of ``halfwidths``
    median time steps, split space) from the block's increments, as a ratio to the raw
-   estimate's (:mod:`dqjax.filters.risk`: an unbiased risk estimate of a linear smoother
-   under correlated noise).
+   estimate's: an unbiased risk estimate of a linear smoother (Mallows' C_p) written for
+   correlated noise (:mod:`dqjax.filters.risk`).
 2. **Correlated errors.** An estimator's error is shared by neighbouring poses. The noise of
-   the increments is modelled as correlated over ``L`` samples (a moving average), its
-   autocovariance fitted to the increments' second differences, which the smooth true
-   motion hardly enters; each candidate is scored by its worst prediction over ``L = 1 ..
-   4``.
-3. **The decision, from the evidence.** The candidate with the least worst prediction is
-   applied where that prediction is a gain of at least ``gain`` (rotation 50 %, translation
-   1 % by default); otherwise the block is left as it is. Rotation needs the stronger
-   evidence: a real platform's rotation holds true high-frequency motion (vibration, which
-   an IMU-aided estimate follows) that no data-only model tells from noise, and smoothing
-   it removes that motion (the EuRoC VIO estimates: two to ten times the rotation RPE).
-   The threshold is a ratio, free of units and of the estimator's precision.
-4. **Sparse or irregular sampling.** The risk model is of an evenly sampled sequence; a
-   dropped sample is a missing one, but steps that are no whole number of median steps
-   break the grid, and a block with too few evenly spaced samples behind each statistic is
-   left as it is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
+   the increments is modelled as correlated over ``L = 1 .. 4`` samples (moving averages),
+   each fitted to the autocovariance of the increments' second differences, where the
+   smooth true motion hardly enters, and the models are weighted by their Akaike criterion.
+   Where the poses' own noise is white (the increments' noise correlated ``-1/2`` at lag one,
+   none at frequency zero), the candidate of least leave-one-out error of the poses is
+   taken instead, the error such data are judged by.
+3. **The decision, from the evidence.** A block is smoothed where the least predicted RPE
+   ratio, plus its standard error (jackknife over parts of the sequence), is a gain of at
+   least ``gain`` (rotation 50 %, translation 1 % by default); otherwise it is left as it
+   is. Rotation needs the stronger evidence: a real platform's rotation holds true motion
+   at the sampling rate (vibration, which an IMU-aided estimate follows) that second-order
+   statistics cannot tell from noise (the EuRoC VIO estimates and a SLAM system's
+   real-time poses both predict 0.65-0.68; smoothing the first doubles its rotation RPE,
+   and takes a fifth off the second's), and smoothing it removes that motion. The
+   threshold is a ratio, free of units and of the estimator's precision.
+4. **Sparse or irregular sampling.** The model is of an evenly sampled sequence; a dropped
+   sample is a missing one, but steps that are no whole number of median steps break the
+   grid, and a block with too few evenly spaced samples behind each statistic is left as it
+   is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
 
 The output is :meth:`Loess.run` with the chosen degrees and bandwidths and a blend of ``0``
-(left alone) or ``1`` (smoothed) per block; :meth:`Auto.choose` returns the choice and its
-evidence in words, and ``Auto`` as a filter applies it. The choice reads the whole sequence
-once (O(N) NumPy work, no fit), then one fit is run. It needs concrete data: it cannot run
-inside ``jit``/``grad``/``vmap`` (choose first, then trace the chosen :class:`Loess`).
+(left alone, its poses exactly the input's) or ``1`` (smoothed) per block;
+:meth:`Auto.choose` returns the choice and its evidence in words, and ``Auto`` as a filter
+applies it. The choice reads each sequence in O(N) NumPy work (no fit), then one fit runs.
+It needs concrete data: it cannot run inside ``jit``/``grad``/``vmap`` (choose first, then
+trace the chosen :class:`Loess`).
 """
 
 from __future__ import annotations

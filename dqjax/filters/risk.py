@@ -310,9 +310,7 @@ def evidence(
         return none(noise, "no noise in the increments")
     if np.isnan(ratios).all():
         return none(noise, few)
-    jack = np.stack(
-        [_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)]
-    )
+    jack = np.stack([_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)])
     se = np.sqrt(jvar(jack))
     # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
     # the poses' noise is shared with neighbours, or a random walk) and no power at

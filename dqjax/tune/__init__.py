@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from . import losses, loop, runs, start
+    from . import loop, losses, runs, start
     from .loop import FitResult, fit, run_loss
     from .losses import make_loss, pose_loss
     from .runs import Run, match

@@ -1,0 +1,191 @@
+"""The default filter's data-only choice (:class:`dqjax.filters.Auto`): its predicted
+one-frame RPE against what the fit does (measured with the ground truth by a plain loop), the
+cases it must leave alone (an exact motion, sparse irregular samples), dropped samples, a
+batch, the rotation's stronger evidence, and bad settings."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+import dqjax
+from dqjax import dualquat as dq
+from dqjax import filters, metrics
+from tests.oracles import rpe_oracle
+from tests.trajectories import curved
+
+STEP = 0.05  # seconds: 20 Hz
+SIGMA = np.array([0.002] * 3 + [0.01] * 3)  # tangent noise (rotation, translation)
+
+
+def _noisy(rng, truth, shared: bool):
+    """``truth`` with white tangent noise, or noise that each pose shares with its two
+    neighbours before it (a moving average: the increments' noise is then uncorrelated at
+    lag one, and the poses' noise is not white)."""
+    n = len(truth)
+    w = rng.normal(size=(n + 2, 6)) * SIGMA
+    e = (w[2:] + w[1:-1] + w[:-2]) / np.sqrt(3) if shared else w[2:]
+    return np.asarray(dq.mul(truth, dq.exp(e)))
+
+
+def _measured(noisy, truth, t, degree, bandwidth, dtype):
+    """The one-frame RPE ratios (rotation, translation) of a linear (no robust steps)
+    split-space Loess, by the plain-loop oracle."""
+    f = filters.Loess(3, degree=degree, space="split", bandwidth=bandwidth, max_window=49,
+                      iters=0, dtype=dtype)  # fmt: skip
+    S = np.asarray(dqjax.smooth(noisy.astype(dtype), f, timestamps=t), np.float64)
+    i = np.arange(len(t) - 1)
+    a0, t0 = rpe_oracle(noisy, truth, i, i + 1)
+    a1, t1 = rpe_oracle(S, truth, i, i + 1)
+    return np.sqrt(a1 / a0), np.sqrt(t1 / t0)
+
+
+@pytest.mark.parametrize("shared", [False, True], ids=["white", "shared"])
+def test_predicted_rpe_is_what_the_fit_does(dtype, shared):
+    """Each candidate's predicted one-frame RPE ratio (from the data alone) against the
+    ratio the fit gives, measured with the ground truth: within 0.1 where the fit keeps at
+    least a seventh of the error (below that the prediction only says "small"), on white
+    noise and on noise shared by neighbours."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = _noisy(rng, truth, shared)
+    t = np.arange(n) * STEP
+    c = filters.Auto().choose(noisy.astype(dtype), t)
+    checked = 0
+    for b, blk in enumerate((c.rotation, c.translation)):
+        for deg, bw, pred in zip(blk.degrees, blk.bandwidths, blk.scores, strict=True):
+            if round(bw / STEP) not in (3, 6, 12):
+                continue
+            meas = _measured(noisy, truth, t, int(deg), float(bw), dtype)[b]
+            if meas > 1 / 7:
+                assert abs(pred - meas) < 0.1, (b, deg, bw / STEP, pred, meas)
+                checked += 1
+            else:
+                assert pred < 0.25, (b, deg, bw / STEP, pred, meas)
+    assert checked >= 6
+    # the choice applied: both blocks smoothed, the RPE well down
+    assert c.rotation.smoothed and c.translation.smoothed, str(c)
+    out = np.asarray(dqjax.smooth(noisy.astype(dtype), timestamps=t), np.float64)
+    i = np.arange(n - 1)
+    (a0, t0), (a1, t1) = rpe_oracle(noisy, truth, i, i + 1), rpe_oracle(out, truth, i, i + 1)
+    assert a1 < 0.25 * a0 and t1 < 0.25 * t0
+
+
+def test_exact_motion_is_left_alone_and_noise_is_smoothed(dtype):
+    """A screw motion sampled exactly has no noise: both blocks are left as they are (the
+    output is the input). Strong white noise on a slow motion: both are smoothed, the error
+    drops, and the choice is a Loess that reproduces the output."""
+    n = 120
+    Q = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
+    Q = Q.astype(dtype)
+    t = np.arange(n) * STEP
+    c = filters.Auto().choose(Q, t)
+    assert not c.rotation.smoothed and not c.translation.smoothed, str(c)
+    np.testing.assert_array_equal(np.asarray(dqjax.smooth(Q, timestamps=t)), Q)
+    rng = np.random.default_rng(7)
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = np.asarray(dq.mul(truth, dq.exp(0.03 * rng.normal(size=(n, 6))))).astype(dtype)
+    c = filters.Auto().choose(noisy, t)
+    assert c.rotation.smoothed and c.translation.smoothed, str(c)
+    assert "smoothed, degree" in str(c) and "predicted one-frame RPE" in str(c)
+    out = dqjax.smooth(noisy, timestamps=t)
+    e0, e1 = metrics.rmse(noisy, truth), metrics.rmse(out, truth)
+    assert float(e1.rotation) < 0.6 * float(e0.rotation)
+    assert float(e1.translation) < 0.6 * float(e0.translation)
+    again = dqjax.smooth(noisy, c.filter, timestamps=t)
+    tol = 1e-5 if dtype == np.float32 else 1e-9
+    np.testing.assert_allclose(np.asarray(again), np.asarray(out), atol=tol)
+    with pytest.raises(ValueError, match="cannot run inside jit"):
+        jax.jit(lambda q: dqjax.smooth(q))(noisy)
+
+
+def test_sparse_irregular_samples_are_left_alone(dtype):
+    """Keyframes 0.1-2.1 s apart (steps that are no whole number of the median step): the
+    data cannot support a fit, whatever the noise; the output is the input."""
+    rng = np.random.default_rng(4)
+    n = 190
+    t = np.concatenate([[0.0], np.cumsum(rng.choice(np.arange(2, 43) * 0.05, n - 1))])
+    truth = curved(rng, n, noise=0.0, speed=0.05)
+    noisy = _noisy(rng, truth, False).astype(dtype)
+    c = filters.Auto().choose(noisy, t)
+    for blk in (c.rotation, c.translation):
+        assert not blk.smoothed and "too few evenly spaced samples" in blk.reason, str(c)
+    np.testing.assert_array_equal(np.asarray(dqjax.smooth(noisy, timestamps=t)), noisy)
+
+
+def test_dropped_samples_keep_the_grid(dtype):
+    """A 20 Hz stream with 30 % of its samples dropped is a grid with missing samples: the
+    choice still smooths both blocks, and the one-frame RPE of what is left drops."""
+    rng = np.random.default_rng(5)
+    n = 1500
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = _noisy(rng, truth, False)
+    t = np.arange(n) * STEP
+    keep = np.sort(rng.choice(n, int(0.7 * n), replace=False))
+    Q, T = noisy[keep].astype(dtype), t[keep]
+    c = filters.Auto().choose(Q, T)
+    assert c.rotation.smoothed and c.translation.smoothed, str(c)
+    out = np.asarray(dqjax.smooth(Q, timestamps=T), np.float64)
+    i = np.arange(len(keep) - 1)
+    (a0, t0) = rpe_oracle(noisy[keep], truth[keep], i, i + 1)
+    (a1, t1) = rpe_oracle(out, truth[keep], i, i + 1)
+    assert a1 < 0.3 * a0 and t1 < 0.3 * t0
+
+
+def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
+    """Trajectories of a batch, with their own time steps: the same choices and output as
+    each alone (one an exact motion, left as it is)."""
+    rng = np.random.default_rng(11)
+    n = 150
+    t = np.arange(n) * STEP
+    exact = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
+    Qs = [_noisy(rng, curved(rng, n, noise=0.0, speed=0.01), k == 1) for k in range(3)] + [exact]
+    Qs = [q.astype(dtype) for q in Qs]
+    ts = [t, 2 * t, 0.5 * t, t]
+    alone = [filters.Auto().choose_and_smooth(q, s) for q, s in zip(Qs, ts, strict=True)]
+    out, choices = filters.Auto().choose_and_smooth(np.stack(Qs), np.stack(ts))
+    assert [str(c) for c in choices] == [str(c) for _, c in alone]
+    assert not choices[3].translation.smoothed and choices[0].translation.smoothed
+    for b, (o, _) in enumerate(alone):
+        np.testing.assert_array_equal(np.asarray(out[b]), np.asarray(o))
+
+
+def test_rotation_needs_the_stronger_evidence(dtype):
+    """A fast-turning rotation under a little noise: smoothing is predicted to keep more
+    than half of its one-frame error, so the default leaves it (rotation needs a predicted
+    gain of a half) and a lower ``gain`` smooths it."""
+    rng = np.random.default_rng(8)
+    n = 1500
+    truth = curved(rng, n, noise=0.0, speed=0.2)
+    e = rng.normal(size=(n, 6)) * np.array([0.002] * 3 + [0.01] * 3)
+    noisy = np.asarray(dq.mul(truth, dq.exp(e))).astype(dtype)
+    t = np.arange(n) * STEP
+    c = filters.Auto().choose(noisy, t)
+    best = float(np.nanmin(c.rotation.scores))
+    assert 0.5 < best < 0.95, str(c)
+    assert not c.rotation.smoothed and c.translation.smoothed, str(c)
+    c2 = filters.Auto(gain=(0.0, 0.01)).choose(noisy, t)
+    assert c2.rotation.smoothed, str(c2)
+
+
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(halfwidths=(1.0, 2.0)), "halfwidths must be increasing numbers above 1"),
+        (dict(halfwidths=(3.0, 2.0)), "halfwidths must be increasing"),
+        (dict(degrees=(2, 2)), "degrees must be distinct"),
+        (dict(degrees=(3,)), "degree"),
+        (dict(gain=(1.0, 0.0)), "gain must be within"),
+    ],
+)
+def test_bad_settings_are_refused(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        filters.Auto(**kw)
+
+
+def test_too_few_poses_are_refused():
+    Q = np.asarray(dq.exp(np.zeros((6, 6))))
+    with pytest.raises(ValueError, match="too few to choose"):
+        filters.Auto().choose(Q, np.arange(6) * STEP)
