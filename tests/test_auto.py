@@ -189,3 +189,29 @@ def test_too_few_poses_are_refused():
     Q = np.asarray(dq.exp(np.zeros((6, 6))))
     with pytest.raises(ValueError, match="too few to choose"):
         filters.Auto().choose(Q, np.arange(6) * STEP)
+
+
+@pytest.mark.parametrize("h, degree", [(4.0, 1), (6.0, 2)])
+def test_leave_one_out_fit_with_missing_samples_is_weighted_least_squares(dtype, h, degree):
+    """The white-noise branch's leave-one-out fit of gridded poses with missing samples,
+    against weighted least squares written as a plain loop."""
+    from dqjax.filters import risk
+
+    rng = np.random.default_rng(0)
+    size = 60
+    X = rng.normal(size=(size, 3)).astype(dtype).astype(np.float64)
+    M = (rng.uniform(size=size) > 0.3).astype(np.float64)
+    fit, good = risk._local_fit(X, M, h, degree)
+    J = int(np.ceil(h)) - 1
+    checked = 0
+    for i in range(size):
+        js = [j for j in range(-J, J + 1) if j and 0 <= i + j < size and M[i + j] > 0]
+        if len(js) <= degree + 1:
+            continue
+        w = np.sqrt([(1 - abs(j / h) ** 3) ** 3 for j in js])
+        A = np.stack([np.asarray(js, np.float64) ** p for p in range(degree + 1)], 1)
+        beta = np.linalg.lstsq(A * w[:, None], X[[i + j for j in js]] * w[:, None], rcond=None)[0]
+        assert good[i]
+        np.testing.assert_allclose(fit[i], beta[0], atol=1e-9)
+        checked += 1
+    assert checked > size // 2

@@ -1,8 +1,8 @@
 """The filters: one pytree class per method, each owning its settings (static, a ``jit``
 cache key), its learnable leaves and their validation.
 
-- :class:`Auto` (the default): the data-only choice of each block's bandwidth for
-  :class:`Loess` (leave-one-out cross-validation, a block left alone without evidence);
+- :class:`Auto` (the default): the data-only choice of each block's :class:`Loess` (the
+  least predicted relative pose error, a block left alone without evidence of a gain);
 - :class:`Loess`: robust local regression against time;
 - :class:`PCA`, :class:`WPCA`, :class:`IRLS`: the paper's principal-line filters;
 - :class:`Kalman`: the paper's constant-velocity baseline.

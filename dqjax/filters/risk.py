@@ -81,12 +81,14 @@ _EXTRA = 6  # lags of Gamma_u beyond L + 1 in the noise fit
 
 
 class Grid(NamedTuple):
-    """Where the increments lie on the even grid: ``pos`` ``(N - 1,)`` each increment's grid
-    index, ``ok`` ``(N - 1,)`` whether it spans exactly one step, ``size`` the grid's
-    length."""
+    """Where the samples lie on the even grid: ``pos`` ``(N - 1,)`` each increment's grid
+    index (that of the sample it starts from), ``ok`` ``(N - 1,)`` whether it spans exactly
+    one step, ``on`` ``(N - 1,)`` whether it spans a whole number of steps (else the grid
+    breaks there), ``size`` the grid's length (the last sample's index plus one)."""
 
     pos: np.ndarray
     ok: np.ndarray
+    on: np.ndarray
     size: int
 
 
@@ -95,15 +97,28 @@ def grid(t: np.ndarray | None, n: int, reach: int) -> Grid:
     step of ``m`` median steps (within :data:`STEP_TOL`) advances it by ``m``; any other
     breaks it by more than ``reach`` lags."""
     if t is None:
-        return Grid(np.arange(n - 1), np.ones(n - 1, bool), n - 1)
+        return Grid(np.arange(n - 1), np.ones(n - 1, bool), np.ones(n - 1, bool), n)
     dt = np.diff(np.asarray(t, np.float64))
     pos_dt = dt[dt > 0]
     step = float(np.median(pos_dt)) if pos_dt.size else 1.0
     m = np.rint(dt / step)
     on = (m >= 1) & (np.abs(dt / step - m) <= STEP_TOL)
     adv = np.where(on, m, reach + 2).astype(np.int64)
-    pos = np.concatenate([[0], np.cumsum(adv[:-1])])
-    return Grid(pos, on & (m == 1), int(pos[-1]) + 1 if n > 1 else 0)
+    pos = np.concatenate([[0], np.cumsum(adv)])
+    return Grid(pos[:-1], on & (m == 1), on, int(pos[-1]) + 1)
+
+
+def _levels(d: np.ndarray, g: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """The poses rebuilt on the grid from all their increments ``d`` ``(N - 1, c)`` (a step
+    of several grid steps too; each stretch between breaks from its own origin), ``(size,
+    c)``, and the mask of the grid points that hold a sample."""
+    x = np.concatenate([np.zeros((1, d.shape[1])), np.cumsum(np.where(g.on[:, None], d, 0), 0)])
+    start = np.concatenate([[0], np.flatnonzero(~g.on) + 1])  # first sample of each stretch
+    x -= np.repeat(x[start], np.diff(np.concatenate([start, [len(x)]])), axis=0)
+    pos = np.concatenate([g.pos, [g.size - 1]])
+    X, M = np.zeros((g.size, d.shape[1])), np.zeros(g.size)
+    X[pos], M[pos] = x, 1.0
+    return X, M
 
 
 def _on_grid(x: np.ndarray, g: Grid) -> tuple[np.ndarray, np.ndarray]:
@@ -197,42 +212,51 @@ class Evidence(NamedTuple):
     reason: str
 
 
-def _level_cv(X: np.ndarray, M: np.ndarray, ks: list) -> np.ndarray:
-    """Each candidate's leave-one-out prediction error of the poses, ``(K,)``: the poses
-    ``x`` rebuilt from the gridded increments, ``|(k * x - x) / (1 - k_0)|^2`` at each pose
-    whose window is complete (a linear smoother's leave-one-out residual), the mean with the
-    largest :data:`TRIM` fraction left out (``nan`` where too few windows are complete, or
-    the kernel is the identity)."""
-    x = np.concatenate([np.zeros((1, X.shape[1])), np.cumsum(X, 0)])  # pose before each
-    have = np.concatenate([[0.0], np.cumsum(M)])
+def _local_fit(
+    X: np.ndarray, M: np.ndarray, h: float, degree: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The leave-one-out local polynomial fit ``(size, c)`` of the gridded poses ``X`` (mask
+    ``M``) at every grid point: degree ``degree``, the tricube weight of half-width ``h``
+    grid steps, the point itself left out and missing points given no weight; and where it
+    is defined (more points than coefficients, a well-posed design)."""
+    J = max(1, int(math.ceil(h)) - 1)
+    j = np.arange(-J, J + 1, dtype=np.float64)
+    w = np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
+    w[J] = 0.0
+    conv = lambda a, p: np.convolve(a, (w * j**p)[::-1], "same")  # sum_j w_j j^p a_{i+j}
+    P = degree + 1
+    S = np.stack([conv(M, p) for p in range(2 * degree + 1)], -1)  # (size, 2 degree + 1)
+    A = np.stack([np.stack([S[:, p + q] for q in range(P)], -1) for p in range(P)], -2)
+    T = np.stack([np.stack([conv(M * X[:, c], p) for c in range(X.shape[1])], -1)
+                  for p in range(P)], -2)  # fmt: skip
+    count = np.convolve(M, (w > 0).astype(np.float64), "same")
+    det = np.linalg.det(A)
+    scale = np.prod(np.stack([A[:, p, p] for p in range(P)], -1), -1)
+    good = (count > P) & (np.abs(det) > 1e-9 * np.maximum(scale, 1e-300))
+    A[~good] = np.eye(P)
+    beta = np.linalg.solve(A, T)  # (size, P, c)
+    return beta[:, 0], good
 
-    def loo(k: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        J = len(k) // 2
-        n = len(x) - 2 * J
-        full = (have[2 * J : 2 * J + n] - have[:n]) == 2 * J  # increments i - J .. i + J - 1
-        fit = sum(k[j] * x[j : j + n] for j in range(2 * J + 1))
-        return (fit - x[J : J + n]) / (1 - k[J]), full
 
-    # outlying poses (a pilot's leave-one-out residual past the robust fit's cut-off) are
-    # replaced by the pilot's prediction, as the robust fit gives them no weight
-    pilot = kernel(8.0, 2)
-    J0 = len(pilot) // 2
-    if len(x) > 2 * J0:
-        r, full = loo(pilot, x)
-        e = np.linalg.norm(r, axis=1)
-        far = full & (e > BISQUARE_C * np.median(e[full])) if full.any() else full
-        x = x.copy()
-        x[J0 : J0 + len(r)][far] += r[far]
-    out = np.full(len(ks), np.nan)
-    for i, k in enumerate(ks):
-        J = len(k) // 2
-        if len(x) <= 2 * J or 1 - k[J] < 1e-9:
-            continue
-        r, full = loo(k, x)
-        if full.sum() < MIN_PAIRS:
-            continue
-        e2 = np.sum(r**2, axis=1)[full]
-        out[i] = float(np.sort(e2)[: max(2, int(math.ceil((1 - TRIM) * len(e2))))].mean())
+def _level_cv(X: np.ndarray, M: np.ndarray, cands: list[tuple[int, float]]) -> np.ndarray:
+    """Each candidate's leave-one-out prediction error of the poses ``(K,)``: the mean
+    squared residual of :func:`_local_fit` at each sample, its largest :data:`TRIM` fraction
+    left out (``nan`` where fewer than :data:`MIN_PAIRS` samples are predicted). Outlying
+    poses (the residual of a pilot, degree 2 and 8 steps, past the robust fit's cut-off) are
+    first replaced by the pilot's prediction, as the robust fit gives them no weight."""
+    fit, good = _local_fit(X, M, 8.0, 2)
+    have = (M > 0) & good
+    if have.any():
+        e = np.linalg.norm(fit - X, axis=1)
+        far = have & (e > BISQUARE_C * np.median(e[have]))
+        X = np.where(far[:, None], fit, X)
+    out = np.full(len(cands), np.nan)
+    for i, (deg, h) in enumerate(cands):
+        fit, good = _local_fit(X, M, h, deg)
+        have = (M > 0) & good
+        if have.sum() >= MIN_PAIRS:
+            e2 = np.sort(np.sum((fit - X)[have] ** 2, axis=1))
+            out[i] = float(e2[: max(2, int(math.ceil((1 - TRIM) * len(e2))))].mean())
     return out
 
 
@@ -319,4 +343,5 @@ def evidence(
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
     white = lag1 < -0.25 and zero < 0.5
-    return Evidence(cands, ratios, se, white, _level_cv(X, M, ks) if white else nan, noise, "")
+    level = _level_cv(*_levels(d, g), cands) if white else nan
+    return Evidence(cands, ratios, se, white, level, noise, "")
