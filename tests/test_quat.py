@@ -147,3 +147,25 @@ def test_log_gradients_finite_at_special_points(dtype):
 def test_bad_shape_names_the_problem():
     with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
         quat.mul(jnp.ones(3), jnp.ones(4))
+
+
+def test_rotation_vector_of_numpy_and_jax_quaternions_matches_scipy(dtype):
+    """``algebra.rotation_vector`` (the default filter's increments, on NumPy) against
+    scipy's rotation vector, for either sign of the quaternion, the identity and 180
+    degrees; JAX input gives the same."""
+    from dqjax.geometry import algebra
+
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.concatenate([q, -q[:5], [[1.0, 0, 0, 0], [0.0, 0, 0, 1], [-1.0, 0, 0, 0]]])
+    q = q.astype(dtype)
+    ref = Rotation.from_quat(np.asarray(q, np.float64)[:, [1, 2, 3, 0]]).as_rotvec()
+    got = algebra.rotation_vector(q)
+    assert got.dtype == dtype
+    # 180 degrees: either direction of the axis is the rotation
+    flip = np.isclose(np.linalg.norm(ref, axis=1), np.pi)
+    got_ = np.where(flip[:, None] & (np.sum(got * ref, axis=1) < 0)[:, None], -got, got)
+    np.testing.assert_allclose(got_, ref, atol=tol(dtype, 10.0))
+    np.testing.assert_allclose(np.asarray(algebra.rotation_vector(jnp.asarray(q))), got,
+                               atol=tol(dtype))  # fmt: skip

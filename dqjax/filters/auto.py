@@ -50,7 +50,8 @@ from jaxtyping import Array, ArrayLike
 from ..checks import is_concrete
 from ..engine import compiled, sharded
 from ..engine.data import prepare
-from ..geometry import dualquat, quat
+from ..geometry import algebra, dualquat
+from ..geometry.components import stack, unstack
 from . import choice as choices
 from . import risk
 from .base import Filter
@@ -64,20 +65,19 @@ HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
 
 
-def _increments(Q: Array) -> tuple[Array, Array, Array]:
-    """The increments ``(N - 1, 3)`` of poses ``Q`` ``(N, 8)``: the rotation vector of
-    ``r_i^-1 r_{i+1}`` (radians), the step of the position, and that step in the frame of
-    pose ``i`` (constant along a screw motion, as the rotation vector is)."""
-    r = Q[:, :4]
-    w = 2 * quat.log(quat.mul(quat.conj(r[:-1]), r[1:]))
-    p = dualquat.translation(Q)
-    step = p[1:] - p[:-1]
-    return w, step, quat.rotate(quat.conj(r[:-1]), step)
-
-
-def _batch_increments(Q: Array) -> tuple[Array, Array, Array]:
-    """:func:`_increments` of each trajectory of ``Q`` ``(B, N, 8)``."""
-    return jax.vmap(_increments)(Q)
+def _increments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The increments ``(..., N - 1, 3)`` of poses ``Q`` ``(..., N, 8)`` (NumPy): the
+    rotation vector of ``r_i^-1 r_{i+1}`` (radians), the step of the position, and that
+    step in the frame of pose ``i`` (constant along a screw motion, as the rotation vector
+    is)."""
+    c = unstack(Q)
+    r0, r1 = tuple(x[..., :-1] for x in c[:4]), tuple(x[..., 1:] for x in c[:4])
+    w = algebra.rotation_vector(stack(algebra.qmul_c(algebra.qconj_c(r0), r1)))
+    p = stack(algebra.translation_c(c))
+    step = p[..., 1:, :] - p[..., :-1, :]
+    zero = np.zeros_like(step[..., 0])
+    body = algebra.qmul_c(algebra.qmul_c(algebra.qconj_c(r0), (zero, *unstack(step))), r0)
+    return w, step, stack(body[1:])
 
 
 def _assemble(rot: Array, trans: Array) -> Array:
@@ -163,7 +163,7 @@ class Auto(Filter):
             raise ValueError(f"Auto: N = {n} poses are too few to choose a filter (need 7)")
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
-        incs = jax.device_get(compiled.jit(_batch_increments)(Qf))
+        incs = _increments(np.asarray(jax.device_get(Qf), np.float64))
         eps = float(jnp.finfo(Q.dtype).eps)
         out = []
         for b in range(Qf.shape[0]):

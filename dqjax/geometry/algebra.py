@@ -106,6 +106,17 @@ def rotation_angle(d: Any) -> Any:
     return xp.where(zero, xp.zeros_like(n), 2 * xp.atan2(n, xp.abs(d[..., 0])))
 
 
+def rotation_vector(d: Any) -> Any:
+    """The rotation vector (axis times angle, radians, angle in ``[0, pi]``) of quaternions
+    ``d`` ``(..., 4)``: twice the shortest logarithm (:func:`dqjax.quat.log` without its
+    gradient series)."""
+    xp = namespace(d)
+    _, n, zero = safe_norm(d[..., 1:])
+    sign = xp.where(d[..., 0] < 0, -xp.ones_like(n), xp.ones_like(n))
+    k = xp.where(zero, 2 * xp.ones_like(n), 2 * xp.atan2(n, xp.abs(d[..., 0])) / n) * sign
+    return d[..., 1:] * k[..., None]
+
+
 def distance(P: Any, Q: Any) -> tuple[Any, Any]:
     """``(angle, dist)`` of poses ``(..., 8)``: the rotation angle between them (radians,
     ``[0, pi]``) and the distance between their translations (length unit)."""
