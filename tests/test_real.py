@@ -1,5 +1,6 @@
-"""Issue 10: per-block settings, the data-only choice (Auto), tuning on trajectories with
-their own timestamps (time matching, RPE/ATE losses), filters in JSON, the tune command."""
+"""Issue 10: per-block settings, tuning on trajectories with their own timestamps (time
+matching, RPE/ATE losses), filters in JSON, the tune command. The data-only choice (Auto)
+is tested in ``tests/test_auto.py``."""
 
 from __future__ import annotations
 
