@@ -8,6 +8,10 @@ that pick the format (given, or guessed from the file and reported in ``PoseFile
 | ``euroc`` | :mod:`.euroc` | ``t_ns, px, py, pz, qw, qx, qy, qz[, ...]`` | integer nanoseconds |
 | ``csv`` | :mod:`.table` | columns named by the header | a ``t``/``time`` column, optional |
 
+Robot recordings (ROS 1 bags, ROS 2 bags, MCAP files; the ``ros`` extra): :func:`read_bag`
+reads one topic's poses (``format="bag"``, the stamps in integer nanoseconds) with their
+frames and covariance, and :func:`topics` lists a recording (:mod:`.ros`).
+
 Readers return a :class:`PoseFile`: ``t`` (seconds, float64, or ``None``), ``Q`` ``(N, 8)``
 (signs made continuous), ``format``, the ``stamps`` as written and the input's decimal
 places, which the writers keep (``like=``). A malformed file raises :class:`FormatError`
@@ -24,6 +28,7 @@ import numpy as np
 from .common import Digits, FormatError, PoseFile, atomic_write
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, write_kitti
+from .ros import BagPoses, read_bag, topics
 from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
 
@@ -45,6 +50,9 @@ __all__ = [
     "read_csv",
     "write_csv",
     "atomic_write",
+    "BagPoses",
+    "read_bag",
+    "topics",
 ]
 
 FORMATS = ("tum", "kitti", "euroc", "csv")

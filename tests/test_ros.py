@@ -1,0 +1,299 @@
+"""Robot recordings (issue 28, the reading part): bags the tests write themselves with
+``rosbags``' writers (ROS 1, ROS 2 SQLite3, ROS 2 MCAP) from known poses, read back exactly;
+the ``/tf`` chain against the transforms composed by hand; the errors; the real recordings
+in ``../shared/data/ros`` when they are there."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dqjax import io
+from dqjax.tools.io import ros
+from tests.data import DATA, WHERE
+
+pytest.importorskip("rosbags")
+from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin  # noqa: E402
+from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+N = 40
+STORAGES = ["ros1", "sqlite3", "mcap"]
+
+
+def _poses(rng, n=N):
+    """Known poses: stamps (integer ns, one not on a whole microsecond), rotations (wxyz),
+    translations, covariances."""
+    ns = 1_700_000_000_000_000_000 + np.cumsum(rng.integers(30_000_000, 40_000_000, n))
+    ns[3] += 7  # nanoseconds survive
+    r = Rotation.random(n, random_state=rng.integers(1 << 30)).as_quat()[:, [3, 0, 1, 2]]
+    t = rng.normal(size=(n, 3)) * 10
+    cov = rng.normal(size=(n, 6, 6))
+    return ns.astype(np.int64), r, t, cov
+
+
+class _Msgs:
+    """Messages of one type store."""
+
+    def __init__(self, store: str):
+        self.ts = get_typestore(Stores.ROS1_NOETIC if store == "ros1" else Stores.ROS2_HUMBLE)
+        self.T = self.ts.types
+        self.ros1 = store == "ros1"
+
+    def header(self, ns, frame):
+        stamp = self.T["builtin_interfaces/msg/Time"](sec=int(ns // 10**9), nanosec=int(ns % 10**9))
+        if self.ros1:
+            return self.T["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=frame)
+        return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
+
+    def pose(self, r, t):
+        P, Q = self.T["geometry_msgs/msg/Point"], self.T["geometry_msgs/msg/Quaternion"]
+        return self.T["geometry_msgs/msg/Pose"](
+            position=P(x=t[0], y=t[1], z=t[2]), orientation=Q(w=r[0], x=r[1], y=r[2], z=r[3])
+        )
+
+    def transform(self, r, t):
+        V, Q = self.T["geometry_msgs/msg/Vector3"], self.T["geometry_msgs/msg/Quaternion"]
+        return self.T["geometry_msgs/msg/Transform"](
+            translation=V(x=t[0], y=t[1], z=t[2]), rotation=Q(w=r[0], x=r[1], y=r[2], z=r[3])
+        )
+
+    def make(self, kind, ns, r, t, cov):
+        T, h = self.T, self.header(ns, "map")
+        if kind == "PoseStamped":
+            return T["geometry_msgs/msg/PoseStamped"](header=h, pose=self.pose(r, t))
+        if kind == "PoseWithCovarianceStamped":
+            pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=self.pose(r, t),
+                                                           covariance=cov.ravel())  # fmt: skip
+            return T["geometry_msgs/msg/PoseWithCovarianceStamped"](header=h, pose=pc)
+        if kind == "TransformStamped":
+            return T["geometry_msgs/msg/TransformStamped"](
+                header=h, child_frame_id="base", transform=self.transform(r, t)
+            )
+        if kind == "Odometry":
+            pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=self.pose(r, t),
+                                                           covariance=cov.ravel())  # fmt: skip
+            V = T["geometry_msgs/msg/Vector3"]
+            tw = T["geometry_msgs/msg/Twist"](linear=V(x=0.0, y=0.0, z=0.0),
+                                              angular=V(x=0.0, y=0.0, z=0.0))  # fmt: skip
+            twc = T["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=np.zeros(36))
+            return T["nav_msgs/msg/Odometry"](header=h, child_frame_id="base", pose=pc, twist=twc)
+        raise AssertionError(kind)
+
+    def serialize(self, msg, msgtype):
+        if self.ros1:
+            return self.ts.serialize_ros1(msg, msgtype)
+        return self.ts.serialize_cdr(msg, msgtype)
+
+
+def _write(path: Path, store: str, topics: dict):
+    """A bag at ``path`` with ``topics``: ``{name: (msgtype, [(record_ns, msg), ...])}``."""
+    m = _Msgs(store)
+    if store == "ros1":
+        w = Writer1(path)
+    else:
+        plugin = StoragePlugin.MCAP if store == "mcap" else StoragePlugin.SQLITE3
+        w = Writer2(path, version=9, storage_plugin=plugin)
+    with w:
+        for name, (msgtype, msgs) in topics.items():
+            c = w.add_connection(name, msgtype, typestore=m.ts)
+            for rec, msg in msgs:
+                w.write(c, int(rec), m.serialize(msg, msgtype))
+    return path
+
+
+KINDS = {
+    "PoseStamped": "geometry_msgs/msg/PoseStamped",
+    "PoseWithCovarianceStamped": "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "TransformStamped": "geometry_msgs/msg/TransformStamped",
+    "Odometry": "nav_msgs/msg/Odometry",
+}
+
+
+@pytest.mark.parametrize("store", STORAGES)
+def test_every_pose_type_reads_back_exactly(tmp_path, store):
+    """Each message type written to each storage and read back: stamps exact in
+    nanoseconds (header stamps, or the recording times), poses within float64 rounding of
+    the same poses from rotations and translations, frames and covariance kept."""
+    rng = np.random.default_rng(1)
+    ns, r, t, cov = _poses(rng)
+    m = _Msgs(store)
+    rec = ns + 5_000  # recording times: after the stamps
+    topics = {f"/{k.lower()}": (mt, [(rec[i], m.make(k, ns[i], r[i], t[i], cov[i]))
+                                    for i in range(N)]) for k, mt in KINDS.items()}  # fmt: skip
+    path = _write(tmp_path / ("run.bag" if store == "ros1" else "run"), store, topics)
+    want = io.common.dq_from_rt(r, t)
+    for k, mt in KINDS.items():
+        b = ros.read_bag(path, f"/{k.lower()}")
+        assert b.msgtype == mt and b.frame_id == "map"
+        assert b.child_frame_id == ("base" if k in ("TransformStamped", "Odometry") else "")
+        assert b.poses.stamps == tuple(str(x) for x in ns)
+        np.testing.assert_array_equal(b.poses.t, ns.astype(np.float64) / 1e9)
+        np.testing.assert_allclose(b.poses.Q, want, atol=1e-12)
+        if k in ("PoseWithCovarianceStamped", "Odometry"):
+            np.testing.assert_array_equal(b.covariance, cov)
+        else:
+            assert b.covariance is None
+        again = ros.read_bag(path, f"/{k.lower()}", stamps="recorded")
+        assert again.poses.stamps == tuple(str(x) for x in rec)
+    names = [x.name for x in ros.topics(path)[0]]
+    assert names == sorted(f"/{k.lower()}" for k in KINDS)
+    if store == "mcap":  # the storage file itself, as a standalone MCAP file
+        (mcap,) = path.glob("*.mcap")
+        np.testing.assert_array_equal(ros.read_bag(mcap, "/posestamped").poses.Q,
+                                      ros.read_bag(path, "/posestamped").poses.Q)  # fmt: skip
+
+
+@pytest.mark.parametrize("store", ["sqlite3", "mcap"])
+def test_path_message_and_tf_chain(tmp_path, store):
+    """``nav_msgs/Path``: the poses of the last message (or a chosen one). ``/tf:A.C``: the
+    chain ``A -> B`` (dynamic, on ``/tf``) then ``B -> C`` (``/tf_static``), and its reverse,
+    against the 4x4 matrices composed by hand."""
+    rng = np.random.default_rng(2)
+    ns, r, t, cov = _poses(rng)
+    m = _Msgs(store)
+    T = m.T
+
+    def path_msg(k, sl):
+        ps = [T["geometry_msgs/msg/PoseStamped"](header=m.header(ns[i], "map"),
+                                                 pose=m.pose(r[i], t[i])) for i in sl]  # fmt: skip
+        return T["nav_msgs/msg/Path"](header=m.header(ns[k], "map"), poses=ps)
+
+    def tf(i, parent, child, rr, tt):
+        tr = T["geometry_msgs/msg/TransformStamped"](header=m.header(ns[i], parent),
+                                                     child_frame_id=child,
+                                                     transform=m.transform(rr, tt))  # fmt: skip
+        return T["tf2_msgs/msg/TFMessage"](transforms=[tr])
+
+    rs, ts_ = np.array([0.9, 0.1, -0.3, 0.2]), np.array([0.1, 0.0, 0.25])
+    rs = rs / np.linalg.norm(rs)
+    topics = {
+        "/path": (
+            "nav_msgs/msg/Path",
+            [(ns[5], path_msg(5, range(5))), (ns[9], path_msg(9, range(3, 10)))],
+        ),  # fmt: skip
+        "/tf": (
+            "tf2_msgs/msg/TFMessage",
+            [(ns[i], tf(i, "odom", "foot", r[i], t[i])) for i in range(N)],
+        ),  # fmt: skip
+        "/tf_static": ("tf2_msgs/msg/TFMessage", [(ns[0], tf(0, "foot", "base", rs, ts_))]),
+    }
+    path = _write(tmp_path / ("run.bag" if store == "ros1" else "run"), store, topics)
+    last = ros.read_bag(path, "/path")
+    np.testing.assert_allclose(last.poses.Q, io.common.dq_from_rt(r[3:10], t[3:10]), atol=1e-12)
+    first = ros.read_bag(path, "/path", message=0)
+    np.testing.assert_allclose(first.poses.Q, io.common.dq_from_rt(r[:5], t[:5]), atol=1e-12)
+
+    def mat(rr, tt):
+        M = np.eye(4)
+        M[:3, :3] = Rotation.from_quat(np.asarray(rr)[[1, 2, 3, 0]]).as_matrix()
+        M[:3, 3] = tt
+        return M
+
+    chain = ros.read_bag(path, "/tf:odom.base")
+    assert chain.poses.stamps == tuple(str(x) for x in ns)
+    want = np.stack([mat(r[i], t[i]) @ mat(rs, ts_) for i in range(N)])
+    got = np.stack([_mat(q) for q in chain.poses.Q])
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    back = ros.read_bag(path, "/tf:base.odom")
+    got = np.stack([_mat(q) for q in back.poses.Q])
+    np.testing.assert_allclose(got, np.linalg.inv(want), atol=1e-12)
+    assert [x for x in ros.topics(path)[1] if x[0] == "foot"] == [("foot", "base", True)]
+
+
+def _mat(Q):
+    """4x4 of one pose ``(8,)`` (scipy)."""
+    r, tr = io.common.rt_from_dq(Q[None])
+    M = np.eye(4)
+    M[:3, :3] = Rotation.from_quat(r[0][[1, 2, 3, 0]]).as_matrix()
+    M[:3, 3] = tr[0]
+    return M
+
+
+def test_bad_input_names_the_problem(tmp_path):
+    """Unknown topic: the topics there are; an unsupported type: the supported ones; a
+    broken chain: the frames found; decreasing stamps: the message; a corrupt or missing
+    bag: one clear error."""
+    rng = np.random.default_rng(3)
+    ns, r, t, cov = _poses(rng, 10)
+    m = _Msgs("sqlite3")
+    S = m.T["std_msgs/msg/String"]
+    order = [0, 1, 2, 4, 3, 5, 6, 7, 8, 9]
+    topics = {
+        "/pose": ("geometry_msgs/msg/PoseStamped",
+                  [(ns[k], m.make("PoseStamped", ns[i], r[i], t[i], cov[i]))
+                   for k, i in enumerate(order)]),
+        "/chat": ("std_msgs/msg/String", [(ns[0], S(data="hi"))]),
+    }  # fmt: skip
+    path = _write(tmp_path / "run", "sqlite3", topics)
+    with pytest.raises(ValueError, match=r"no topic '/odom'; the topics are: /chat, /pose"):
+        ros.read_bag(path, "/odom")
+    with pytest.raises(ValueError, match=r"std_msgs/msg/String.*supported: geometry_msgs"):
+        ros.read_bag(path, "/chat")
+    with pytest.raises(ValueError, match=r"no /tf chain from 'a' to 'b'; the frames are: $"):
+        ros.read_bag(path, "/tf:a.b")
+    with pytest.raises(io.FormatError, match=r"/pose message 4: timestamp .* before"):
+        ros.read_bag(path, "/pose")
+    with pytest.raises(ValueError, match="stamps must be"):
+        ros.read_bag(path, "/pose", stamps="wall")
+    bad = tmp_path / "broken.bag"
+    bad.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 50)
+    with pytest.raises(io.FormatError, match="not a readable ROS bag"):
+        ros.read_bag(bad, "/pose")
+    with pytest.raises(FileNotFoundError, match="no such bag"):
+        ros.read_bag(tmp_path / "none.bag", "/pose")
+
+
+def test_real_recordings():
+    """The recordings in ``../shared/data/ros``: ``/odom`` and ``/amcl_pose`` of the
+    TurtleBot's MCAP file with their counts, frames and header stamps (decoded here by hand
+    from the raw messages); ``/tf:odom.base_link`` of the SQLite3 bag against ``odom ->
+    base_footprint`` and ``base_footprint -> base_link`` composed by hand."""
+    import os
+
+    folder = DATA / "ros"
+    if not folder.is_dir():
+        if os.environ.get("CI"):
+            raise AssertionError(f"CI needs {folder}")
+        pytest.skip(f"real-data folder {folder} not found: {WHERE}")
+    from rosbags.highlevel import AnyReader
+
+    mcap = folder / "nav2_turtlebot.mcap"
+    odom = ros.read_bag(mcap, "/odom")
+    amcl = ros.read_bag(mcap, "/amcl_pose")
+    assert len(odom.poses.Q) == 2639 and len(amcl.poses.Q) == 135
+    assert (odom.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    with AnyReader([mcap]) as rd:
+        (c,) = [c for c in rd.connections if c.topic == "/odom"]
+        first = [rd.deserialize(raw, c.msgtype) for _, _, raw in rd.messages(connections=[c])][0]
+    s = first.header.stamp
+    assert odom.poses.stamps[0] == str(s.sec * 10**9 + s.nanosec)
+    p = first.pose.pose.position
+    np.testing.assert_allclose(io.common.rt_from_dq(odom.poses.Q[:1])[1][0], [p.x, p.y, p.z],
+                               atol=1e-12)  # fmt: skip
+    bag = folder / "tf_example"
+    chain = ros.read_bag(bag, "/tf:odom.base_link")
+    links: dict = {}
+    with AnyReader([bag]) as rd:
+        for c, _, raw in rd.messages():
+            for tr in rd.deserialize(raw, c.msgtype).transforms:
+                st = tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec
+                q, v = tr.transform.rotation, tr.transform.translation
+                links.setdefault((tr.header.frame_id, tr.child_frame_id), []).append(
+                    (st, [q.x, q.y, q.z, q.w], [v.x, v.y, v.z])
+                )
+    assert set(links) == {("odom", "base_footprint"), ("base_footprint", "base_link")}
+    ((_, qs, vs),) = links[("base_footprint", "base_link")]
+    S = np.eye(4)
+    S[:3, :3], S[:3, 3] = Rotation.from_quat(qs).as_matrix(), vs
+    dyn = links[("odom", "base_footprint")]
+    assert len(chain.poses.Q) == len({x[0] for x in dyn}) == 517
+    for k, (st, q, v) in enumerate(sorted(dyn)[:50]):
+        D = np.eye(4)
+        D[:3, :3], D[:3, 3] = Rotation.from_quat(q).as_matrix(), v
+        np.testing.assert_allclose(_mat(chain.poses.Q[k]), D @ S, atol=1e-9)
+        assert chain.poses.stamps[k] == str(st)
