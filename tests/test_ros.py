@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from dqjax import io
 from dqjax.tools.io import ros
-from tests.data import DATA, WHERE
+from tests.data import data_file, needs_data
 
 pytest.importorskip("rosbags")
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
@@ -248,21 +248,15 @@ def test_bad_input_names_the_problem(tmp_path):
         ros.read_bag(tmp_path / "none.bag", "/pose")
 
 
+@needs_data
 def test_real_recordings():
     """The recordings in ``../shared/data/ros``: ``/odom`` and ``/amcl_pose`` of the
     TurtleBot's MCAP file with their counts, frames and header stamps (decoded here by hand
     from the raw messages); ``/tf:odom.base_link`` of the SQLite3 bag against ``odom ->
     base_footprint`` and ``base_footprint -> base_link`` composed by hand."""
-    import os
-
-    folder = DATA / "ros"
-    if not folder.is_dir():
-        if os.environ.get("CI"):
-            raise AssertionError(f"CI needs {folder}")
-        pytest.skip(f"real-data folder {folder} not found: {WHERE}")
     from rosbags.highlevel import AnyReader
 
-    mcap = folder / "nav2_turtlebot.mcap"
+    mcap = data_file("ros/nav2_turtlebot.mcap")
     odom = ros.read_bag(mcap, "/odom")
     amcl = ros.read_bag(mcap, "/amcl_pose")
     assert len(odom.poses.Q) == 2639 and len(amcl.poses.Q) == 135
@@ -275,7 +269,7 @@ def test_real_recordings():
     p = first.pose.pose.position
     np.testing.assert_allclose(io.common.rt_from_dq(odom.poses.Q[:1])[1][0], [p.x, p.y, p.z],
                                atol=1e-12)  # fmt: skip
-    bag = folder / "tf_example"
+    bag = data_file("ros/tf_example")
     chain = ros.read_bag(bag, "/tf:odom.base_link")
     links: dict = {}
     with AnyReader([bag]) as rd:

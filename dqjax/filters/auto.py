@@ -169,7 +169,7 @@ class Auto(Filter):
         for b in range(Qf.shape[0]):
             tb = None if tf is None else np.asarray(tf[b], np.float64)
             step = 1.0 if tb is None else float(median_step(tb))
-            g = risk.grid(tb, n, self._window())
+            g = risk.grid(tb, n, self._window(), step)
             blocks = [
                 choices.decide(
                     risk.evidence(

@@ -92,15 +92,13 @@ class Grid(NamedTuple):
     size: int
 
 
-def grid(t: np.ndarray | None, n: int, reach: int) -> Grid:
-    """The grid of ``n`` samples at times ``t`` (seconds, or ``None``: evenly sampled): a
-    step of ``m`` median steps (within :data:`STEP_TOL`) advances it by ``m``; any other
-    breaks it by more than ``reach`` lags."""
+def grid(t: np.ndarray | None, n: int, reach: int, step: float = 1.0) -> Grid:
+    """The grid of ``n`` samples at times ``t`` (seconds, or ``None``: evenly sampled) whose
+    median step is ``step`` seconds: a step of ``m`` median steps (within :data:`STEP_TOL`)
+    advances it by ``m``; any other breaks it by more than ``reach`` lags."""
     if t is None:
         return Grid(np.arange(n - 1), np.ones(n - 1, bool), np.ones(n - 1, bool), n)
     dt = np.diff(np.asarray(t, np.float64))
-    pos_dt = dt[dt > 0]
-    step = float(np.median(pos_dt)) if pos_dt.size else 1.0
     m = np.rint(dt / step)
     on = (m >= 1) & (np.abs(dt / step - m) <= STEP_TOL)
     adv = np.where(on, m, reach + 2).astype(np.int64)
@@ -144,12 +142,18 @@ def _acov(X: np.ndarray, M: np.ndarray, lags: int, parts: int) -> tuple[np.ndarr
     return S, C
 
 
+def _taps(h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The offsets ``j`` ``(2J + 1,)`` (samples) and tricube weights of half-width ``h``
+    samples (the weight is zero from ``h`` on, so ``J = ceil(h) - 1``, at least 1)."""
+    J = max(1, int(math.ceil(h)) - 1)
+    j = np.arange(-J, J + 1, dtype=np.float64)
+    return j, np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
+
+
 def kernel(h: float, degree: int) -> np.ndarray:
     """The equivalent kernel ``(2J + 1,)`` of a local polynomial of ``degree`` with the
     tricube weight of half-width ``h`` samples, at an interior sample of an even grid."""
-    J = max(1, int(math.ceil(h)) - 1)  # the tricube weight is zero from h on
-    j = np.arange(-J, J + 1, dtype=np.float64)
-    w = np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
+    j, w = _taps(h)
     X = np.stack([j**p for p in range(degree + 1)], 1)
     return np.linalg.solve(X.T @ (w[:, None] * X), (X * w[:, None]).T)[0]
 
@@ -219,9 +223,8 @@ def _local_fit(
     ``M``) at every grid point: degree ``degree``, the tricube weight of half-width ``h``
     grid steps, the point itself left out and missing points given no weight; and where it
     is defined (more points than coefficients, a well-posed design)."""
-    J = max(1, int(math.ceil(h)) - 1)
-    j = np.arange(-J, J + 1, dtype=np.float64)
-    w = np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
+    j, w = _taps(h)
+    J = len(j) // 2
     w[J] = 0.0
     conv = lambda a, p: np.convolve(a, (w * j**p)[::-1], "same")  # sum_j w_j j^p a_{i+j}
     P = degree + 1

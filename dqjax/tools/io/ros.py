@@ -104,9 +104,12 @@ def topics(path: str | os.PathLike) -> tuple[list[Topic], list[tuple[str, str, b
     """Every topic of a recording (:class:`Topic`), and the frames of its transform tree:
     ``(parent, child, static)`` for each link on ``/tf`` and ``/tf_static``."""
     with _open(path) as r:
+        times: dict[int, list[int]] = {c.id: [] for c in r.connections}
+        for c, t, _ in r.messages():  # one pass over the recording
+            times[c.id].append(t)
         out = []
         for c in sorted(r.connections, key=lambda c: c.topic):
-            ts = [t for _, t, _ in r.messages(connections=[c])]
+            ts = times[c.id]
             a, b = (ts[0] / 1e9, ts[-1] / 1e9) if ts else (float("nan"), float("nan"))
             rate = (len(ts) - 1) / (b - a) if len(ts) > 1 and b > a else float("nan")
             out.append(Topic(c.topic, _norm(c.msgtype), len(ts), a, b, rate))
@@ -219,21 +222,17 @@ def _chain(path: Any, r: Any, topic: str) -> BagPoses:
     dyn = [k for k, (e, _) in enumerate(path_) if e not in static]
     last = dyn[-1] if dyn else len(path_) - 1
     stamps = sorted({st for st, *_ in edges[path_[last][0]]})
-    poses = []
-    for st in stamps:
-        M = np.eye(4)
-        for e, forward in path_:
-            seq = edges[e]
-            if e in static:
-                item = seq[-1]
-            else:
-                before = [x for x in seq if x[0] <= st]
-                item = before[-1] if before else seq[0]
-            T = _matrix(item[1], item[2])
-            M = M @ (T if forward else np.linalg.inv(T))
-        poses.append(M)
-    P = np.stack(poses)
-    poses = _file(path, topic, stamps, _quat(P), P[:, :3, 3])
+    M = np.broadcast_to(np.eye(4), (len(stamps), 4, 4))
+    for e, forward in path_:
+        if e in static:  # its last message, at every stamp
+            seq, idx = edges[e][-1:], np.zeros(len(stamps), np.int64)
+        else:  # the latest at or before each stamp (the first where there is none)
+            seq = sorted(edges[e], key=lambda x: x[0])  # stable: record order among equals
+            k = np.searchsorted([x[0] for x in seq], stamps, side="right") - 1
+            idx = np.maximum(k, 0)
+        T = _matrices([x[1] for x in seq], [x[2] for x in seq])[idx]
+        M = M @ (T if forward else np.linalg.inv(T))
+    poses = _file(path, topic, stamps, _quat(M), M[:, :3, 3])
     return BagPoses(poses, "tf2_msgs/msg/TFMessage", parent, child, None)
 
 
@@ -256,11 +255,11 @@ def _find(edges: dict, a: str, b: str) -> list[tuple[tuple[str, str], bool]] | N
     return None
 
 
-def _matrix(r: list, t: list) -> np.ndarray:
-    """The 4x4 pose of a rotation (wxyz) and a translation."""
-    M = np.eye(4)
-    M[:3, :3] = matrix_from_quat(np.asarray(r, np.float64)[None])[0]
-    M[:3, 3] = t
+def _matrices(r: list, t: list) -> np.ndarray:
+    """The 4x4 poses ``(K, 4, 4)`` of rotations (wxyz) and translations."""
+    M = np.tile(np.eye(4), (len(r), 1, 1))
+    M[:, :3, :3] = matrix_from_quat(np.asarray(r, np.float64))
+    M[:, :3, 3] = t
     return M
 
 
