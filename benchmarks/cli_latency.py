@@ -11,6 +11,13 @@ the fastest and the slowest of ``--runs`` rounds, and each command's median over
 ``evo_ape``'s. ``smooth (warm)`` runs with a compilation cache that a first run filled;
 ``smooth (cold)`` with an empty one each time (a first run on a new machine: every kernel
 compiled, the compiler flags probed once).
+
+The bag rows (issue 28; they need rosbags, the ``ros`` extra) smooth one 10,000-pose
+trajectory (the first 10,000 poses of MH_01's ground truth, noise added) three ways, with
+the warm cache: from a TUM file to a TUM file, and from the ``/odom`` topic
+(``nav_msgs/Odometry``) of an MCAP file beside a ``/tf`` topic of as many messages, to a TUM
+file and to a new MCAP file (every message copied, the smoothed topic added). Each is
+given as its median over the TUM row's.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ PAIR = ("euroc/MH_01_easy_vio_stereo_estimate.tum", "euroc/MH_01_easy_groundtrut
 # the floors of issue 26: (command, at most this many times evo_ape's median)
 FLOORS = {"dqjax eval": 2.0, "dqjax smooth (warm)": 2.5, "dqjax smooth (cold)": 5.0}
 IMPORT_FLOOR = 0.5  # seconds that `import dqjax` may add to `import jax`
+BAG_N, BAG_FLOOR = 10_000, 1.5  # issue 28: a bag topic's smooth, at most 1.5x its TUM file's
 # `import dqjax` imports its modules on first use: this row touches every one of them
 EVERY = "import dqjax; [getattr(dqjax, name) for name in dqjax.__all__]"
 
@@ -72,7 +80,68 @@ def commands(est: str, gt: str, work: pathlib.Path) -> dict[str, tuple[list[str]
     evo = shutil.which("evo_ape")
     if evo:
         rows = {"evo_ape tum EST GT -a": ([evo, "tum", est, gt, "-a"], lambda k: base), **rows}
+    made = _bag_files(gt, work)
+    if made:
+        tum, bag = (str(x) for x in made)
+        smooth = [*_dqjax(), "smooth", "--quiet", "--force"]
+        rows["10k: TUM -> TUM"] = ([*smooth, tum, str(work / "b.tum")], lambda k: warm)
+        rows["10k: bag -> TUM"] = ([*smooth, f"{bag}:/odom", str(work / "c.tum")], lambda k: warm)
+        rows["10k: bag -> bag"] = ([*smooth, f"{bag}:/odom", str(work / "d.mcap")], lambda k: warm)
     return rows
+
+
+def _bag_files(gt: str, work: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path] | None:
+    """The 10,000-pose trajectory as a TUM file and as an MCAP file's ``/odom`` (beside
+    ``/tf``), or ``None`` without rosbags."""
+    try:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        return None
+    import numpy as np
+
+    from dqjax import io
+
+    f = io.read_tum(gt)
+    rng = np.random.default_rng(0)
+    t, (r, p) = f.t[:BAG_N], io.common.rt_from_dq(f.Q[:BAG_N])
+    p = p + rng.normal(scale=0.005, size=p.shape)
+    tum = work / "10k.tum"
+    io.write_tum(tum, t, io.common.dq_from_rt(r, p))
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    bag = work / "10k"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        odom = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        tf = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        for k, tk in enumerate(t):
+            ns = int(round(tk * 1e9))
+            h = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                frame_id="odom",
+            )
+            pt = T["geometry_msgs/msg/Point"](x=p[k, 0], y=p[k, 1], z=p[k, 2])
+            v = T["geometry_msgs/msg/Vector3"](x=p[k, 0], y=p[k, 1], z=p[k, 2])
+            q = T["geometry_msgs/msg/Quaternion"](w=r[k, 0], x=r[k, 1], y=r[k, 2], z=r[k, 3])
+            pc = T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=T["geometry_msgs/msg/Pose"](position=pt, orientation=q),
+                covariance=np.zeros(36),
+            )
+            zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+            tw = T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                covariance=np.zeros(36),
+            )
+            msg = T["nav_msgs/msg/Odometry"](header=h, child_frame_id="base", pose=pc, twist=tw)
+            w.write(odom, ns, ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+            tr = T["geometry_msgs/msg/TransformStamped"](
+                header=h,
+                child_frame_id="base",
+                transform=T["geometry_msgs/msg/Transform"](translation=v, rotation=q),
+            )
+            tfm = T["tf2_msgs/msg/TFMessage"](transforms=[tr])
+            w.write(tf, ns, ts.serialize_cdr(tfm, "tf2_msgs/msg/TFMessage"))
+    return tum, next(bag.glob("*.mcap"))
 
 
 def main() -> int:
@@ -89,8 +158,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="dqjax-cli-latency-") as d:
         work = pathlib.Path(d)
         rows = commands(str(est), str(gt), work)
-        warm_argv, warm_env = rows["dqjax smooth (warm)"]
-        _timed(warm_argv, warm_env(0))  # fills the warm cache
+        for name in ("dqjax smooth (warm)", "10k: TUM -> TUM"):  # fill the warm cache
+            if name in rows:
+                _timed(rows[name][0], rows[name][1](0))  # type: ignore[operator]
         times: dict[str, list[float]] = {name: [] for name in rows}
         for k in range(args.runs):
             for name, (argv, env) in rows.items():
@@ -103,6 +173,7 @@ def _report(times: dict[str, list[float]], runs: int) -> None:
     med = {name: statistics.median(v) for name, v in times.items()}
     evo = med.get("evo_ape tum EST GT -a")
     print(f"MH_01 stereo VIO (3,682 poses) against its ground truth; {runs} rounds, seconds")
+    print(f"(the 10k rows: {BAG_N:,} poses of MH_01's ground truth, module doc)")
     print(f"{'command':<28} {'median':>8} {'min':>8} {'max':>8} {'/ evo_ape':>10}")
     for name, v in times.items():
         ratio = f"{med[name] / evo:10.2f}" if evo else f"{'-':>10}"
@@ -112,6 +183,14 @@ def _report(times: dict[str, list[float]], runs: int) -> None:
     print(f"\nimport dqjax - import jax: {extra:+.2f} s (floor: at most +{IMPORT_FLOOR} s)")
     every = med["import dqjax, every module"] - jax
     print(f"import dqjax and every module - import jax: {every:+.2f} s")
+    if "10k: TUM -> TUM" in med:
+        base = med["10k: TUM -> TUM"]
+        for name in ("10k: bag -> TUM", "10k: bag -> bag"):
+            r = med[name] / base
+            print(f"{name}: {r:.2f} x TUM -> TUM (floor {BAG_FLOOR} x): "
+                  f"{'met' if r <= BAG_FLOOR else 'NOT met'}")  # fmt: skip
+    else:
+        print("rosbags not installed (pip install 'dqjax[ros]'): no bag rows")
     if not evo:
         print("evo not installed (pip install 'dqjax[bench]'): no ratios to evo_ape")
         return

@@ -322,7 +322,7 @@ def test_the_persistent_compilation_cache(tmp_path, monkeypatch, capsys):
 def test_help_is_plain_words_and_every_command_is_listed(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for cmd in ("demo", "smooth", "eval", "plot", "tune"):
+    for cmd in ("demo", "smooth", "eval", "plot", "tune", "topics"):
         assert f"dqjax {cmd}" in out
     for markup in ("``", ":func:", ":mod:", ":class:"):
         assert markup not in out, f"--help shows reStructuredText markup {markup!r}"

@@ -1,17 +1,23 @@
-"""Robot recordings (issue 28, the reading part): bags the tests write themselves with
-``rosbags``' writers (ROS 1, ROS 2 SQLite3, ROS 2 MCAP) from known poses, read back exactly;
-the ``/tf`` chain against the transforms composed by hand; the errors; the real recordings
-in ``../shared/data/ros`` when they are there."""
+"""Robot recordings: bags the tests write themselves with ``rosbags``' writers (ROS 1, ROS 2
+SQLite3, ROS 2 MCAP) from known poses, read back exactly; the ``/tf`` chain against the
+transforms composed by hand; smoothed topics written to new bags and read back, every input
+message copied byte for byte; the command line on bags (``smooth``, ``eval``, ``plot``,
+``topics``); the errors; the real recordings in ``../shared/data/ros`` when they are
+there."""
 
 from __future__ import annotations
 
+import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dqjax import io
+import dqjax
+from dqjax import filters, io
+from dqjax.cli import main
 from dqjax.tools.io import ros
 from tests.data import data_file, needs_data
 
@@ -19,7 +25,7 @@ pytest.importorskip("rosbags")
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 N = 40
 STORAGES = ["ros1", "sqlite3", "mcap"]
@@ -41,6 +47,10 @@ class _Msgs:
 
     def __init__(self, store: str):
         self.ts = get_typestore(Stores.ROS1_NOETIC if store == "ros1" else Stores.ROS2_HUMBLE)
+        if store == "ros1":  # (rosbags' Noetic store has no tf2_msgs)
+            tf = get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                    "tf2_msgs/msg/TFMessage")  # fmt: skip
+            self.ts.register(tf)
         self.T = self.ts.types
         self.ros1 = store == "ros1"
 
@@ -146,6 +156,40 @@ def test_every_pose_type_reads_back_exactly(tmp_path, store):
         (mcap,) = path.glob("*.mcap")
         np.testing.assert_array_equal(ros.read_bag(mcap, "/posestamped").poses.Q,
                                       ros.read_bag(path, "/posestamped").poses.Q)  # fmt: skip
+
+
+@pytest.mark.parametrize("store", ["ros1", "mcap"])
+def test_frames_that_change_between_messages(tmp_path, store):
+    """Messages of one topic whose frame names change length from one to the next (so that
+    the pose lies elsewhere in each): read back exactly, and written back exactly."""
+    rng = np.random.default_rng(6)
+    ns, r, t, cov = _poses(rng, 12)
+    m = _Msgs(store)
+    names = ["map", "a_much_longer_frame_name", "", "map", "map", "x"] * 2
+    msgs = []
+    for i in range(12):
+        msg = m.make("Odometry", ns[i], r[i], t[i], cov[i])
+        msg.header.frame_id, msg.child_frame_id = names[i], names[-1 - i]
+        msgs.append((ns[i], msg))
+    path = _write(tmp_path / ("run.bag" if store == "ros1" else "run"), store,
+                  {"/odom": ("nav_msgs/msg/Odometry", msgs)})  # fmt: skip
+    b = ros.read_bag(path, "/odom")
+    np.testing.assert_allclose(b.poses.Q, io.common.dq_from_rt(r, t), atol=1e-12, rtol=0)
+    assert b.poses.stamps == tuple(str(x) for x in ns)
+    np.testing.assert_array_equal(b.covariance, cov)
+    Q2 = io.common.dq_from_rt(r[::-1], t[::-1])
+    dst = tmp_path / ("o.bag" if store == "ros1" else "o")
+    ros.write_bag(path, dst, "/odom", Q2)
+    back = ros.read_bag(dst, "/odom/smoothed")
+    np.testing.assert_allclose(_signed(back.poses.Q, Q2), Q2, atol=1e-12, rtol=0)
+    np.testing.assert_array_equal(back.covariance, cov)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([dst]) as rd:
+        got = [(rd.deserialize(raw, c.msgtype).header.frame_id,
+                rd.deserialize(raw, c.msgtype).child_frame_id)
+               for c, _, raw in rd.messages() if c.topic == "/odom/smoothed"]  # fmt: skip
+    assert got == [(names[i], names[-1 - i]) for i in range(12)]
 
 
 @pytest.mark.parametrize("store", ["sqlite3", "mcap"])
@@ -291,3 +335,196 @@ def test_real_recordings():
         D[:3, :3], D[:3, 3] = Rotation.from_quat(q).as_matrix(), v
         np.testing.assert_allclose(_mat(chain.poses.Q[k]), D @ S, atol=1e-9)
         assert chain.poses.stamps[k] == str(st)
+
+
+def _odom_bag(tmp_path, store, n=N):
+    """A bag with ``/odom`` (``Odometry``), a chain ``odom -> foot`` on ``/tf`` and
+    ``foot -> base`` on ``/tf_static``, ``/chat`` (a ``String``) and a two-message
+    ``/path``: known poses, recording times after the stamps."""
+    rng = np.random.default_rng(5)
+    ns, r, t, cov = _poses(rng, n)
+    t = np.cumsum(rng.normal(size=(n, 3)) * 0.05, axis=0)  # a walk, worth smoothing
+    m = _Msgs(store)
+    T = m.T
+    rec = ns + 1_000
+
+    def tf(i, parent, child, rr, tt):
+        tr = T["geometry_msgs/msg/TransformStamped"](header=m.header(ns[i], parent),
+                                                     child_frame_id=child,
+                                                     transform=m.transform(rr, tt))  # fmt: skip
+        return T["tf2_msgs/msg/TFMessage"](transforms=[tr])
+
+    def path_msg(k, sl):
+        ps = [T["geometry_msgs/msg/PoseStamped"](header=m.header(ns[i], "map"),
+                                                 pose=m.pose(r[i], t[i])) for i in sl]  # fmt: skip
+        return T["nav_msgs/msg/Path"](header=m.header(ns[k], "map"), poses=ps)
+
+    topics = {
+        "/odom": ("nav_msgs/msg/Odometry",
+                  [(rec[i], m.make("Odometry", ns[i], r[i], t[i], cov[i])) for i in range(n)]),
+        "/tf": ("tf2_msgs/msg/TFMessage",
+                [(rec[i], tf(i, "odom", "foot", r[i], t[i])) for i in range(n)]),
+        "/tf_static": ("tf2_msgs/msg/TFMessage",
+                       [(rec[0], tf(0, "foot", "base", r[0], t[0] * 0 + 0.1))]),
+        "/chat": ("std_msgs/msg/String", [(rec[2], T["std_msgs/msg/String"](data="hi"))]),
+        "/path": ("nav_msgs/msg/Path",
+                  [(rec[9], path_msg(9, range(10))), (rec[-1], path_msg(n - 1, range(n)))]),
+    }  # fmt: skip
+    return _write(tmp_path / ("run.bag" if store == "ros1" else "run"), store, topics)
+
+
+def _signed(Q, like):
+    """``Q`` with each pose's sign that of ``like`` (a pose and its negative are one)."""
+    return Q * np.where(np.sum(Q * like, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+
+
+def _raw(path):
+    """Every message of a recording: ``{topic: [(recording ns, bytes), ...]}``, and each
+    topic's type."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict = {}
+    with AnyReader([Path(path)]) as rd:
+        types = {c.topic: c.msgtype for c in rd.connections}
+        for c, rec, raw in rd.messages():
+            out.setdefault(c.topic, []).append((rec, bytes(raw)))
+    return out, types
+
+
+OUTPUTS = [("ros1", "out.bag"), ("sqlite3", "out"), ("mcap", "out"), ("mcap", "out.mcap"),
+           ("sqlite3", "out.mcap")]  # fmt: skip
+
+
+@pytest.mark.parametrize("store,name", OUTPUTS, ids=["-".join(x) for x in OUTPUTS])
+def test_smoothed_topic_written_to_a_new_bag(tmp_path, store, name):
+    """``write_bag``: every input message copied byte for byte at its recording time; the
+    new topic of the input's type, each message its input's header, frames, covariance and
+    twist with the pose replaced; read back equal to ``dqjax.smooth`` of the same poses
+    within 1e-12 (float64). The kind follows the input (ROS 1 to ``.bag``; ROS 2 to a
+    folder of the input's storage, or a standalone ``.mcap`` file)."""
+    src = _odom_bag(tmp_path, store)
+    b = ros.read_bag(src, "/odom")
+    Qs = np.asarray(dqjax.smooth(b.poses.Q, filters.Loess(9), timestamps=b.poses.t))
+    assert Qs.dtype == np.float64
+    assert np.abs(Qs - b.poses.Q).max() > 1e-3  # a real change
+    dst = tmp_path / name
+    assert ros.write_bag(src, dst, "/odom", Qs) == "/odom/smoothed"
+    assert dst.is_file() == name.endswith((".bag", ".mcap"))
+    if not name.endswith(".mcap") and store != "ros1":  # the input's storage
+        assert [p.suffix for p in dst.iterdir() if p.suffix != ".yaml"] == [
+            ".db3" if store == "sqlite3" else ".mcap"
+        ]
+    back = ros.read_bag(dst, "/odom/smoothed")
+    np.testing.assert_allclose(_signed(back.poses.Q, Qs), Qs, atol=1e-12, rtol=0)
+    assert back.poses.stamps == b.poses.stamps
+    assert (back.msgtype, back.frame_id, back.child_frame_id) == (b.msgtype, "map", "base")
+    np.testing.assert_array_equal(back.covariance, b.covariance)
+    np.testing.assert_array_equal(back.recorded, b.recorded)
+    before, types0 = _raw(src)
+    after, types1 = _raw(dst)
+    assert types1 == {**types0, "/odom/smoothed": types0["/odom"]}
+    for topic, msgs in before.items():
+        assert after[topic] == msgs, topic
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted({src.name, name})  # no leftovers
+
+
+@pytest.mark.parametrize("store", ["ros1", "mcap"])
+def test_chain_and_path_written_to_a_new_bag(tmp_path, store):
+    """A ``/tf`` chain becomes ``TransformStamped`` messages on ``/tf_smoothed/P/C`` at the
+    stamps and recording times of its dynamic link; a ``Path`` message (the first, here)
+    gets its poses replaced and the other message stays as it was."""
+    src = _odom_bag(tmp_path, store)
+    ext = ".bag" if store == "ros1" else ".mcap"
+    chain = ros.read_bag(src, "/tf:odom.base")
+    Qs = np.asarray(dqjax.smooth(chain.poses.Q, filters.Loess(7)))
+    assert ros.write_bag(src, tmp_path / f"c{ext}", "/tf:odom.base", Qs) == "/tf_smoothed/odom/base"
+    back = ros.read_bag(tmp_path / f"c{ext}", "/tf_smoothed/odom/base")
+    assert back.msgtype == "geometry_msgs/msg/TransformStamped"
+    assert (back.frame_id, back.child_frame_id) == ("odom", "base")
+    assert back.poses.stamps == chain.poses.stamps
+    np.testing.assert_array_equal(back.recorded, chain.recorded)
+    np.testing.assert_allclose(_signed(back.poses.Q, Qs), Qs, atol=1e-12, rtol=0)
+    first = ros.read_bag(src, "/path", message=0)
+    Qp = np.asarray(dqjax.smooth(first.poses.Q, filters.Loess(5)))
+    new = ros.write_bag(src, tmp_path / f"p{ext}", "/path", Qp, message=0, out_topic="/p2")
+    assert new == "/p2"
+    got = ros.read_bag(tmp_path / f"p{ext}", "/p2").poses.Q
+    np.testing.assert_allclose(_signed(got, Qp), Qp, atol=1e-12, rtol=0)
+    assert len(_raw(tmp_path / f"p{ext}")[0]["/p2"]) == 1
+
+
+def test_write_bag_refuses_bad_output(tmp_path):
+    """An existing output (without ``overwrite``), the input itself, an output topic that
+    exists, a kind the input cannot become, poses of the wrong shape, a corrupt input:
+    each a clear error, and no file left behind; ``overwrite`` replaces a folder whole."""
+    src = _odom_bag(tmp_path, "sqlite3")
+    Q = ros.read_bag(src, "/odom").poses.Q
+    with pytest.raises(ValueError, match="is the input"):
+        ros.write_bag(src, src, "/odom", Q, overwrite=True)
+    with pytest.raises(ValueError, match="has a topic '/chat' already"):
+        ros.write_bag(src, tmp_path / "o", "/odom", Q, out_topic="/chat")
+    with pytest.raises(ValueError, match="is a ROS 2 recording: write a ROS 2 bag folder"):
+        ros.write_bag(src, tmp_path / "o.bag", "/odom", Q)
+    with pytest.raises(ValueError, match=r"Q must be \(40, 8\) like '/odom''s poses"):
+        ros.write_bag(src, tmp_path / "o", "/odom", Q[:-1])
+    with pytest.raises(ValueError, match=r"Q must be finite poses \(N, 8\)"):
+        ros.write_bag(src, tmp_path / "o", "/odom", Q * np.nan)
+    bad = _odom_bag(tmp_path, "ros1")  # a ROS 1 bag cut off half way
+    bad.write_bytes(bad.read_bytes()[: bad.stat().st_size // 2])
+    with pytest.raises(io.FormatError, match="not a readable ROS bag"):
+        ros.write_bag(bad, tmp_path / "o.bag", "/odom", Q)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "run.bag"]
+    ros.write_bag(src, tmp_path / "o", "/odom", Q)
+    with pytest.raises(FileExistsError, match="exists"):
+        ros.write_bag(src, tmp_path / "o", "/odom", Q)
+    ros.write_bag(src, tmp_path / "o", "/odom", Q, out_topic="/again", overwrite=True)
+    assert "/odom/smoothed" not in _raw(tmp_path / "o")[0] and "/again" in _raw(tmp_path / "o")[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "run", "run.bag"]
+
+
+def test_command_line_on_bags(tmp_path, capsys):
+    """``dqjax smooth BAG --topic T -o OUT`` (a bag, or a TUM file), ``FILE:T`` on ``eval``
+    and ``plot`` (two topics of one bag), ``dqjax topics``, and one-line errors."""
+    src = _odom_bag(tmp_path, "mcap")
+    out = tmp_path / "out.mcap"
+    argv = ["smooth", str(src), "--topic", "/odom", "-o", str(out), "--filter", "loess",
+            "--window", "9", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    b = ros.read_bag(src, "/odom")
+    want = np.asarray(dqjax.smooth(b.poses.Q.astype(np.float32), filters.Loess(9),
+                                   timestamps=b.poses.t))  # fmt: skip
+    got = ros.read_bag(out, "/odom/smoothed").poses.Q
+    np.testing.assert_allclose(_signed(got, want), want, atol=1e-6, rtol=0)
+    assert main(["smooth", f"{src}:/odom", str(tmp_path / "o.tum"), "--quiet"]) == 0
+    tum = io.read_tum(tmp_path / "o.tum")
+    np.testing.assert_allclose(tum.t, b.poses.t, atol=1e-9, rtol=0)
+    assert main(["smooth", str(src), "--topic", "/tf:odom.base", str(tmp_path / "c.csv")]) == 0
+    assert io.read(tmp_path / "c.csv").format == "csv"
+    capsys.readouterr()
+    assert main(["eval", f"{out}:/odom/smoothed", str(src), "--truth-topic", "/odom",
+                 "--json"]) == 0  # fmt: skip
+    r = json.loads(capsys.readouterr().out)
+    assert r["matched"] == N and r["ate_t"]["rmse"] > 0
+    assert main(["plot", f"{out}:/odom/smoothed", "--truth", f"{src}:/odom", "-o",
+                 str(tmp_path / "f.png")]) == 0  # fmt: skip
+    assert (tmp_path / "f_errors.png").exists()
+    capsys.readouterr()
+    assert main(["topics", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "* /odom/smoothed  nav_msgs/msg/Odometry" in text and "odom -> foot" in text
+    assert "foot -> base  (static)" in text
+    for argv, msg in [
+        (["smooth", str(src), str(tmp_path / "x.tum")], "name the topic .* /odom \\(nav_msgs"),
+        (["smooth", f"{src}:/odom", str(tmp_path / "x.bag")], "write a ROS 2 bag folder"),
+        (["smooth", f"{src}:/nope", str(tmp_path / "y")], "no topic '/nope'; the topics"),
+        (["eval", str(tmp_path / "o.tum"), str(src)], "name the topic"),
+        (["smooth", str(tmp_path / "o.tum"), "--topic", "/odom", str(tmp_path / "z.tum")],
+         "a topic .* is for ROS bags"),
+        (["smooth", f"{src}:/odom", str(tmp_path / "z"), "--at", str(tmp_path / "o.tum")],
+         "--at and --out-format write a trajectory file"),
+    ]:  # fmt: skip
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and re.search(msg, err), (argv, err)
+    assert not (tmp_path / "x.bag").exists() and not (tmp_path / "y").exists()

@@ -6,14 +6,17 @@
     dqjax plot FILE... -o fig.png       draw trajectories (and their errors)
     dqjax tune EST... --truth GT... -o tuned.json
                                         learn a filter from estimates and their truth
+    dqjax topics FILE                   what a ROS bag or MCAP file holds
 
-Files may be TUM, KITTI, EuRoC or CSV (guessed unless --format is given). Exit status 0 on
-success and 2 on bad input, with a one-line message (the traceback with --debug). Compiled
-kernels are kept in a compilation cache (DQJAX_CACHE_DIR, else ~/.cache/dqjax/jax), so a
-second run does not compile again; --no-cache or DQJAX_NO_CACHE=1 turns it off.
+Files may be TUM, KITTI, EuRoC or CSV (guessed unless --format is given), or a topic of a
+ROS 1 bag, a ROS 2 bag or an MCAP file (FILE --topic T, or FILE:T; the ros extra). Exit
+status 0 on success and 2 on bad input, with a one-line message (the traceback with
+--debug). Compiled kernels are kept in a compilation cache (DQJAX_CACHE_DIR, else
+~/.cache/dqjax/jax), so a second run does not compile again; --no-cache or DQJAX_NO_CACHE=1
+turns it off.
 """
 
-# One module per command (demo, smooth, eval, plot, tune), each defining its arguments
+# One module per command (demo, smooth, eval, plot, tune, topics), each defining its arguments
 # (`add`) and its run (`run`); this module's docstring is the top-level --help.
 
 from __future__ import annotations
@@ -23,12 +26,12 @@ import signal
 import sys
 import threading
 
-from . import demo, plot, smooth, tune
+from . import demo, plot, smooth, topics, tune
 from . import eval as evaluate
 
 __all__ = ["main", "parser"]
 
-COMMANDS = (demo, smooth, evaluate, plot, tune)
+COMMANDS = (demo, smooth, evaluate, plot, tune, topics)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -47,8 +50,16 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line on ``argv`` (default ``sys.argv[1:]``); the exit status."""
+    p = parser()
     try:
-        args = parser().parse_args(argv)
+        args, extra = p.parse_known_args(argv)
+        # argparse gives an optional positional (smooth's OUT) nothing when options stand
+        # between it and the first positional: ``smooth IN --topic T OUT`` takes OUT here
+        if extra and getattr(args, "output", "") is None and len(extra) == 1:
+            if not extra[0].startswith("-"):
+                args.output, extra = extra[0], []
+        if extra:
+            p.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as e:  # usage errors (2, argparse's message printed) and --help (0)
         return int(e.code or 0)
     # a terminated run unwinds (SystemExit), so that a write in progress removes its

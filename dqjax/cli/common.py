@@ -1,6 +1,7 @@
-"""What the commands share: reading a trajectory file, refusing to overwrite, writing a
-figure atomically, names a reader can tell apart, and JAX's set-up for the commands that
-compute with it. Nothing here imports JAX: ``dqjax eval`` runs without it."""
+"""What the commands share: reading a trajectory file or a recording's topic, refusing to
+overwrite, writing a figure atomically, names a reader can tell apart, and JAX's set-up for
+the commands that compute with it. Nothing here imports JAX: ``dqjax eval`` runs without
+it."""
 
 from __future__ import annotations
 
@@ -14,12 +15,61 @@ import numpy as np
 
 from ..tools.io import FORMATS
 
-__all__ = ["add_format", "check_output", "labels", "read", "save_figure", "start_jax"]
+__all__ = [
+    "add_format",
+    "add_topic",
+    "check_output",
+    "labels",
+    "read",
+    "save_figure",
+    "source",
+    "start_jax",
+]
 
 
 def add_format(p: argparse.ArgumentParser, what: str = "input", flag: str = "--format") -> None:
     """The ``--format`` option (or ``flag``) of a command that reads ``what``."""
     p.add_argument(flag, choices=FORMATS, help=f"the {what} format (default: guessed)")
+
+
+def add_topic(p: argparse.ArgumentParser, what: str = "input", flag: str = "--topic") -> None:
+    """The ``--topic`` option (or ``flag``) for a recording given as ``what``, and, with the
+    first, ``--stamps``."""
+    p.add_argument(flag, metavar="T", help=f"the topic, where the {what} is a ROS bag or MCAP "
+                   "file (or FILE:T); /tf:PARENT.CHILD composes the transform tree")  # fmt: skip
+    if flag == "--topic":
+        p.add_argument("--stamps", choices=["header", "recorded"], default="header",
+                       help="a recording's times: the header stamps (default) or the "
+                       "recording times")  # fmt: skip
+
+
+def source(spec: str, topic: str | None = None) -> tuple[str, str | None]:
+    """A trajectory given as ``FILE`` or ``FILE:TOPIC`` (a recording's topic; ``topic``
+    where the spec names none): the path and the topic (``None`` for a trajectory file)."""
+    from ..tools.io import ros
+
+    path = source_path(spec)  # FILE:/topic (the topic itself may hold a colon)
+    if path != spec:
+        topic = spec[len(path) + 1 :]
+    if not ros.is_bag(path):
+        if topic is not None:
+            raise ValueError(f"{path}: a topic ({topic}) is for ROS bags and MCAP files")
+        return path, None
+    if topic is None:
+        raise ValueError(f"{path} is a recording: name the topic (--topic T or {path}:T); "
+                         + _pose_topics(path))  # fmt: skip
+    return path, topic
+
+
+def _pose_topics(path: str) -> str:
+    """The topics of a recording that hold poses, in words."""
+    from ..tools.io import ros
+
+    found, links = ros.topics(path)
+    names = [f"{x.name} ({x.msgtype})" for x in found if x.msgtype in ros.SUPPORTED]
+    if links:
+        names.append("/tf:PARENT.CHILD (dqjax topics lists the frames)")
+    return "its pose topics: " + (", ".join(names) or "none")
 
 
 def start_jax(args: argparse.Namespace) -> None:
@@ -35,11 +85,25 @@ def start_jax(args: argparse.Namespace) -> None:
         compilation.use_cache(min_compile_seconds=0.0)
 
 
-def read(path: str, fmt: str | None = None, drop_first: bool = False, times: str | None = None):
-    """A trajectory file (:func:`dqjax.io.read`), its first pose dropped if asked."""
+def read(
+    spec: str,
+    fmt: str | None = None,
+    drop_first: bool = False,
+    times: str | None = None,
+    topic: str | None = None,
+    stamps: str = "header",
+):
+    """A trajectory file (:func:`dqjax.io.read`) or a recording's topic (``FILE:TOPIC`` or
+    ``topic``; :func:`dqjax.io.read_bag`), its first pose dropped if asked."""
     from ..tools import io
 
-    f = io.read(path, fmt, times=times)
+    path, topic = source(spec, topic)
+    if topic is None:
+        f = io.read(path, fmt, times=times)
+    elif fmt is not None or times is not None:
+        raise ValueError(f"{path} is a recording: --format and --times are for trajectory files")
+    else:
+        f = io.read_bag(path, topic, stamps=stamps).poses
     if drop_first:
         if len(f.Q) < 3:
             raise ValueError(f"{path}: too few poses to drop the first")
@@ -49,12 +113,20 @@ def read(path: str, fmt: str | None = None, drop_first: bool = False, times: str
 
 def check_output(out: str, inputs: Sequence[str], force: bool) -> None:
     """Refuses an output that is one of the inputs (even with ``--force``) or that exists."""
-    for i in inputs:
+    for i in (source_path(x) for x in inputs):
         same = os.path.exists(out) and os.path.exists(i) and os.path.samefile(out, i)
         if same or os.path.abspath(out) == os.path.abspath(i):
             raise ValueError(f"the output {out} is the input {i}; write elsewhere")
     if os.path.exists(out) and not force:
         raise FileExistsError(f"{out} exists; pass --force to replace it")
+
+
+def source_path(spec: str) -> str:
+    """The path of ``FILE`` or ``FILE:TOPIC``."""
+    if os.path.exists(spec):
+        return spec
+    cuts = [k for k in range(len(spec)) if spec.startswith(":/", k)]
+    return next((spec[:k] for k in cuts if os.path.exists(spec[:k])), spec)
 
 
 def save_figure(fig: Any, path: str) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, read, start_jax
+from .common import add_format, add_topic, read, start_jax
 
 __all__ = ["add", "run"]
 
@@ -23,6 +23,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     e.add_argument("truth", metavar="GT")
     add_format(e, "estimate")
     add_format(e, "ground truth", "--truth-format")
+    add_topic(e, "estimate")
+    add_topic(e, "ground truth", "--truth-topic")
     e.add_argument("--align", choices=["se3", "sim3", "none"], default="se3")
     g = e.add_mutually_exclusive_group()
     g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
@@ -48,8 +50,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..tools import metrics
 
-    est = read(args.estimate, args.format, args.drop_first)
-    gt = read(args.truth, args.truth_format)
+    est = read(args.estimate, args.format, args.drop_first, topic=args.topic, stamps=args.stamps)
+    gt = read(args.truth, args.truth_format, topic=args.truth_topic, stamps=args.stamps)
     for f, p in ((est, args.estimate), (gt, args.truth)):
         if f.t is None:
             raise ValueError(f"{p}: no timestamps ({f.format}); eval matches samples by time")

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, check_output, labels, read, save_figure
+from .common import add_format, add_topic, check_output, labels, read, save_figure
 
 __all__ = ["add", "run"]
 
@@ -22,6 +22,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     q.add_argument("--truth", metavar="GT", help="a ground truth: drawn, and the error plotted")
     add_format(q)
     add_format(q, "ground truth", "--truth-format")
+    add_topic(q, "FILE")
+    add_topic(q, "ground truth", "--truth-topic")
     q.add_argument(
         "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
     )
@@ -38,8 +40,12 @@ def run(args: argparse.Namespace) -> int:
 
     inputs = list(args.files) + ([args.truth] if args.truth else [])
     check_output(args.output, inputs, args.force)
-    files = [read(p, args.format) for p in args.files]
-    gt = read(args.truth, args.truth_format) if args.truth else None
+    files = [read(p, args.format, topic=args.topic, stamps=args.stamps) for p in args.files]
+    gt = (
+        read(args.truth, args.truth_format, topic=args.truth_topic, stamps=args.stamps)
+        if args.truth
+        else None
+    )
     timed = gt is not None and gt.t is not None and all(f.t is not None for f in files)
     if timed:
         gt = _over_span(gt, files)

@@ -1,6 +1,10 @@
 """``dqjax smooth IN OUT``: a trajectory file smoothed (the default filter, one given by
 ``--filter``, or one saved by ``dqjax tune``), written in the input's format and precision
-(or ``--out-format``), optionally at other times (``--at``)."""
+(or ``--out-format``), optionally at other times (``--at``). A recording's topic
+(``IN --topic T`` or ``IN:T``) is written to a new recording (``OUT`` a ``.bag``, an
+``.mcap`` file or a folder): the input's messages copied, the smoothed poses as a new topic
+(``--out-topic``); or to a trajectory file (``OUT`` another name, TUM unless
+``--out-format`` or ``.csv`` says otherwise)."""
 
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..tools.io import FORMATS
-from .common import add_format, check_output, read, start_jax
+from .common import add_format, add_topic, check_output, read, source, start_jax
 
 __all__ = ["add", "run"]
 
@@ -26,6 +30,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s.add_argument("output", metavar="OUT", nargs="?")
     s.add_argument("-o", dest="output_opt", metavar="OUT", help="the output file (or OUT)")
     add_format(s)
+    add_topic(s)
+    s.add_argument("--out-topic", metavar="T", help="a recording's new topic (default T/smoothed)")
     s.add_argument("--out-format", choices=FORMATS, help="the output format (default: the input's)")
     s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
     s.add_argument(
@@ -65,7 +71,15 @@ def run(args: argparse.Namespace) -> int:
     if args.output_opt and args.output:
         raise ValueError("give the output once (OUT or -o OUT, not both)")
     check_output(out_path, [args.input], args.force)
-    f = read(args.input, args.format, times=args.times)
+    path, topic = source(args.input, args.topic)
+    to_bag = topic is not None and _is_recording(out_path)
+    if args.out_topic and not to_bag:
+        raise ValueError("--out-topic is for a recording's output (OUT a .bag, .mcap or folder)")
+    if to_bag and (args.at or args.out_format):
+        raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
+    if to_bag:
+        io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
+    f = read(args.input, args.format, times=args.times, topic=args.topic, stamps=args.stamps)
     if args.format is None:  # the guess, reported
         print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
     t = None if args.no_timestamps else f.t
@@ -78,9 +92,26 @@ def run(args: argparse.Namespace) -> int:
     bar = stream.progress(f"smoothing {os.path.basename(args.input)}")
     with contextlib.nullcontext() if args.quiet else bar:
         out, t_out, what = _smoothed(args, f, t, filt, what)
-    fmt = io.write(out_path, t_out, np.asarray(out), args.out_format, like=f, overwrite=args.force)
+    if to_bag:
+        new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
+                           out_topic=args.out_topic, overwrite=args.force)  # fmt: skip
+        print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}")
+        return 0
+    fmt = args.out_format or (None if topic is None else _format_for(out_path))
+    fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, overwrite=args.force)
     print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
     return 0
+
+
+def _is_recording(out: str) -> bool:
+    """Whether the output names a recording: a ``.bag``, an ``.mcap`` file, a folder (a
+    ROS 2 bag: no extension, or an existing folder)."""
+    return out.endswith((".bag", ".mcap")) or os.path.isdir(out) or not os.path.splitext(out)[1]
+
+
+def _format_for(out: str) -> str:
+    """A recording's poses written to a trajectory file: CSV for ``.csv``, else TUM."""
+    return "csv" if out.endswith(".csv") else "tum"
 
 
 def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:

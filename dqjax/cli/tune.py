@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, check_output, labels, read, start_jax
+from .common import add_format, add_topic, check_output, labels, read, start_jax
 
 __all__ = ["add", "run"]
 
@@ -30,6 +30,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     )
     t.add_argument("-o", "--output", required=True, metavar="JSON")
     add_format(t)
+    add_topic(t, "estimate")
+    add_topic(t, "ground truth", "--truth-topic")
     t.add_argument(
         "--loss",
         default="rpe",
@@ -79,8 +81,9 @@ def run(args: argparse.Namespace) -> int:
             "--truth per estimate, in the same order"
         )
     check_output(args.output, list(args.estimates) + list(args.truth), args.force)
-    est = [read(p, args.format, args.drop_first) for p in args.estimates]
-    gt = [read(p) for p in args.truth]
+    est = [read(p, args.format, args.drop_first, topic=args.topic, stamps=args.stamps)
+           for p in args.estimates]  # fmt: skip
+    gt = [read(p, topic=args.truth_topic, stamps=args.stamps) for p in args.truth]
     start_jax(args)
     import jax
     import optax

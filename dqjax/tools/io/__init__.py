@@ -10,7 +10,8 @@ that pick the format (given, or guessed from the file and reported in ``PoseFile
 
 Robot recordings (ROS 1 bags, ROS 2 bags, MCAP files; the ``ros`` extra): :func:`read_bag`
 reads one topic's poses (``format="bag"``, the stamps in integer nanoseconds) with their
-frames and covariance, and :func:`topics` lists a recording (:mod:`.ros`).
+frames and covariance, :func:`write_bag` writes a copy with new poses as a new topic, and
+:func:`topics` lists a recording (:mod:`.ros`).
 
 Readers return a :class:`PoseFile`: ``t`` (seconds, float64, or ``None``), ``Q`` ``(N, 8)``
 (signs made continuous), ``format``, the ``stamps`` as written and the input's decimal
@@ -28,7 +29,7 @@ import numpy as np
 from .common import Digits, FormatError, PoseFile, atomic_write
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, write_kitti
-from .ros import BagPoses, read_bag, topics
+from .ros import BagPoses, read_bag, topics, write_bag
 from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
 
@@ -52,6 +53,7 @@ __all__ = [
     "atomic_write",
     "BagPoses",
     "read_bag",
+    "write_bag",
     "topics",
 ]
 

@@ -40,7 +40,7 @@ class Digits(NamedTuple):
 
 
 #: The unit of each format's stamps as written (a stamp is reused only in the same unit).
-STAMP_UNIT = {"tum": "s", "kitti": "s", "csv": "s", "euroc": "ns"}
+STAMP_UNIT = {"tum": "s", "kitti": "s", "csv": "s", "euroc": "ns", "bag": "ns"}
 
 
 class PoseFile(NamedTuple):
