@@ -6,7 +6,9 @@ this run; ratios are against baselines of the same run (eager against ``jit``, a
 against the roofline).
 
 Run: ``python benchmarks/bench_scale.py [--quick] [--sections n,window,iters,batch,grad,
-devices,roofline,memory] [--memory-n 10000000] [--out FILE.json]``. ``--quick`` (a few
+devices,scale,roofline,memory] [--memory-n 10000000] [--out FILE.json]``. ``scale``: weak
+and strong scaling over 1-8 simulated devices with the per-device memory, and two processes
+of four devices (``jax.distributed``). ``--quick`` (a few
 minutes) stops N at 1e5 and the memory run at 1e6 poses. Simulated devices
 (``--xla_force_host_platform_device_count``) and the memory runs each run in a process of
 their own. Float32, window 19 unless a section varies it.
@@ -227,6 +229,101 @@ def child_devices(n: int) -> dict:
     return out
 
 
+def section_scale(quick: bool) -> list:
+    """Issue 29: weak scaling (poses per device fixed) and strong scaling (one sequence) of
+    ``Loess()`` on a trajectory sharded along time over 1-8 simulated devices, each with
+    XLA's per-device memory of the compiled ``jit(smooth)`` program; and two processes of
+    four devices each (``jax.distributed``) against one process of eight."""
+    per = 100_000 if quick else 1_000_000
+    strong = 8 * per
+    rows = []
+    for d in (1, 2, 4, 8):
+        flag = f"--xla_force_host_platform_device_count={d}"
+        rows.append(
+            (
+                f"weak, {d} devices x {per:,} poses",
+                _child(["scale", str(d * per)], {"XLA_FLAGS": flag}),
+            )
+        )
+    for d in (1, 2, 4, 8):
+        flag = f"--xla_force_host_platform_device_count={d}"
+        rows.append((f"strong, {strong:,} poses over {d} devices",
+                     _child(["scale", str(strong)], {"XLA_FLAGS": flag})))  # fmt: skip
+    one = next(r for name, r in rows if name.startswith("strong") and "over 1 " in name)
+    eight = next(r for name, r in rows if name.startswith("strong") and "over 8 " in name)
+    if "error" not in one and "error" not in eight:
+        r = eight["per-device MB"] / one["per-device MB"]
+        print(f"  per-device memory, 8 devices / 1 device: {r:.3f} (floor: at most 0.25)")
+    rows.append((f"2 processes x 4 devices, {strong:,} poses", _two_processes(strong)))
+    show("Loess() sharded along time: weak and strong scaling (simulated CPU devices)", rows)
+    return rows
+
+
+def child_scale(n: int) -> dict:
+    """``Loess()`` of ``n`` poses sharded along time over every device: poses/s of the
+    concrete call (best of two), XLA's per-device memory (arguments, output and temporaries)
+    of ``jit(smooth)``, and the process's peak RSS."""
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    d = len(jax.devices())
+    Q = poses(n)
+    sh = NamedSharding(Mesh(np.array(jax.devices()), ("d",)), P("d", None))
+    Qs = jax.device_put(Q, sh)
+    f = filters.Loess()
+    _, secs = best(dqjax.smooth, Qs, f, reps=1)
+    m = jax.jit(lambda x: dqjax.smooth(x, f, sharding=sh)).lower(Qs).compile().memory_analysis()
+    mb = (m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+          - m.alias_size_in_bytes) / 2**20  # fmt: skip
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    return {"devices": d, "poses/s": n / secs, "per-device MB": mb, "peak RSS GB": peak}
+
+
+def _two_processes(n: int) -> dict:
+    """Two processes of four simulated devices each (``jax.distributed``, a localhost
+    coordinator, CPU collectives), one trajectory of ``n`` poses sharded along time over
+    all eight: process 0's poses/s and its largest difference from one device."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("localhost", 0))
+        port = str(sock.getsockname()[1])
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4",
+           "JAX_PLATFORMS": "cpu"}  # fmt: skip
+    argv = [sys.executable, os.path.abspath(__file__), "--child", "distributed", str(n), port]
+    procs = [subprocess.Popen([*argv, str(k)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True) for k in range(2)]  # fmt: skip
+    outs = [p.communicate(timeout=1800)[0] for p in procs]
+    if any(p.returncode for p in procs):
+        return {"error": outs[0][-800:]}
+    return json.loads(outs[0].strip().splitlines()[-1])
+
+
+def child_distributed(n: int, port: int, pid: int) -> dict:
+    """One of :func:`_two_processes`' processes."""
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(f"localhost:{port}", num_processes=2, process_id=pid)
+    Q = np.asarray(poses(n))
+    sh = NamedSharding(Mesh(np.array(jax.devices()), ("d",)), P("d", None))
+    Qg = jax.make_array_from_callback(Q.shape, sh, lambda i: Q[i])
+    f = filters.Loess()
+    _, secs = best(dqjax.smooth, Qg, f, reps=1)
+    out = dqjax.smooth(Qg, f)
+    k = slice(0, min(n, 20_000))  # one device's result on the first poses, away from the end
+    with jax.default_device(jax.local_devices()[0]):
+        ref = np.asarray(dqjax.smooth(jnp.asarray(Q[: k.stop + 100]), f))[k]
+    first = out.addressable_shards[0]
+    lo = first.index[0].start or 0
+    got = np.asarray(first.data)[: k.stop - lo] if lo == 0 else None
+    diff = float(np.abs(got - ref).max()) if got is not None else float("nan")
+    jax.distributed.shutdown()
+    return {"devices": len(jax.devices()), "processes": 2, "poses/s": n / secs,
+            "max diff to one device": diff}  # fmt: skip
+
+
 def section_memory(quick: bool, n: int | None) -> list:
     n = n or (1_000_000 if quick else 10_000_000)
     rows = [(f"{n:,} poses, {m}", _child(["memory", str(n), m])) for m in ("loess", "default")]
@@ -254,6 +351,12 @@ def child_memory(n: int, method: str) -> dict:
     out = np.asarray(out)
     secs = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    extra = {}
+    if method == "default":  # the Loess it chose, alone, on the same poses (issue 29: <= 5x)
+        t1 = time.perf_counter()
+        np.asarray(dqjax.smooth(Q, f, timestamps=t))
+        extra = {"its Loess seconds": time.perf_counter() - t1, "choice": str(choice)}
+        extra["ratio to its Loess"] = secs / extra["its Loess seconds"]
     mid, k, edge = n // 2, 4000, 200
     part = np.asarray(dqjax.smooth(Q[mid - k : mid + k], f))
     diff = np.abs(part[edge:-edge] - out[mid - k + edge : mid + k - edge]).max(-1)
@@ -265,6 +368,7 @@ def child_memory(n: int, method: str) -> dict:
         "poses/s": n / secs,
         "max diff to a slice": float(diff.max()),
         "share > 1e-5": float(np.mean(diff > 1e-5)),
+        **extra,
     }
 
 
@@ -359,18 +463,21 @@ def section_roofline() -> list:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--sections", default="n,window,iters,batch,grad,devices,roofline,memory")
+    ap.add_argument("--sections", default="n,window,iters,batch,grad,devices,scale,roofline,memory")
     ap.add_argument("--memory-n", type=int, default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--child", nargs="+", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         kind, *rest = args.child
-        r = (
-            child_devices(int(rest[0]))
-            if kind == "devices"
-            else child_memory(int(rest[0]), rest[1])
-        )
+        if kind == "devices":
+            r = child_devices(int(rest[0]))
+        elif kind == "scale":
+            r = child_scale(int(rest[0]))
+        elif kind == "distributed":
+            r = child_distributed(int(rest[0]), int(rest[1]), int(rest[2]))
+        else:
+            r = child_memory(int(rest[0]), rest[1])
         print(json.dumps(r))
         return
     print(f"jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} CPUs")

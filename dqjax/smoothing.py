@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .checks import is_concrete
+from .engine import sharded
 from .engine.data import prepare
 from .filters import Auto, Filter, Loess, make
 
@@ -25,6 +27,7 @@ def smooth(
     extrapolate: bool = False,
     normalize: bool = False,
     unit_tol: float | None = None,
+    sharding: Any = None,
     method: str | None = None,
     **options: Any,
 ) -> Float[Array, "*batch N 8"]:
@@ -52,6 +55,12 @@ def smooth(
     Other arguments:
       normalize: project ``Q`` onto the manifold first instead of rejecting non-unit input.
       unit_tol: tolerance of the unit check (default ``1e-4`` float32, ``1e-6`` float64).
+      sharding: where ``Q`` lies over devices (a ``jax.sharding.NamedSharding``, or a
+        ``PartitionSpec`` over the mesh of ``jax.set_mesh``), for the windowed filters: a
+        concrete ``Q`` is placed there first; inside ``jit``/``grad`` it says how the traced
+        ``Q`` is sharded, so that the halo program of :mod:`dqjax.engine.sharded` runs in
+        place (no gather of the sequence). Not needed for a concrete sharded ``Q``, nor
+        inside ``jit`` when the mesh's axes are explicit (the sharding is in the type).
       method, **options: the string form, instead of ``filt``:
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`).
@@ -77,12 +86,15 @@ def smooth(
         filt = Auto()
     elif not isinstance(filt, Filter):
         raise TypeError(f"smooth: filt must be a dqjax.filters filter, got {type(filt)!r}")
+    if sharding is not None and is_concrete(Q):
+        Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
     Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
     filt = filt.astype(Q.dtype)
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
-        return filt.apply(Q, t, concrete)
+        with sharded.given(sharding):
+            return filt.apply(Q, t, concrete)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)

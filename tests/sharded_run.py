@@ -10,7 +10,7 @@ import sys
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
+from jax.sharding import AxisType, Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 import dqjax
@@ -55,6 +55,21 @@ def main() -> int:
                 return 1
             if not out.sharding.is_equivalent_to(Qs.sharding, Q.ndim):
                 return 2
+    # a mesh with explicit axes (jax.make_mesh's default), set by jax.set_mesh: the default,
+    # a windowed filter and the Kalman scan (run with the time axis whole on each device)
+    jax.config.update("jax_enable_x64", False)
+    Q = Q64.astype(np.float32)
+    explicit = jax.make_mesh((2, 4), ("b", "n"), axis_types=(AxisType.Explicit,) * 2)
+    for filt in (None, filters.Loess(9), filters.Kalman()):
+        ref = np.asarray(dqjax.smooth(Q, filt, timestamps=t))
+        with jax.set_mesh(explicit):
+            Qs = jax.device_put(Q, NamedSharding(explicit, P("b", "n")))
+            out = dqjax.smooth(Qs, filt, timestamps=t)
+        err = float(np.abs(np.asarray(out) - ref).max())
+        name = type(filt).__name__ if filt else "default"
+        print(f"explicit axes {name}: {err:.1e}, {out.sharding.spec}")
+        if err > 2e-5 or not out.sharding.is_equivalent_to(Qs.sharding, Q.ndim):
+            return 4
     # a shard along time shorter than the window's reach is an error that says so
     Qs = jax.device_put(Q64[:1, :40], NamedSharding(line, P(None, "d")))
     try:

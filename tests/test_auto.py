@@ -13,7 +13,7 @@ import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters, metrics
 from tests.oracles import rpe_oracle
-from tests.trajectories import curved
+from tests.trajectories import curved, geodesic
 
 STEP = 0.05  # seconds: 20 Hz
 SIGMA = np.array([0.002] * 3 + [0.01] * 3)  # tangent noise (rotation, translation)
@@ -215,3 +215,41 @@ def test_leave_one_out_fit_with_missing_samples_is_weighted_least_squares(dtype,
         np.testing.assert_allclose(fit[i], beta[0], atol=1e-9)
         checked += 1
     assert checked > size // 2
+
+
+def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
+    """Past ``SAMPLED`` poses the choice reads ``STRETCHES`` stretches spread evenly over the
+    sequence, and only those are brought to the host: its evidence is exactly that of the
+    stretches given as one trajectory whose timestamps break between them, and on a
+    stationary sequence it chooses what the whole sequence's evidence chooses (or a
+    candidate as good by it)."""
+    from dqjax.filters import auto
+
+    rng = np.random.default_rng(11)
+    n = 12_000
+    truth = geodesic(n, [0.004, 0.002, 0.001, 0.02, 0.01, 0.0])  # a helix: stationary
+    noisy = _noisy(rng, truth, True).astype(dtype)
+    t = STEP * np.arange(n)
+    whole = filters.Auto().choose(noisy, t)
+    monkeypatch.setattr(auto, "SAMPLED", 4096)
+    fetched = []
+    host = auto._host
+    monkeypatch.setattr(auto, "_host", lambda Q, idx: fetched.append(idx) or host(Q, idx))
+    part = filters.Auto().choose(noisy, t)
+    (idx,) = fetched
+    starts = np.flatnonzero(np.diff(idx) != 1) + 1
+    assert len(idx) == 4096 and len(starts) == auto.STRETCHES - 1
+    assert idx[0] == 0 and idx[-1] == n - 1 and (np.diff(idx) >= 1).all()
+    steps = np.diff(t[idx])
+    steps[starts - 1] = 0.5 * STEP  # between stretches a half step: no whole step, a break
+    joined = np.concatenate([[0.0], np.cumsum(steps)])
+    oracle = filters.Auto().choose(noisy[idx], joined)
+    for a, b, c in zip((part.rotation, part.translation), (oracle.rotation, oracle.translation),
+                       (whole.rotation, whole.translation), strict=True):  # fmt: skip
+        np.testing.assert_allclose(a.scores, b.scores, rtol=1e-9, atol=1e-12)
+        # the stretches choose what the whole sequence would, or a candidate as good by its
+        # evidence (the risk is flat near its least)
+        assert a.smoothed == c.smoothed
+        k = np.flatnonzero((c.degrees == a.degree) & np.isclose(c.bandwidths, a.bandwidth))
+        assert c.scores[k[0]] <= np.nanmin(c.scores) + 0.02, (a, c)
+        np.testing.assert_allclose(a.scores, c.scores, atol=0.1)

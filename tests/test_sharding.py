@@ -1,6 +1,7 @@
 """Smoothing sharded arrays where they lie (dqjax.engine.sharded): on 8 simulated CPU devices,
 in a process of its own (the device count is fixed when JAX starts), against the
-single-device result; the script is tests/sharded_run.py."""
+single-device result, outside and inside ``jit`` (the scripts tests/sharded_run.py and
+tests/sharded_jit_run.py)."""
 
 from __future__ import annotations
 
@@ -14,17 +15,54 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.slow
-def test_sharded_over_batch_time_and_both_equals_one_device():
+def _eight_devices(module: str) -> subprocess.CompletedProcess:
+    """``python -m MODULE`` with 8 simulated CPU devices."""
     env = dict(os.environ)
     env["XLA_FLAGS"] = (
         env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
     ).strip()
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     run = subprocess.run(
-        [sys.executable, "-m", "tests.sharded_run"],
+        [sys.executable, "-m", module],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=900,
     )  # fmt: skip
     print(run.stdout)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    return run
+
+
+@pytest.mark.slow
+def test_sharded_inside_jit_and_grad_gathers_nothing():
+    """``jit(smooth)`` and ``jit(grad)`` of a time-sharded input, every windowed filter
+    class, the placement known three ways: equal to the single-device ``jit`` (float32
+    within 1e-5; IRLS's ill-conditioned float32 gradient within twice the single device's
+    own eager/jit difference, and within 1e-10 in float64), sharded as the input, the
+    gradient with respect to a filter's leaves too, and no ``all-gather`` of the sequence
+    in the HLO (while the control, the placement unknown, has one)."""
+    run = _eight_devices("tests.sharded_jit_run")
+    assert run.stdout.count("all-gathers [] / []") == 9 and "placement unknown" in run.stdout
+    assert "Loess float32 filter leaves" in run.stdout
+
+
+@pytest.mark.slow
+def test_sharded_over_batch_time_and_both_equals_one_device():
+    run = _eight_devices("tests.sharded_run")
     assert run.stdout.count("timed=") == 14 and "short shards" in run.stdout, run.stdout
+    assert run.stdout.count("explicit axes") == 3, run.stdout
+
+
+def test_a_sharding_that_cannot_be_used_is_an_error():
+    """``sharding=`` a ``PartitionSpec`` with no mesh set, or something else than a
+    sharding: an error that says what to pass."""
+    import numpy as np
+    from jax.sharding import PartitionSpec
+
+    import dqjax
+    from dqjax import filters
+    from tests.trajectories import curved
+
+    Q = curved(np.random.default_rng(0), 40).astype(np.float32)
+    with pytest.raises(ValueError, match="no mesh is set: pass a NamedSharding"):
+        dqjax.smooth(Q, filters.PCA(5), sharding=PartitionSpec(None, "t"))
+    with pytest.raises(TypeError, match="must be a NamedSharding or a PartitionSpec"):
+        dqjax.smooth(Q, filters.PCA(5), sharding="t")

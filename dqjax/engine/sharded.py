@@ -18,22 +18,99 @@ What the window is made from (its offsets, weights and kernel half-width, from t
 timestamps) is settled before, from the whole sequence, as on one device. The input checks
 of :func:`dqjax.smooth` run as sharded reductions (:func:`any_bad`), so no step gathers
 the poses on one device.
+
+Inside the caller's ``jit`` or ``grad`` the same program is traced in place, where the
+placement is known (:func:`placement`): from the array's type, when the mesh's axes are
+explicit (``jax.make_mesh(..., axis_types=(AxisType.Explicit,))`` and ``jax.set_mesh``);
+else from ``dqjax.smooth(..., sharding=)`` (a ``NamedSharding``, or a ``PartitionSpec``
+over the mesh set by ``jax.set_mesh``), which :func:`given` holds for the call. Without
+either, a traced array's placement is unknown and XLA partitions the single-device program
+(it gathers the windows: pass ``sharding=``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import NamedSharding, PartitionSpec
+from jax.sharding import AxisType, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
 from . import compiled, stream, windows
 from .lift import LocalFit, Opts
 
-__all__ = ["spec_of", "check", "run", "any_bad"]
+__all__ = [
+    "spec_of",
+    "placement",
+    "given",
+    "auto_axes",
+    "whole_in_time",
+    "check",
+    "run",
+    "any_bad",
+]
+
+_GIVEN: contextvars.ContextVar[Any] = contextvars.ContextVar("dqjax_sharding", default=None)
+
+
+@contextlib.contextmanager
+def given(sharding: Any) -> Iterator[None]:
+    """Within this context a traced ``Q`` is taken to lie as ``sharding`` says (a
+    :class:`NamedSharding`, or a :class:`PartitionSpec` over the mesh of ``jax.set_mesh``);
+    ``None`` changes nothing. :func:`dqjax.smooth`'s ``sharding=`` sets it for its call."""
+    token = _GIVEN.set(sharding)
+    try:
+        yield
+    finally:
+        _GIVEN.reset(token)
+
+
+def named(sharding: Any) -> NamedSharding:
+    """``sharding`` as a :class:`NamedSharding`: itself, or a :class:`PartitionSpec` over
+    the mesh that ``jax.set_mesh`` set (an error that says so where there is none)."""
+    if isinstance(sharding, NamedSharding):
+        return sharding
+    if isinstance(sharding, PartitionSpec):
+        mesh = jax.sharding.get_abstract_mesh()
+        if mesh.empty:
+            raise ValueError(
+                "smooth: sharding= is a PartitionSpec but no mesh is set: pass a "
+                "NamedSharding(mesh, spec), or call inside `with jax.set_mesh(mesh):`"
+            )
+        return NamedSharding(mesh, sharding)
+    raise TypeError(
+        f"smooth: sharding= must be a NamedSharding or a PartitionSpec, got {type(sharding)!r}"
+    )
+
+
+def placement(x: Any) -> tuple[Any, PartitionSpec] | None:
+    """The mesh and partition spec (one entry per axis of ``x``) of a ``Q`` split over more
+    than one device: a concrete array's :class:`NamedSharding`; for a traced one, the
+    sharding given for the call (:func:`given`), else the sharding in its type (explicit
+    mesh axes). ``None`` where it is on one device, replicated, or unknown."""
+    s = _GIVEN.get()
+    traced = isinstance(x, jax.core.Tracer)
+    if s is not None and traced:  # as given
+        s = named(s)
+    elif not traced:  # concrete (smooth placed it where sharding= says)
+        placed = spec_of(x)
+        return None if placed is None else (placed[0].mesh, placed[1])
+    else:
+        try:
+            s = jax.typeof(x).sharding
+        except (TypeError, AttributeError):  # pragma: no cover - (not an array)
+            return None
+    if not isinstance(s, NamedSharding) or s.mesh.empty or s.mesh.size < 2:
+        return None
+    spec = tuple(s.spec) + (None,) * (x.ndim - len(s.spec))
+    if all(e is None for e in spec):
+        return None
+    return s.mesh, PartitionSpec(*spec)
 
 
 def spec_of(x: Any) -> tuple[NamedSharding, PartitionSpec] | None:
@@ -55,7 +132,47 @@ def _axis_size(mesh: Any, entry: Any) -> int:
     return int(np.prod([mesh.shape[a] for a in _names(entry)], dtype=int))
 
 
-def check(Q: Array, spec: PartitionSpec, sharding: NamedSharding, reach: tuple[int, int]) -> None:
+@contextlib.contextmanager
+def auto_axes(Q: Array) -> Iterator[Array]:
+    """Within this context: a concrete ``Q`` whose mesh has explicit axes, on the same
+    devices in the same layout but over that mesh with its axes typed auto (and that mesh
+    set), so that work written for one trajectory at a time (slices, stacks) is XLA's to
+    partition; any other ``Q`` as it is."""
+    s = getattr(Q, "sharding", None)
+    mesh = getattr(s, "mesh", None)
+    if isinstance(Q, jax.core.Tracer) or AxisType.Explicit not in getattr(mesh, "axis_types", ()):
+        yield Q
+        return
+    auto = jax.sharding.Mesh(mesh.devices, mesh.axis_names,
+                             axis_types=(AxisType.Auto,) * len(mesh.axis_names))  # fmt: skip
+    with jax.set_mesh(auto):
+        yield jax.device_put(Q, NamedSharding(auto, s.spec))
+
+
+def whole_in_time(Q: Array, dt: Array | None) -> tuple[Array, Array | None, Any]:
+    """For a filter that runs along the whole sequence (the Kalman scan): ``Q`` with its
+    time axis whole on each device (its batch axes as they were), the time steps ``dt``
+    ``(..., N)`` placed alike, and the function that places a result back as ``Q`` lay.
+    A ``Q`` not split over devices is returned as it is."""
+    placed = placement(Q)
+    if placed is None:
+        return Q, dt, lambda x: x
+    mesh, spec = placed
+    whole = NamedSharding(mesh, PartitionSpec(*spec[:-2], None, None))
+    steps = NamedSharding(mesh, PartitionSpec(*spec[:-2], None))
+    back = NamedSharding(mesh, spec)
+    if not isinstance(Q, jax.core.Tracer):
+        move = jax.device_put
+    elif AxisType.Explicit in getattr(mesh, "axis_types", ()):
+        move = jax.reshard
+    else:
+        move = jax.lax.with_sharding_constraint
+    if dt is not None:
+        dt = move(jnp.broadcast_to(dt, Q.shape[:-1]), steps)
+    return move(Q, whole), dt, lambda x: move(x, back)
+
+
+def check(Q: Array, spec: PartitionSpec, mesh: Any, reach: tuple[int, int]) -> None:
     """Raise ``ValueError`` where the sharding cannot be smoothed in place: the pose axis
     (8) split, the time axis split over more than one mesh axis, or shards along time shorter
     than the window's reach."""
@@ -68,7 +185,7 @@ def check(Q: Array, spec: PartitionSpec, sharding: NamedSharding, reach: tuple[i
             "shard it over one"
         )
     if time is not None:
-        d = _axis_size(sharding.mesh, time)
+        d = _axis_size(mesh, time)
         n_loc = Q.shape[-2] // d
         if n_loc < max(reach):
             raise ValueError(
@@ -164,20 +281,29 @@ def run(
     weights: Float[Array, " W"],
     bw: Array | None,
     opts: Opts,
-    sharding: tuple[NamedSharding, PartitionSpec],
+    placed: tuple[Any, PartitionSpec],
+    traced: bool = False,
 ) -> Float[Array, "*batch N 8"]:
-    """:func:`dqjax.engine.stream.run` of a sharded ``Q`` (module doc), on its devices;
-    returns an array with ``Q``'s sharding. Timestamps are placed with the same sharding
-    (less the pose axis)."""
-    named, spec = sharding
-    check(Q, spec, named, windows.reach(opts.offs))
+    """:func:`dqjax.engine.stream.run` of a ``Q`` that lies as ``placed`` (its mesh and
+    partition spec, :func:`placement`) says (module doc), on its devices; returns an array
+    with that sharding. Timestamps are placed with the same sharding (less the pose axis).
+    ``traced``: inside the caller's trace (the program is traced in place, not compiled
+    apart)."""
+    mesh, spec = placed
+    check(Q, spec, mesh, windows.reach(opts.offs))
+    if traced:
+        if t is not None:
+            t = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
+            if AxisType.Explicit in getattr(mesh, "axis_types", ()):  # placed as Q's type is
+                t = jax.reshard(t, NamedSharding(mesh, PartitionSpec(*spec[:-1])))
+        return _program(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts)
     if t is not None:
         t = jax.device_put(
             jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]),
-            NamedSharding(named.mesh, PartitionSpec(*spec[:-1])),
+            NamedSharding(mesh, PartitionSpec(*spec[:-1])),
         )
     kernel = compiled.jit(_program, filt.compiler_options, ("mesh", "spec", "opts"))
-    return kernel(Q, t, filt, weights, bw, mesh=named.mesh, spec=spec, opts=opts)
+    return kernel(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts)
 
 
 def any_bad(Q: Array, tol: float | None) -> bool:

@@ -29,12 +29,19 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    grid, and a block with too few evenly spaced samples behind each statistic is left as it
    is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
 
+5. **Long sequences.** The evidence of a sequence longer than :data:`SAMPLED` poses is
+   read from :data:`STRETCHES` contiguous stretches of ``SAMPLED / STRETCHES`` poses spread
+   evenly over it (the grid broken between them; the jackknife's parts are then about one
+   stretch each), so that the choice's time and memory do not grow with the sequence; only
+   those poses are brought to the host (from devices of other processes too, for an array
+   that spans them), the fit then runs where the poses lie.
+
 The output is :meth:`Loess.run` with the chosen degrees and bandwidths and a blend of ``0``
 (left alone, its poses exactly the input's) or ``1`` (smoothed) per block;
 :meth:`Auto.choose` returns the choice and its evidence in words, and ``Auto`` as a filter
-applies it. The choice reads each sequence in O(N) NumPy work (no fit), then one fit runs.
-It needs concrete data: it cannot run inside ``jit``/``grad``/``vmap`` (choose first, then
-trace the chosen :class:`Loess`).
+applies it. The choice reads each sequence in O(N) NumPy work (no fit; at most
+:data:`SAMPLED` poses), then one fit runs. It needs concrete data: it cannot run inside
+``jit``/``grad``/``vmap`` (choose first, then trace the chosen :class:`Loess`).
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
 from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
@@ -59,10 +67,42 @@ from .choice import BlockChoice, Choice
 from .loess import Loess
 from .window import median_step
 
-__all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN"]
+__all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "STRETCHES"]
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
+#: The most poses of one sequence the choice reads, and in how many stretches (module doc).
+SAMPLED, STRETCHES = 1 << 17, 8
+
+
+def _sampled(n: int) -> np.ndarray | None:
+    """The indices of the poses the choice reads from a sequence of ``n`` (``None``: all):
+    :data:`STRETCHES` contiguous stretches spread evenly over it, :data:`SAMPLED` in all."""
+    if n <= SAMPLED:
+        return None
+    m = SAMPLED // STRETCHES
+    starts = np.rint(np.linspace(0, n - m, STRETCHES)).astype(np.int64)
+    return (starts[:, None] + np.arange(m)[None, :]).reshape(-1)
+
+
+def _host(Q: Array, idx: np.ndarray | None) -> np.ndarray:
+    """The poses ``Q[:, idx]`` ``(B, M, 8)`` (all where ``idx`` is ``None``) on the host, in
+    float64. An array on devices of several processes is first gathered, these poses only,
+    as a replicated array (every process then holds them)."""
+    if isinstance(Q, jax.Array) and not Q.is_fully_addressable:
+        take = (lambda q: q) if idx is None else (lambda q: q[:, idx])
+        rep = NamedSharding(Q.sharding.mesh, PartitionSpec())
+        return np.asarray(jax.jit(take, out_shardings=rep)(Q).addressable_data(0), np.float64)
+    Q = np.asarray(jax.device_get(Q))
+    return np.asarray(Q if idx is None else Q[:, idx], np.float64)
+
+
+def _joined_times(t: np.ndarray | None, idx: np.ndarray, step: float) -> np.ndarray:
+    """Times for the sampled stretches that keep each stretch's steps and break the grid
+    between stretches (a step of half a median step is no whole number of steps)."""
+    d = np.ones(len(idx) - 1) * step if t is None else np.diff(t[idx])
+    d[np.diff(idx) != 1] = 0.5 * step
+    return np.concatenate([[0.0], np.cumsum(d)])
 
 
 def _increments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,7 +178,7 @@ class Auto(Filter):
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
-        out = self._choose_all(Qc, t)
+        _, out = self._run(Qc, t, smooth=False)
         return out[0] if Qc.ndim == 2 else out
 
     def choose_and_smooth(
@@ -149,8 +189,7 @@ class Auto(Filter):
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose_and_smooth")
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose_and_smooth: needs concrete poses and timestamps")
-        cs = self._choose_all(Qc, t)
-        out = self._apply_all(Qc, t, cs)
+        out, cs = self._run(Qc, t)
         return out, (cs[0] if Qc.ndim == 2 else cs)
 
     def _window(self) -> int:
@@ -163,13 +202,16 @@ class Auto(Filter):
             raise ValueError(f"Auto: N = {n} poses are too few to choose a filter (need 7)")
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
-        incs = _increments(np.asarray(jax.device_get(Qf), np.float64))
+        idx = _sampled(n)
+        incs = _increments(_host(Qf, idx))
         eps = float(jnp.finfo(Q.dtype).eps)
         out = []
         for b in range(Qf.shape[0]):
             tb = None if tf is None else np.asarray(tf[b], np.float64)
-            step = 1.0 if tb is None else float(median_step(tb))
-            g = risk.grid(tb, n, self._window(), step)
+            step = 1.0 if tb is None else float(median_step(tb if idx is None else tb[idx]))
+            if idx is not None:
+                tb = _joined_times(tb, idx, step)
+            g = risk.grid(tb, len(tb) if tb is not None else n, self._window(), step)
             blocks = [
                 choices.decide(
                     risk.evidence(
@@ -232,7 +274,17 @@ class Auto(Filter):
                 "(filt = dqjax.filters.Auto().choose(Q, t).filter) and trace that, or pass "
                 "a filter such as dqjax.filters.Loess()"
             )
-        out = self._apply_all(Q, t, self._choose_all(Q, t))
+        return self._run(Q, t)[0]
+
+    def _run(self, Q: Array, t: Array | None, smooth: bool = True) -> tuple[Any, list[Choice]]:
+        """The choices and (``smooth``) the smoothed poses, placed as ``Q`` is. Each
+        trajectory's choice and fit are made apart, on a sharded ``Q``'s devices with the
+        mesh's axes typed auto (the slices and stacks of one trajectory at a time are then
+        XLA's to partition, also when the caller's mesh has explicit axes)."""
+        with sharded.auto_axes(Q) as Qa:
+            cs = self._choose_all(Qa, t)
+            out = self._apply_all(Qa, t, cs) if smooth else None
         placed = sharded.spec_of(Q)
-        # each trajectory's choice is made apart; the batch is then placed as Q is
-        return out if placed is None else jax.device_put(out, placed[0])
+        if out is not None and placed is not None:
+            out = jax.device_put(out, placed[0])
+        return out, cs

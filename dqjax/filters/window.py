@@ -335,7 +335,7 @@ class Windowed(Filter):
         known = self.is_concrete()
         stream_it = concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
-        placed = sharded.spec_of(Q) if stream_it else None
-        if placed is not None:  # on the devices that hold Q
-            return sharded.run(Q, t, self, weights, bw, opts, placed)
+        placed = sharded.placement(Q)
+        if placed is not None:  # on the devices that hold Q (inside a trace too)
+            return sharded.run(Q, t, self, weights, bw, opts, placed, traced=not stream_it)
         return stream.run(Q, t, self, weights, bw, opts, stream_it)
