@@ -49,6 +49,7 @@ __all__ = [
     "placement",
     "given",
     "auto_axes",
+    "place_like",
     "whole_in_time",
     "check",
     "run",
@@ -140,13 +141,25 @@ def auto_axes(Q: Array) -> Iterator[Array]:
     partition; any other ``Q`` as it is."""
     s = getattr(Q, "sharding", None)
     mesh = getattr(s, "mesh", None)
-    if isinstance(Q, jax.core.Tracer) or AxisType.Explicit not in getattr(mesh, "axis_types", ()):
+    if isinstance(Q, jax.core.Tracer) or not _explicit(mesh):
         yield Q
         return
     auto = jax.sharding.Mesh(mesh.devices, mesh.axis_names,
                              axis_types=(AxisType.Auto,) * len(mesh.axis_names))  # fmt: skip
     with jax.set_mesh(auto):
         yield jax.device_put(Q, NamedSharding(auto, s.spec))
+
+
+def place_like(x: Array, Q: Array) -> Array:
+    """``x`` placed as the concrete ``Q`` lies (``x`` as it is where ``Q`` is on one
+    device)."""
+    placed = spec_of(Q)
+    return x if placed is None else jax.device_put(x, placed[0])
+
+
+def _explicit(mesh: Any) -> bool:
+    """Whether a mesh has explicit axes (the sharding is then in the arrays' types)."""
+    return AxisType.Explicit in getattr(mesh, "axis_types", ())
 
 
 def whole_in_time(Q: Array, dt: Array | None) -> tuple[Array, Array | None, Any]:
@@ -163,7 +176,7 @@ def whole_in_time(Q: Array, dt: Array | None) -> tuple[Array, Array | None, Any]
     back = NamedSharding(mesh, spec)
     if not isinstance(Q, jax.core.Tracer):
         move = jax.device_put
-    elif AxisType.Explicit in getattr(mesh, "axis_types", ()):
+    elif _explicit(mesh):
         move = jax.reshard
     else:
         move = jax.lax.with_sharding_constraint
@@ -294,7 +307,7 @@ def run(
     if traced:
         if t is not None:
             t = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
-            if AxisType.Explicit in getattr(mesh, "axis_types", ()):  # placed as Q's type is
+            if _explicit(mesh):  # placed as Q's type is
                 t = jax.reshard(t, NamedSharding(mesh, PartitionSpec(*spec[:-1])))
         return _program(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts)
     if t is not None:

@@ -89,12 +89,20 @@ def _host(Q: Array, idx: np.ndarray | None) -> np.ndarray:
     """The poses ``Q[:, idx]`` ``(B, M, 8)`` (all where ``idx`` is ``None``) on the host, in
     float64. An array on devices of several processes is first gathered, these poses only,
     as a replicated array (every process then holds them)."""
-    if isinstance(Q, jax.Array) and not Q.is_fully_addressable:
-        take = (lambda q: q) if idx is None else (lambda q: q[:, idx])
+    if not isinstance(Q, jax.Array):
+        return np.asarray(Q if idx is None else Q[:, idx], np.float64)
+    i = np.arange(Q.shape[1]) if idx is None else idx
+    if not Q.is_fully_addressable:
         rep = NamedSharding(Q.sharding.mesh, PartitionSpec())
-        return np.asarray(jax.jit(take, out_shardings=rep)(Q).addressable_data(0), np.float64)
-    Q = np.asarray(jax.device_get(Q))
-    return np.asarray(Q if idx is None else Q[:, idx], np.float64)
+        return np.asarray(jax.jit(_take, out_shardings=rep)(Q, i).addressable_data(0), np.float64)
+    if idx is not None:  # taken where the poses lie: only these come to the host
+        Q = compiled.jit(_take)(Q, idx)
+    return np.asarray(jax.device_get(Q), np.float64)
+
+
+def _take(Q: Array, idx: Array) -> Array:
+    """The poses ``Q[:, idx]``."""
+    return Q[:, idx]
 
 
 def _joined_times(t: np.ndarray | None, idx: np.ndarray, step: float) -> np.ndarray:
@@ -284,7 +292,4 @@ class Auto(Filter):
         with sharded.auto_axes(Q) as Qa:
             cs = self._choose_all(Qa, t)
             out = self._apply_all(Qa, t, cs) if smooth else None
-        placed = sharded.spec_of(Q)
-        if out is not None and placed is not None:
-            out = jax.device_put(out, placed[0])
-        return out, cs
+        return (None if out is None else sharded.place_like(out, Q)), cs

@@ -68,8 +68,7 @@ class Kalman(Filter):
         # (its batch axes stay where they are), and the result placed back
         with sharded.auto_axes(Q) as Qa:
             out = self._smooth(Qa, t, concrete)
-        placed = sharded.spec_of(Q) if Qa is not Q else None  # (explicit axes: as Q lay)
-        return out if placed is None else jax.device_put(out, placed[0])
+        return sharded.place_like(out, Q)
 
     def _smooth(self, Q: Array, t: Array | None, concrete: bool) -> Array:
         dt = None

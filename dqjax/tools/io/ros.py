@@ -170,9 +170,7 @@ def _slots(m: Any, msgtype: str) -> tuple[Any, Any]:
     ``x y z``), read or written in place."""
     if msgtype == "geometry_msgs/msg/TransformStamped":
         return m.transform.rotation, m.transform.translation
-    pose = (
-        m.pose if msgtype in ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Path") else m.pose.pose
-    )
+    pose = m.pose if msgtype == "geometry_msgs/msg/PoseStamped" else m.pose.pose
     return pose.orientation, pose.position
 
 
@@ -409,7 +407,7 @@ def write_bag(
         raise FileExistsError(f"{dst} exists; pass overwrite=True (CLI: --force) to replace it")
     if dst.exists() and src.exists() and src.resolve() == dst.resolve():
         raise ValueError(f"the output {dst} is the input {src}; write elsewhere")
-    output_kind(src, dst)
+    target = output_kind(src, dst)
     Q = np.asarray(Q, np.float64)
     if Q.ndim != 2 or Q.shape[1] != 8 or not np.isfinite(Q).all():
         raise ValueError(f"write_bag: Q must be finite poses (N, 8), got shape {Q.shape}")
@@ -429,7 +427,6 @@ def write_bag(
                 _topic(src, rd, topic)
             if any(c.topic == new for c in rd.connections):
                 raise ValueError(f"{src} has a topic {new!r} already; name another (out_topic)")
-            target = output_kind(src, dst)
             product = tmpdir / ("bag" if target == "file" else dst.name)
             if rd.is2:
                 plugin = rb.rosbag2.StoragePlugin
@@ -510,8 +507,8 @@ def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, wh
                     _put(m, mt, r[k], t[k])
                     w.write(out, rec, ser(m, c.msgtype))
                 else:
-                    new = struct.pack(f"{lay.order}7d", *t[k], *r[k][1:], r[k][0])
-                    w.write(out, rec, data[: lay.at] + new + data[lay.at + 56 :])
+                    pose = struct.pack(f"{lay.order}7d", *t[k], *r[k][1:], r[k][0])
+                    w.write(out, rec, data[: lay.at] + pose + data[lay.at + 56 :])
             k += 1
             continue
         n += 1
