@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .checks import is_concrete
-from .engine import sharded
+from .engine import frame, sharded
 from .engine.data import prepare
 from .filters import Auto, Filter, Loess, make
 
@@ -65,6 +65,12 @@ def smooth(
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`).
 
+    Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives) are smoothed relative
+    to each trajectory's centre (:mod:`dqjax.engine.frame`) and moved back in float64, so
+    georeferenced coordinates keep their millimetres; the result is then float64 (a NumPy
+    array unless ``jax_enable_x64`` is on). A float32 array too far from the origin for its
+    motion gets a warning that names the remedy.
+
     Outside a trace the input is checked and ``ValueError`` names the problem (shape, N < 2,
     window, NaN/Inf with the first bad index, non-unit poses with the index, timestamps).
     Inside ``jit``/``vmap``/``grad`` only shapes and static settings are checked.
@@ -78,6 +84,29 @@ def smooth(
     checkpointed: the speed and the memory per pose of the streamed call, and a gradient
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
+    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, method)
+    if frame.wants_local(Q):  # float64 poses: smoothed near the trajectory, moved back
+        local = frame.localize(np.asarray(Q))
+        return _in_precision(local, _smooth(local.Q, *args, options), twist)
+    if is_concrete(Q):
+        frame.check_precision(Q, "smooth")
+    return _smooth(Q, *args, options)
+
+
+def _smooth(
+    Q: Any,
+    filt: Filter | None,
+    timestamps: Any,
+    at: Any,
+    twist: bool,
+    extrapolate: bool,
+    normalize: bool,
+    unit_tol: float | None,
+    sharding: Any,
+    method: str | None,
+    options: dict[str, Any],
+) -> Any:
+    """:func:`smooth` on poses in the frame they are smoothed in."""
     if method is not None or options:
         if filt is not None:
             raise ValueError("smooth: give a filter or method= with its options, not both")
@@ -158,3 +187,14 @@ def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) 
                 "continue the end fits"
             )
     return jnp.asarray((tq - lo).astype(Q.dtype))
+
+
+def _in_precision(local: frame.Local, out: Any, twist: bool) -> Any:
+    """The result of a filter on ``local.Q`` moved back to the input's frame: a JAX array
+    where JAX holds float64 (``jax_enable_x64``), else a float64 NumPy array (float32 would
+    round the coordinates again)."""
+    poses, rest = (out[0], out[1:]) if twist else (out, ())
+    back = local.restore(poses)
+    if jax.config.jax_enable_x64:
+        back = jnp.asarray(back)
+    return (back, *rest) if twist else back

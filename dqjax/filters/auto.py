@@ -56,7 +56,7 @@ from jax.sharding import NamedSharding, PartitionSpec
 from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
-from ..engine import compiled, sharded
+from ..engine import compiled, frame, sharded
 from ..engine.data import prepare
 from ..geometry import algebra, dualquat
 from ..geometry.components import stack, unstack
@@ -71,6 +71,7 @@ __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "ST
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
+WHITE_ONLY = (True, False)
 #: The most poses of one sequence the choice reads, and in how many stretches (module doc).
 SAMPLED, STRETCHES = 1 << 17, 8
 
@@ -141,14 +142,16 @@ class Auto(Filter):
       halfwidths: the candidates' kernel half-widths, in median time steps.
       degrees: the candidates' polynomial degrees (default 1 and 2).
       gain: ``(rotation, translation)``: the least predicted gain (a fraction of the raw
-        one-frame RPE, under every noise model) that smooths the block; default
-        ``(0.5, 0.01)``.
+        one-frame RPE) that smooths the block; default ``(0.5, 0.01)``.
+      white_only: ``(rotation, translation)``: smooth the block only where its poses'
+        noise is white (the one noise that true motion at the sampling rate cannot
+        mimic); default ``(True, False)``.
 
     The fit is in the split space (rotation and translation fitted apart, so each block
     takes its own degree and bandwidth).
     """
 
-    _static = ("halfwidths", "degrees", "gain")
+    _static = ("halfwidths", "degrees", "gain", "white_only")
     _leaves = ()
 
     def __init__(
@@ -157,6 +160,7 @@ class Auto(Filter):
         *,
         degrees: tuple[int, ...] = (1, 2),
         gain: tuple[float, float] = GAIN,
+        white_only: tuple[bool, bool] = WHITE_ONLY,
     ) -> None:
         hw = tuple(float(h) for h in halfwidths)
         if len(hw) < 1 or any(not h > 1 for h in hw) or list(hw) != sorted(set(hw)):
@@ -172,7 +176,10 @@ class Auto(Filter):
         g = tuple(float(x) for x in np.broadcast_to(np.asarray(gain, float), (2,)))
         if not all(0 <= x < 1 for x in g):
             raise ValueError(f"Auto: gain must be within [0, 1) per block, got {gain!r}")
-        self._set(halfwidths=hw, degrees=degs, gain=g)
+        wo = tuple(np.broadcast_to(np.asarray(white_only), (2,)).tolist())
+        if not all(isinstance(x, bool) for x in wo):
+            raise ValueError(f"Auto: white_only must be True or False per block, got {white_only!r}")
+        self._set(halfwidths=hw, degrees=degs, gain=g, white_only=wo)
 
     def choose(
         self,
@@ -183,6 +190,8 @@ class Auto(Filter):
     ) -> Choice | list[Choice]:
         """The choice for poses ``Q`` ``(N, 8)`` (one :class:`Choice`) or ``(..., N, 8)``
         (a list, one per trajectory in row-major order), timestamps ``(..., N)`` seconds."""
+        if frame.wants_local(Q):  # the evidence is of the local motion
+            Q = frame.localize(Q).Q
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
@@ -193,11 +202,18 @@ class Auto(Filter):
         self, Q: ArrayLike, timestamps: ArrayLike | None = None, *, normalize: bool = False
     ) -> tuple[Array, Choice | list[Choice]]:
         """The smoothed poses and :meth:`choose`'s result (what
-        ``dqjax.smooth(Q, Auto(), timestamps=t)`` returns, and the choice it made)."""
-        Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose_and_smooth")
+        ``dqjax.smooth(Q, Auto(), timestamps=t)`` returns, float64 NumPy poses as precise,
+        and the choice it made)."""
+        local = frame.localize(Q) if frame.wants_local(Q) else None
+        Qc, t, concrete = prepare(
+            Q if local is None else local.Q, timestamps, normalize, func="Auto.choose_and_smooth"
+        )
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose_and_smooth: needs concrete poses and timestamps")
         out, cs = self._run(Qc, t)
+        if local is not None:
+            out = local.restore(out)
+            out = jnp.asarray(out) if jax.config.jax_enable_x64 else out
         return out, (cs[0] if Qc.ndim == 2 else cs)
 
     def _window(self) -> int:
@@ -234,6 +250,7 @@ class Auto(Filter):
                     ),
                     step,
                     self.gain[k],
+                    self.white_only[k],
                 )
                 for k in range(2)
             ]
