@@ -8,7 +8,7 @@ Every ``<sequence>_<estimator>_estimate.tum`` with a ``<sequence>_groundtruth.tu
 (``_vio_``), a start-up identity, is dropped. Each estimate is matched to its ground truth
 by time (nearest sample within 5 ms), and each figure is a ratio to the raw estimate's (below
 1 is better): ATE (after rigid alignment), RPE over one frame and over one second,
-translation and rotation. Rows:
+translation and rotation (RMSE), and the median and the mean of the one-frame RPE. Rows:
 
 - ``default``: ``dqjax.smooth(Q, timestamps=t)`` (the data-only choice, ``filters.Auto``);
 - ``tuned``: ``dqjax tune`` (RPE loss; it starts from each block chosen with the truth of
@@ -42,9 +42,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import dqjax  # noqa: E402
 from dqjax import filters, io, metrics  # noqa: E402
 from dqjax.cli import main as cli  # noqa: E402
+from dqjax.geometry import algebra  # noqa: E402
 from dqjax.tune import start  # noqa: E402
+from dqjax.tune.runs import MATCH_TOL, match  # noqa: E402
 
-NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot")
+NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot", "t med", "t mean", "rot med",
+         "rot mean")  # fmt: skip
 
 
 def runs_in(data: str) -> list[dict]:
@@ -64,8 +67,15 @@ def runs_in(data: str) -> list[dict]:
 
 
 def figures(e, g, Q) -> np.ndarray:
+    """The RMSE figures of :func:`dqjax.metrics.evaluate`, then the median and the mean of
+    the one-frame RPE, translation and rotation (what evo prints beside the RMSE)."""
     f = metrics.evaluate(e.t, Q, g.t, g.Q)
-    return np.asarray(f[:5])
+    ie, ir = match(e.t, g.t, MATCH_TOL)
+    i = np.arange(len(ie) - 1)
+    ang, dist = algebra.relative_errors(np.asarray(Q, np.float64)[ie],
+                                        np.asarray(g.Q, np.float64)[ir], i, i + 1)  # fmt: skip
+    stats = [np.median(dist), np.mean(dist), np.median(ang), np.mean(ang)]
+    return np.asarray(list(f[:5]) + stats)
 
 
 def best_of_grid(e, g) -> tuple[list[float], list[str]]:
@@ -172,15 +182,15 @@ def _print_run(r, e, raw, rows, best, what, choice, times) -> None:
 
 
 def _floors(results: dict) -> None:
-    print("\nFloors (issue 27):")
+    print("\nFloors (issues 27 and 34; every ratio, RMSE, median and mean alike):")
     worst = max((float(np.max(v["rows"]["default"])), n) for n, v in results.items())
     print(
         f"- no harm: the default's largest ratio {worst[0]:.3f} ({worst[1]}); floor 1.01: "
         f"{'met' if worst[0] <= 1.01 else 'NOT met'}"
     )
     for label, key, col, floor, b in (
-        ("translation, 20 Hz runs", lambda g: "keyframes" not in g, 1, 0.75, 1),
-        ("rotation, real-time runs", lambda g: "realtime" in g, 2, 0.50, 0),
+        ("translation, runs at 10 Hz or faster", lambda g: "keyframes" not in g, 1, 0.75, 1),
+        ("rotation, real-time runs (a goal)", lambda g: "realtime" in g, 2, 0.50, 0),
     ):
         fr = []
         for n, v in results.items():

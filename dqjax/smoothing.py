@@ -65,7 +65,8 @@ def smooth(
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`).
 
-    Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives) are smoothed relative
+    Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives; with a concrete filter,
+    outside a trace) are smoothed relative
     to each trajectory's centre (:mod:`dqjax.engine.frame`) and moved back in float64, so
     georeferenced coordinates keep their millimetres; the result is then float64 (a NumPy
     array unless ``jax_enable_x64`` is on). A float32 array too far from the origin for its
@@ -85,7 +86,10 @@ def smooth(
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
     args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, method)
-    if frame.wants_local(Q):  # float64 poses: smoothed near the trajectory, moved back
+    known = (filt is None or filt.is_concrete()) and all(
+        x is None or is_concrete(x) for x in (timestamps, at)
+    )
+    if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
         return _in_precision(local, _smooth(local.Q, *args, options), twist)
     if is_concrete(Q):

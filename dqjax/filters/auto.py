@@ -178,7 +178,9 @@ class Auto(Filter):
             raise ValueError(f"Auto: gain must be within [0, 1) per block, got {gain!r}")
         wo = tuple(np.broadcast_to(np.asarray(white_only), (2,)).tolist())
         if not all(isinstance(x, bool) for x in wo):
-            raise ValueError(f"Auto: white_only must be True or False per block, got {white_only!r}")
+            raise ValueError(
+                f"Auto: white_only must be True or False per block, got {white_only!r}"
+            )
         self._set(halfwidths=hw, degrees=degs, gain=g, white_only=wo)
 
     def choose(
