@@ -86,7 +86,7 @@ def smooth(
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
     args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, method)
-    known = (filt is None or filt.is_concrete()) and all(
+    known = (filt is None or (isinstance(filt, Filter) and filt.is_concrete())) and all(
         x is None or is_concrete(x) for x in (timestamps, at)
     )
     if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back

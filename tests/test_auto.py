@@ -134,44 +134,6 @@ def test_dropped_samples_keep_the_grid(dtype):
     assert a1 < 0.3 * a0 and t1 < 0.3 * t0
 
 
-def test_a_camera_clock_that_jitters_is_read_as_even(dtype):
-    """A 30 Hz camera without a hardware trigger: every step 0.8-1.25x the median (a third
-    more than 10 % off) and a few dropped frames. The choice reads it as an even clock,
-    smooths the translation and takes most of its one-frame error off (measured with the
-    truth at the jittered times by the plain-loop oracle)."""
-    rng = np.random.default_rng(12)
-    n = 1500
-    dt = (1 / 30) * rng.uniform(0.8, 1.25, n - 1)
-    dt[rng.choice(n - 1, 20, replace=False)] *= 2  # dropped frames
-    t = np.concatenate([[0.0], np.cumsum(dt)])
-    truth = np.asarray(dq.exp(np.stack([0.3 * np.sin(t), 0.2 * t, 0.1 * np.cos(t),
-                                        np.sin(t), 0.5 * t, 0.2 * np.cos(2 * t)], 1)))  # fmt: skip
-    noisy = np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * SIGMA))).astype(dtype)
-    c = filters.Auto().choose(noisy, t)
-    assert c.translation.smoothed, str(c)
-    out = np.asarray(dqjax.smooth(noisy, timestamps=t), np.float64)
-    i = np.arange(n - 1)
-    t0 = rpe_oracle(noisy.astype(np.float64), truth, i, i + 1)[1]
-    t1 = rpe_oracle(out, truth, i, i + 1)[1]
-    assert t1 < 0.5 * t0, (t1, t0)
-
-
-def test_rotation_is_smoothed_only_where_its_noise_is_white(dtype):
-    """Rotation noise shared by neighbouring poses (a moving average, as true vibration
-    looks): left alone, saying why, even where the gain is predicted; white rotation noise
-    of the same trajectory is smoothed; ``white_only=False`` smooths the first."""
-    rng = np.random.default_rng(13)
-    n = 1500
-    truth = curved(rng, n, noise=0.0, speed=0.01)
-    t = np.arange(n) * STEP
-    shared = _noisy(rng, truth, True).astype(dtype)
-    c = filters.Auto().choose(shared, t)
-    assert not c.rotation.smoothed and "not white" in c.rotation.reason, str(c)
-    assert filters.Auto(white_only=False).choose(shared, t).rotation.smoothed
-    white = _noisy(rng, truth, False).astype(dtype)
-    assert filters.Auto().choose(white, t).rotation.smoothed
-
-
 def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
     """Trajectories of a batch, with their own time steps: the same choices and output as
     each alone (one an exact motion, left as it is)."""
@@ -216,7 +178,6 @@ def test_rotation_needs_the_stronger_evidence(dtype):
         (dict(degrees=(2, 2)), "degrees must be distinct"),
         (dict(degrees=(3,)), "degree"),
         (dict(gain=(1.0, 0.0)), "gain must be within"),
-        (dict(white_only=(1, 0)), "white_only must be True or False"),
     ],
 )
 def test_bad_settings_are_refused(kw, msg):

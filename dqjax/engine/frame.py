@@ -33,18 +33,25 @@ CHECKED = 1 << 16
 
 
 class Local(NamedTuple):
-    """Poses moved near the origin: ``Q`` ``(..., N, 8)`` float64 and the translation
-    ``centre`` ``(..., 1, 3)`` that was taken off each trajectory (length units)."""
+    """Poses moved near the origin: ``Q`` ``(..., N, 8)`` float64, the translation
+    ``centre`` ``(..., 1, 3)`` that was taken off each trajectory (length units), and the
+    ``source`` poses as given."""
 
     Q: np.ndarray
     centre: np.ndarray
+    source: np.ndarray
 
     def restore(self, S: Any) -> np.ndarray:
         """Poses ``S`` ``(..., M, 8)`` (the result of a filter on :attr:`Q`) moved back by
         the centre, in float64. ``S`` is first projected onto the manifold in float64: a
         float32 rotation is unit to 1e-7 only, and that error would scale the centre's
         translation (half a metre at 5e6 m)."""
-        return _moved(_unit(np.asarray(S, np.float64)), self.centre)
+        S = np.asarray(S, np.float64)
+        out = _moved(_unit(S), self.centre)
+        if S.shape == self.Q.shape:  # a pose the filter left as it is stays the input's
+            same = np.all(S == self.Q, axis=-1, keepdims=True)
+            out = np.where(same, self.source, out)
+        return out
 
 
 def _unit(Q: np.ndarray) -> np.ndarray:
@@ -87,7 +94,7 @@ def localize(Q: np.ndarray) -> Local:
     that the centre of its positions' bounding box is the origin (module doc)."""
     p = _positions(Q)
     c = 0.5 * (p.max(axis=-2, keepdims=True) + p.min(axis=-2, keepdims=True))
-    return Local(_moved(Q, -c), c)
+    return Local(_moved(Q, -c), c, Q)
 
 
 def check_precision(Q: Any, func: str) -> None:

@@ -71,7 +71,6 @@ __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "ST
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
-WHITE_ONLY = (True, False)
 #: The most poses of one sequence the choice reads, and in how many stretches (module doc).
 SAMPLED, STRETCHES = 1 << 17, 8
 
@@ -142,16 +141,14 @@ class Auto(Filter):
       halfwidths: the candidates' kernel half-widths, in median time steps.
       degrees: the candidates' polynomial degrees (default 1 and 2).
       gain: ``(rotation, translation)``: the least predicted gain (a fraction of the raw
-        one-frame RPE) that smooths the block; default ``(0.5, 0.01)``.
-      white_only: ``(rotation, translation)``: smooth the block only where its poses'
-        noise is white (the one noise that true motion at the sampling rate cannot
-        mimic); default ``(True, False)``.
+        one-frame RPE, under every noise model) that smooths the block; default
+        ``(0.5, 0.01)``.
 
     The fit is in the split space (rotation and translation fitted apart, so each block
     takes its own degree and bandwidth).
     """
 
-    _static = ("halfwidths", "degrees", "gain", "white_only")
+    _static = ("halfwidths", "degrees", "gain")
     _leaves = ()
 
     def __init__(
@@ -160,7 +157,6 @@ class Auto(Filter):
         *,
         degrees: tuple[int, ...] = (1, 2),
         gain: tuple[float, float] = GAIN,
-        white_only: tuple[bool, bool] = WHITE_ONLY,
     ) -> None:
         hw = tuple(float(h) for h in halfwidths)
         if len(hw) < 1 or any(not h > 1 for h in hw) or list(hw) != sorted(set(hw)):
@@ -176,12 +172,7 @@ class Auto(Filter):
         g = tuple(float(x) for x in np.broadcast_to(np.asarray(gain, float), (2,)))
         if not all(0 <= x < 1 for x in g):
             raise ValueError(f"Auto: gain must be within [0, 1) per block, got {gain!r}")
-        wo = tuple(np.broadcast_to(np.asarray(white_only), (2,)).tolist())
-        if not all(isinstance(x, bool) for x in wo):
-            raise ValueError(
-                f"Auto: white_only must be True or False per block, got {white_only!r}"
-            )
-        self._set(halfwidths=hw, degrees=degs, gain=g, white_only=wo)
+        self._set(halfwidths=hw, degrees=degs, gain=g)
 
     def choose(
         self,
@@ -252,7 +243,6 @@ class Auto(Filter):
                     ),
                     step,
                     self.gain[k],
-                    self.white_only[k],
                 )
                 for k in range(2)
             ]

@@ -69,24 +69,11 @@ class Choice(NamedTuple):
         )
 
 
-def _least_biased(ev: Evidence, b: int) -> int:
-    """The candidate of the highest degree (least bias: a local quadratic follows a turn or
-    an acceleration that a line cuts) among those whose predicted ratio is within one
-    standard error of the best ``b``'s, and of those the best predicted: the
-    one-standard-error rule (Breiman et al. 1984), toward the fit that least needs the
-    prediction's reading of the motion."""
-    within = np.flatnonzero(ev.ratios <= ev.ratios[b] + ev.se[b])
-    degs = np.asarray([ev.candidates[j][0] for j in within])
-    top = within[degs == degs.max()]
-    return int(top[np.argmin(ev.ratios[top])])
-
-
-def decide(ev: Evidence, step: float, gain: float, white_only: bool = False) -> BlockChoice:
+def decide(ev: Evidence, step: float, gain: float) -> BlockChoice:
     """One block's choice from its :class:`~dqjax.filters.risk.Evidence` (half-widths in
     steps of ``step`` seconds): the candidate of least predicted one-frame RPE (of least
     leave-one-out pose error where the poses' noise is white), smoothed where the least
-    predicted RPE ratio plus its standard error is at most ``1 - gain`` and, with
-    ``white_only``, only where the poses' noise is white."""
+    predicted RPE ratio plus its standard error is at most ``1 - gain``."""
     degs = np.asarray([d for d, _ in ev.candidates])
     bws = np.asarray([h * step for _, h in ev.candidates])
     record = lambda on, i, why: BlockChoice(on, int(degs[i]), float(bws[i]), ev.noise, why, degs,
@@ -96,12 +83,10 @@ def decide(ev: Evidence, step: float, gain: float, white_only: bool = False) -> 
     b = int(np.nanargmin(ev.ratios))
     best, se = float(ev.ratios[b]), float(ev.se[b])
     white = ev.white and not np.isnan(ev.level).all()
-    i = int(np.nanargmin(ev.level)) if white else _least_biased(ev, b)
+    i = int(np.nanargmin(ev.level)) if white else b
     said = f"predicted one-frame RPE {best:.2f} +- {se:.2f} of the raw at best"
     if best + se > 1 - gain:
         return record(False, b, f"{said}: not below {1 - gain:.2f}")
-    if white_only and not white:
-        return record(False, b, f"{said}, but the noise is not white: it may be true motion")
     if white:
         return record(True, i, f"{said}; white noise: the least leave-one-out pose error")
     return record(True, i, said)
