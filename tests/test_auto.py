@@ -134,6 +134,56 @@ def test_dropped_samples_keep_the_grid(dtype):
     assert a1 < 0.3 * a0 and t1 < 0.3 * t0
 
 
+def test_a_camera_clock_that_jitters_is_read_as_even(dtype):
+    """A 30 Hz camera without a hardware trigger: every step 0.8-1.25x the median (a third
+    more than 10 % off) and a few dropped frames. The choice reads it as an even clock,
+    smooths the translation and takes most of its one-frame error off (measured with the
+    truth at the jittered times by the plain-loop oracle)."""
+    rng = np.random.default_rng(12)
+    n = 1500
+    dt = (1 / 30) * rng.uniform(0.8, 1.25, n - 1)
+    dt[rng.choice(n - 1, 20, replace=False)] *= 2  # dropped frames
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    truth = np.asarray(dq.exp(np.stack([0.3 * np.sin(t), 0.2 * t, 0.1 * np.cos(t),
+                                        np.sin(t), 0.5 * t, 0.2 * np.cos(2 * t)], 1)))  # fmt: skip
+    noisy = np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * SIGMA))).astype(dtype)
+    c = filters.Auto().choose(noisy, t)
+    assert c.translation.smoothed, str(c)
+    out = np.asarray(dqjax.smooth(noisy, timestamps=t), np.float64)
+    i = np.arange(n - 1)
+    t0 = rpe_oracle(noisy.astype(np.float64), truth, i, i + 1)[1]
+    t1 = rpe_oracle(out, truth, i, i + 1)[1]
+    assert t1 < 0.5 * t0, (t1, t0)
+
+
+def test_rotation_that_vibrates_is_left_alone(dtype):
+    """True vibration (a rotation of a few hundredths of a radian that turns over every six
+    samples, as a platform's at the sampling rate) under a little white estimation noise:
+    to second-order statistics it is noise, and the fit predicts a large gain, but its
+    "noise" carries over from one step to the next, so the default leaves the rotation
+    alone and says why. Smoothed all the same (``max_lag1=None``), its one-frame rotation
+    error, measured with the truth by the plain-loop oracle, is several times the raw."""
+    rng = np.random.default_rng(14)
+    n = 1500
+    t = np.arange(n) * STEP
+    i = np.arange(n)
+    amp = 0.01 * (1 + 0.5 * np.sin(2 * np.pi * i / 300))
+    vib = np.zeros((n, 6))
+    vib[:, 0] = amp * np.sin(2 * np.pi * i / 6 + 1.0)
+    vib[:, 1] = amp * np.cos(2 * np.pi * i / 7.8)
+    truth = np.asarray(dq.mul(curved(rng, n, noise=0.0, speed=0.01), dq.exp(vib)))
+    e = rng.normal(size=(n, 6)) * np.array([0.0005] * 3 + [0.01] * 3)
+    noisy = np.asarray(dq.mul(truth, dq.exp(e)))
+    c = filters.Auto().choose(noisy.astype(dtype), t)
+    assert not c.rotation.smoothed and "correlated from one step" in c.rotation.reason, str(c)
+    assert c.translation.smoothed, str(c)
+    ungated = filters.Auto(max_lag1=None).choose(noisy.astype(dtype), t)
+    assert ungated.rotation.smoothed, str(ungated)
+    S = np.asarray(dqjax.smooth(noisy.astype(dtype), ungated.filter, timestamps=t), np.float64)
+    j = np.arange(n - 1)
+    assert rpe_oracle(S, truth, j, j + 1)[0] > 4 * rpe_oracle(noisy, truth, j, j + 1)[0]
+
+
 def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
     """Trajectories of a batch, with their own time steps: the same choices and output as
     each alone (one an exact motion, left as it is)."""
@@ -178,6 +228,7 @@ def test_rotation_needs_the_stronger_evidence(dtype):
         (dict(degrees=(2, 2)), "degrees must be distinct"),
         (dict(degrees=(3,)), "degree"),
         (dict(gain=(1.0, 0.0)), "gain must be within"),
+        (dict(max_lag1=(2.0, None)), "max_lag1 must be a correlation"),
     ],
 )
 def test_bad_settings_are_refused(kw, msg):
@@ -248,8 +299,10 @@ def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
                        (whole.rotation, whole.translation), strict=True):  # fmt: skip
         np.testing.assert_allclose(a.scores, b.scores, rtol=1e-9, atol=1e-12)
         # the stretches choose what the whole sequence would, or a candidate as good by its
-        # evidence (the risk is flat near its least)
+        # evidence: within a standard error of its best (the choice is the best of the
+        # highest degree within one) and 0.02 (the risk is flat near its least)
         assert a.smoothed == c.smoothed
         k = np.flatnonzero((c.degrees == a.degree) & np.isclose(c.bandwidths, a.bandwidth))
-        assert c.scores[k[0]] <= np.nanmin(c.scores) + 0.02, (a, c)
+        best = int(np.nanargmin(c.scores))
+        assert c.scores[k[0]] <= c.scores[best] + c.se[best] + 0.02, (a, c)
         np.testing.assert_allclose(a.scores, c.scores, atol=0.1)

@@ -71,6 +71,7 @@ __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "ST
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
+MAX_LAG1 = (0.25, None)
 #: The most poses of one sequence the choice reads, and in how many stretches (module doc).
 SAMPLED, STRETCHES = 1 << 17, 8
 
@@ -141,14 +142,18 @@ class Auto(Filter):
       halfwidths: the candidates' kernel half-widths, in median time steps.
       degrees: the candidates' polynomial degrees (default 1 and 2).
       gain: ``(rotation, translation)``: the least predicted gain (a fraction of the raw
-        one-frame RPE, under every noise model) that smooths the block; default
-        ``(0.5, 0.01)``.
+        one-frame RPE) that smooths the block; default ``(0.5, 0.01)``.
+      max_lag1: ``(rotation, translation)``: the largest lag-one correlation of the
+        increments' noise at which the block is smoothed (``None``: any); default
+        ``(0.25, None)``, halfway from noise that neighbouring poses share (0) to motion that
+        carries over from one step to the next (1): a rotation whose noise carries over is
+        read as true motion (vibration, a hand's tremor), which smoothing would remove.
 
     The fit is in the split space (rotation and translation fitted apart, so each block
     takes its own degree and bandwidth).
     """
 
-    _static = ("halfwidths", "degrees", "gain")
+    _static = ("halfwidths", "degrees", "gain", "max_lag1")
     _leaves = ()
 
     def __init__(
@@ -157,6 +162,7 @@ class Auto(Filter):
         *,
         degrees: tuple[int, ...] = (1, 2),
         gain: tuple[float, float] = GAIN,
+        max_lag1: tuple[float | None, float | None] = MAX_LAG1,
     ) -> None:
         hw = tuple(float(h) for h in halfwidths)
         if len(hw) < 1 or any(not h > 1 for h in hw) or list(hw) != sorted(set(hw)):
@@ -172,7 +178,15 @@ class Auto(Filter):
         g = tuple(float(x) for x in np.broadcast_to(np.asarray(gain, float), (2,)))
         if not all(0 <= x < 1 for x in g):
             raise ValueError(f"Auto: gain must be within [0, 1) per block, got {gain!r}")
-        self._set(halfwidths=hw, degrees=degs, gain=g)
+        ml = tuple(max_lag1) if isinstance(max_lag1, (tuple, list)) else (max_lag1,) * 2
+        num = lambda x: isinstance(x, (int, float, np.floating)) and not isinstance(x, bool)
+        if len(ml) != 2 or not all(x is None or (num(x) and -1 <= x <= 1) for x in ml):
+            raise ValueError(
+                f"Auto: max_lag1 must be a correlation in [-1, 1] or None per block, got "
+                f"{max_lag1!r}"
+            )
+        ml = tuple(None if x is None else float(x) for x in ml)
+        self._set(halfwidths=hw, degrees=degs, gain=g, max_lag1=ml)
 
     def choose(
         self,
@@ -243,6 +257,7 @@ class Auto(Filter):
                     ),
                     step,
                     self.gain[k],
+                    self.max_lag1[k],
                 )
                 for k in range(2)
             ]

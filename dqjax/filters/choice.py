@@ -21,8 +21,9 @@ class BlockChoice(NamedTuple):
     ``degree`` and ``bandwidth`` (the kernel half-width, seconds, or samples without
     timestamps), ``noise`` (the RMS noise of the increments, radians or length units per
     step), ``reason`` (in words), and the evidence: each candidate's ``degrees``,
-    ``bandwidths`` and ``scores`` (the worst predicted one-frame RPE ratio to the raw over
-    the noise models; ``nan`` where the sampling cannot score it)."""
+    ``bandwidths``, ``scores`` (the predicted one-frame RPE ratio to the raw, over the noise
+    models weighted by their Akaike criterion; ``nan`` where the sampling cannot score it)
+    and their standard errors ``se``."""
 
     smoothed: bool
     degree: int
@@ -32,6 +33,7 @@ class BlockChoice(NamedTuple):
     degrees: np.ndarray
     bandwidths: np.ndarray
     scores: np.ndarray
+    se: np.ndarray
 
 
 class Choice(NamedTuple):
@@ -69,24 +71,40 @@ class Choice(NamedTuple):
         )
 
 
-def decide(ev: Evidence, step: float, gain: float) -> BlockChoice:
+def _least_biased(ev: Evidence, b: int) -> int:
+    """The candidate of the highest degree (least bias: a local quadratic follows a turn or
+    an acceleration that a line cuts) among those whose predicted ratio is within one
+    standard error of the best ``b``'s, and of those the best predicted: the
+    one-standard-error rule (Breiman et al. 1984), toward the fit that least needs the
+    prediction's reading of the motion."""
+    within = np.flatnonzero(ev.ratios <= ev.ratios[b] + ev.se[b])
+    degs = np.asarray([ev.candidates[j][0] for j in within])
+    top = within[degs == degs.max()]
+    return int(top[np.argmin(ev.ratios[top])])
+
+
+def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None) -> BlockChoice:
     """One block's choice from its :class:`~dqjax.filters.risk.Evidence` (half-widths in
     steps of ``step`` seconds): the candidate of least predicted one-frame RPE (of least
     leave-one-out pose error where the poses' noise is white), smoothed where the least
-    predicted RPE ratio plus its standard error is at most ``1 - gain``."""
+    predicted RPE ratio plus its standard error is at most ``1 - gain`` and the lag-one
+    correlation of the increments' noise at most ``max_lag1`` (``None``: any)."""
     degs = np.asarray([d for d, _ in ev.candidates])
     bws = np.asarray([h * step for _, h in ev.candidates])
     record = lambda on, i, why: BlockChoice(on, int(degs[i]), float(bws[i]), ev.noise, why, degs,
-                                            bws, ev.ratios)  # fmt: skip
+                                            bws, ev.ratios, ev.se)  # fmt: skip
     if ev.reason:
         return record(False, 0, ev.reason)
     b = int(np.nanargmin(ev.ratios))
     best, se = float(ev.ratios[b]), float(ev.se[b])
     white = ev.white and not np.isnan(ev.level).all()
-    i = int(np.nanargmin(ev.level)) if white else b
+    i = int(np.nanargmin(ev.level)) if white else _least_biased(ev, b)
     said = f"predicted one-frame RPE {best:.2f} +- {se:.2f} of the raw at best"
     if best + se > 1 - gain:
         return record(False, b, f"{said}: not below {1 - gain:.2f}")
+    if max_lag1 is not None and not ev.lag1 <= max_lag1:
+        return record(False, b, f"{said}, but the noise is correlated from one step to the "
+                                f"next ({ev.lag1:.2f}), as true motion is")  # fmt: skip
     if white:
         return record(True, i, f"{said}; white noise: the least leave-one-out pose error")
     return record(True, i, said)

@@ -73,7 +73,7 @@ __all__ = [
 ]
 
 NOISE_ORDERS = (1, 2, 3, 4)
-STEP_TOL = 0.1
+STEP_TOL = 0.25
 MIN_PAIRS = 32
 PARTS = 8
 TRIM = 0.05
@@ -82,14 +82,17 @@ _EXTRA = 6  # lags of Gamma_u beyond L + 1 in the noise fit
 
 class Grid(NamedTuple):
     """Where the samples lie on the even grid: ``pos`` ``(N - 1,)`` each increment's grid
-    index (that of the sample it starts from), ``ok`` ``(N - 1,)`` whether it spans exactly
-    one step, ``on`` ``(N - 1,)`` whether it spans a whole number of steps (else the grid
-    breaks there), ``size`` the grid's length (the last sample's index plus one)."""
+    index (that of the sample it starts from), ``ok`` ``(N - 1,)`` whether it spans one
+    step, ``on`` ``(N - 1,)`` whether it spans a whole number of steps (else the grid
+    breaks there), ``size`` the grid's length (the last sample's index plus one), and
+    ``rate`` ``(N - 1,)`` each increment's whole number of median steps over its duration
+    (1 on an even clock): the factor that brings an increment to the grid's step."""
 
     pos: np.ndarray
     ok: np.ndarray
     on: np.ndarray
     size: int
+    rate: np.ndarray
 
 
 def grid(t: np.ndarray | None, n: int, reach: int, step: float = 1.0) -> Grid:
@@ -97,13 +100,15 @@ def grid(t: np.ndarray | None, n: int, reach: int, step: float = 1.0) -> Grid:
     median step is ``step`` seconds: a step of ``m`` median steps (within :data:`STEP_TOL`)
     advances it by ``m``; any other breaks it by more than ``reach`` lags."""
     if t is None:
-        return Grid(np.arange(n - 1), np.ones(n - 1, bool), np.ones(n - 1, bool), n)
+        ones = np.ones(n - 1, bool)
+        return Grid(np.arange(n - 1), ones, ones, n, np.ones(n - 1))
     dt = np.diff(np.asarray(t, np.float64))
     m = np.rint(dt / step)
     on = (m >= 1) & (np.abs(dt / step - m) <= STEP_TOL)
     adv = np.where(on, m, reach + 2).astype(np.int64)
     pos = np.concatenate([[0], np.cumsum(adv)])
-    return Grid(pos[:-1], on & (m == 1), on, int(pos[-1]) + 1)
+    rate = np.where(on, m * step / np.where(dt > 0, dt, step), 1.0)
+    return Grid(pos[:-1], on & (m == 1), on, int(pos[-1]) + 1, rate)
 
 
 def _levels(d: np.ndarray, g: Grid) -> tuple[np.ndarray, np.ndarray]:
@@ -204,8 +209,12 @@ class Evidence(NamedTuple):
     score it) and its standard error ``se``; ``white`` where the poses' noise is nearer
     white than a random walk, and then ``level`` each candidate's leave-one-out prediction
     error of the poses (trimmed mean square; else ``nan``); ``noise`` the RMS noise of the
-    increments (the least of the noise models; radians or length units a step);
-    ``reason`` where nothing could be scored (else ``""``)."""
+    increments (the least of the noise models; radians or length units a step); ``lag1``
+    the lag-one correlation of the increments' noise (the models' weighted mean: ``-1/2``
+    for white pose noise, ``0`` for noise that neighbouring poses share or a random walk,
+    above ``0`` for what moves smoothly from one step to the next, as true motion does;
+    ``nan`` where nothing could be scored); ``reason`` where nothing could be scored
+    (else ``""``)."""
 
     candidates: list[tuple[int, float]]
     ratios: np.ndarray
@@ -214,6 +223,7 @@ class Evidence(NamedTuple):
     level: np.ndarray
     noise: float
     reason: str
+    lag1: float = float("nan")
 
 
 def _local_fit(
@@ -241,18 +251,25 @@ def _local_fit(
     return beta[:, 0], good
 
 
+def _despiked(X: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """The gridded poses ``X`` (mask ``M``) with each outlying pose replaced by a pilot's
+    leave-one-out prediction (degree 2, 8 steps): a pose whose residual is past the robust
+    fit's cut-off (:data:`BISQUARE_C` median residuals), which that fit gives no weight."""
+    fit, good = _local_fit(X, M, 8.0, 2)
+    have = (M > 0) & good
+    if not have.any():
+        return X
+    e = np.linalg.norm(fit - X, axis=1)
+    far = have & (e > BISQUARE_C * np.median(e[have]))
+    return np.where(far[:, None], fit, X)
+
+
 def _level_cv(X: np.ndarray, M: np.ndarray, cands: list[tuple[int, float]]) -> np.ndarray:
     """Each candidate's leave-one-out prediction error of the poses ``(K,)``: the mean
     squared residual of :func:`_local_fit` at each sample, its largest :data:`TRIM` fraction
     left out (``nan`` where fewer than :data:`MIN_PAIRS` samples are predicted). Outlying
-    poses (the residual of a pilot, degree 2 and 8 steps, past the robust fit's cut-off) are
-    first replaced by the pilot's prediction, as the robust fit gives them no weight."""
-    fit, good = _local_fit(X, M, 8.0, 2)
-    have = (M > 0) & good
-    if have.any():
-        e = np.linalg.norm(fit - X, axis=1)
-        far = have & (e > BISQUARE_C * np.median(e[have]))
-        X = np.where(far[:, None], fit, X)
+    poses are first replaced (:func:`_despiked`)."""
+    X = _despiked(X, M)
     out = np.full(len(cands), np.nan)
     for i, (deg, h) in enumerate(cands):
         fit, good = _local_fit(X, M, h, deg)
@@ -309,9 +326,10 @@ def evidence(
     cands = [(deg, float(h)) for deg in degrees for h in halfwidths]
     ks = [kernel(h, deg) for deg, h in cands]
     lags = max(2 * (len(k) // 2) for k in ks)
-    X, M = _on_grid(d, g)
+    rate = g.rate[:, None]  # each increment at the median step (a jittering clock)
+    X, M = _on_grid(d * rate, g)
     Sd, Cd = _acov(X, M, lags, PARTS)
-    Xn = X if noise_from is None else _on_grid(noise_from, g)[0]
+    Xn = X if noise_from is None else _on_grid(noise_from * rate, g)[0]
     U = Xn[1:] - Xn[:-1]
     MU = M[1:] * M[:-1]
     Su, Cu = _acov(U * MU[:, None], MU, max(NOISE_ORDERS) + 1 + _EXTRA, PARTS)
@@ -346,5 +364,5 @@ def evidence(
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
     white = lag1 < -0.25 and zero < 0.5
-    level = _level_cv(*_levels(d, g), cands) if white else nan
-    return Evidence(cands, ratios, se, white, level, noise, "")
+    level = _level_cv(*_levels(d * rate, g), cands) if white else nan
+    return Evidence(cands, ratios, se, white, level, noise, "", lag1)
