@@ -87,12 +87,28 @@ def best_of_grid(e, g) -> tuple[list[float], list[str]]:
     return [rot.score, tr.score], [say(rot), say(tr)]
 
 
-def tune_groups(runs: list[dict], steps: int, tmp: str) -> dict[str, tuple]:
-    """The tuned filter that applies to each run, and what it was trained on."""
+def _tune(train: list[dict], truths: list[str], steps: int, out: str, group: str) -> str:
+    """``dqjax tune`` of the estimates of ``train`` against the files ``truths``, to
+    ``out``; returns the training runs' names."""
+    argv = ["tune", *[m["est"] for m in train], "--truth", *truths, "-o", out, "--quiet",
+            "--steps", str(steps)]  # fmt: skip
+    if "_vio_" in "_" + group + "_":
+        argv.append("--drop-first")
+    t0 = time.perf_counter()
+    assert cli(argv) == 0, argv
+    names = ", ".join(m["name"] for m in train)
+    print(f"[tuned on {names} in {time.perf_counter() - t0:.0f} s]")
+    return names
+
+
+def tune_groups(runs: list[dict], steps: int, tmp: str) -> dict[str, list[tuple]]:
+    """The tuned filters that apply to each run, with what they were trained on: against
+    the ground truth, and for numbered runs of one sequence also against each other (each
+    training run's "truth" the next run's estimate: tuning without a ground truth)."""
     by_group: dict[str, list[dict]] = {}
     for r in runs:
         by_group.setdefault(r["group"], []).append(r)
-    applied: dict[str, tuple] = {}
+    applied: dict[str, list[tuple]] = {}
     for group, members in by_group.items():
         numbered = all(re.search(r"_run\d+$", m["estimator"]) for m in members)
         if numbered and len(members) > 3:
@@ -103,17 +119,37 @@ def tune_groups(runs: list[dict], steps: int, tmp: str) -> dict[str, tuple]:
             continue
         for train, test in plans:
             out = os.path.join(tmp, f"{group}-{test[0]['name']}.json")
-            argv = ["tune", *[m["est"] for m in train], "--truth", *[m["gt"] for m in train],
-                    "-o", out, "--quiet", "--steps", str(steps)]  # fmt: skip
-            if "_vio_" in "_" + group + "_":
-                argv.append("--drop-first")
-            t0 = time.perf_counter()
-            assert cli(argv) == 0, argv
-            names = ", ".join(m["name"] for m in train)
-            print(f"[tuned on {names} in {time.perf_counter() - t0:.0f} s]")
+            names = _tune(train, [m["gt"] for m in train], steps, out, group)
             for m in test:
-                applied[m["name"]] = (filters.load(out), names)
+                applied.setdefault(m["name"], []).append((filters.load(out), f"tuned on {names}"))
+            if numbered and len(train) > 1:
+                out = os.path.join(tmp, f"{group}-{test[0]['name']}-cross.json")
+                others = [train[(k + 1) % len(train)]["est"] for k in range(len(train))]
+                names = _tune(train, others, steps, out, group)
+                for m in test:
+                    label = "tuned, no truth: runs against each other"
+                    applied[m["name"]].append((filters.load(out), label))
     return applied
+
+
+def predicted_and_measured(e, g, raw: np.ndarray, choice) -> list[tuple[str, bool, float, float]]:
+    """Per block, the predicted one-frame RPE ratio of the candidate the default took (of
+    least prediction where it left the block alone) and the ratio that candidate measures
+    with the ground truth, that block alone smoothed."""
+    out = []
+    for k, (name, b) in enumerate(
+        (("rotation", choice.rotation), ("translation", choice.translation))
+    ):
+        if not np.isfinite(b.scores).any():
+            continue
+        i = (np.flatnonzero((b.degrees == b.degree) & np.isclose(b.bandwidths, b.bandwidth))[0]
+             if b.smoothed else int(np.nanargmin(b.scores)))  # fmt: skip
+        blend = (1.0, 0.0) if k == 0 else (0.0, 1.0)
+        f = filters.Loess(3, degree=int(b.degrees[i]), space="split", bandwidth=float(b.bandwidths[i]),
+                          blend=blend, max_window=2 * 25 + 1)  # fmt: skip
+        m = figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t)))[2 - k] / raw[2 - k]
+        out.append((name, b.smoothed, float(b.scores[i]), float(m)))
+    return out
 
 
 def main() -> int:
@@ -149,17 +185,27 @@ def main() -> int:
         np.asarray(dqjax.smooth(e.Q, choice.filter, timestamps=e.t))
         t_chosen = time.perf_counter() - t0
         rows = {"default": figures(e, g, S) / raw}
-        if r["name"] in tuned:
-            f, on = tuned[r["name"]]
-            rows[f"tuned on {on}"] = (
-                figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
-            )
+        for f, label in tuned.get(r["name"], []):
+            rows[label] = figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
         best, what = best_of_grid(e, g)
+        pm = predicted_and_measured(e, g, raw, choice)
         results[r["name"]] = dict(run=r, rows=rows, best=best, what=what, poses=len(e.Q),
-                                  times=(t_default, t_chosen))  # fmt: skip
+                                  times=(t_default, t_chosen), pm=pm)  # fmt: skip
         _print_run(r, e, raw, rows, best, what, choice, (t_first, t_default, t_chosen))
+    _predictions(results)
     _floors(results)
     return 0
+
+
+def _predictions(results: dict) -> None:
+    """The table of predicted against measured one-frame RPE ratios (benchmarks/README.md)."""
+    print("\nPredicted against measured (one-frame RPE ratio of the candidate the default took, "
+          "or of least prediction where it left the block alone; that block alone smoothed):")  # fmt: skip
+    print("| run | block | taken | predicted | measured |\n|---|---|---|---|---|")
+    for n, v in results.items():
+        for block, smoothed, pred, meas in v["pm"]:
+            took = "smoothed" if smoothed else "left alone"
+            print(f"| {n} | {block} | {took} | {pred:.3f} | {meas:.3f} |")
 
 
 def _captured(value: float, best: float) -> str:
@@ -200,16 +246,18 @@ def _floors(results: dict) -> None:
             lo = min(fr)
             print(f"- {label}: least captured {100 * lo[0]:.0f} % ({lo[1]}); floor "
                   f"{100 * floor:.0f} %: {'met' if lo[0] >= floor else 'NOT met'}")  # fmt: skip
-    stereo = [
-        v["rows"]["default"][2] for v in results.values() if v["run"]["group"] == "vio_stereo"
-    ]
-    if stereo:
-        print(
-            f"- stereo VIO rotation: at most {max(stereo):.3f}; floor 1.005: "
-            f"{'met' if max(stereo) <= 1.005 else 'NOT met'}"
-        )
+    left = [(float(v["rows"]["default"][2]), n) for n, v in results.items() if v["best"][0] >= 1.0]
+    if left:
+        w = max(left)
+        print(f"- rotation where the best is to leave it: at most {w[0]:.3f} ({w[1]}); floor "
+              f"1.005: {'met' if w[0] <= 1.005 else 'NOT met'}")  # fmt: skip
     for n, v in results.items():
-        t = [(k, x) for k, x in v["rows"].items() if k.startswith("tuned")]
+        x = v["rows"].get("tuned, no truth: runs against each other")
+        if x is not None:
+            print(f"- tuned without a truth, {n}: RPE1 t {x[1]:.3f}, rot {x[2]:.3f} (the default "
+                  f"{v['rows']['default'][1]:.3f}, {v['rows']['default'][2]:.3f}; not a floor)")  # fmt: skip
+    for n, v in results.items():
+        t = [(k, x) for k, x in v["rows"].items() if k.startswith("tuned on")]
         if "realtime" in v["run"]["group"] and t:
             x = t[0][1]
             cap = [(1 - x[1]) / (1 - v["best"][1]), (1 - x[2]) / (1 - v["best"][0])]

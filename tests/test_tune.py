@@ -10,6 +10,7 @@ import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.tune import fit, make_loss
+from tests.oracles import rpe_oracle
 from tests.trajectories import geodesic, truth_and_noisy
 
 
@@ -128,3 +129,31 @@ def test_huber_loss_minibatches_and_timestamps_run():
         rtol=1e-10,
     )
     assert out.shape == noisy.shape
+
+
+@pytest.mark.slow
+def test_tuning_against_another_run_needs_no_truth():
+    """Two runs of one sequence with independent errors: tuned on the first against the
+    second (``E |S(y1) - y2|^2 = E |S(y1) - x|^2 + sigma^2``, the second's error a constant
+    that does not move the optimum), the filter applied to a third run comes within a tenth
+    of the gain of the same tuning against the truth, and takes most of the error off."""
+    rng = np.random.default_rng(21)
+    n = 600
+    t = np.arange(n) * 0.05
+    truth, _ = truth_and_noisy(rng, n, noise=0.0, speed=0.02)
+    runs = [np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * np.array([0.002] * 3
+                                                                               + [0.01] * 3))))
+            for _ in range(3)]  # fmt: skip
+    start = filters.Loess(3, degree=2, space="split", bandwidth=0.1, max_window=41)
+    as_run = lambda Q: (t, Q)
+    kw = dict(steps=60, progress=False)
+    crossed = fit(start, [as_run(runs[0])], [as_run(runs[1])], **kw).filter
+    truthful = fit(start, [as_run(runs[0])], [as_run(truth)], **kw).filter
+    i = np.arange(n - 1)
+
+    rpe_t = lambda Q: rpe_oracle(np.asarray(Q, np.float64), truth, i, i + 1)[1]
+
+    raw = rpe_t(runs[2])
+    a = rpe_t(dqjax.smooth(runs[2], crossed, timestamps=t)) / raw
+    b = rpe_t(dqjax.smooth(runs[2], truthful, timestamps=t)) / raw
+    assert a < 0.7 and a <= b + 0.1 * (1 - b), (a, b)
