@@ -87,8 +87,9 @@ def test_every_filter_commutes_with_a_far_world_frame(name):
 def test_float64_input_keeps_its_precision_without_x64():
     """With JAX in float32 (a fresh process, x64 off): float64 poses at UTM coordinates come
     back as float64 NumPy, within 1e-4 m and 1e-4 degrees of the same poses smoothed at
-    the origin and moved (the default and a Loess), where float32 alone moves them by
-    decimetres; and a float32 array that far out gets a warning naming the remedy."""
+    the origin and moved (the default and a Loess, and ``dqjax smooth`` from file to file,
+    the file's decimals kept), where float32 alone moves them by decimetres; and a float32
+    array that far out gets a warning naming the remedy."""
     code = textwrap.dedent(
         """
         import warnings, numpy as np, dqjax, jax
@@ -103,6 +104,14 @@ def test_float64_input_keeps_its_precision_without_x64():
             far = dqjax.smooth(_moved(noisy), f, timestamps=t)
             assert isinstance(far, np.ndarray) and far.dtype == np.float64, type(far)
             print(*_gap(far, _moved(np.asarray(dqjax.smooth(noisy, f, timestamps=t)))))
+        import os, tempfile
+        from dqjax import io
+        from dqjax.cli import main
+        d = tempfile.mkdtemp()
+        io.write(os.path.join(d, "far.tum"), t, _moved(noisy))
+        assert main(["smooth", os.path.join(d, "far.tum"), os.path.join(d, "out.tum")]) == 0
+        out = io.read(os.path.join(d, "out.tum"))
+        print(*_gap(out.Q, _moved(np.asarray(dqjax.smooth(noisy, timestamps=t)))))
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
             dqjax.smooth(_moved(noisy).astype(np.float32), filters.Loess(19), timestamps=t,
@@ -115,11 +124,11 @@ def test_float64_input_keeps_its_precision_without_x64():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, cwd=root, timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
-    lines = out.stdout.split("\n")
-    for line in lines[:2]:
+    lines = [x for x in out.stdout.split("\n") if x.strip()]
+    for line in (lines[0], lines[1], lines[-2]):  # the default, a Loess, the command line
         metres, degrees = map(float, line.split())
         assert metres < 1e-4 and degrees < 1e-4, line
-    assert int(lines[2]) == 1
+    assert int(lines[-1]) == 1
 
 
 def test_float32_far_from_the_origin_is_warned_about():
