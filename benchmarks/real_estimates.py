@@ -236,7 +236,7 @@ def _floors(results: dict) -> None:
     )
     for label, key, col, floor, b in (
         ("translation, runs at 10 Hz or faster", lambda g: "keyframes" not in g, 1, 0.75, 1),
-        ("rotation, real-time runs (a goal)", lambda g: "realtime" in g, 2, 0.50, 0),
+        ("rotation, real-time runs (not a floor)", lambda g: "realtime" in g, 2, 0.50, 0),
     ):
         fr = []
         for n, v in results.items():
