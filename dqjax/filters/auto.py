@@ -20,14 +20,20 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    least ``gain`` (rotation 50 %, translation 1 % by default); otherwise it is left as it
    is. Rotation needs the stronger evidence: a real platform's rotation holds true motion
    at the sampling rate (vibration, which an IMU-aided estimate follows) that second-order
-   statistics cannot tell from noise (the EuRoC VIO estimates and a SLAM system's
-   real-time poses both predict 0.65-0.68; smoothing the first doubles its rotation RPE,
-   and takes a fifth off the second's), and smoothing it removes that motion. The
-   threshold is a ratio, free of units and of the estimator's precision.
+   statistics cannot tell from noise, and smoothing it removes that motion. What tells
+   them apart is how the "noise" carries over from one step to the next: the increments'
+   noise is correlated ``-1/2`` at lag one for white pose noise, ``0`` for noise that
+   neighbouring poses share, and near ``1`` for motion; a rotation is left alone where
+   that correlation is above ``max_lag1`` (0.25). Of the candidates within one standard
+   error of the least predicted ratio, the best of the highest degree is taken (a local
+   quadratic follows turns and accelerations that a line cuts, where the prediction is
+   least sure). The thresholds are ratios and correlations, free of units and of the
+   estimator's precision.
 4. **Sparse or irregular sampling.** The model is of an evenly sampled sequence; a dropped
-   sample is a missing one, but steps that are no whole number of median steps break the
-   grid, and a block with too few evenly spaced samples behind each statistic is left as it
-   is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
+   sample is a missing one and a jittering camera clock an even one
+   (:mod:`dqjax.filters.risk`), but steps that are no whole number of median steps break
+   the grid, and a block with too few evenly spaced samples behind each statistic is left
+   as it is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
 
 5. **Long sequences.** The evidence of a sequence longer than :data:`SAMPLED` poses is
    read from :data:`STRETCHES` contiguous stretches of ``SAMPLED / STRETCHES`` poses spread

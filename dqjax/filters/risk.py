@@ -39,8 +39,12 @@ by each (linear) candidate, its largest :data:`TRIM` fraction left out, outlying
 replaced by a pilot's prediction as the robust fit gives them no weight.
 
 **Sampling.** The model is of an evenly sampled sequence. A step within :data:`STEP_TOL` of
-a whole number of median steps keeps the grid (a dropped sample is a missing one); any
-other step breaks it, and no statistic spans a break. A candidate is scored only where every
+a whole number of median steps keeps the grid (a dropped sample is a missing one; a camera
+clock without a hardware trigger, its steps 0.8-1.25 of the median, is a grid); any other
+step breaks it, and no statistic spans a break. An irregular step enters the statistics as
+the increment at the median step: the increment times its whole number of median steps over
+its duration (a motion's increment grows with its step; the fit itself weighs by the true
+times). A candidate is scored only where every
 lag it needs has at least :data:`MIN_PAIRS` pairs and a tenth of the increments: keyframes
 0.1-2.1 s apart have neither.
 
