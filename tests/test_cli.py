@@ -365,3 +365,55 @@ def test_tune_table_names_runs_apart(tmp_path):
     twins = [os.path.join(d, "run", "est.tum") for d in "ab"] + ["c.tum"]
     assert labels(twins) == twins  # the folders that tell the two apart
     assert len(set(labels(["x/e.tum", "y/e.tum"]))) == 2
+
+
+def test_version_and_the_command_alone(capsys):
+    """``--version`` names the installed version; ``dqjax`` alone prints the help (every
+    command) and exits 2, as a missing command."""
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"dqjax {version('dqjax')}"
+    assert main([]) == 2
+    out = capsys.readouterr().out
+    assert all(f"dqjax {cmd}" in out for cmd in ("smooth", "eval", "plot", "tune", "topics"))
+
+
+def test_a_closed_pipe_is_no_error(tmp_path, capsys, monkeypatch):
+    """``dqjax eval ... | head -1``: the reader closes the pipe after the first line; the
+    command stops quietly with status 0 (no ``Broken pipe`` message)."""
+    est, gt, _, _ = _files(tmp_path)
+
+    class Pipe:
+        lines = 0
+
+        def write(self, s):
+            if self.lines >= 1:
+                raise BrokenPipeError(32, "Broken pipe")
+            self.lines += s.count("\n")
+            return len(s)
+
+        def flush(self):
+            pass
+
+        def fileno(self):
+            raise OSError("not a file")
+
+    monkeypatch.setattr(sys, "stdout", Pipe())
+    assert main(["eval", str(est), str(gt)]) == 0
+    assert "Broken pipe" not in capsys.readouterr().err
+
+
+def test_outputs_are_made_with_the_users_umask(tmp_path):
+    """A smoothed file and a figure are created as ``open`` would create them: mode 0666
+    less the umask (not the 0600 of a private temporary file)."""
+    est, gt, _, _ = _files(tmp_path)
+    old = os.umask(0o022)
+    try:
+        assert main(["smooth", str(est), str(tmp_path / "s.tum"), "--filter", "loess",
+                     "--window", "9", "--quiet"]) == 0  # fmt: skip
+        assert main(["plot", str(est), "-o", str(tmp_path / "f.png")]) == 0
+    finally:
+        os.umask(old)
+    for name in ("s.tum", "f.png"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name

@@ -528,3 +528,20 @@ def test_command_line_on_bags(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and re.search(msg, err), (argv, err)
     assert not (tmp_path / "x.bag").exists() and not (tmp_path / "y").exists()
+
+
+def test_a_topic_without_a_leading_slash(tmp_path, capsys):
+    """``FILE:T`` for any topic name, as evo's example bag has (``groundtruth``,
+    ``ORB-SLAM``): the file is the longest prefix before a colon that exists."""
+    rng = np.random.default_rng(8)
+    ns, r, t, cov = _poses(rng)
+    m = _Msgs("ros1")
+    msgs = [(ns[i], m.make("PoseStamped", ns[i], r[i], t[i], cov[i])) for i in range(N)]
+    kind = KINDS["PoseStamped"]
+    bag = _write(
+        tmp_path / "slam.bag", "ros1", {"groundtruth": (kind, msgs), "ORB-SLAM": (kind, msgs)}
+    )
+    capsys.readouterr()
+    assert main(["eval", f"{bag}:ORB-SLAM", f"{bag}:groundtruth", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["matched"] == N and r["ate_t"]["rmse"] < 1e-9

@@ -42,6 +42,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dqjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    p.add_argument("--version", action="version", version=f"dqjax {_version()}")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add(sub, common)
@@ -51,6 +52,10 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line on ``argv`` (default ``sys.argv[1:]``); the exit status."""
     p = parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # the command alone: what it does and its commands
+        p.print_help()
+        return 2
     try:
         args, extra = p.parse_known_args(argv)
         # argparse gives an optional positional (smooth's OUT) nothing when options stand
@@ -68,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     old = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         return args.run(args)
+    except BrokenPipeError:  # the reader went away (`dqjax eval ... | head -1`): not an error
+        _quiet_stdout()
+        return 0
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
@@ -87,3 +95,24 @@ def _one_line(e: Exception) -> str:
 
 def _terminate(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dqjax")
+    except PackageNotFoundError:  # a source tree on the path, not installed
+        return "unknown"
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at the null device, so that the interpreter's final flush of
+    a closed pipe raises nothing."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..tools.io import FORMATS
+from ..tools.io.common import user_mode
 
 __all__ = [
     "add_format",
@@ -122,10 +123,11 @@ def check_output(out: str, inputs: Sequence[str], force: bool) -> None:
 
 
 def source_path(spec: str) -> str:
-    """The path of ``FILE`` or ``FILE:TOPIC``."""
+    """The path of ``FILE`` or ``FILE:TOPIC``: the longest prefix before a colon that
+    exists (a topic may lack its leading slash, or hold colons itself)."""
     if os.path.exists(spec):
         return spec
-    cuts = [k for k in range(len(spec)) if spec.startswith(":/", k)]
+    cuts = [k for k in range(len(spec) - 1, 0, -1) if spec[k] == ":"]  # longest first
     return next((spec[:k] for k in cuts if os.path.exists(spec[:k])), spec)
 
 
@@ -138,6 +140,7 @@ def save_figure(fig: Any, path: str) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext[1:])
+        user_mode(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

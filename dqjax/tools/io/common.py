@@ -15,7 +15,8 @@ import numpy as np
 from ...geometry import algebra
 from ...geometry.components import stack, unstack
 
-__all__ = ["PoseFile", "FormatError", "Digits", "poses_from", "digits_of", "atomic_write"]
+__all__ = ["PoseFile", "FormatError", "Digits", "poses_from", "digits_of", "atomic_write",
+           "user_mode"]  # fmt: skip
 
 #: A quaternion whose norm is within this of 1 is normalised; a farther one is an error.
 NORMALIZE_TOL = 1e-3
@@ -212,6 +213,14 @@ def stamps_for(t: np.ndarray, like: PoseFile | None, spec: str) -> list[str]:
     return [f"{v:{spec}}" for v in t]
 
 
+def user_mode(path: str | os.PathLike) -> None:
+    """Give a file made by :func:`tempfile.mkstemp` (mode 0600) the mode a plain ``open``
+    would: ``0666`` less the user's umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
 def atomic_write(path: str | os.PathLike, text: str, overwrite: bool = False) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder, renamed into
     place: a failed or killed write leaves no partial output and the old file intact. An
@@ -226,6 +235,7 @@ def atomic_write(path: str | os.PathLike, text: str, overwrite: bool = False) ->
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        user_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
