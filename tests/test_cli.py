@@ -417,3 +417,27 @@ def test_outputs_are_made_with_the_users_umask(tmp_path):
         os.umask(old)
     for name in ("s.tum", "f.png"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+
+
+def test_bad_options_and_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """A window that is no odd number of 3 or more, an output in a missing folder and an
+    existing folder as output: status 2, one line, and nothing read (the reader is never
+    called)."""
+    est, *_ = _files(tmp_path)
+    (tmp_path / "dir").mkdir()
+    calls = []
+    monkeypatch.setattr(io, "read", lambda *a, **k: calls.append(a))
+    for argv, msg in [
+        (["smooth", str(est), str(tmp_path / "o.tum"), "--filter", "irls", "--window", "0"],
+         "--window must be an odd number of poses, 3 or more; got 0"),
+        (["smooth", str(est), str(tmp_path / "o.tum"), "--filter", "loess", "--window", "4"],
+         "got 4"),
+        (["smooth", str(est), str(tmp_path / "nope" / "o.tum")], "nope does not exist"),
+        (["smooth", str(est), str(tmp_path / "dir")], "is a folder; name a file"),
+        (["plot", str(est), "-o", str(tmp_path / "nope" / "f.png")], "does not exist"),
+    ]:  # fmt: skip
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err
+    assert not calls

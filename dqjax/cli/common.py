@@ -112,8 +112,15 @@ def read(
     return f
 
 
-def check_output(out: str, inputs: Sequence[str], force: bool) -> None:
-    """Refuses an output that is one of the inputs (even with ``--force``) or that exists."""
+def check_output(out: str, inputs: Sequence[str], force: bool, folder: bool = False) -> None:
+    """Refuses, before any work, an output that is one of the inputs (even with
+    ``--force``), that exists, that is an existing folder (unless ``folder``: a ROS 2 bag is
+    one), or whose folder does not exist."""
+    where = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(where):
+        raise ValueError(f"the output {out}: its folder {where} does not exist")
+    if os.path.isdir(out) and not folder:
+        raise ValueError(f"the output {out} is a folder; name a file")
     for i in (source_path(x) for x in inputs):
         same = os.path.exists(out) and os.path.exists(i) and os.path.samefile(out, i)
         if same or os.path.abspath(out) == os.path.abspath(i):

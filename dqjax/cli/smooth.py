@@ -65,13 +65,15 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..tools import io
 
+    if args.window is not None and (args.window < 3 or args.window % 2 == 0):
+        raise ValueError(f"--window must be an odd number of poses, 3 or more; got {args.window}")
     out_path = args.output_opt or args.output
     if out_path is None:
         raise ValueError("give the output file (OUT or -o OUT)")
     if args.output_opt and args.output:
         raise ValueError("give the output once (OUT or -o OUT, not both)")
-    check_output(out_path, [args.input], args.force)
     path, topic = source(args.input, args.topic)
+    check_output(out_path, [args.input], args.force, folder=topic is not None)
     to_bag = topic is not None and _is_recording(out_path)
     if args.out_topic and not to_bag:
         raise ValueError("--out-topic is for a recording's output (OUT a .bag, .mcap or folder)")
@@ -119,7 +121,8 @@ def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
     describe, and its description in words."""
     from .. import filters
 
-    method, shaped = args.filter, bool(args.window or args.space or args.bandwidth)
+    shaped = args.window is not None or args.space is not None or args.bandwidth is not None
+    method = args.filter
     if args.params:
         if method or shaped:
             raise ValueError(
@@ -138,7 +141,7 @@ def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
         if shaped:
             raise ValueError("--filter kalman has no window, bandwidth or space")
         return filters.Kalman(), "kalman"
-    kw: dict = dict(space=args.space or "dual", window=args.window or 19)
+    kw: dict = dict(space=args.space or "dual", window=19 if args.window is None else args.window)
     if args.bandwidth is not None:
         if not args.bandwidth > 0:
             raise ValueError(f"--bandwidth must be positive (seconds), got {args.bandwidth}")
