@@ -441,3 +441,39 @@ def test_bad_options_and_outputs_are_refused_before_any_work(tmp_path, capsys, m
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err
     assert not calls
+
+
+def test_a_trajectory_the_default_leaves_alone_is_copied(tmp_path, capsys):
+    """An exact screw motion, written with a comment and signs as given: the default smooths
+    neither block, so the output is the input byte for byte, and the command says so."""
+    n = 120
+    Q = np.array(dq.exp(np.arange(n)[:, None] * np.array([0.01, 0.0, 0.02, 0.05, 0.0, 0.01])))
+    Q[::3] *= -1  # the double cover: signs a writer would change
+    src = tmp_path / "exact.tum"
+    io.write_tum(src, 100.0 + 0.05 * np.arange(n), Q)
+    src.write_text("# a comment the output keeps\n" + src.read_text())
+    capsys.readouterr()
+    assert main(["smooth", str(src), str(tmp_path / "out.tum"), "--quiet"]) == 0
+    assert (tmp_path / "out.tum").read_bytes() == src.read_bytes()
+    assert f"left the {n} poses as they are" in capsys.readouterr().out
+
+
+def test_duplicate_timestamps_are_counted_and_csv_is_written_as_csv(tmp_path, capsys):
+    """Two poses at the time of the one before: a warning with their count. A header-less
+    comma file read as TUM and written to ``out.csv``: CSV with named columns, read back
+    as CSV with the same poses."""
+    est, _, e, _ = _files(tmp_path)
+    rows = est.read_text().splitlines()
+    t = [r.split()[0] for r in rows if not r.startswith("#")]
+    data = [r for r in rows if not r.startswith("#")]
+    data[5] = " ".join([t[4]] + data[5].split()[1:])
+    data[9] = " ".join([t[8]] + data[9].split()[1:])
+    comma = tmp_path / "comma.txt"
+    comma.write_text("\n".join(",".join(r.split()) for r in data) + "\n")
+    capsys.readouterr()
+    out = tmp_path / "out.csv"
+    assert main(["smooth", str(comma), str(out), "--filter", "loess", "--window", "5",
+                 "--quiet"]) == 0  # fmt: skip
+    assert "2 duplicate timestamps" in capsys.readouterr().err
+    back = io.read(out)
+    assert back.format == "csv" and len(back.Q) == len(data)

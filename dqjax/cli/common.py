@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 from collections.abc import Sequence
 from typing import Any
@@ -105,6 +106,11 @@ def read(
         raise ValueError(f"{path} is a recording: --format and --times are for trajectory files")
     else:
         f = io.read_bag(path, topic, stamps=stamps).poses
+    if f.t is not None and len(f.t) > 1:
+        same = int(np.count_nonzero(np.diff(f.t) == 0))
+        if same:
+            print(f"{spec}: warning: {same} duplicate timestamps (poses at the same time as "
+                  "the one before; taken as simultaneous samples)", file=sys.stderr)  # fmt: skip
     if drop_first:
         if len(f.Q) < 3:
             raise ValueError(f"{path}: too few poses to drop the first")

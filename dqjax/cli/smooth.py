@@ -93,13 +93,18 @@ def run(args: argparse.Namespace) -> int:
     filt, what = make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
     bar = stream.progress(f"smoothing {os.path.basename(args.input)}")
     with contextlib.nullcontext() if args.quiet else bar:
-        out, t_out, what = _smoothed(args, f, t, filt, what)
+        out, t_out, what, unchanged = _smoothed(args, f, t, filt, what)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
                            out_topic=args.out_topic, overwrite=args.force)  # fmt: skip
         print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}")
         return 0
-    fmt = args.out_format or (None if topic is None else _format_for(out_path))
+    fmt = args.out_format or _format_for(out_path, None if topic is not None else f.format)
+    if unchanged and topic is None and fmt in (None, f.format):  # the input, byte for byte
+        with open(path, encoding="utf-8", newline="") as fh:
+            io.common.atomic_write(out_path, fh.read(), overwrite=args.force)
+        print(f"left the {len(f.Q)} poses as they are ({what}) -> {out_path}, a copy of the input")
+        return 0
     fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, overwrite=args.force)
     print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
     return 0
@@ -111,9 +116,13 @@ def _is_recording(out: str) -> bool:
     return out.endswith((".bag", ".mcap")) or os.path.isdir(out) or not os.path.splitext(out)[1]
 
 
-def _format_for(out: str) -> str:
-    """A recording's poses written to a trajectory file: CSV for ``.csv``, else TUM."""
-    return "csv" if out.endswith(".csv") else "tum"
+def _format_for(out: str, given: str | None = None) -> str | None:
+    """The format of a trajectory file written from poses in format ``given`` (``None``: a
+    recording's): CSV for a ``.csv`` name (unless the input is CSV or EuRoC already), else
+    the input's (``None``), and TUM for a recording's."""
+    if out.endswith(".csv") and given not in ("csv", "euroc"):
+        return "csv"
+    return None if given is not None else "tum"
 
 
 def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
@@ -155,7 +164,8 @@ def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
 
 
 def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str):
-    """The smoothed poses, their times and the words for the summary line."""
+    """The smoothed poses, their times, the words for the summary line, and whether the
+    filter left every pose as it is (the default, where it smooths neither block)."""
     from .. import filters, smooth
 
     if args.at:
@@ -163,11 +173,12 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str):
             raise ValueError("--at needs the input's timestamps")
         t_out = _query_times(args.at)
         out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate)
-        return out, t_out, what + f", at the {len(t_out)} times of {args.at}"
+        return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False
     if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
         out, choice = filt.choose_and_smooth(f.Q, t)
-        return out, f.t, f"default: {choice}"
-    return smooth(f.Q, filt, timestamps=t), f.t, what
+        alone = not (choice.rotation.smoothed or choice.translation.smoothed)
+        return out, f.t, f"default: {choice}", alone
+    return smooth(f.Q, filt, timestamps=t), f.t, what, False
 
 
 def _query_times(path: str) -> np.ndarray:
