@@ -195,7 +195,9 @@ def test_smooth_at_the_times_of_another_file(tmp_path, capsys):
     far = tmp_path / "far.txt"
     far.write_text(f"{e.t[-1] + 5:.6f}\n")
     assert main(argv + ["--at", str(far), "--force"]) == 2
-    assert "outside the samples' span" in capsys.readouterr().err
+    err = capsys.readouterr().err  # in the command line's words: the flag, no function name
+    assert "outside the samples' span" in err and "pass --extrapolate" in err, err
+    assert "dqjax: error: --at query 0 " in err and "extrapolate=True" not in err, err
     assert main(argv + ["--at", str(far), "--force", "--extrapolate"]) == 0
 
 

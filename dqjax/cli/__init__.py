@@ -22,6 +22,7 @@ turns it off.
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 import threading
@@ -86,11 +87,24 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, old)
 
 
+#: The library's spellings of what the command line calls by its flags.
+_FLAGS = (("extrapolate=True", "--extrapolate"), ("overwrite=True", "--force"), ("at= ", "--at "))
+#: A message's leading name of the library function that raised it (``fit: ...``,
+#: ``smooth(at=): ...``, ``Auto.choose: ...``), not a file (``run.tum:3: ...``).
+_INTERNAL = re.compile(r"^[A-Za-z_][A-Za-z_]*(\.[A-Za-z_]+)*(\(\w+=\))?: ")
+
+
 def _one_line(e: Exception) -> str:
+    """The first line of an error in the command line's words: no library function's name
+    before it, flags for the library's keyword spellings."""
     if isinstance(e, OSError) and e.filename and e.strerror:
         return f"{e.filename}: {e.strerror}"
     text = str(e).strip()
-    return text.splitlines()[0] if text else type(e).__name__
+    line = text.splitlines()[0] if text else type(e).__name__
+    line = _INTERNAL.sub("", line)
+    for word, flag in _FLAGS:
+        line = line.replace(word, flag)
+    return line
 
 
 def _terminate(signum: int, frame: object) -> None:
