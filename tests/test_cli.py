@@ -479,3 +479,20 @@ def test_duplicate_timestamps_are_counted_and_csv_is_written_as_csv(tmp_path, ca
     assert "2 duplicate timestamps" in capsys.readouterr().err
     back = io.read(out)
     assert back.format == "csv" and len(back.Q) == len(data)
+
+
+def test_every_argument_has_help_with_its_default():
+    """Every positional and option of every command has a help line, and one whose default
+    is a value (not none or off) names it."""
+    import argparse
+
+    from dqjax.cli import parser
+
+    sub = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, sp in sub.choices.items():
+        for a in sp._actions:
+            shown = a.default not in (None, False, argparse.SUPPRESS)
+            if not a.help or (shown and str(a.default) not in a.help):
+                missing.append(f"{name} {a.option_strings or a.dest}")
+    assert not missing, missing

@@ -22,10 +22,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     d = sub.add_parser(
         "demo", parents=[common], help="smooth the built-in synthetic example and print errors"
     )
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--trajectories", type=int, default=4)
-    d.add_argument("--n", type=int, default=500, help="poses per trajectory")
-    d.add_argument("--window", type=int, default=19)
+    d.add_argument("--seed", type=int, default=0, help="the first random seed (default 0)")
+    d.add_argument("--trajectories", type=int, default=4, help="how many trajectories (default 4)")
+    d.add_argument("--n", type=int, default=500, help="poses per trajectory (default 500)")
+    d.add_argument(
+        "--window", type=int, default=19, help="the paper's filters' window (default 19)"
+    )
     d.add_argument(
         "--methods",
         metavar="A,B",

@@ -19,13 +19,18 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     e = sub.add_parser(
         "eval", parents=[common], help="ATE and RPE of an estimate against a ground truth"
     )
-    e.add_argument("estimate", metavar="EST")
-    e.add_argument("truth", metavar="GT")
+    e.add_argument("estimate", metavar="EST", help="the estimate: a trajectory file, or FILE:TOPIC")
+    e.add_argument("truth", metavar="GT", help="its ground truth: a trajectory file, or FILE:TOPIC")
     add_format(e, "estimate")
     add_format(e, "ground truth", "--truth-format")
     add_topic(e, "estimate")
     add_topic(e, "ground truth", "--truth-topic")
-    e.add_argument("--align", choices=["se3", "sim3", "none"], default="se3")
+    e.add_argument(
+        "--align",
+        choices=["se3", "sim3", "none"],
+        default="se3",
+        help="align the estimate to the truth first: se3 rigid (default), sim3 with scale, or none",
+    )
     g = e.add_mutually_exclusive_group()
     g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
     g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")

@@ -17,8 +17,10 @@ __all__ = ["add", "run"]
 
 def add(sub: Any, common: argparse.ArgumentParser) -> None:
     q = sub.add_parser("plot", parents=[common], help="plot trajectory files")
-    q.add_argument("files", nargs="+", metavar="FILE")
-    q.add_argument("-o", "--output", required=True, metavar="PNG")
+    q.add_argument(
+        "files", nargs="+", metavar="FILE", help="trajectories to draw (files or FILE:TOPIC)"
+    )
+    q.add_argument("-o", "--output", required=True, metavar="PNG", help="the figure to write")
     q.add_argument("--truth", metavar="GT", help="a ground truth: drawn, and the error plotted")
     add_format(q)
     add_format(q, "ground truth", "--truth-format")
@@ -30,7 +32,7 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     q.add_argument(
         "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
     )
-    q.add_argument("--title")
+    q.add_argument("--title", help="the figure's title (default none)")
     q.add_argument("--force", action="store_true", help="replace the figure if it exists")
     q.set_defaults(run=run)
 

@@ -26,8 +26,12 @@ FILTERS = ("auto", "loess", "pca", "wpca", "irls", "kalman")
 
 def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s = sub.add_parser("smooth", parents=[common], help="smooth a trajectory file")
-    s.add_argument("input", metavar="IN")
-    s.add_argument("output", metavar="OUT", nargs="?")
+    s.add_argument(
+        "input", metavar="IN", help="the trajectory: a file, or FILE:TOPIC of a recording"
+    )
+    s.add_argument(
+        "output", metavar="OUT", nargs="?", help="the smoothed trajectory (a file, or a recording)"
+    )
     s.add_argument("-o", dest="output_opt", metavar="OUT", help="the output file (or OUT)")
     add_format(s)
     add_topic(s)

@@ -12,7 +12,7 @@ __all__ = ["add", "run"]
 
 def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s = sub.add_parser("topics", parents=[common], help="list a ROS bag's or MCAP file's topics")
-    s.add_argument("file", metavar="FILE")
+    s.add_argument("file", metavar="FILE", help="a ROS 1 bag, a ROS 2 bag folder or an MCAP file")
     s.set_defaults(run=run)
 
 

@@ -28,7 +28,9 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         metavar="GT",
         help="one ground-truth file per estimate, in the same order",
     )
-    t.add_argument("-o", "--output", required=True, metavar="JSON")
+    t.add_argument(
+        "-o", "--output", required=True, metavar="JSON", help="the tuned filter to write"
+    )
     add_format(t)
     add_topic(t, "estimate")
     add_topic(t, "ground truth", "--truth-topic")
@@ -38,8 +40,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         choices=["rpe", "ate", "abs"],
         help="rpe (default): relative pose error over 1 frame and 1 s",
     )
-    t.add_argument("--steps", type=int, default=100)
-    t.add_argument("--lr", type=float, default=0.02, help="adam learning rate")
+    t.add_argument("--steps", type=int, default=100, help="optimisation steps (default 100)")
+    t.add_argument("--lr", type=float, default=0.02, help="adam learning rate (default 0.02)")
     t.add_argument(
         "--tol",
         type=float,
