@@ -65,12 +65,12 @@ def smooth(
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`).
 
-    Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives; with a concrete filter,
-    outside a trace) are smoothed relative
-    to each trajectory's centre (:mod:`dqjax.engine.frame`) and moved back in float64, so
-    georeferenced coordinates keep their millimetres; the result is then float64 (a NumPy
-    array unless ``jax_enable_x64`` is on). A float32 array too far from the origin for its
-    motion gets a warning that names the remedy.
+    Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives; with a concrete
+    filter, outside a trace) are smoothed relative to each trajectory's centre
+    (:mod:`dqjax.engine.frame`) and moved back in float64, so georeferenced coordinates keep
+    their millimetres; the result is then a float64 NumPy array. (With ``jax_enable_x64`` on
+    the computation is in float64 already, and the output a JAX array as usual.) A float32
+    array too far from the origin for its motion gets a warning that names the remedy.
 
     Outside a trace the input is checked and ``ValueError`` names the problem (shape, N < 2,
     window, NaN/Inf with the first bad index, non-unit poses with the index, timestamps).
@@ -194,11 +194,8 @@ def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) 
 
 
 def _in_precision(local: frame.Local, out: Any, twist: bool) -> Any:
-    """The result of a filter on ``local.Q`` moved back to the input's frame: a JAX array
-    where JAX holds float64 (``jax_enable_x64``), else a float64 NumPy array (float32 would
-    round the coordinates again)."""
+    """The result of a filter on ``local.Q`` moved back to the input's frame, a float64 NumPy
+    array (float32 would round the coordinates again)."""
     poses, rest = (out[0], out[1:]) if twist else (out, ())
     back = local.restore(poses)
-    if jax.config.jax_enable_x64:
-        back = jnp.asarray(back)
     return (back, *rest) if twist else back

@@ -8,9 +8,11 @@ half a metre, far coarser than a stationary camera's millimetre steps.
 
 :func:`localize` moves each trajectory of a float64 NumPy input by a pure translation to the
 centre of its positions' bounding box (exactly, in float64), so that the filter sees its
-local motion only; :meth:`Local.restore` moves the result back in float64. The rotation
-block is not touched. :func:`check_precision` warns where a float32 array already lies too
-far out for its motion (its digits are gone before dqjax sees it). NumPy only.
+local motion only; :meth:`Local.restore` moves the result back in float64. This is done
+where JAX computes in float32 (``jax_enable_x64`` off); with x64 on the input's own float64
+is kept. The rotation block is not touched. :func:`check_precision` warns where a float32
+array already lies too far out for its motion (its digits are gone before dqjax sees it).
+NumPy, and JAX's x64 flag.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import warnings
 from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 
 from ..geometry import algebra
@@ -78,10 +81,13 @@ def _positions(Q: np.ndarray) -> np.ndarray:
 
 
 def wants_local(Q: Any) -> bool:
-    """Whether :func:`localize` applies: a float64 NumPy array (not a JAX array, which
-    keeps its own dtype and placement) of poses ``(..., N, 8)``, all finite."""
+    """Whether :func:`localize` applies: JAX computes in float32 (``jax_enable_x64`` off)
+    and ``Q`` is a float64 NumPy array (not a JAX array, which keeps its own dtype and
+    placement) of poses ``(..., N, 8)``, all finite. With x64 on, the filters work in the
+    input's float64 and commute with a change of the world frame to rounding already."""
     return (
-        isinstance(Q, np.ndarray)
+        not jax.config.jax_enable_x64
+        and isinstance(Q, np.ndarray)
         and Q.dtype == np.float64
         and Q.ndim >= 2
         and Q.shape[-1] == 8

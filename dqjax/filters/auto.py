@@ -226,7 +226,6 @@ class Auto(Filter):
         out, cs = self._run(Qc, t)
         if local is not None:
             out = local.restore(out)
-            out = jnp.asarray(out) if jax.config.jax_enable_x64 else out
         return out, (cs[0] if Qc.ndim == 2 else cs)
 
     def _window(self) -> int:
