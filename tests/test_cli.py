@@ -496,3 +496,21 @@ def test_every_argument_has_help_with_its_default():
             if not a.help or (shown and str(a.default) not in a.help):
                 missing.append(f"{name} {a.option_strings or a.dest}")
     assert not missing, missing
+
+
+def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
+    """``--out-format kitti`` writes the times file beside the poses (a KITTI file holds no
+    times), refused before any work where it exists; read back, the times are the input's."""
+    est, _, e, _ = _files(tmp_path)
+    out = tmp_path / "poses.txt"
+    argv = ["smooth", str(est), str(out), "--out-format", "kitti", "--filter", "loess",
+            "--window", "5", "--quiet"]  # fmt: skip
+    capsys.readouterr()
+    assert main(argv) == 0
+    times = tmp_path / "poses.times.txt"
+    assert f"its times in {times}" in capsys.readouterr().out
+    back = io.read(out, "kitti", times=times)
+    np.testing.assert_allclose(back.t, e.t, rtol=0, atol=1e-9)
+    out.unlink()
+    assert main(argv) == 2 and "poses.times.txt exists" in capsys.readouterr().err
+    assert not out.exists()

@@ -36,7 +36,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_format(s)
     add_topic(s)
     s.add_argument("--out-topic", metavar="T", help="a recording's new topic (default T/smoothed)")
-    s.add_argument("--out-format", choices=FORMATS, help="the output format (default: the input's)")
+    s.add_argument(
+        "--out-format",
+        choices=FORMATS,
+        help="the output format (default: the input's; kitti writes the times "
+        "beside it, OUT's name with .times.txt)",
+    )
     s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
     s.add_argument(
         "--filter",
@@ -85,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
     if to_bag:
         io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
+    if args.out_format == "kitti":  # its times file, checked before the work too
+        check_output(_times_file(out_path), [args.input], args.force)
     f = read(args.input, args.format, times=args.times, topic=args.topic, stamps=args.stamps)
     if args.format is None:  # the guess, reported
         print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
@@ -109,9 +116,17 @@ def run(args: argparse.Namespace) -> int:
             io.common.atomic_write(out_path, fh.read(), overwrite=args.force)
         print(f"left the {len(f.Q)} poses as they are ({what}) -> {out_path}, a copy of the input")
         return 0
-    fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, overwrite=args.force)
-    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt})")
+    times = _times_file(out_path) if fmt == "kitti" and t_out is not None else None
+    fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, times=times,
+                   overwrite=args.force)  # fmt: skip
+    also = f", its times in {times}" if times else ""
+    print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt}{also})")
     return 0
+
+
+def _times_file(out: str) -> str:
+    """The times file written beside a KITTI output (a KITTI file holds no times)."""
+    return os.path.splitext(out)[0] + ".times.txt"
 
 
 def _is_recording(out: str) -> bool:
