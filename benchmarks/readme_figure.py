@@ -5,7 +5,7 @@ beside its ground truth (``benchmarks/readme_figure.png``).
 
 The estimate is the MH_04 (EuRoC, difficult) real-time poses of a monocular
 visual-inertial SLAM system, run 1 (``euroc/`` of the data folder: ``$DQJAX_DATA``, else
-``../shared/data``), matched to its ground truth within 5 ms and aligned to it rigidly;
+``../shared/data``), matched to its ground truth within 10 ms and aligned to it rigidly;
 the smoothed trajectory is moved by the same alignment. Left: the top view of the whole run;
 right: the frame-to-frame speed over a few seconds, where the jitter that the one-frame
 RPE measures is visible. Needs matplotlib (``pip install "dqjax[notebooks]"``).

@@ -6,7 +6,7 @@ real estimate in the data folder, beside what a well-chosen filter could do.
 Every ``<sequence>_<estimator>_estimate.tum`` with a ``<sequence>_groundtruth.tum`` beside it
 (under ``$DQJAX_DATA``, else ``../shared/data``) is a run; the first row of a VIO estimate
 (``_vio_``), a start-up identity, is dropped. Each estimate is matched to its ground truth
-by time (nearest sample within 5 ms), and each figure is a ratio to the raw estimate's (below
+by time (nearest sample within 10 ms, as evo), and each figure is a ratio to the raw estimate's (below
 1 is better): ATE (after rigid alignment), RPE over one frame and over one second,
 translation and rotation (RMSE), and the median and the mean of the one-frame RPE. Rows:
 

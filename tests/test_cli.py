@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -21,6 +22,7 @@ from dqjax import dualquat as dq
 from dqjax import io
 from dqjax.cli import main
 from dqjax.tools import compilation
+from tests import data
 from tests.trajectories import truth_and_noisy
 
 
@@ -437,6 +439,10 @@ def test_bad_options_and_outputs_are_refused_before_any_work(tmp_path, capsys, m
         (["smooth", str(est), str(tmp_path / "nope" / "o.tum")], "nope does not exist"),
         (["smooth", str(est), str(tmp_path / "dir")], "is a folder; name a file"),
         (["plot", str(est), "-o", str(tmp_path / "nope" / "f.png")], "does not exist"),
+        (["eval", str(est), str(est), "--tol", "-1"], "--tol must be positive, got -1.0"),
+        (["eval", str(est), str(est), "--delta", "0"], "--delta must be positive, got 0"),
+        (["tune", str(est), "--truth", str(est), "-o", str(tmp_path / "f.json"), "--steps", "0"],
+         "--steps must be positive"),
     ]:  # fmt: skip
         capsys.readouterr()
         assert main(argv) == 2, argv
@@ -514,3 +520,48 @@ def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
     out.unlink()
     assert main(argv) == 2 and "poses.times.txt exists" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _evo_ape(gt, est):
+    """``evo_ape tum GT EST -a`` (its defaults otherwise): the RMSE, mean and median of the
+    translation APE, at full precision (from its saved results)."""
+    import zipfile
+
+    res = est.parent / f"{est.stem}_evo.zip"
+    subprocess.run([shutil.which("evo_ape"), "tum", str(gt), str(est), "-a", "--save_results",
+                    str(res), "--no_warnings"], check=True, capture_output=True, text=True,
+                   timeout=300)  # fmt: skip
+    with zipfile.ZipFile(res) as z:
+        stats = json.loads(z.read("stats.json"))
+    return stats["rmse"], stats["mean"], stats["median"]
+
+
+@pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
+@pytest.mark.parametrize("pair", ["synthetic", "tum_rgbd"])
+def test_eval_gives_evos_numbers_with_the_defaults(tmp_path, capsys, pair):
+    """``dqjax eval EST GT`` and ``evo_ape tum GT EST -a``, both with their defaults, on a
+    camera clock that jitters (some samples 5-10 ms from any ground-truth sample) and on
+    evo's own TUM RGB-D test files (under ``../shared``): the same RMSE, mean and median
+    within 1e-4 relative."""
+    if pair == "synthetic":
+        rng = np.random.default_rng(9)
+        G, E = truth_and_noisy(rng, 400, noise=0.01)
+        tg = 1305031102.0 + np.arange(400) / 30  # a 30 Hz truth
+        te = tg + rng.uniform(-0.015, 0.015, 400)  # estimate stamps off by up to 15 ms
+        keep = np.flatnonzero(np.diff(np.concatenate([[-1.0], te])) > 0)
+        est, gt = tmp_path / "est.tum", tmp_path / "gt.tum"
+        io.write_tum(est, te[keep][::3], E[keep][::3])
+        io.write_tum(gt, tg, G)
+    else:
+        if not data.DATA.is_dir() and not os.environ.get("CI"):
+            pytest.skip(f"real-data folder {data.DATA} not found: {data.WHERE}")
+        est = tmp_path / "est.tum"
+        est.write_bytes(data.data_file("tum_rgbd/freiburg2_desk_orbslam_estimate.tum").read_bytes())
+        gt = data.data_file("tum_rgbd/freiburg2_desk_groundtruth.tum")
+    capsys.readouterr()
+    assert main(["eval", str(est), str(gt), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    if pair == "synthetic":  # some samples 5-10 ms off: the tolerance decides
+        assert 0 < r["matched"] < len(io.read(est).t)
+    ours = (r["ate_t"]["rmse"], r["ate_t"]["mean"], r["ate_t"]["median"])
+    np.testing.assert_allclose(ours, _evo_ape(gt, est), rtol=1e-4)

@@ -118,6 +118,15 @@ def read(
     return f
 
 
+def check_positive(args: argparse.Namespace, *names: str) -> None:
+    """Refuses, before any work, an option among ``names`` (``tol`` for ``--tol``) that is
+    given and not a positive number."""
+    for name in names:
+        v = getattr(args, name, None)
+        if v is not None and not v > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {v}")
+
+
 def check_output(out: str, inputs: Sequence[str], force: bool, folder: bool = False) -> None:
     """Refuses, before any work, an output that is one of the inputs (even with
     ``--force``), that exists, that is an existing folder (unless ``folder``: a ROS 2 bag is

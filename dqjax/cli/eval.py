@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, add_topic, read, start_jax
+from ..tune.runs import MATCH_TOL
+from .common import add_format, add_topic, check_positive, read, start_jax
 
 __all__ = ["add", "run"]
 
@@ -35,7 +36,10 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
     g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")
     e.add_argument(
-        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+        "--tol",
+        type=float,
+        default=MATCH_TOL,
+        help=f"seconds within which samples match (default {MATCH_TOL}, evo's)",
     )
     e.add_argument(
         "--resample-truth",
@@ -55,6 +59,7 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..tools import metrics
 
+    check_positive(args, "tol", "delta", "delta_seconds")
     est = read(args.estimate, args.format, args.drop_first, topic=args.topic, stamps=args.stamps)
     gt = read(args.truth, args.truth_format, topic=args.truth_topic, stamps=args.stamps)
     for f, p in ((est, args.estimate), (gt, args.truth)):

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, add_topic, check_output, labels, read, save_figure
+from ..tune.runs import MATCH_TOL
+from .common import add_format, add_topic, check_output, check_positive, labels, read, save_figure
 
 __all__ = ["add", "run"]
 
@@ -30,7 +31,10 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
     )
     q.add_argument(
-        "--tol", type=float, default=0.005, help="seconds within which samples match (0.005)"
+        "--tol",
+        type=float,
+        default=MATCH_TOL,
+        help=f"seconds within which samples match (default {MATCH_TOL}, evo's)",
     )
     q.add_argument("--title", help="the figure's title (default none)")
     q.add_argument("--force", action="store_true", help="replace the figure if it exists")
@@ -40,6 +44,7 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..tools import plot
 
+    check_positive(args, "tol")
     inputs = list(args.files) + ([args.truth] if args.truth else [])
     check_output(args.output, inputs, args.force)
     files = [read(p, args.format, topic=args.topic, stamps=args.stamps) for p in args.files]

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from .common import add_format, add_topic, check_output, labels, read, start_jax
+from ..tune.runs import MATCH_TOL
+from .common import add_format, add_topic, check_output, check_positive, labels, read, start_jax
 
 __all__ = ["add", "run"]
 
@@ -45,8 +46,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--tol",
         type=float,
-        default=0.005,
-        help="seconds within which samples are matched (default 0.005)",
+        default=MATCH_TOL,
+        help=f"seconds within which samples are matched (default {MATCH_TOL}, evo's)",
     )
     t.add_argument(
         "--start",
@@ -77,6 +78,7 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_positive(args, "tol", "steps", "lr")
     if len(args.estimates) != len(args.truth):
         raise ValueError(
             f"{len(args.estimates)} estimates but {len(args.truth)} ground truths: give one "

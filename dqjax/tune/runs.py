@@ -21,7 +21,7 @@ import numpy as np
 
 __all__ = ["Run", "match", "pairs", "runs_from", "MATCH_TOL"]
 
-MATCH_TOL = 0.005  # seconds: a few milliseconds, as the trajectory-evaluation tools use
+MATCH_TOL = 0.01  # seconds: evo's default (its nearest-time association), so figures agree
 
 
 class Run(NamedTuple):
