@@ -565,3 +565,52 @@ def test_eval_gives_evos_numbers_with_the_defaults(tmp_path, capsys, pair):
         assert 0 < r["matched"] < len(io.read(est).t)
     ours = (r["ate_t"]["rmse"], r["ate_t"]["mean"], r["ate_t"]["median"])
     np.testing.assert_allclose(ours, _evo_ape(gt, est), rtol=1e-4)
+
+
+def _evo(tool, fmt, gt, est, *extra):
+    """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean and median of
+    its statistic (translation part), at full precision (from its saved results)."""
+    import zipfile
+
+    res = est.parent / f"{est.stem}_{tool}.zip"
+    if res.exists():
+        res.unlink()
+    subprocess.run([shutil.which(tool), fmt, str(gt), str(est), *extra, "--save_results",
+                    str(res), "--no_warnings"], check=True, capture_output=True, text=True,
+                   timeout=300)  # fmt: skip
+    with zipfile.ZipFile(res) as z:
+        stats = json.loads(z.read("stats.json"))
+    return stats["rmse"], stats["mean"], stats["median"]
+
+
+@pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
+def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsys):
+    """KITTI files without times: compared pose by pose, as evo does; the APE (no alignment,
+    evo's default for KITTI; and rigid) and the RPE over consecutive pairs 10 m of the
+    path apart (``evo_rpe kitti GT EST --delta 10 --delta_unit m``) equal evo's
+    within 1e-4 relative (evo takes the pairs along the estimate's path). Different lengths
+    without times: refused."""
+    rng = np.random.default_rng(10)
+    G, E = truth_and_noisy(rng, 600, noise=0.01, speed=0.02)
+    gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
+    io.write(gt, None, G, "kitti")
+    io.write(est, None, E, "kitti")
+    step = float(np.median(np.linalg.norm(np.diff(io.read(gt, "kitti").Q[:, 4:], axis=0), axis=1)))
+    D = round(40 * 2 * step, 3)  # some forty steps of the path
+    for ours, theirs in [
+        (["--align", "none"], ("evo_ape", [])),
+        ([], ("evo_ape", ["-a"])),
+        (["--delta-distance", str(D)], ("evo_rpe", ["--delta", str(D), "--delta_unit", "m"])),
+    ]:
+        capsys.readouterr()
+        assert main(["eval", str(est), str(gt), "--format", "kitti", "--truth-format", "kitti",
+                     "--json", *ours]) == 0  # fmt: skip
+        r = json.loads(capsys.readouterr().out)
+        assert r["matched"] == 600 and "by index" in r["association"]
+        s = r["rpe_t"] if theirs[0] == "evo_rpe" else r["ate_t"]
+        got = (s["rmse"], s["mean"], s["median"])
+        np.testing.assert_allclose(got, _evo(theirs[0], "kitti", gt, est, *theirs[1]), rtol=1e-4)
+    short = tmp_path / "short.txt"
+    io.write(short, None, E[:500], "kitti")
+    assert main(["eval", str(short), str(gt), "--format", "kitti", "--truth-format", "kitti"]) == 2
+    assert "EST has 500 poses and GT 600" in capsys.readouterr().err

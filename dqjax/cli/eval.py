@@ -35,6 +35,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     g = e.add_mutually_exclusive_group()
     g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
     g.add_argument("--delta-seconds", type=float, metavar="S", help="RPE over S seconds")
+    g.add_argument("--delta-distance", type=float, metavar="D",
+                   help="RPE over consecutive pairs D length units of EST's path apart (KITTI's "
+                   "10 m; evo's --delta_unit m)")  # fmt: skip
+    e.add_argument("--times", metavar="FILE", help="KITTI: the times file of EST")
+    e.add_argument("--truth-times", metavar="FILE", help="KITTI: the times file of GT")
     e.add_argument(
         "--tol",
         type=float,
@@ -59,14 +64,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..tools import metrics
 
-    check_positive(args, "tol", "delta", "delta_seconds")
-    est = read(args.estimate, args.format, args.drop_first, topic=args.topic, stamps=args.stamps)
-    gt = read(args.truth, args.truth_format, topic=args.truth_topic, stamps=args.stamps)
-    for f, p in ((est, args.estimate), (gt, args.truth)):
-        if f.t is None:
-            raise ValueError(f"{p}: no timestamps ({f.format}); eval matches samples by time")
-    t_est, Q_est, t_gt, Q_gt = est.t, est.Q, gt.t, gt.Q
-    how = f"matched within {args.tol} s"
+    check_positive(args, "tol", "delta", "delta_seconds", "delta_distance")
+    est = read(args.estimate, args.format, args.drop_first, times=args.times, topic=args.topic,
+               stamps=args.stamps)  # fmt: skip
+    gt = read(args.truth, args.truth_format, times=args.truth_times, topic=args.truth_topic,
+              stamps=args.stamps)  # fmt: skip
+    t_est, Q_est, t_gt, Q_gt, tol, how = _by_index(args, est, gt)
     if args.resample_truth:
         start_jax(args)
         t_est, Q_est, Q_gt, left = _resample(est, gt, args.resample_truth)
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         how += f", {left} outside GT's span left out" if left else ""
     r = metrics.report(
         t_est, Q_est, t_gt, Q_gt, align=args.align, delta=args.delta,
-        delta_seconds=args.delta_seconds, tol=args.tol,
+        delta_seconds=args.delta_seconds, delta_distance=args.delta_distance, tol=tol,
     )  # fmt: skip
     if args.json:
         print(json.dumps({**r.as_dict(), "association": how}, indent=2))
@@ -97,6 +100,27 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<22} {s.rmse:10.5f} {s.mean:10.5f} {s.median:10.5f} {s.max:10.5f}")
     print("(translation in the files' length unit)")
     return 0
+
+
+def _by_index(args: argparse.Namespace, est: Any, gt: Any) -> tuple:
+    """The times to match by (``t_est, Q_est, t_gt, Q_gt, tol, how``): the files' own, or,
+    where neither has any (KITTI without its times files), the pose indices, as evo
+    compares such files: pose ``k`` of EST with pose ``k`` of GT."""
+    missing = [p for f, p in ((est, args.estimate), (gt, args.truth)) if f.t is None]
+    if not missing:
+        return est.t, est.Q, gt.t, gt.Q, args.tol, f"matched within {args.tol} s"
+    if len(missing) == 1:
+        raise ValueError(f"{missing[0]} has no timestamps and the other file has: give its "
+                         "times file (--times or --truth-times)")  # fmt: skip
+    if len(est.Q) != len(gt.Q):
+        raise ValueError(f"neither file has timestamps, so poses are compared by index, but EST "
+                         f"has {len(est.Q)} poses and GT {len(gt.Q)}: give the times files "
+                         "(--times, --truth-times)")  # fmt: skip
+    if args.resample_truth or args.delta_seconds is not None:
+        raise ValueError("--resample-truth and --delta-seconds need timestamps (--times, "
+                         "--truth-times)")  # fmt: skip
+    k = np.arange(len(est.Q), dtype=np.float64)
+    return k, est.Q, k, gt.Q, 0.5, "matched by index (no timestamps)"
 
 
 def _resample(est: Any, gt: Any, window: int):

@@ -39,6 +39,7 @@ __all__ = [
     "evaluate",
     "Report",
     "report",
+    "distance_pairs",
     "ALIGN",
     "alignment",
     "apply_alignment",
@@ -275,6 +276,20 @@ class Report(NamedTuple):
         return out
 
 
+def distance_pairs(p: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive index pairs ``(i, j)`` of positions ``p`` ``(N, 3)`` a travelled distance
+    ``delta`` apart: from the first pose, the next pair starts where the path since the last
+    one first reaches ``delta`` (the consecutive pairs of evo's ``--delta_unit m``)."""
+    steps = np.linalg.norm(np.diff(np.asarray(p, np.float64), axis=0), axis=1)
+    ids, path = [0], 0.0
+    for k, s in enumerate(steps, start=1):
+        path += float(s)
+        if path >= delta:
+            ids.append(k)
+            path = 0.0
+    return np.asarray(ids[:-1], np.int64), np.asarray(ids[1:], np.int64)
+
+
 def report(
     t_est: np.ndarray,
     est: np.ndarray,
@@ -284,6 +299,7 @@ def report(
     align: str = "se3",
     delta: int | None = 1,
     delta_seconds: float | None = None,
+    delta_distance: float | None = None,
     tol: float = MATCH_TOL,
 ) -> Report:
     """ATE and RPE of an estimate ``(t_est (N,), est (N, 8))`` against a ground truth
@@ -291,7 +307,9 @@ def report(
     seconds. ``align``: ``"se3"`` (rigid Umeyama alignment of the matched positions),
     ``"sim3"`` (with scale, for monocular estimates) or ``"none"``; the ATE rotation is the
     angle of each aligned rotation against the reference's. The RPE is over ``delta``
-    matched samples, or ``delta_seconds`` (pairs nearest to that time apart)."""
+    matched samples, ``delta_seconds`` (pairs nearest to that time apart), or
+    ``delta_distance`` (consecutive pairs a travelled distance apart along the aligned
+    estimate, :func:`distance_pairs`, as evo's ``--delta_unit m`` by default)."""
     if align not in ALIGN:
         raise ValueError(f"report: align must be one of {', '.join(ALIGN)}, got {align!r}")
     ie, ir = match(t_est, t_ref, tol)
@@ -308,7 +326,15 @@ def report(
     rr, pr = rt_from_dq(r)
     # the angle of each aligned rotation against the reference's: of R_ref^T R_aligned
     ang = algebra.rotation_angle(stack(algebra.qmul_c(algebra.qconj_c(unstack(rr)), unstack(ra))))
-    if delta_seconds is not None:
+    if delta_distance is not None:
+        pr_ = {"d": distance_pairs(pa, float(delta_distance))}  # the aligned estimate's path
+        what = f"{float(delta_distance):g} length units travelled"
+        if not len(pr_["d"][0]):
+            raise ValueError(
+                f"report: the estimate travels less than {float(delta_distance):g} length "
+                "units: no RPE pairs that far apart"
+            )
+    elif delta_seconds is not None:
         pr_ = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (), (float(delta_seconds),))
         what = f"{float(delta_seconds):g} s"
     else:
