@@ -595,8 +595,8 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
     gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
     io.write(gt, None, G, "kitti")
     io.write(est, None, E, "kitti")
-    step = float(np.median(np.linalg.norm(np.diff(io.read(gt, "kitti").Q[:, 4:], axis=0), axis=1)))
-    D = round(40 * 2 * step, 3)  # some forty steps of the path
+    step = float(np.median(np.linalg.norm(np.diff(_rt(G)[1], axis=0), axis=1)))
+    D = round(40 * step, 3)  # some forty steps of the path
     for ours, theirs in [
         (["--align", "none"], ("evo_ape", [])),
         ([], ("evo_ape", ["-a"])),
