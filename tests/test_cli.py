@@ -522,13 +522,15 @@ def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
     assert not out.exists()
 
 
-def _evo_ape(gt, est):
-    """``evo_ape tum GT EST -a`` (its defaults otherwise): the RMSE, mean and median of the
-    translation APE, at full precision (from its saved results)."""
+def _evo(tool, fmt, gt, est, *extra):
+    """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean and median of
+    its statistic (translation part), at full precision (from its saved results)."""
     import zipfile
 
-    res = est.parent / f"{est.stem}_evo.zip"
-    subprocess.run([shutil.which("evo_ape"), "tum", str(gt), str(est), "-a", "--save_results",
+    res = est.parent / f"{est.stem}_{tool}.zip"
+    if res.exists():
+        res.unlink()
+    subprocess.run([shutil.which(tool), fmt, str(gt), str(est), *extra, "--save_results",
                     str(res), "--no_warnings"], check=True, capture_output=True, text=True,
                    timeout=300)  # fmt: skip
     with zipfile.ZipFile(res) as z:
@@ -564,23 +566,7 @@ def test_eval_gives_evos_numbers_with_the_defaults(tmp_path, capsys, pair):
     if pair == "synthetic":  # some samples 5-10 ms off: the tolerance decides
         assert 0 < r["matched"] < len(io.read(est).t)
     ours = (r["ate_t"]["rmse"], r["ate_t"]["mean"], r["ate_t"]["median"])
-    np.testing.assert_allclose(ours, _evo_ape(gt, est), rtol=1e-4)
-
-
-def _evo(tool, fmt, gt, est, *extra):
-    """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean and median of
-    its statistic (translation part), at full precision (from its saved results)."""
-    import zipfile
-
-    res = est.parent / f"{est.stem}_{tool}.zip"
-    if res.exists():
-        res.unlink()
-    subprocess.run([shutil.which(tool), fmt, str(gt), str(est), *extra, "--save_results",
-                    str(res), "--no_warnings"], check=True, capture_output=True, text=True,
-                   timeout=300)  # fmt: skip
-    with zipfile.ZipFile(res) as z:
-        stats = json.loads(z.read("stats.json"))
-    return stats["rmse"], stats["mean"], stats["median"]
+    np.testing.assert_allclose(ours, _evo("evo_ape", "tum", gt, est, "-a"), rtol=1e-4)
 
 
 @pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
