@@ -88,8 +88,9 @@ def test_float64_input_keeps_its_precision_without_x64():
     """With JAX in float32 (a fresh process, x64 off): float64 poses at UTM coordinates come
     back as float64 NumPy, within 1e-4 m and 1e-4 degrees of the same poses smoothed at
     the origin and moved (the default and a Loess, and ``dqjax smooth`` from file to file,
-    the file's decimals kept), where float32 alone moves them by decimetres; and a float32
-    array that far out gets a warning naming the remedy."""
+    the file's decimals kept), where float32 alone moves them by decimetres; an exact motion
+    the default leaves alone comes back as it went in, to the bit; and a float32 array that
+    far out gets a warning naming the remedy."""
     code = textwrap.dedent(
         """
         import warnings, numpy as np, dqjax, jax
@@ -112,6 +113,10 @@ def test_float64_input_keeps_its_precision_without_x64():
         assert main(["smooth", os.path.join(d, "far.tum"), os.path.join(d, "out.tum")]) == 0
         out = io.read(os.path.join(d, "out.tum"))
         print(*_gap(out.Q, _moved(np.asarray(dqjax.smooth(noisy, timestamps=t)))))
+        from dqjax import dualquat as dq
+        exact = _moved(np.asarray(dq.exp(np.arange(300)[:, None] * np.array([0.01, 0, 0.02, 0.05,
+                                                                         0, 0.01]))))
+        print(int(np.array_equal(dqjax.smooth(exact, timestamps=t), exact)))
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
             dqjax.smooth(_moved(noisy).astype(np.float32), filters.Loess(19), timestamps=t,
@@ -125,9 +130,10 @@ def test_float64_input_keeps_its_precision_without_x64():
                          env=env, cwd=root, timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     lines = [x for x in out.stdout.split("\n") if x.strip()]
-    for line in (lines[0], lines[1], lines[-2]):  # the default, a Loess, the command line
+    for line in (lines[0], lines[1], lines[-3]):  # the default, a Loess, the command line
         metres, degrees = map(float, line.split())
         assert metres < 1e-4 and degrees < 1e-4, line
+    assert lines[-2] == "1"  # an exact motion far out, which the default leaves: the input
     assert int(lines[-1]) == 1
 
 

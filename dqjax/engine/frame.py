@@ -49,10 +49,10 @@ class Local(NamedTuple):
         the centre, in float64. ``S`` is first projected onto the manifold in float64: a
         float32 rotation is unit to 1e-7 only, and that error would scale the centre's
         translation (half a metre at 5e6 m)."""
-        S = np.asarray(S, np.float64)
-        out = _moved(_unit(S), self.centre)
+        S = np.asarray(S)
+        out = _moved(_unit(S.astype(np.float64)), self.centre)
         if S.shape == self.Q.shape:  # a pose the filter left as it is stays the input's
-            same = np.all(S == self.Q, axis=-1, keepdims=True)
+            same = np.all(S == self.Q.astype(S.dtype), axis=-1, keepdims=True)
             out = np.where(same, self.source, out)
         return out
 
