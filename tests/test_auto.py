@@ -12,6 +12,7 @@ import pytest
 import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters, metrics
+from dqjax.filters import risk
 from tests.oracles import rpe_oracle
 from tests.trajectories import curved, geodesic
 
@@ -156,13 +157,14 @@ def test_a_camera_clock_that_jitters_is_read_as_even(dtype):
     assert t1 < 0.5 * t0, (t1, t0)
 
 
-def test_rotation_that_vibrates_is_left_alone(dtype):
+def test_rotation_that_vibrates_is_left_alone(dtype, monkeypatch):
     """True vibration (a rotation of a few hundredths of a radian that turns over every six
     samples, as a platform's at the sampling rate) under a little white estimation noise:
     to second-order statistics it is noise, and the fit predicts a large gain, but its
-    "noise" carries over from one step to the next, so the default leaves the rotation
-    alone and says why. Smoothed all the same (``max_lag1=None``), its one-frame rotation
-    error, measured with the truth by the plain-loop oracle, is several times the raw."""
+    statistics fit no noise model beside a smooth motion, and its "noise" carries over from
+    one step to the next: each alone leaves the rotation alone, and says why. Smoothed all
+    the same (both checks off), its one-frame rotation error, measured with the truth by the
+    plain-loop oracle, is several times the raw."""
     rng = np.random.default_rng(14)
     n = 1500
     t = np.arange(n) * STEP
@@ -175,13 +177,45 @@ def test_rotation_that_vibrates_is_left_alone(dtype):
     e = rng.normal(size=(n, 6)) * np.array([0.0005] * 3 + [0.01] * 3)
     noisy = np.asarray(dq.mul(truth, dq.exp(e)))
     c = filters.Auto().choose(noisy.astype(dtype), t)
-    assert not c.rotation.smoothed and "correlated from one step" in c.rotation.reason, str(c)
+    assert not c.rotation.smoothed and "fit no noise" in c.rotation.reason, str(c)
     assert c.translation.smoothed, str(c)
+    monkeypatch.setattr(risk, "MISFIT", (np.inf, np.inf))  # each guard alone holds
+    c = filters.Auto().choose(noisy.astype(dtype), t)
+    assert not c.rotation.smoothed and "correlated from one step" in c.rotation.reason, str(c)
     ungated = filters.Auto(max_lag1=None).choose(noisy.astype(dtype), t)
     assert ungated.rotation.smoothed, str(ungated)
     S = np.asarray(dqjax.smooth(noisy.astype(dtype), ungated.filter, timestamps=t), np.float64)
     j = np.arange(n - 1)
     assert rpe_oracle(S, truth, j, j + 1)[0] > 4 * rpe_oracle(noisy, truth, j, j + 1)[0]
+
+
+def test_motion_that_oscillates_at_the_kernels_scale_is_left_alone(dtype, monkeypatch):
+    """A position that sways at up to 1 Hz, sampled at 10 Hz (a gait's bounce, a platform's
+    sway: periods of 10 to 200 samples) under a little estimation noise: the increments'
+    statistics fit no noise model beside a smooth motion, so the default leaves both blocks
+    as they are and says why. Without that check (``risk.MISFIT`` out of reach), the fit
+    reads the sway as noise and its one-frame translation error, measured with the truth
+    by the plain-loop oracle, is several times the raw."""
+    rng = np.random.default_rng(21)
+    n, step = 1500, 0.1
+    t = np.arange(n) * step
+    f = rng.uniform(0.05, 1.0, (12, 3))
+    ph = rng.uniform(0, 2 * np.pi, (12, 3))
+    p = np.sum(0.3 / (1 + 5 * f) * np.sin(2 * np.pi * f * t[:, None, None] + ph), 1)
+    r = np.asarray(dq.exp(np.concatenate([0.2 * np.sin(0.3 * t)[:, None] * np.array([1, 0.5, 0.2]),
+                                          np.zeros((n, 3))], 1)))[:, :4]  # fmt: skip
+    truth = np.asarray(dq.from_rt(r, p))
+    noisy = np.asarray(dq.from_rt(r, p + 0.004 * rng.normal(size=(n, 3)))).astype(dtype)
+    c = filters.Auto().choose(noisy, t)
+    assert not c.translation.smoothed and "fit no noise" in c.translation.reason, str(c)
+    np.testing.assert_array_equal(np.asarray(dqjax.smooth(noisy, timestamps=t)), noisy)
+    monkeypatch.setattr(risk, "MISFIT", (np.inf, np.inf))
+    ungated = filters.Auto().choose(noisy, t)
+    assert ungated.translation.smoothed, str(ungated)
+    S = np.asarray(dqjax.smooth(noisy, ungated.filter, timestamps=t), np.float64)
+    j = np.arange(n - 1)
+    raw = rpe_oracle(noisy.astype(np.float64), truth, j, j + 1)[1]
+    assert rpe_oracle(S, truth, j, j + 1)[1] > 4 * raw
 
 
 def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):

@@ -21,16 +21,31 @@ increments' autocovariance ``Gamma_d``; only ``gamma`` needs a model.
 map), so the noise of the increments is correlated over a few samples, while the true motion
 is smooth at the sampling rate. The second differences ``u = d_{i+1} - d_i`` remove most of
 the motion: their autocovariance is ``2 gamma(j) - gamma(j-1) - gamma(j+1)`` plus what is
-left of the motion, smooth in the lag (an even quadratic ``c_0 + c_2 j^2`` over the few lags
-used). With ``gamma`` zero beyond
-``L`` lags (moving-average noise of order ``L``), ``gamma(0 .. L)`` and ``c_0, c_2`` are the
-least-squares fit of ``Gamma_u`` at lags ``0 .. L + 7``. ``L`` is not known: a candidate's
-predicted ratio is the root of the mean of ``R / gamma(0)`` over ``L = 1 .. 4``
-(:data:`NOISE_ORDERS`). Its standard error is the jackknife's over :data:`PARTS` contiguous
-parts of the sequence (the statistics are sums over the parts). Leave-one-out
-cross-validation of the poses, the choice before, reads noise that neighbours share as
-signal, and saw no benefit where smoothing takes a third off the RPE (Opsomer, Wang & Yang
-2001).
+left of the motion, smooth in the lag: an even polynomial in ``j``, of degree 2
+(``c_0 + c_2 j^2``) or 4 (``+ c_4 j^4``, :data:`MOTION_DEGREES`; where the sampling is slow
+for the motion, a flying camera at 10 Hz, the motion's part bends within the lags used, and
+a quadratic leaves the bend to the noise, which then reads too large and too correlated).
+With ``gamma`` zero beyond ``L`` lags (moving-average noise of order ``L``), ``gamma(0 ..
+L)`` and the ``c`` are the least-squares fit of ``Gamma_u`` at lags ``0 .. L + 7``. Neither
+``L`` nor the degree is known: a candidate's predicted ratio is the root of the mean of
+``R / gamma(0)`` over the :data:`MODELS` (``L = 1 .. 4``, :data:`NOISE_ORDERS`, by each
+degree), weighted by their Akaike criterion (a fit to ``Gamma_u`` weighted by the jackknife
+variance of each lag), so that the quartic counts where the data need it. Its standard error
+is the jackknife's over :data:`PARTS` contiguous parts of the sequence (the statistics are
+sums over the parts). Leave-one-out cross-validation of the poses, the choice before, reads
+noise that neighbours share as signal, and saw no benefit where smoothing takes a third off
+the RPE (Opsomer, Wang & Yang 2001).
+
+**Where no model holds.** The models describe ``Gamma_u`` only where the motion's part is
+smooth in the lag. A motion that turns over within the lags used (a vibration, a gait's
+bounce at a few samples a period) leaves a misfit that the jackknife's variance cannot
+explain, and then the block is left alone: the best model's weighted residual above
+``MISFIT[0]`` (about the ``1e-4`` upper quantile of a sum of eight squared Student-t
+variables with ``PARTS - 1`` degrees of freedom, its law where a model holds) and above
+``MISFIT[1]`` times the number of pairs (large, not merely significant in a long sequence).
+What no second-order statistic tells apart: a velocity that itself changes within a few
+samples (a camera shaken at a third of its sampling rate) reads as an estimator's
+correlated noise, and is smoothed.
 
 **White noise.** Where the poses' own noise is nearer white (the increments' lag-one noise
 correlation ``-1/2``) than a random walk (``0``), the error of the poses themselves is
@@ -65,6 +80,9 @@ from ..fits.loess import BISQUARE_C
 
 __all__ = [
     "NOISE_ORDERS",
+    "MOTION_DEGREES",
+    "MODELS",
+    "MISFIT",
     "STEP_TOL",
     "MIN_PAIRS",
     "PARTS",
@@ -77,10 +95,22 @@ __all__ = [
 ]
 
 NOISE_ORDERS = (1, 2, 3, 4)
+"""The moving-average orders of the noise models (lags of correlated noise)."""
 STEP_TOL = 0.25
+"""A step within this fraction of a whole number of median steps keeps the grid."""
 MIN_PAIRS = 32
+"""The fewest pairs behind a lag for a statistic to count."""
 PARTS = 8
+"""The contiguous parts of the jackknife."""
 TRIM = 0.05
+"""The fraction of largest leave-one-out residuals left out (white noise)."""
+MOTION_DEGREES = (2, 4)
+"""The degrees of the even polynomial in the lag that stands for the motion."""
+MODELS = [(L, m) for m in MOTION_DEGREES for L in NOISE_ORDERS]  # (noise order, motion degree)
+"""The models ``(noise order, motion degree)`` the prediction averages over."""
+MISFIT = (120.0, 0.05)
+"""Where no model holds (module doc): the best model's weighted residual above the first
+and above the second times the number of pairs."""
 _EXTRA = 6  # lags of Gamma_u beyond L + 1 in the noise fit
 
 
@@ -167,24 +197,28 @@ def kernel(h: float, degree: int) -> np.ndarray:
     return np.linalg.solve(X.T @ (w[:, None] * X), (X * w[:, None]).T)[0]
 
 
-def _design(L: int, lags: int) -> np.ndarray:
-    """The map ``(gamma(0 .. L), c_0, c_2) -> Gamma_u(0 .. lags - 1)`` of moving-average
-    noise of order ``L`` and the motion's part ``c_0 + c_2 (j / lags)^2`` (module doc)."""
+def _design(L: int, lags: int, motion: int = 2) -> np.ndarray:
+    """The map ``(gamma(0 .. L), c_0, c_2[, c_4]) -> Gamma_u(0 .. lags - 1)`` of
+    moving-average noise of order ``L`` and the motion's part, an even polynomial of degree
+    ``motion`` in ``j / lags`` (module doc)."""
     rows = []
     for j in range(lags):
-        r = np.zeros(L + 3)
+        r = np.zeros(L + 2 + motion // 2)
         for lag, coef in ((j, 2.0), (j - 1, -1.0), (j + 1, -1.0)):
             if abs(lag) <= L:
                 r[abs(lag)] += coef
-        r[-2:] = 1.0, (j / lags) ** 2
+        r[L + 1 :] = [(j / lags) ** p for p in range(0, motion + 1, 2)]
         rows.append(r)
     return np.asarray(rows)
 
 
-def _noise(Gu: np.ndarray, L: int, w: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+def _noise(
+    Gu: np.ndarray, L: int, w: np.ndarray | None = None, motion: int = 2
+) -> tuple[np.ndarray, float]:
     """``gamma(0 .. L)`` of moving-average noise of order ``L`` fitted to ``Gamma_u`` (lags
-    ``0 .. len(Gu) - 1``; weights ``w``), and the weighted residual sum of squares."""
-    A = _design(L, len(Gu))
+    ``0 .. len(Gu) - 1``; weights ``w``) beside the motion's part of degree ``motion``
+    (:func:`_design`), and the weighted residual sum of squares."""
+    A = _design(L, len(Gu), motion)
     sw = np.ones(len(Gu)) if w is None else np.sqrt(w)
     x, *_ = np.linalg.lstsq(A * sw[:, None], Gu * sw, rcond=None)
     return x[: L + 1], float(np.sum(((A @ x - Gu) * sw) ** 2))
@@ -284,14 +318,18 @@ def _level_cv(X: np.ndarray, M: np.ndarray, cands: list[tuple[int, float]]) -> n
     return out
 
 
-def _weights(Gu: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """Akaike weights ``(len(NOISE_ORDERS),)`` of the noise models, from their fits to
-    ``Gamma_u`` weighted by the variances ``var`` of its lags (the criterion: the weighted
-    residual plus twice the parameters)."""
+def _weights(
+    Gu: np.ndarray, var: np.ndarray, models: list[tuple[int, int]]
+) -> tuple[np.ndarray, float]:
+    """Akaike weights ``(len(models),)`` of the ``models`` ``(noise order, motion degree)``,
+    from their fits to ``Gamma_u`` weighted by the variances ``var`` of its lags (the
+    criterion: the weighted residual plus twice the parameters), and the least weighted
+    residual (the misfit of the best model)."""
     w = 1.0 / np.maximum(var, np.max(var) * 1e-12 + 1e-300)
-    aic = np.asarray([_noise(Gu, L, w)[1] + 2 * (L + 3) for L in NOISE_ORDERS])
+    rss = np.asarray([_noise(Gu, L, w, m)[1] for L, m in models])
+    aic = rss + 2 * np.asarray([L + 2 + m // 2 for L, m in models])
     e = np.exp(-0.5 * (aic - aic.min()))
-    return e / e.sum()
+    return e / e.sum(), float(rss.min())
 
 
 def _ratios(
@@ -302,11 +340,11 @@ def _ratios(
     weights: np.ndarray,
 ) -> tuple[np.ndarray, float]:
     """Each candidate's predicted ratio (``nan`` where not ``ok``): the root of the mean,
-    over the noise models with ``weights``, of ``R / gamma(0)`` (``terms``: :func:`_terms`
+    over the :data:`MODELS` with ``weights``, of ``R / gamma(0)`` (``terms``: :func:`_terms`
     of every candidate, ``(K, lags + 1)`` each); and the least ``gamma(0)`` of the
     models."""
     A, B = terms
-    gams = [_noise(Gu, L)[0] for L in NOISE_ORDERS]
+    gams = [_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     g0 = min(float(x[0]) for x in gams)
     if not g0 > 0:
         return np.full(len(A), np.nan), g0
@@ -351,7 +389,7 @@ def evidence(
     out = lambda S, C, p: mean(S.sum(0) - S[p], C.sum(0) - C[p])
     jvar = lambda x: (PARTS - 1) / PARTS * np.sum((x - x.mean(0)) ** 2, axis=0)
     Gu_j = [out(Su, Cu, p) for p in range(PARTS)]
-    wts = _weights(Gu, jvar(np.stack(Gu_j)))
+    wts, misfit = _weights(Gu, jvar(np.stack(Gu_j)), MODELS)
     terms = tuple(np.stack(x) for x in zip(*(_terms(k, lags) for k in ks), strict=True))
     ratios, g0 = _ratios(mean(Sd.sum(0), cd), Gu, terms, ok, wts)
     noise = math.sqrt(max(g0, 0.0))
@@ -359,12 +397,18 @@ def evidence(
         return none(noise, "no noise in the increments")
     if np.isnan(ratios).all():
         return none(noise, few)
+    if misfit > MISFIT[0] and misfit > MISFIT[1] * cu[0]:
+        return none(
+            noise,
+            f"the increments fit no noise beside a smooth motion (misfit "
+            f"{misfit:.0f}): motion at the kernels' scale, as a vibration's",
+        )
     jack = np.stack([_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)])
     se = np.sqrt(jvar(jack))
     # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
     # the poses' noise is shared with neighbours, or a random walk) and no power at
     # frequency zero (all of it for a random walk); nearer the first on both counts
-    gm = [_noise(Gu, L)[0] for L in NOISE_ORDERS]
+    gm = [_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
     white = lag1 < -0.25 and zero < 0.5
