@@ -1,11 +1,13 @@
 """The picture at the top of the README: a real estimate, raw and smoothed by the default,
 beside its ground truth (``benchmarks/readme_figure.png``).
 
-    python benchmarks/readme_figure.py [--data ../shared/data] [-o benchmarks/readme_figure.png]
+    python benchmarks/readme_figure.py [--data DATA] [-o benchmarks/readme_figure.png]
 
 The estimate is the MH_04 (EuRoC, difficult) real-time poses of a monocular
-visual-inertial SLAM system, run 1 (``euroc/`` of the data folder: ``$DQJAX_DATA``, else
-``../shared/data``), matched to its ground truth within 10 ms and aligned to it rigidly;
+visual-inertial SLAM system, run 0: the sample shipped in the package (:mod:`dqjax.samples`),
+or with ``--data DATA`` the files ``euroc/MH_04_difficult_vislam_realtime_run0_estimate.tum``
+and ``euroc/MH_04_difficult_groundtruth.tum`` of a data folder; matched to its ground truth
+within 10 ms and aligned to it rigidly;
 the smoothed trajectory is moved by the same alignment. Left: the top view of the whole run;
 right: the frame-to-frame speed over a few seconds, where the jitter that the one-frame
 RPE measures is visible. Needs matplotlib (``pip install "dqjax[notebooks]"``).
@@ -14,20 +16,18 @@ RPE measures is visible. Needs matplotlib (``pip install "dqjax[notebooks]"``).
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
 
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
-RUN = "euroc/MH_04_difficult_vislam_realtime_run1_estimate.tum"
+RUN = "euroc/MH_04_difficult_vislam_realtime_run0_estimate.tum"
 TRUTH = "euroc/MH_04_difficult_groundtruth.tum"
 
 
 def main() -> int:
-    default_data = os.environ.get("DQJAX_DATA", str(HERE.parent.parent / "shared" / "data"))
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--data", default=default_data)
+    p.add_argument("--data", help="a data folder (default: the sample shipped in the package)")
     p.add_argument("-o", "--output", default=str(HERE / "readme_figure.png"))
     p.add_argument("--seconds", type=float, default=8.0, help="the zoom's length")
     args = p.parse_args()
@@ -36,13 +36,16 @@ def main() -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dqjax import filters, io, metrics
+    from dqjax import filters, io, metrics, samples
     from dqjax.tools.io.common import rt_from_dq
     from dqjax.tune.runs import match
 
-    est, gt = io.read(pathlib.Path(args.data) / RUN), io.read(pathlib.Path(args.data) / TRUTH)
+    if args.data:
+        est, gt = (io.read(pathlib.Path(args.data) / f) for f in (RUN, TRUTH))
+    else:
+        est, gt = samples.load()[:2]
     S, choice = filters.Auto().choose_and_smooth(est.Q, est.t)
-    ie, ig = match(est.t, gt.t, 0.005)
+    ie, ig = match(est.t, gt.t)
     T = metrics.alignment(est.Q[ie], gt.Q[ig], "se3")
     raw, smooth = (rt_from_dq(metrics.apply_alignment(T, np.asarray(Q)))[1] for Q in (est.Q, S))
     truth = rt_from_dq(np.asarray(gt.Q, np.float64))[1]

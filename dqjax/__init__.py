@@ -7,7 +7,8 @@ Layers, each importing only the ones above it:
 - ``dqjax.fits``: principal lines, loess, the Kalman baseline;
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
 - ``dqjax.tune``: learning a filter from ground truth (optax);
-- ``dqjax.tools`` (``io``, ``metrics``, ``synthetic``, ``plot``) and the command line.
+- ``dqjax.tools`` (``io``, ``metrics``, ``samples``, ``synthetic``, ``plot``) and the command
+  line.
 
 Every name below is imported on first use (:mod:`dqjax._lazy`): ``import dqjax`` starts no
 compiler and imports JAX only when a JAX computation is asked for.
@@ -20,6 +21,7 @@ from typing import TYPE_CHECKING
 from ._lazy import attach
 
 __version__ = "0.1.0"
+"""The package's version."""
 
 _NAMES = {
     "components": ".geometry.components",
@@ -36,6 +38,7 @@ _NAMES = {
     "io": ".tools.io",
     "metrics": ".tools.metrics",
     "plot": ".tools.plot",
+    "samples": ".tools.samples",
     "synthetic": ".tools.synthetic",
     "smooth": ".smoothing:smooth",
 }
@@ -52,6 +55,7 @@ __all__ = [
     "metrics",
     "plot",
     "quat",
+    "samples",
     "series",
     "smooth",
     "synthetic",
@@ -64,4 +68,4 @@ if TYPE_CHECKING:
     from . import engine, filters, fits, geometry, tools, tune
     from .geometry import components, dualquat, manifold, quat, series
     from .smoothing import smooth
-    from .tools import io, metrics, plot, synthetic
+    from .tools import io, metrics, plot, samples, synthetic

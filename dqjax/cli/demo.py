@@ -1,5 +1,7 @@
 """``dqjax demo``: the paper's synthetic protocol (Sec. 5.1) smoothed by the default and by
-the paper's filters, with each one's errors and time, and a figure of one trajectory."""
+the paper's filters, with each one's errors and time, and a figure of one trajectory; with
+``--real``, the real sample shipped with the package (:mod:`dqjax.samples`: a SLAM system's
+real-time poses and their ground truth), each method's figures as ratios to the raw's."""
 
 from __future__ import annotations
 
@@ -40,6 +42,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         "free dqjax-demo-N.png; needs matplotlib)",
     )
     d.add_argument("--no-plot", action="store_true", help="no figure")
+    d.add_argument(
+        "--real",
+        action="store_true",
+        help="the real sample shipped with dqjax instead (EuRoC MH_04, a SLAM system's "
+        "real-time poses against their ground truth; --trajectories, --n and --seed unused)",
+    )
     d.set_defaults(run=run)
 
 
@@ -85,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--methods: unknown {sorted(wanted - set(METHODS))}; known: {METHODS}")
     if args.plot:
         check_output(args.plot, [], False)
+    if args.real:
+        return _real(args, wanted)
     seeds = list(range(args.seed, args.seed + args.trajectories))
     data = synthetic.paper_batch(seeds, n=args.n)
     print(
@@ -128,14 +138,71 @@ def _free(path: str) -> str:
 
 
 def _figure(path: str, data: Any, estimates: dict) -> None:
+    title = "dqjax demo: the paper's synthetic protocol, trajectory 0"
+    _draw(path, data.t[0], estimates, data.truth[0], data.t[0], title, noisy=data.noisy[0])
+
+
+def _draw(path: str, t: Any, estimates: dict, truth: Any, t_truth: Any, title: str,
+          noisy: Any = None) -> None:  # fmt: skip
+    """The figure (:func:`dqjax.plot.trajectory`), or a note where matplotlib is missing."""
     from ..tools import plot
 
     try:
-        plot.trajectory(
-            data.t[0], estimates, truth=data.truth[0], noisy=data.noisy[0], path=path,
-            title="dqjax demo: the paper's synthetic protocol, trajectory 0",
-        )  # fmt: skip
+        plot.trajectory(t, estimates, truth=truth, t_truth=t_truth, noisy=noisy, path=path,
+                        title=title)  # fmt: skip
     except ImportError as e:
         print(f"--plot: {e}", file=sys.stderr)
         return
     print(f"wrote {path}")
+
+
+def _real(args: argparse.Namespace, wanted: set[str]) -> int:
+    """The real sample smoothed by each method: ATE and one-frame RPE (RMSE and median) as
+    ratios to the raw estimate's, matched to the ground truth by time (10 ms)."""
+    import jax
+
+    from .. import smooth
+    from ..tools import metrics, samples
+    from ..tune.runs import match
+
+    s = samples.load()
+    est, gt = s.estimate, s.truth
+    print(
+        f"dqjax demo --real: EuRoC MH_04, a monocular visual-inertial SLAM system's real-time "
+        f"poses ({len(est)} at 20 Hz) against their ground truth (dqjax.samples; "
+        f"{os.path.dirname(s.estimate_path)}/README.md); window {args.window}; backend "
+        f"{jax.default_backend()}"
+    )
+
+    def figures(Q: Any) -> np.ndarray:
+        r = metrics.report(est.t, np.asarray(Q, np.float64), gt.t, gt.Q)
+        return np.array([r.ate_t.rmse, r.rpe_t.rmse, r.rpe_t.median, r.rpe_r.rmse,
+                         r.rpe_r.median])  # fmt: skip
+
+    raw = figures(est.Q)
+    head = ("ATE", "RPE1 t", "t med", "RPE1 rot", "rot med")
+    print(f"{'method':<8} {'space':<6} " + " ".join(f"{h:>9}" for h in head) + f" {'time':>8}")
+    print(
+        f"{'input':<15} {raw[0]:8.4f}m {raw[1]:8.4f}m {raw[2]:8.4f}m "
+        f"{np.degrees(raw[3]):7.3f}deg {np.degrees(raw[4]):6.3f}deg"
+    )
+    outs = {}
+    for name, space, filt in [("default", "split", None)] + _filters(args.window):
+        if name.rstrip("*") not in wanted:
+            continue
+        t0 = time.perf_counter()
+        out = np.asarray(jax.block_until_ready(smooth(est.Q, filt, timestamps=est.t)))
+        dt = time.perf_counter() - t0
+        r = figures(out) / raw
+        print(f"{name:<8} {space:<6} " + " ".join(f"{x:9.3f}" for x in r) + f" {dt:8.2f}")
+        outs["default" if filt is None else f"{space} {name}"] = out
+    print("(ratios to the input's figures, below 1 is better; times include compiling)")
+    if not args.no_plot and outs:
+        path = args.plot or _free("dqjax-demo-real.png")
+        ie, ig = match(est.t, gt.t)
+        T = metrics.alignment(np.asarray(est.Q)[ie], np.asarray(gt.Q)[ig], "se3")
+        keys = [k for k in ("default", "dual irls") if k in outs] or list(outs)[:2]
+        shown = {k: (est.t, metrics.apply_alignment(T, outs[k])) for k in keys}
+        shown = {"input": (est.t, metrics.apply_alignment(T, np.asarray(est.Q))), **shown}
+        _draw(path, None, shown, gt.Q, gt.t, "dqjax demo --real: EuRoC MH_04, SLAM real-time")
+    return 0

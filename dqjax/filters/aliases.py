@@ -20,6 +20,7 @@ METHODS: dict[str, type[Filter]] = {
     "irls": IRLS,
     "kalman": Kalman,
 }
+"""Each method's name (the string form, :func:`make`) and its filter class."""
 
 _WINDOWED = ("window", "max_window", "tau", "bandwidth", "causal", "space", "scale")
 OPTIONS: dict[str, tuple[str, ...]] = {

@@ -42,7 +42,10 @@ __all__ = [
 ]
 
 SPACES = ("dual", "split")
+"""The spaces a windowed filter fits in: the dual quaternion tangent space, or rotation
+and translation apart."""
 DEFAULT_WINDOW = 19
+"""The window (poses) of a windowed filter built without one (the paper's)."""
 
 
 class WindowOptions(TypedDict, total=False):

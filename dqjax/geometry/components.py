@@ -17,6 +17,7 @@ import array_api_compat
 __all__ = ["unstack", "stack", "namespace", "Comps"]
 
 Comps = tuple  # tuple of arrays of one shape
+"""A tuple of component arrays of one shape (the structure-of-arrays form)."""
 
 
 def namespace(*xs: Any) -> Any:

@@ -1,6 +1,7 @@
 """Tools around the filters: trajectory files (:mod:`~dqjax.tools.io`), errors
 (:mod:`~dqjax.tools.metrics`, NumPy), the paper's synthetic protocol
-(:mod:`~dqjax.tools.synthetic`) and figures (:mod:`~dqjax.tools.plot`, matplotlib imported
+(:mod:`~dqjax.tools.synthetic`), a real sample shipped with the package
+(:mod:`~dqjax.tools.samples`) and figures (:mod:`~dqjax.tools.plot`, matplotlib imported
 only when a figure is drawn). Re-exported at the top level (``dqjax.io``, ...) and imported
 on first use. :mod:`~dqjax.tools.compilation` (the persistent compilation cache and
 faster-compiling XLA flags, for programs that start JAX: the command line, the tests) is
@@ -12,9 +13,9 @@ from typing import TYPE_CHECKING
 
 from .._lazy import attach
 
-_NAMES = {m: f".{m}" for m in ("io", "metrics", "plot", "synthetic", "compilation")}
+_NAMES = {m: f".{m}" for m in ("io", "metrics", "plot", "samples", "synthetic", "compilation")}
 __getattr__, __dir__ = attach(__name__, _NAMES)
-__all__ = ["compilation", "io", "metrics", "plot", "synthetic"]
+__all__ = ["compilation", "io", "metrics", "plot", "samples", "synthetic"]
 
 if TYPE_CHECKING:
-    from . import compilation, io, metrics, plot, synthetic
+    from . import compilation, io, metrics, plot, samples, synthetic

@@ -26,6 +26,7 @@ import sys
 __all__ = ["FAST_COMPILE_FLAGS", "cache_dir", "fast_compile", "use_cache"]
 
 FAST_COMPILE_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
+"""The XLA flags that compile the CPU kernels faster."""
 
 
 def cache_dir() -> str | None:

@@ -222,6 +222,7 @@ def evaluate(
 
 
 ALIGN = ("se3", "sim3", "none")
+"""The alignments :func:`report` takes."""
 
 
 def _scale(T: np.ndarray) -> float:

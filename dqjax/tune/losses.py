@@ -35,6 +35,7 @@ from ..smoothing import smooth
 __all__ = ["KINDS", "pose_loss", "rpe_errors", "rpe_terms", "ate_term", "terms", "make_loss"]
 
 KINDS = ("abs", "mse", "huber", "rpe", "ate")
+"""The loss names :func:`make_loss` takes."""
 
 
 def pose_loss(

@@ -22,6 +22,8 @@ import numpy as np
 __all__ = ["Run", "match", "pairs", "runs_from", "MATCH_TOL"]
 
 MATCH_TOL = 0.01  # seconds: evo's default (its nearest-time association), so figures agree
+"""Seconds: an estimate sample matches the nearest ground-truth sample this close (evo's
+default association, so that the figures agree with evo's)."""
 
 
 class Run(NamedTuple):

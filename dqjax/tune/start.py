@@ -27,6 +27,7 @@ from .runs import MATCH_TOL
 __all__ = ["HALFWIDTHS", "BlockStart", "best_of_grid", "from_truth"]
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+"""The kernel half-widths (median steps) a truth-chosen start is picked from."""
 
 
 class BlockStart(NamedTuple):

@@ -58,6 +58,7 @@ __all__ = [
 ]
 
 FORMATS = ("tum", "kitti", "euroc", "csv")
+"""The file formats :func:`read` and :func:`write` know (bags apart)."""
 
 
 def _split(line: str) -> list[str]:
