@@ -23,6 +23,7 @@ from dqjax import io
 from dqjax.cli import main
 from dqjax.tools import compilation
 from tests import data
+from tests.oracles import rpe_oracle
 from tests.trajectories import truth_and_noisy
 
 
@@ -600,3 +601,41 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
     io.write(short, None, E[:500], "kitti")
     assert main(["eval", str(short), str(gt), "--format", "kitti", "--truth-format", "kitti"]) == 2
     assert "EST has 500 poses and GT 600" in capsys.readouterr().err
+
+
+def test_kitti_files_plot_and_tune_by_index(tmp_path, capsys):
+    """``plot`` and ``tune`` take KITTI files without times as ``eval`` does: pose ``k``
+    with pose ``k`` (the tuned bandwidths then in samples, as ``smooth`` reads such a file),
+    or with their times files; one file timed and its pair not, or a times file too few,
+    is refused in one line before any work."""
+    rng = np.random.default_rng(11)
+    G, E = truth_and_noisy(rng, 300, noise=0.01, speed=0.02)
+    gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
+    io.write(gt, None, G, "kitti")
+    io.write(est, None, E, "kitti")
+    times = tmp_path / "times.txt"
+    times.write_text("".join(f"{0.1 * k:.6f}\n" for k in range(300)))
+    fig = tmp_path / "fig.png"
+    assert main(["plot", str(est), "--truth", str(gt), "-o", str(fig)]) == 0
+    assert fig.stat().st_size > 1e4 and (tmp_path / "fig_errors.png").stat().st_size > 1e4
+    fig2 = tmp_path / "fig2.png"
+    assert main(["plot", str(est), "--truth", str(gt), "-o", str(fig2), "--times", str(times),
+                 "--truth-times", str(times)]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["plot", str(est), "--truth", str(gt), "-o", str(tmp_path / "f3.png"),
+                 "--times", str(times)]) == 2  # fmt: skip
+    assert "gt.txt has no timestamps and its pair has" in capsys.readouterr().err
+    assert not (tmp_path / "f3.png").exists()
+    out = tmp_path / "tuned.json"
+    assert main(["tune", str(est), "--truth", str(gt), "-o", str(out), "--steps", "3",
+                 "--quiet"]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "poses compared by index, bandwidths in samples" in text
+    smoothed = tmp_path / "s.txt"
+    assert main(["smooth", str(est), str(smoothed), "--params", str(out)]) == 0
+    S = io.read(smoothed, "kitti").Q
+    i = np.arange(299)
+    assert rpe_oracle(S, G, i, i + 1)[1] < 0.5 * rpe_oracle(E, G, i, i + 1)[1]
+    assert main(["tune", str(est), "--truth", str(gt), "-o", str(tmp_path / "t2.json"),
+                 "--times", str(times), str(times)]) == 2  # fmt: skip
+    assert "--times: 2 times files for 1 files" in capsys.readouterr().err

@@ -19,7 +19,9 @@ from ..tools.io.common import user_mode
 
 __all__ = [
     "add_format",
+    "add_times",
     "add_topic",
+    "by_index",
     "check_output",
     "labels",
     "read",
@@ -43,6 +45,47 @@ def add_topic(p: argparse.ArgumentParser, what: str = "input", flag: str = "--to
         p.add_argument("--stamps", choices=["header", "recorded"], default="header",
                        help="a recording's times: the header stamps (default) or the "
                        "recording times")  # fmt: skip
+
+
+def add_times(p: argparse.ArgumentParser, what: str, flag: str = "--times", many: bool = False):
+    """A KITTI times file option (``flag``) for ``what``; ``many``: one per file."""
+    p.add_argument(flag, metavar="FILE", nargs="+" if many else None,
+                   help=f"KITTI: the times file{'s' if many else ''} of {what}"
+                   + (", one per file, in the same order" if many else ""))  # fmt: skip
+
+
+def times_for(paths: Sequence[str], times: Sequence[str] | None, flag: str) -> list:
+    """Each of ``paths``'s times file from ``times`` (``None``: none), one per path."""
+    if times is None:
+        return [None] * len(paths)
+    if len(times) != len(paths):
+        raise ValueError(f"{flag}: {len(times)} times files for {len(paths)} files; give one "
+                         "per file, in the same order")  # fmt: skip
+    return list(times)
+
+
+def by_index(files: Sequence[Any], names: Sequence[str], truths: Sequence[Any],
+             truth_names: Sequence[str]) -> tuple[list, list, bool]:  # fmt: skip
+    """The estimates and their truths to match by time: as read, where every file has
+    timestamps; where none has (KITTI without its times files), each file's pose indices as
+    its times (pose ``k`` of an estimate with pose ``k`` of its truth, as evo compares such
+    files; lengths must agree), and ``True``. One file with times and its pair without is
+    an error that names the option to give."""
+    pairs = list(zip(files, names, truths, truth_names, strict=True))
+    untimed = [n for f, n, g, gn in pairs for x, y in ((f, n), (g, gn)) if x.t is None]
+    if not untimed:
+        return list(files), list(truths), False
+    for f, n, g, gn in pairs:
+        if (f.t is None) != (g.t is None):
+            missing = n if f.t is None else gn
+            raise ValueError(f"{missing} has no timestamps and its pair has: give its times "
+                             "file (--times or --truth-times)")  # fmt: skip
+        if len(f.Q) != len(g.Q):
+            raise ValueError(f"neither file has timestamps, so poses are compared by index, "
+                             f"but {n} has {len(f.Q)} poses and {gn} {len(g.Q)}: give the "
+                             "times files (--times, --truth-times)")  # fmt: skip
+    k = lambda f: f if f.t is not None else type(f)(np.arange(len(f.Q), dtype=np.float64), *f[1:])
+    return [k(f) for f in files], [k(g) for g in truths], True
 
 
 def source(spec: str, topic: str | None = None) -> tuple[str, str | None]:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..tune.runs import MATCH_TOL
-from .common import add_format, add_topic, check_positive, read, start_jax
+from .common import add_format, add_times, add_topic, by_index, check_positive, read, start_jax
 
 __all__ = ["add", "run"]
 
@@ -38,8 +38,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     g.add_argument("--delta-distance", type=float, metavar="D",
                    help="RPE over consecutive pairs D length units of EST's path apart (KITTI's "
                    "10 m; evo's --delta_unit m)")  # fmt: skip
-    e.add_argument("--times", metavar="FILE", help="KITTI: the times file of EST")
-    e.add_argument("--truth-times", metavar="FILE", help="KITTI: the times file of GT")
+    add_times(e, "EST")
+    add_times(e, "GT", "--truth-times")
     e.add_argument(
         "--tol",
         type=float,
@@ -104,23 +104,14 @@ def run(args: argparse.Namespace) -> int:
 
 def _by_index(args: argparse.Namespace, est: Any, gt: Any) -> tuple:
     """The times to match by (``t_est, Q_est, t_gt, Q_gt, tol, how``): the files' own, or,
-    where neither has any (KITTI without its times files), the pose indices, as evo
-    compares such files: pose ``k`` of EST with pose ``k`` of GT."""
-    missing = [p for f, p in ((est, args.estimate), (gt, args.truth)) if f.t is None]
-    if not missing:
+    where neither has any, the pose indices (:func:`~dqjax.cli.common.by_index`)."""
+    (e,), (g,), indexed = by_index([est], ["EST"], [gt], ["GT"])
+    if not indexed:
         return est.t, est.Q, gt.t, gt.Q, args.tol, f"matched within {args.tol} s"
-    if len(missing) == 1:
-        raise ValueError(f"{missing[0]} has no timestamps and the other file has: give its "
-                         "times file (--times or --truth-times)")  # fmt: skip
-    if len(est.Q) != len(gt.Q):
-        raise ValueError(f"neither file has timestamps, so poses are compared by index, but EST "
-                         f"has {len(est.Q)} poses and GT {len(gt.Q)}: give the times files "
-                         "(--times, --truth-times)")  # fmt: skip
     if args.resample_truth or args.delta_seconds is not None:
         raise ValueError("--resample-truth and --delta-seconds need timestamps (--times, "
                          "--truth-times)")  # fmt: skip
-    k = np.arange(len(est.Q), dtype=np.float64)
-    return k, est.Q, k, gt.Q, 0.5, "matched by index (no timestamps)"
+    return e.t, e.Q, g.t, g.Q, 0.5, "matched by index (no timestamps)"
 
 
 def _resample(est: Any, gt: Any, window: int):

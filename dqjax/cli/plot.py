@@ -11,7 +11,18 @@ from typing import Any
 import numpy as np
 
 from ..tune.runs import MATCH_TOL
-from .common import add_format, add_topic, check_output, check_positive, labels, read, save_figure
+from .common import (
+    add_format,
+    add_times,
+    add_topic,
+    by_index,
+    check_output,
+    check_positive,
+    labels,
+    read,
+    save_figure,
+    times_for,
+)
 
 __all__ = ["add", "run"]
 
@@ -27,6 +38,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_format(q, "ground truth", "--truth-format")
     add_topic(q, "FILE")
     add_topic(q, "ground truth", "--truth-topic")
+    add_times(q, "each FILE", many=True)
+    add_times(q, "GT", "--truth-times")
     q.add_argument(
         "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
     )
@@ -47,17 +60,32 @@ def run(args: argparse.Namespace) -> int:
     check_positive(args, "tol")
     inputs = list(args.files) + ([args.truth] if args.truth else [])
     check_output(args.output, inputs, args.force)
-    files = [read(p, args.format, topic=args.topic, stamps=args.stamps) for p in args.files]
+    times = times_for(args.files, args.times, "--times")
+    files = [read(p, args.format, times=tf, topic=args.topic, stamps=args.stamps)
+             for p, tf in zip(args.files, times, strict=True)]  # fmt: skip
     gt = (
-        read(args.truth, args.truth_format, topic=args.truth_topic, stamps=args.stamps)
+        read(
+            args.truth,
+            args.truth_format,
+            times=args.truth_times,
+            topic=args.truth_topic,
+            stamps=args.stamps,
+        )  # fmt: skip
         if args.truth
         else None
     )
+    indexed = False
+    if gt is not None:
+        files, gts, indexed = by_index(files, args.files, [gt] * len(files),
+                                       [args.truth] * len(files))  # fmt: skip
+        gt = gts[0]
+        if indexed:  # pose k with pose k: integer "times"
+            args.tol = 0.5
     timed = gt is not None and gt.t is not None and all(f.t is not None for f in files)
-    if timed:
+    if timed and not indexed:
         gt = _over_span(gt, files)
     est = _aligned(args, files, gt if timed else None)
-    unit = "s" if all(f.t is not None for f in files) else "samples"
+    unit = "s" if all(f.t is not None for f in files) and not indexed else "samples"
     title = args.title or ", ".join(est)
     fig = plot.trajectory(
         None, est, truth=None if gt is None else gt.Q, t_truth=None if gt is None else gt.t,

@@ -12,7 +12,18 @@ from typing import Any
 import numpy as np
 
 from ..tune.runs import MATCH_TOL
-from .common import add_format, add_topic, check_output, check_positive, labels, read, start_jax
+from .common import (
+    add_format,
+    add_times,
+    add_topic,
+    by_index,
+    check_output,
+    check_positive,
+    labels,
+    read,
+    start_jax,
+    times_for,
+)
 
 __all__ = ["add", "run"]
 
@@ -35,6 +46,8 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_format(t)
     add_topic(t, "estimate")
     add_topic(t, "ground truth", "--truth-topic")
+    add_times(t, "each EST", many=True)
+    add_times(t, "each GT", "--truth-times", many=True)
     t.add_argument(
         "--loss",
         default="rpe",
@@ -85,9 +98,16 @@ def run(args: argparse.Namespace) -> int:
             "--truth per estimate, in the same order"
         )
     check_output(args.output, list(args.estimates) + list(args.truth), args.force)
-    est = [read(p, args.format, args.drop_first, topic=args.topic, stamps=args.stamps)
-           for p in args.estimates]  # fmt: skip
-    gt = [read(p, topic=args.truth_topic, stamps=args.stamps) for p in args.truth]
+    te = times_for(args.estimates, args.times, "--times")
+    tg = times_for(args.truth, args.truth_times, "--truth-times")
+    est = [read(p, args.format, args.drop_first, times=tf, topic=args.topic, stamps=args.stamps)
+           for p, tf in zip(args.estimates, te, strict=True)]  # fmt: skip
+    gt = [read(p, times=tf, topic=args.truth_topic, stamps=args.stamps)
+          for p, tf in zip(args.truth, tg, strict=True)]  # fmt: skip
+    est, gt, indexed = by_index(est, args.estimates, gt, args.truth)
+    if indexed:  # pose k with pose k; the bandwidths are then in samples
+        args.tol = 0.5
+        print("no timestamps: poses compared by index, bandwidths in samples")
     start_jax(args)
     import jax
     import optax
