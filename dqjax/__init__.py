@@ -1,14 +1,16 @@
 """dqjax: rigid-body poses as unit dual quaternions in JAX, and manifold pose filters.
 
-Layers, each importing only the ones above it:
+Layers, each importing only the ones before it (``tests/test_layers.py`` keeps it so):
 
-- ``dqjax.geometry`` (``quat``, ``dualquat``, ``series``, ``manifold``): the algebra;
+- ``dqjax.geometry`` (``quat``, ``dualquat``, ``series``, ``manifold``, ``align``): the
+  algebra, and matching and aligning two trajectories;
+- ``dqjax.tools`` (``io``, ``metrics``, ``samples``, ``synthetic``, ``plot``): files, errors
+  and figures, in NumPy;
 - ``dqjax.engine``: windows, the tangent-space lift, streaming;
 - ``dqjax.fits``: principal lines, loess, the Kalman baseline;
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
 - ``dqjax.tune``: learning a filter from ground truth (optax);
-- ``dqjax.tools`` (``io``, ``metrics``, ``samples``, ``synthetic``, ``plot``) and the command
-  line.
+- the command line.
 
 Every name below is imported on first use (:mod:`dqjax._lazy`): ``import dqjax`` starts no
 compiler and imports JAX only when a JAX computation is asked for.

@@ -23,6 +23,7 @@ PUBLIC = [
     "dqjax.tools.samples", "dqjax.tools.synthetic", "dqjax.tools.compilation", "dqjax.geometry",
     "dqjax.geometry.quat", "dqjax.geometry.dualquat", "dqjax.geometry.manifold",
     "dqjax.geometry.series", "dqjax.geometry.components", "dqjax.geometry.algebra",
+    "dqjax.geometry.align",
     "dqjax.engine", "dqjax.fits",
 ]  # fmt: skip
 PAGES = sorted((ROOT / "docs").rglob("*.md"))

@@ -8,7 +8,9 @@ free functions over arrays with any leading batch axes.
   evaluation;
 - :mod:`~dqjax.geometry.series`: the small-angle series and their per-dtype switch points;
 - :mod:`~dqjax.geometry.quat`, :mod:`~dqjax.geometry.dualquat`: the algebra, exp and log;
-- :mod:`~dqjax.geometry.manifold`: exp/log at a base point (left-trivialised tangent spaces).
+- :mod:`~dqjax.geometry.manifold`: exp/log at a base point (left-trivialised tangent spaces);
+- :mod:`~dqjax.geometry.align`: an estimate matched to its ground truth by time, and aligned
+  (Umeyama), for both the evaluation and the losses.
 
 Each module is re-exported at the top level (``from dqjax import dualquat``) and imported on
 first use.
@@ -20,9 +22,10 @@ from typing import TYPE_CHECKING
 
 from .._lazy import attach
 
-_NAMES = {m: f".{m}" for m in ("algebra", "components", "dualquat", "manifold", "quat", "series")}
+_MODULES = ("algebra", "align", "components", "dualquat", "manifold", "quat", "series")
+_NAMES = {m: f".{m}" for m in _MODULES}
 __getattr__, __dir__ = attach(__name__, _NAMES)
-__all__ = ["algebra", "components", "dualquat", "manifold", "quat", "series"]
+__all__ = ["algebra", "align", "components", "dualquat", "manifold", "quat", "series"]
 
 if TYPE_CHECKING:
-    from . import algebra, components, dualquat, manifold, quat, series
+    from . import algebra, align, components, dualquat, manifold, quat, series

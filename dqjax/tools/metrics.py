@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import array_api_compat
 import numpy as np
 
-from ..geometry import algebra
+from ..geometry import algebra, align
+from ..geometry.align import MATCH_TOL, match, pairs
 from ..geometry.components import stack, unstack
-from ..tune.runs import MATCH_TOL, match, pairs
 from .io.common import dq_from_rt, matrix_from_quat, quat_from_matrix, rt_from_dq
 
 if TYPE_CHECKING:  # jaxtyping's Array would import JAX
@@ -138,20 +138,12 @@ def rmse(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> Errors:
 
 def umeyama(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
     """The ``(4, 4)`` transform ``T`` minimising ``sum |T src_k - dst_k|^2`` over points
-    ``(N, 3)``: rigid, or a similarity (``scale=True``: the block ``T[:3, :3]`` is ``s R``)."""
-    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
-    ms, md = src.mean(0), dst.mean(0)
-    H = (dst - md).T @ (src - ms) / len(src)
-    U, D, Vt = np.linalg.svd(H)
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1
-    R = U @ S @ Vt
-    var = np.mean(np.sum((src - ms) ** 2, axis=1))
-    k = float(np.trace(np.diag(D) @ S) / var) if scale and var > 0 else 1.0
+    ``(N, 3)``: rigid, or a similarity (``scale=True``: the block ``T[:3, :3]`` is ``s R``);
+    :func:`dqjax.geometry.align.umeyama` in float64."""
+    k, R, c = align.umeyama(np.asarray(src, np.float64), np.asarray(dst, np.float64), scale)
     T = np.eye(4)
     T[:3, :3] = k * R
-    T[:3, 3] = md - k * R @ ms
+    T[:3, 3] = c
     return T
 
 

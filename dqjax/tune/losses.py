@@ -29,7 +29,7 @@ import optax
 from jaxtyping import Array, ArrayLike, Float
 
 from ..filters import Filter
-from ..geometry import algebra, dualquat
+from ..geometry import algebra, align, dualquat
 from ..smoothing import smooth
 
 __all__ = ["KINDS", "pose_loss", "rpe_errors", "rpe_terms", "ate_term", "terms", "make_loss"]
@@ -79,24 +79,13 @@ def rpe_terms(
     return out
 
 
-def _umeyama(src: Array, dst: Array) -> tuple[Array, Array]:
-    """Rotation ``R`` and translation ``c`` minimising ``sum |R src_k + c - dst_k|^2``."""
-    ms, md = src.mean(0), dst.mean(0)
-    H = (dst - md).T @ (src - ms)
-    U, _, Vt = jnp.linalg.svd(H)
-    s = jnp.sign(jnp.linalg.det(U) * jnp.linalg.det(Vt))
-    S = jnp.diag(jnp.stack([jnp.ones_like(s), jnp.ones_like(s), jnp.where(s == 0, 1.0, s)]))
-    R = U @ S @ Vt
-    return R, md - R @ ms
-
-
 def ate_term(est: Float[Array, "B M 8"], truth: Float[Array, "B M 8"]) -> Array:
     """Mean squared position error after aligning each estimate rigidly to its truth (the
     alignment held fixed under differentiation, module doc)."""
     pe, pr = dualquat.translation(est), dualquat.translation(truth)
 
     def one(p: Array, q: Array) -> Array:
-        R, c = jax.lax.stop_gradient(_umeyama(p, q))
+        _, R, c = jax.lax.stop_gradient(align.umeyama(p, q))
         return jnp.mean(jnp.sum((p @ R.T + c - q) ** 2, axis=-1))
 
     return jnp.mean(jax.vmap(one)(pe, pr))

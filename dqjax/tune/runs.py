@@ -1,10 +1,9 @@
 """Training data for :func:`dqjax.tune.fit`: estimates and ground truths matched by time.
 
 A real estimate and its ground truth have their own timestamps, rates and lengths (EuRoC:
-20 Hz estimates, 200 Hz motion capture). :func:`match` pairs every estimate sample with the
-*nearest* ground-truth sample within a tolerance (no interpolation: the ground truth is the
-denser stream, so its nearest sample is within half its period, and no pose is made up);
-estimate samples without a partner are smoothed with the rest but do not enter the loss.
+20 Hz estimates, 200 Hz motion capture). :func:`~dqjax.geometry.align.match` pairs every
+estimate sample with the *nearest* ground-truth sample within a tolerance; estimate samples
+without a partner are smoothed with the rest but do not enter the loss.
 
 A :class:`Run` is one batch the loss sees: the estimates ``Q`` ``(B, N, 8)`` (all of them
 smoothed), their timestamps, the indices ``idx`` ``(M,)`` of the matched samples and the
@@ -19,11 +18,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["Run", "match", "pairs", "runs_from", "MATCH_TOL"]
+from ..geometry.align import MATCH_TOL, match, pairs
 
-MATCH_TOL = 0.01  # seconds: evo's default (its nearest-time association), so figures agree
-"""Seconds: an estimate sample matches the nearest ground-truth sample this close (evo's
-default association, so that the figures agree with evo's)."""
+__all__ = ["Run", "match", "pairs", "runs_from", "MATCH_TOL"]  # match, pairs: geometry.align
 
 
 class Run(NamedTuple):
@@ -36,51 +33,6 @@ class Run(NamedTuple):
     idx: np.ndarray
     truth: np.ndarray
     pairs: dict[str, tuple[np.ndarray, np.ndarray]]
-
-
-def match(
-    t_est: np.ndarray, t_truth: np.ndarray, tol: float = MATCH_TOL
-) -> tuple[np.ndarray, np.ndarray]:
-    """Indices ``(i_est, i_truth)`` pairing each estimate time with the nearest ground-truth
-    time within ``tol`` seconds (estimate samples without one are left out). Both time
-    arrays must be non-decreasing."""
-    t_est = np.asarray(t_est, np.float64)
-    t_truth = np.asarray(t_truth, np.float64)
-    if t_truth.ndim != 1 or t_est.ndim != 1 or len(t_truth) == 0:
-        raise ValueError("match: need 1-D timestamps of the estimate and the ground truth")
-    j = np.clip(np.searchsorted(t_truth, t_est), 1, max(len(t_truth) - 1, 1))
-    j0 = np.maximum(j - 1, 0)
-    j = np.where(np.abs(t_truth[j0] - t_est) <= np.abs(t_truth[j] - t_est), j0, j)
-    ok = np.abs(t_truth[j] - t_est) <= tol
-    return np.flatnonzero(ok), j[ok]
-
-
-def pairs(
-    t: np.ndarray | None, m: int, frames: Sequence[int] = (1,), seconds: Sequence[float] = ()
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The index pairs ``(i, j)`` of each relative-error delta over ``m`` matched samples
-    with times ``t`` ``(m,)``: ``frames`` (``j = i + d``) and ``seconds`` (``j`` the sample
-    nearest to ``t_i + d``, pairs more than a tenth of ``d`` off are left out)."""
-    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for d in frames:
-        d = int(d)
-        if d < 1:
-            raise ValueError(f"fit: an RPE delta in frames must be >= 1, got {d}")
-        if m > d:
-            out[f"{d} frames"] = (np.arange(m - d), np.arange(d, m))
-    for d in seconds:
-        if t is None:
-            raise ValueError("fit: RPE deltas in seconds need timestamps")
-        if not d > 0:
-            raise ValueError(f"fit: an RPE delta in seconds must be positive, got {d}")
-        i = np.arange(m)
-        j = np.clip(np.searchsorted(t, t + d), 0, m - 1)
-        ok = (np.abs(t[j] - t - d) <= 0.1 * d) & (j > i)
-        if ok.any():
-            out[f"{d} s"] = (i[ok], j[ok])
-    if not out:
-        raise ValueError(f"fit: no RPE pairs: {m} matched samples are too few for the deltas")
-    return out
 
 
 def _trajectory(x: Any, what: str, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,59 @@
+"""The layers import only the layers below them (``docs/architecture.md``), read from every
+module's import statements: ``checks``, ``geometry``, ``tools`` (NumPy: files, metrics,
+figures, samples), ``engine``, ``fits``, ``filters``, ``smoothing``, ``tune``, ``cli``. So
+``dqjax.tune`` and ``dqjax.tools`` never import each other both ways, and ``dqjax eval``
+needs no JAX."""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+
+ROOT = pathlib.Path(__file__).resolve().parents[1] / "dqjax"
+ORDER = ["checks", "geometry", "tools", "engine", "fits", "filters", "smoothing", "tune", "cli"]
+
+
+def _layer(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[0] == "dqjax" and parts[1] in ORDER else None
+
+
+def _imports(path: pathlib.Path, module: str) -> list[tuple[str, int]]:
+    """Every ``dqjax`` module (or name) that ``path`` imports, with its line."""
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(up + ([node.module] if node.module else []))
+            names = [base] if node.module else [f"{base}.{a.name}" for a in node.names]
+            out += [(n, node.lineno) for n in names]
+        elif isinstance(node, ast.Import):
+            out += [(a.name, node.lineno) for a in node.names]
+    return out
+
+
+def test_every_import_goes_down_the_layers():
+    upward = []
+    for path in sorted(ROOT.rglob("*.py")):
+        module = ".".join(path.relative_to(ROOT.parent).with_suffix("").parts)
+        module = module.removesuffix(".__init__")
+        me = _layer(module)
+        if me is None:
+            continue
+        for target, line in _imports(path, module):
+            it = _layer(target)
+            if it is not None and ORDER.index(it) > ORDER.index(me):
+                upward.append(f"{path.relative_to(ROOT.parent)}:{line} ({me}) imports {target}")
+    assert not upward, "imports up the layers:\n" + "\n".join(upward)
+
+
+def test_the_rule_sees_an_upward_import(tmp_path):
+    """The check itself can fail: a module of ``tools`` that imports ``dqjax.tune``."""
+    p = tmp_path / "metrics.py"
+    p.write_text("from ..tune.runs import match\nimport dqjax.cli\n")
+    found = [t for t, _ in _imports(p, "dqjax.tools.metrics")]
+    assert found == ["dqjax.tune.runs", "dqjax.cli"]
+    assert [ORDER.index(_layer(t)) > ORDER.index("tools") for t in found] == [True, True]
