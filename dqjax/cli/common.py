@@ -120,10 +120,9 @@ def _pose_topics(path: str) -> str:
 def start_jax(args: argparse.Namespace) -> None:
     """Before a command's first JAX computation: the persistent compilation cache (unless
     ``--no-cache``), for every kernel, the small ones too (a command's run is short, and
-    each small compilation costs it 10-20 ms). XLA's faster-compiling CPU emitter
+    each small compilation is a noticeable part of it). XLA's faster-compiling CPU emitter
     (:func:`dqjax.tools.compilation.fast_compile`, which the test suite uses) is not: its
-    probe of the flag costs a first run a second, and ``dqjax smooth`` of 3,682 poses ran
-    no faster with it (benchmarks/README.md)."""
+    probe of the flag costs a first run more than it saves a command."""
     from ..tools import compilation
 
     if not args.no_cache:

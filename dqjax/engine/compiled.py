@@ -8,14 +8,11 @@ The one option in use, :data:`PLAIN_REDUCTIONS`, turns off XLA's CPU "YNN" fusio
 (``xla_cpu_experimental_ynn_fusion_type`` empty), which jaxlib 0.10.2 applies to reductions
 by default and which run window sums over ``(W, d, n)`` many times slower. The forward
 fits no longer reduce over the window (their sums are loops, :mod:`dqjax.fits.sums`) and
-run alike with and without the option (100,000 poses, window 19, float32, 2-core CPU, two
-alternating rounds: loess 353k / 394k poses/s with it against 417k / 408k without), but a
-gradient transposes every broadcast along the window into such a reduction.
-:class:`~dqjax.filters.Loess` (so the default, and ``tune.fit`` of loess) asks for the
-option: its tuning step (learnable bandwidths, 8 x 2,000 poses, window 41) took 0.46 s
-with it against 4.7 s without. PCA's and IRLS's gradients ran faster with the fusions
-(soft window of 21, 8 x 2,000 poses: PCA 0.16 / 0.21 s, IRLS 2.1 / 5.1 s with / without),
-and the Kalman scans' small matrix products too, so they keep the default.
+run alike with and without the option, but a gradient transposes every broadcast along the
+window into such a reduction: :class:`~dqjax.filters.Loess` (so the default, and
+``tune.fit`` of loess) asks for the option, ten times faster a tuning step. PCA's and
+IRLS's gradients, and the Kalman scans, run faster with the fusions and keep the default
+(the measurements: ``benchmarks/README.md``, "Why the kernels are written as they are").
 
 An option that this jaxlib's XLA does not know is dropped (tried once on a tiny program);
 where ``XLA_FLAGS`` sets the same flag, the user's setting wins. On other back ends the

@@ -24,11 +24,10 @@ from .lift import LocalFit, Opts, smooth_block
 
 __all__ = ["CHUNK", "bucket", "layout", "map_blocks", "progress", "run"]
 
-# Windows per block when streaming concrete input: small enough for the working set of
-# the kernel (the (19, 6, CHUNK) tangent coordinates and the per-neighbour weights) to stay
-# in a core's L2 cache. Measured on the 2-core CPU, window 19, float32: dual IRLS 173k
-# poses/s at 2^16, 200-240k at 2^11-2^13; dual PCA 0.86M at 2^16, 1.2M at 2^13.
 CHUNK = 1 << 13
+"""Windows per block when streaming concrete input: small enough for the kernel's working
+set (the ``(19, 6, CHUNK)`` tangent coordinates and the per-neighbour weights) to stay in a
+core's L2 cache (the measurements: ``benchmarks/README.md``)."""
 
 
 def _block(

@@ -71,7 +71,7 @@ def pad(x: Array, lo: int, hi: int, extra_b: int = 0, extra_n: int = 0) -> Array
 def neighbours(x: Array, offs: tuple[int, ...], length: int) -> Array:
     """The rows of every offset, ``(W, B, length)``, of padded ``x`` ``(B, length + lo +
     hi)``: one gather, not ``W`` slices stacked (whose graph, fused into each consumer,
-    grew the compile time with the window: window 51, 5.6 s against 2.5 s at 11)."""
+    grew the compile time with the window)."""
     lo = reach(offs)[0]
     idx = lo + np.asarray(offs)[:, None] + np.arange(length)[None, :]  # (W, length)
     return jnp.moveaxis(x[:, idx], 1, 0)

@@ -3,7 +3,7 @@ coordinates, the window's centre placed on it and mapped back.
 
 - :class:`PCA`: plain PCA of the window;
 - :class:`WPCA`: the Gaussian prior weights of eq. (51), ``w0_k = exp(-1/2 X_k^T D X_k)``;
-- :class:`IRLS`: Algorithm 1 / eq. (52) as NOTES.md reads it, reweighting by the distance to
+- :class:`IRLS`: Algorithm 1 / eq. (52) as docs/paper.md reads it, reweighting by the distance to
   the current line.
 
 Leaves beyond the window's (:mod:`dqjax.filters.window`): ``placement``
@@ -121,7 +121,7 @@ class WPCA(PCA):
 
 
 class IRLS(WPCA):
-    """Iteratively reweighted wPCA (the paper's Algorithm 1, eq. (52) as NOTES.md reads it).
+    """Iteratively reweighted wPCA (the paper's Algorithm 1, eq. (52) as docs/paper.md reads it).
 
     Args (beyond :class:`WPCA`'s):
       iters: reweighting steps after the first fit (``iters + 1`` fits in all).

@@ -77,6 +77,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..fits.loess import BISQUARE_C
+from .noise import MODELS, MOTION_DEGREES, NOISE_ORDERS
+from .noise import fit as fit_noise
+from .noise import weights as model_weights
 
 __all__ = [
     "NOISE_ORDERS",
@@ -94,8 +97,6 @@ __all__ = [
     "evidence",
 ]
 
-NOISE_ORDERS = (1, 2, 3, 4)
-"""The moving-average orders of the noise models (lags of correlated noise)."""
 STEP_TOL = 0.25
 """A step within this fraction of a whole number of median steps keeps the grid."""
 MIN_PAIRS = 32
@@ -104,10 +105,6 @@ PARTS = 8
 """The contiguous parts of the jackknife."""
 TRIM = 0.05
 """The fraction of largest leave-one-out residuals left out (white noise)."""
-MOTION_DEGREES = (2, 4)
-"""The degrees of the even polynomial in the lag that stands for the motion."""
-MODELS = [(L, m) for m in MOTION_DEGREES for L in NOISE_ORDERS]  # (noise order, motion degree)
-"""The models ``(noise order, motion degree)`` the prediction averages over."""
 MISFIT = (120.0, 0.05)
 """Where no model holds (module doc): the best model's weighted residual above the first
 and above the second times the number of pairs."""
@@ -195,33 +192,6 @@ def kernel(h: float, degree: int) -> np.ndarray:
     j, w = _taps(h)
     X = np.stack([j**p for p in range(degree + 1)], 1)
     return np.linalg.solve(X.T @ (w[:, None] * X), (X * w[:, None]).T)[0]
-
-
-def _design(L: int, lags: int, motion: int = 2) -> np.ndarray:
-    """The map ``(gamma(0 .. L), c_0, c_2[, c_4]) -> Gamma_u(0 .. lags - 1)`` of
-    moving-average noise of order ``L`` and the motion's part, an even polynomial of degree
-    ``motion`` in ``j / lags`` (module doc)."""
-    rows = []
-    for j in range(lags):
-        r = np.zeros(L + 2 + motion // 2)
-        for lag, coef in ((j, 2.0), (j - 1, -1.0), (j + 1, -1.0)):
-            if abs(lag) <= L:
-                r[abs(lag)] += coef
-        r[L + 1 :] = [(j / lags) ** p for p in range(0, motion + 1, 2)]
-        rows.append(r)
-    return np.asarray(rows)
-
-
-def _noise(
-    Gu: np.ndarray, L: int, w: np.ndarray | None = None, motion: int = 2
-) -> tuple[np.ndarray, float]:
-    """``gamma(0 .. L)`` of moving-average noise of order ``L`` fitted to ``Gamma_u`` (lags
-    ``0 .. len(Gu) - 1``; weights ``w``) beside the motion's part of degree ``motion``
-    (:func:`_design`), and the weighted residual sum of squares."""
-    A = _design(L, len(Gu), motion)
-    sw = np.ones(len(Gu)) if w is None else np.sqrt(w)
-    x, *_ = np.linalg.lstsq(A * sw[:, None], Gu * sw, rcond=None)
-    return x[: L + 1], float(np.sum(((A @ x - Gu) * sw) ** 2))
 
 
 def _terms(k: np.ndarray, lags: int) -> tuple[np.ndarray, np.ndarray]:
@@ -318,20 +288,6 @@ def _level_cv(X: np.ndarray, M: np.ndarray, cands: list[tuple[int, float]]) -> n
     return out
 
 
-def _weights(
-    Gu: np.ndarray, var: np.ndarray, models: list[tuple[int, int]]
-) -> tuple[np.ndarray, float]:
-    """Akaike weights ``(len(models),)`` of the ``models`` ``(noise order, motion degree)``,
-    from their fits to ``Gamma_u`` weighted by the variances ``var`` of its lags (the
-    criterion: the weighted residual plus twice the parameters), and the least weighted
-    residual (the misfit of the best model)."""
-    w = 1.0 / np.maximum(var, np.max(var) * 1e-12 + 1e-300)
-    rss = np.asarray([_noise(Gu, L, w, m)[1] for L, m in models])
-    aic = rss + 2 * np.asarray([L + 2 + m // 2 for L, m in models])
-    e = np.exp(-0.5 * (aic - aic.min()))
-    return e / e.sum(), float(rss.min())
-
-
 def _ratios(
     Gd: np.ndarray,
     Gu: np.ndarray,
@@ -344,7 +300,7 @@ def _ratios(
     of every candidate, ``(K, lags + 1)`` each); and the least ``gamma(0)`` of the
     models."""
     A, B = terms
-    gams = [_noise(Gu, L, motion=m)[0] for L, m in MODELS]
+    gams = [fit_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     g0 = min(float(x[0]) for x in gams)
     if not g0 > 0:
         return np.full(len(A), np.nan), g0
@@ -389,7 +345,7 @@ def evidence(
     out = lambda S, C, p: mean(S.sum(0) - S[p], C.sum(0) - C[p])
     jvar = lambda x: (PARTS - 1) / PARTS * np.sum((x - x.mean(0)) ** 2, axis=0)
     Gu_j = [out(Su, Cu, p) for p in range(PARTS)]
-    wts, misfit = _weights(Gu, jvar(np.stack(Gu_j)), MODELS)
+    wts, misfit = model_weights(Gu, jvar(np.stack(Gu_j)), MODELS)
     terms = tuple(np.stack(x) for x in zip(*(_terms(k, lags) for k in ks), strict=True))
     ratios, g0 = _ratios(mean(Sd.sum(0), cd), Gu, terms, ok, wts)
     noise = math.sqrt(max(g0, 0.0))
@@ -408,7 +364,7 @@ def evidence(
     # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
     # the poses' noise is shared with neighbours, or a random walk) and no power at
     # frequency zero (all of it for a random walk); nearer the first on both counts
-    gm = [_noise(Gu, L, motion=m)[0] for L, m in MODELS]
+    gm = [fit_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
     white = lag1 < -0.25 and zero < 0.5

@@ -6,11 +6,9 @@ points (the window's neighbours, a static, small number), ``d`` coordinates (3 o
 axis are one :func:`~dqjax.fits.sums.fold` (a loop over the neighbours; see that module for
 why, with figures); the other small axes (the ``d`` coordinates, the eigen-solver's ``d x d``
 products) are written out as adds of ``(n,)`` slices, where a stacked axis would only
-multiply the graph: XLA's compile time grows with the graph, nearly in proportion (dual
-PCA, window 19, 2,000 poses, 2-core CPU: the first call compiled in 14 s with every sum
-written out over ``(n,)`` slices and the power iteration's steps unrolled, 3-4 s with the
-moments summed over ``(d - i, n)`` rows and the steps in a ``fori_loop``, the run time the
-same).
+multiply the graph; XLA's compile time grows with the graph, nearly in proportion, so the
+moments are summed over ``(d - i, n)`` rows and the power iteration's steps run in a
+``fori_loop`` (a fourth of the compile time of writing everything out).
 
 The top eigenvector uses power iteration on a repeatedly squared, trace-normalised covariance
 (fast, and warm-started across IRLS iterations) and a custom JVP: the exact first-order
@@ -86,8 +84,8 @@ def _dot(u: Vec, v: Vec) -> Array:
 def _power(C: Array, v0: Array, squarings: int, steps: int) -> Array:
     """Power iteration on ``C`` ``(d, d, n)`` from ``v0`` ``(d, n)``: ``squarings`` times
     ``C <- C^2 / tr``, then ``steps`` normalised matrix-vector steps in a ``fori_loop``
-    (its body written out over the ``(n,)`` slices; measured on CPU, 24 steps: a fifth of
-    the compile time of the unrolled steps, and no slower)."""
+    (its body written out over the ``(n,)`` slices; a loop compiles once, unrolled steps
+    compile each)."""
     tiny = jnp.finfo(C.dtype).tiny
     A = _mat(C)
     for _ in range(squarings + 1):
@@ -165,9 +163,8 @@ def _cholesky(M: Array, floor: Array) -> tuple[list, Array]:
     ``(d - j, n)``: rows ``j..d-1``), written out over the columns, and ``ok`` ``(n,)``:
     every pivot at least ``floor``. Where ``ok`` it is the factor of ``M``; elsewhere (``M``
     not positive definite enough) it is meaningless and may overflow, and the caller must
-    not use it. (A batched ``jnp.linalg.solve`` of tiny systems is a LAPACK call that is
-    slow on CPU and, run from both threads of a 2-core machine's XLA pool, was seen to
-    deadlock, jaxlib 0.10.2.)"""
+    not use it. (A batched ``jnp.linalg.solve`` of tiny systems is a LAPACK call, slow on
+    CPU, and seen to deadlock from two threads of XLA's pool.)"""
     d = M.shape[0]
     cols: list = []
     ok = jnp.ones(floor.shape, bool)
@@ -323,7 +320,7 @@ def irls_line(
     iters: int,
     delta: float,
 ) -> LineFit:
-    """IRLS of Algorithm 1 as NOTES.md reads eq. (52).
+    """IRLS of Algorithm 1 as docs/paper.md reads eq. (52).
 
     Fit with the prior weights ``w0``; then ``iters`` times: ``r_k`` = distance of point k to
     the current line, ``w_k <- w0_k / max(delta, r_k / mean_j r_j)`` (the mean over the
@@ -332,9 +329,7 @@ def irls_line(
     ``w0_k / max(1, r_k / mean_j r_j)`` of the last residuals, for :meth:`LineFit.place`.
     ``w0`` must already include the mask.
 
-    The iterations are a ``fori_loop``: measured on CPU (window 19, 6-D, 8192 windows, 10
-    iterations) it compiled in a fourteenth of the time of the iterations written out (4 s
-    against 56 s) and ran faster (100 ms against 147 ms).
+    The iterations are a ``fori_loop``: its body compiles once.
     """
     fit = fit_line(Z, w0, cold=IRLS_COLD if iters > 0 else COLD)
     sm = ksum(m)

@@ -50,9 +50,8 @@ def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
 
     The middle entries are found by rank, not by sorting: each entry's rank (the entries
     below it, ties broken by position) is counted in one loop over the window, ``W^2``
-    integer compares per window, and the entries of the two middle ranks are picked. On the
-    2-core CPU (window 19, 8,192 windows, float32) 0.85 ms against 5.8 ms for XLA's sort of
-    the keys along the window axis."""
+    integer compares per window, and the entries of the two middle ranks are picked: several
+    times faster than XLA's sort along the window axis (``benchmarks/README.md``)."""
     k = _order_key(x)
     k = jnp.where(valid, k, jnp.iinfo(k.dtype).max)
     W = x.shape[0]
@@ -209,7 +208,6 @@ def fit_loess(
             rw = jnp.where(u > 1, 1 / jnp.maximum(u, 1), 1)
         return w0 * rw
 
-    # A loop, not the steps written out: its body is compiled once (the default filter on
-    # 10,000 poses, first call: 9.2 s against 11.6 s written out), and it runs as fast.
+    # A loop, not the steps written out: its body is compiled once, and it runs as fast.
     w = jax.lax.fori_loop(0, iters, reweight, w0)
     return _wls(Z, tau, w, degree)[0]

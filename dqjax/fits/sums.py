@@ -9,10 +9,7 @@
   window axis are what jaxlib 0.10.2's CPU "YNN" fusions take by default, and those ran
   many times slower; written-out adds of slices are fused by XLA into every consumer, which
   then adds the window up again per neighbour (``W^2`` work) and grows the graph with ``W``.
-  Measured on the 2-core CPU, float32, window 19, 200,000 poses, eager / inside the caller's
-  ``jax.jit`` (poses/s): dual PCA 202k / 147k -> 440k / 760k, dual IRLS 138k / 40k ->
-  294k / 228k, loess (with :func:`dqjax.fits.loess.masked_median`'s rank fold)
-  150k / 81k -> 384k / 680k.
+  The loop runs the fits two to five times faster (``benchmarks/README.md``).
 - :func:`ksum`: a sum over a small static axis (a pose's ``d`` coordinates) as unrolled
   adds.
 """
@@ -43,9 +40,7 @@ def fold(terms: Callable[[tuple[Array, ...]], tuple[Array, ...]], *xs: Array) ->
 
     Its derivative is the same sum taken over the stacked window axis (the terms' JVP
     mapped over ``W`` and reduced), so that reverse mode transposes one broadcast, not a
-    loop of ``W`` small steps. Measured on the loess tuning step (8 x 2,000 poses, window
-    41, single runs): without the YNN fusions 0.46 s this way against 0.56 s through the
-    loop's transpose; with them 4.7 s against 2.2 s, which is why
+    loop of ``W`` small steps; XLA's CPU fusions slow that reduction down, which is why
     :class:`~dqjax.filters.Loess` compiles its programs without them
     (:mod:`dqjax.engine.compiled`)."""
     return _fold(terms, xs)

@@ -9,12 +9,10 @@ command line uses the cache only (``dqjax.cli.common.start_jax``); the test suit
   off.
 - :func:`fast_compile` adds ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS``: XLA's
   CPU back end then generates each fusion with its classic elemental emitter instead of the
-  newer MLIR fusion emitters. Measured with jaxlib 0.10.2 on a 2-core CPU
-  (``benchmarks/bench_compile.py``, README's Benchmarks): the filters' first calls 1.45-1.6x
-  faster, the dual IRLS gradient's compile 51 -> 35 s; the run time moved either way (0.7x
-  to 1.7x, not settled). XLA aborts the process on a flag it
-  does not know, so the flag is first tried in a subprocess (about 2 s, once per jaxlib
-  version when the cache directory is available); a jaxlib without it is left alone.
+  newer MLIR fusion emitters, which compiles the filters' first calls faster
+  (``benchmarks/bench_compile.py``). XLA aborts the process on a flag it does not know, so
+  the flag is first tried in a subprocess (once per jaxlib version when the cache directory
+  is available); a jaxlib without it is left alone.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ joined by cubic splines through the axes, the angles and the translations (each 
 ``knot_spacing`` samples apart), sampled at every integer time. Noise: uniform in
 ``[-noise, noise]`` on the angle, on each axis component (then renormalised) and on each
 translation component; a fraction ``outlier_rate`` of the samples gets extra uniform noise of
-``outlier_noise`` on all three. NOTES.md records what the paper leaves open (the sampling
+``outlier_noise`` on all three. docs/paper.md records what the paper leaves open (the sampling
 density and how the axis noise is applied); these are the choices made here.
 """
 
