@@ -340,3 +340,18 @@ def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
         best = int(np.nanargmin(c.scores))
         assert c.scores[k[0]] <= c.scores[best] + c.se[best] + 0.02, (a, c)
         np.testing.assert_allclose(a.scores, c.scores, atol=0.1)
+
+
+def test_evidence_without_a_standard_error_leaves_the_block_alone():
+    """Where no part of the sequence on its own can score the best candidate (its standard
+    error is ``nan``), the decision leaves the block alone and says why, whatever the
+    prediction; it never smooths on a comparison with ``nan``."""
+    from dqjax.filters import choice
+
+    cands = [(1, 4.0), (2, 8.0)]
+    ev = risk.Evidence(cands, np.array([0.3, 0.2]), np.array([0.05, np.nan]), False,
+                       np.full(2, np.nan), 0.01, "", 0.0)  # fmt: skip
+    b = choice.decide(ev, 0.05, 0.01)
+    assert not b.smoothed and "standard error cannot be estimated" in b.reason
+    ev = ev._replace(se=np.array([0.05, 0.04]))
+    assert choice.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed

@@ -57,3 +57,9 @@ def test_the_rule_sees_an_upward_import(tmp_path):
     found = [t for t, _ in _imports(p, "dqjax.tools.metrics")]
     assert found == ["dqjax.tune.runs", "dqjax.cli"]
     assert [ORDER.index(_layer(t)) > ORDER.index("tools") for t in found] == [True, True]
+
+
+def test_no_module_is_over_400_lines():
+    long = [f"{p.relative_to(ROOT.parent)}: {n}" for p in sorted(ROOT.rglob("*.py"))
+            if (n := len(p.read_text().splitlines())) > 400]  # fmt: skip
+    assert not long, "split by concern: " + ", ".join(long)

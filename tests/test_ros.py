@@ -545,3 +545,18 @@ def test_a_topic_without_a_leading_slash(tmp_path, capsys):
     assert main(["eval", f"{bag}:ORB-SLAM", f"{bag}:groundtruth", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["matched"] == N and r["ate_t"]["rmse"] < 1e-9
+
+
+@needs_data
+def test_the_default_on_the_real_recordings_says_why_it_leaves_them(tmp_path, capsys):
+    """``dqjax smooth`` with the default on every pose topic of the real recordings runs to
+    the end: a localiser's sparse, uneven updates (``/amcl_pose``, 0.3-1.2 s apart) and wheel
+    odometry whose increments hold less noise than the models would read are left as they
+    are, each block with its reason, and the output is then the input's poses."""
+    mcap = data_file("ros/nav2_turtlebot.mcap")
+    for topic in ("/amcl_pose", "/odom"):
+        out = tmp_path / f"{topic.strip('/')}.tum"
+        assert main(["smooth", f"{mcap}:{topic}", str(out)]) == 0, capsys.readouterr().err
+        said = capsys.readouterr().out
+        assert said.count("left as it is (") >= 2 or "left every pose" in said, said
+        np.testing.assert_allclose(io.read(out).Q, ros.read_bag(mcap, topic).poses.Q, atol=1e-8)

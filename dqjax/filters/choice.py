@@ -97,6 +97,9 @@ def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None
         return record(False, 0, ev.reason)
     b = int(np.nanargmin(ev.ratios))
     best, se = float(ev.ratios[b]), float(ev.se[b])
+    if not np.isfinite(se):  # a part of the sequence on its own cannot score the best
+        return record(False, b, f"predicted one-frame RPE {best:.2f} of the raw at best, "
+                                "but its standard error cannot be estimated")  # fmt: skip
     white = ev.white and not np.isnan(ev.level).all()
     i = int(np.nanargmin(ev.level)) if white else _least_biased(ev, b)
     said = f"predicted one-frame RPE {best:.2f} +- {se:.2f} of the raw at best"
