@@ -98,7 +98,7 @@ def test_batch_default_filter_and_gradients():
         one = dqjax.smooth(Q[b], f, timestamps=t, at=tq)
         np.testing.assert_allclose(np.asarray(both[b]), np.asarray(one), atol=1e-12)
     # the default filter's path (Auto chooses, then its Loess is evaluated at tq), on a short
-    # grid: the full grid compiles a 51-pose kernel, tested in test_filters and test_real
+    # grid: the full grid compiles a 51-pose kernel, tested in test_filters and test_blend
     auto = dqjax.smooth(Q, filters.Auto(halfwidths=(1.5, 2.0, 3.0)), timestamps=t, at=tq)
     assert auto.shape == (2, 12, 8) and np.all(np.isfinite(np.asarray(auto)))
     # differentiable in the bandwidth and in the query times, also inside jit

@@ -70,8 +70,12 @@ def test_cli_smooth_a_real_file(tmp_path, capsys):
 
 @needs_data
 def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
+    """TUM-VI room1 around its first motion-capture dropout (0.3 s) with noise: the default
+    takes the error down, and a loess whose kernel is shorter than the dropout smooths each
+    side exactly as it smooths that side alone (no weight crosses the gap)."""
     f = io.read_tum(data_file("tum_vi/room1_groundtruth.tum"))
-    t, Q = f.t[:3000], f.Q[:3000]
+    gap = int(np.flatnonzero(np.diff(f.t) > 0.2)[0]) + 1  # the first sample after it
+    t, Q = f.t[gap - 1500 : gap + 1500], f.Q[gap - 1500 : gap + 1500]
     rng = np.random.default_rng(1)
     noisy = np.asarray(dq.mul(Q, dq.exp(0.003 * rng.normal(size=(len(Q), 6)))))
     est = dqjax.smooth(noisy, timestamps=t)
@@ -83,3 +87,8 @@ def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
     assert metrics.ate(np.asarray(dq.mul(G, Q)), Q) < 1e-4
     r = metrics.rpe(jnp.asarray(est), jnp.asarray(Q))
     assert float(r.translation) < float(metrics.rpe(noisy, Q).translation)
+    filt = dqjax.filters.Loess(bandwidth=0.1, max_window=41)
+    whole = np.asarray(dqjax.smooth(noisy, filt, timestamps=t))
+    alone = [np.asarray(dqjax.smooth(noisy[s], filt, timestamps=t[s]))
+             for s in (slice(None, 1500), slice(1500, None))]  # fmt: skip
+    np.testing.assert_allclose(whole, np.concatenate(alone), atol=1e-12)

@@ -1,61 +1,17 @@
-"""``dqjax.smooth`` as an entry point (data checks, the string form, errors) and what is
-particular to the Kalman baseline; the properties every filter shares are in
+"""``dqjax.smooth`` as an entry point (data checks, the string form, errors); the Kalman
+baseline is in tests/test_kalman.py and the properties every filter shares in
 tests/test_filters.py."""
 
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters
-from tests.oracles import pose_mats, slow_kalman
-from tests.trajectories import curved, geodesic
-
-
-def _loss(out, truth):
-    ang, dist = dq.distance(out, truth)
-    return jnp.mean(ang**2) + jnp.mean(dist**2)
-
-
-def test_kalman_reduces_error_and_rts_reduces_it_further(dtype):
-    rng = np.random.default_rng(7)
-    N = 300
-    step = np.array([0.01, 0.005, -0.008, 0.02, 0.01, 0.0])
-    truth = geodesic(N, step)  # constant velocity
-    noisy = np.asarray(dq.mul(truth, dq.exp(0.03 * rng.normal(size=(N, 6)))))
-
-    def err(Q):
-        ang, dist = dq.distance(jnp.asarray(Q, np.float64), truth)
-        return float(jnp.sqrt(jnp.mean(ang**2))), float(jnp.sqrt(jnp.mean(dist**2)))
-
-    e0 = err(noisy)
-    ekf = err(dqjax.smooth(noisy.astype(dtype), filters.Kalman()))
-    erts = err(dqjax.smooth(noisy.astype(dtype), filters.Kalman(rts=True)))
-    assert ekf[0] < 0.8 * e0[0] and ekf[1] < 0.8 * e0[1], (e0, ekf)
-    assert erts[0] < 0.8 * ekf[0] and erts[1] < 0.8 * ekf[1], (ekf, erts)
-    g = jax.jit(  # one compilation (eager grad of the scans compiles each part on its own)
-        jax.grad(
-            lambda Q: _loss(dqjax.smooth(Q, filters.Kalman(rts=True)), jnp.asarray(truth, dtype))
-        )
-    )(jnp.asarray(noisy, dtype))
-    assert np.all(np.isfinite(g))
-
-
-@pytest.mark.parametrize("rts", [False, True], ids=["filter", "rts"])
-def test_kalman_matches_a_plain_per_step_loop(rts):
-    """float64, <= 1e-9, with irregular steps (timestamps) and non-default noise."""
-    rng = np.random.default_rng(11)
-    Q = curved(rng, 40, noise=0.02, speed=0.08)
-    t = np.cumsum(rng.uniform(0.5, 1.5, 40))
-    noise = dqjax.fits.kalman.KalmanNoise(0.3, 1.5, 0.1, 0.7)
-    out = dqjax.smooth(jnp.asarray(Q), filters.Kalman(noise, rts=rts), timestamps=t)
-    d = np.diff(t) / np.median(np.diff(t))
-    ref = slow_kalman(Q, tuple(noise), np.concatenate([[1.0], d]), rts=rts)
-    np.testing.assert_allclose(pose_mats(out), ref, atol=1e-9)
+from tests.trajectories import curved
 
 
 class TestBadInput:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from dqjax import dualquat
+from dqjax.tools.io import PoseFile
 
 
 def geodesic(N, step, start=None):
@@ -33,3 +34,22 @@ def curved(rng, N, noise=0.005, speed=0.05):
 def truth_and_noisy(rng, N, noise=0.01, speed=0.05):
     clean = curved(rng, N, noise=0.0, speed=speed)
     return clean, np.asarray(dualquat.mul(clean, dualquat.exp(noise * rng.normal(size=(N, 6)))))
+
+
+def timed_runs(rng, lengths=(40, 33), rate=20.0):
+    """Estimates at ``rate`` with their own world frame (a rigid offset) and ground truths at
+    three times the rate, with their own timestamps and lengths."""
+    est, gt = [], []
+    for k, n in enumerate(lengths):
+        tg = 0.3 * k + np.arange(3 * n + 6) / (3 * rate)
+        truth = curved(rng, len(tg), noise=0.0, speed=0.05 / 3)
+        te = tg[3:-3:3] + rng.uniform(-5e-4, 5e-4, n)
+        G = np.asarray(dualquat.exp(np.array([0.1, 0.0, -0.2, 0.5, 0.2, 0.0]) * (k + 1)))
+        noisy = np.asarray(
+            dualquat.mul(
+                G, dualquat.mul(truth[3:-3:3], dualquat.exp(0.01 * rng.normal(size=(n, 6))))
+            )
+        )
+        est.append((te, noisy))
+        gt.append(PoseFile(tg, truth))
+    return est, gt
