@@ -63,3 +63,17 @@ def test_no_module_is_over_400_lines():
     long = [f"{p.relative_to(ROOT.parent)}: {n}" for p in sorted(ROOT.rglob("*.py"))
             if (n := len(p.read_text().splitlines())) > 400]  # fmt: skip
     assert not long, "split by concern: " + ", ".join(long)
+
+
+def test_no_function_is_over_80_lines_of_code():
+    """Docstrings not counted: a function that needs more is two."""
+    long = []
+    for p in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                first = node.body[0]
+                doc = isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                start = first.end_lineno + 1 if doc and len(node.body) > 1 else first.lineno
+                if node.end_lineno - start + 1 > 80:
+                    long.append(f"{p.relative_to(ROOT.parent)}:{node.lineno} {node.name}")
+    assert not long, "split: " + ", ".join(long)

@@ -183,16 +183,7 @@ def run(
             tblk = (tblk - tblk[:, lo : lo + 1]).astype(P.dtype)
         return kernel(P[rows, cols], tblk, np.int32(j * L), *args, length, L=L, opts=opts)
 
-    bar = _PROGRESS.get()
-    pb = None
-    if bar is not None and nb * na > 1:
-        from tqdm.auto import tqdm
-
-        desc, file = bar
-        pb = tqdm(
-            total=b * n, desc=desc, unit="pose", unit_scale=True, file=file,
-            disable=None if file is None else False,
-        )  # fmt: skip
+    pb = _bar(b * n) if nb * na > 1 else None
 
     def done(i: int, j: int) -> Array:
         r = block(i, j)
@@ -230,6 +221,18 @@ def run(
         if pb is not None:
             pb.close()
     return jnp.asarray(res.reshape(shape))
+
+
+def _bar(total: int) -> Any:
+    """The progress bar over ``total`` poses that :func:`progress` asked for, or ``None``."""
+    bar = _PROGRESS.get()
+    if bar is None:
+        return None
+    from tqdm.auto import tqdm
+
+    desc, file = bar
+    return tqdm(total=total, desc=desc, unit="pose", unit_scale=True, file=file,
+                disable=None if file is None else False)  # fmt: skip
 
 
 def _on_host(x: Any) -> bool:

@@ -166,23 +166,8 @@ def fit(
     """
     if not isinstance(filt, Filter):
         raise TypeError(f"fit: filt must be a dqjax.filters filter, got {type(filt)!r}")
-    lists = isinstance(noisy, (list, tuple)) and not _is_pose_array(noisy)
-    kind = loss if isinstance(loss, str) else ("rpe" if lists else "abs")
-    if isinstance(loss, str) and loss not in losses.KINDS:
-        raise ValueError(f"fit: loss must be one of {losses.KINDS} or a callable, got {loss!r}")
-    if lists:
-        if callable(loss):
-            raise ValueError("fit: a callable loss needs arrays of the same shape")
-        if timestamps is not None:
-            raise ValueError("fit: trajectories carry their own timestamps (t, Q)")
-        seconds = (1.0,) if rpe_seconds is None else rpe_seconds
-        runs = runs_from(noisy, truth, match_tol, rpe_frames, seconds)
-        dtype = jnp.result_type(float)
-        runs = [r._replace(Q=np.asarray(prepare(r.Q, r.t, func="fit")[0], dtype)) for r in runs]
-    else:
-        seconds = (1.0,) if rpe_seconds is None else rpe_seconds
-        runs = [_array_run(noisy, truth, timestamps, kind, rpe_frames, seconds)]
-        dtype = runs[0].Q.dtype
+    kind, runs, dtype = _training_runs(noisy, truth, timestamps, loss, match_tol, rpe_frames,
+                                       rpe_seconds)  # fmt: skip
     if batch_size is not None and len(runs) > 1:
         raise ValueError("fit: batch_size samples an array batch; give arrays (B, N, 8)")
     filt = filt.astype(dtype)
@@ -252,6 +237,35 @@ def fit(
     else:  # the steps saw minibatches: the whole batch is another program
         hist.append(float(jax.jit(total, static_argnums=1, compiler_options=options)(filt, None)))
     return FitResult(filt, np.asarray(hist), np.asarray(secs))
+
+
+def _training_runs(
+    noisy: Any,
+    truth: Any,
+    timestamps: Any,
+    loss: Any,
+    match_tol: float,
+    rpe_frames: Sequence[int],
+    rpe_seconds: Sequence[float] | None,
+) -> tuple[str, list[Run], Any]:
+    """:func:`fit`'s data as :class:`~dqjax.tune.runs.Run` batches: the loss kind (the
+    default ``"rpe"`` for trajectories, ``"abs"`` for arrays), the runs and their dtype."""
+    lists = isinstance(noisy, (list, tuple)) and not _is_pose_array(noisy)
+    kind = loss if isinstance(loss, str) else ("rpe" if lists else "abs")
+    if isinstance(loss, str) and loss not in losses.KINDS:
+        raise ValueError(f"fit: loss must be one of {losses.KINDS} or a callable, got {loss!r}")
+    seconds = (1.0,) if rpe_seconds is None else rpe_seconds
+    if not lists:
+        runs = [_array_run(noisy, truth, timestamps, kind, rpe_frames, seconds)]
+        return kind, runs, runs[0].Q.dtype
+    if callable(loss):
+        raise ValueError("fit: a callable loss needs arrays of the same shape")
+    if timestamps is not None:
+        raise ValueError("fit: trajectories carry their own timestamps (t, Q)")
+    runs = runs_from(noisy, truth, match_tol, rpe_frames, seconds)
+    dtype = jnp.result_type(float)
+    runs = [r._replace(Q=np.asarray(prepare(r.Q, r.t, func="fit")[0], dtype)) for r in runs]
+    return kind, runs, dtype
 
 
 def _is_pose_array(x: Sequence[Any]) -> bool:
