@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..tools.io.common import atomic_write
 from .aliases import METHODS
 from .auto import Auto
 from .base import Filter
@@ -101,15 +102,9 @@ def from_dict(d: dict[str, Any], source: str = "filter") -> Filter:
 
 
 def save(filt: Filter, path: str | os.PathLike, *, note: str = "", overwrite: bool = False) -> None:
-    """Write ``filt`` to the JSON file ``path``; an existing file is kept unless
-    ``overwrite``."""
-    if os.path.exists(path) and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --force) to replace it")
-    text = json.dumps(to_dict(filt, note), indent=1)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text + "\n")
-    os.replace(tmp, path)
+    """Write ``filt`` to the JSON file ``path`` (atomically: :func:`dqjax.io.atomic_write`);
+    an existing file is kept unless ``overwrite``."""
+    atomic_write(path, json.dumps(to_dict(filt, note), indent=1) + "\n", overwrite)
 
 
 def load(path: str | os.PathLike) -> Filter:
