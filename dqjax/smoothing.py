@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import IO, Any
 
 import jax
 import jax.numpy as jnp
@@ -11,6 +11,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .checks import is_concrete
 from .engine import frame, sharded
+from .engine.call import Call
 from .engine.data import prepare
 from .filters import Auto, Filter, Loess, make
 
@@ -28,6 +29,7 @@ def smooth(
     normalize: bool = False,
     unit_tol: float | None = None,
     sharding: Any = None,
+    progress: str | tuple[str, IO[str] | None] | None = None,
     method: str | None = None,
     **options: Any,
 ) -> Float[Array, "*batch N 8"]:
@@ -61,6 +63,9 @@ def smooth(
         ``Q`` is sharded, so that the halo program of :mod:`dqjax.engine.sharded` runs in
         place (no gather of the sequence). Not needed for a concrete sharded ``Q``, nor
         inside ``jit`` when the mesh's axes are explicit (the sharding is in the type).
+      progress: a progress bar over a long concrete call's blocks of windows (tqdm, in
+        poses; on stderr, shown where it is a terminal): its description, or
+        ``(description, file)`` to write it to ``file``. ``None`` (default): no bar.
       method, **options: the string form, instead of ``filt``:
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`).
@@ -85,7 +90,8 @@ def smooth(
     checkpointed: the speed and the memory per pose of the streamed call, and a gradient
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
-    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, method)
+    bar = (progress, None) if isinstance(progress, str) else progress
+    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, method)
     known = (filt is None or (isinstance(filt, Filter) and filt.is_concrete())) and all(
         x is None or is_concrete(x) for x in (timestamps, at)
     )
@@ -107,6 +113,7 @@ def _smooth(
     normalize: bool,
     unit_tol: float | None,
     sharding: Any,
+    progress: tuple[str, IO[str] | None] | None,
     method: str | None,
     options: dict[str, Any],
 ) -> Any:
@@ -126,8 +133,7 @@ def _smooth(
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
-        with sharded.given(sharding):
-            return filt.apply(Q, t, concrete)
+        return filt.apply(Q, t, Call(concrete, sharding, progress))
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)

@@ -185,18 +185,28 @@ def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
 
 
 def test_a_streamed_call_reports_its_progress(monkeypatch):
-    """The progress bar of the command line (stream.progress): one update per block, in
-    poses, and the same result. The shapes and blocks of the test above (its kernels)."""
+    """The progress bar (``smooth(..., progress=)``, the command line's): one update per
+    block, in poses, and the same result. The shapes and blocks of the test above (its
+    kernels). Two calls at once on two threads keep their own settings (no shared state)."""
     Qs = np.stack([curved(np.random.default_rng(4), 30, noise=0.01) for _ in range(6)])
     f = ENTRIES[0].build(7)
     monkeypatch.setattr(stream, "CHUNK", 16)
     plain = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f))
     log = io.StringIO()
-    with stream.progress("smoothing test", file=log):
-        shown = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f))
+    shown = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f, progress=("smoothing test", log)))
     np.testing.assert_array_equal(shown, plain)
     text = log.getvalue()
     assert "smoothing test" in text and "100%" in text and "180/180" in text, text
+    from concurrent.futures import ThreadPoolExecutor
+
+    logs = [io.StringIO(), io.StringIO()]
+    with ThreadPoolExecutor(2) as pool:
+        bars = [None, ("call 1", logs[1])]
+        runs = [pool.submit(dqjax.smooth, Qs.reshape(2, 3, 30, 8), f, progress=b) for b in bars]
+        outs = [np.asarray(r.result()) for r in runs]
+    np.testing.assert_array_equal(outs[0], plain)
+    np.testing.assert_array_equal(outs[1], plain)
+    assert "call 1" in logs[1].getvalue() and not logs[0].getvalue()
 
 
 def _learnable(entry, dtype=None):

@@ -548,15 +548,21 @@ def test_a_topic_without_a_leading_slash(tmp_path, capsys):
 
 
 @needs_data
-def test_the_default_on_the_real_recordings_says_why_it_leaves_them(tmp_path, capsys):
-    """``dqjax smooth`` with the default on every pose topic of the real recordings runs to
-    the end: a localiser's sparse, uneven updates (``/amcl_pose``, 0.3-1.2 s apart) and wheel
-    odometry whose increments hold less noise than the models would read are left as they
-    are, each block with its reason, and the output is then the input's poses."""
+def test_the_default_on_the_real_recordings_runs_and_says_what_it_chose(tmp_path, capsys):
+    """``dqjax smooth`` with the default on the real recordings' pose topics runs to the end
+    and says what it chose: a localiser's sparse, uneven updates (``/amcl_pose``, 0.3-1.2 s
+    apart, whose statistics are degenerate: no standard error) are left as they are, both
+    blocks with the reason, and the output is the input's poses; wheel odometry's rotation
+    is left alone, its translation's tiny jitter smoothed."""
     mcap = data_file("ros/nav2_turtlebot.mcap")
-    for topic in ("/amcl_pose", "/odom"):
-        out = tmp_path / f"{topic.strip('/')}.tum"
-        assert main(["smooth", f"{mcap}:{topic}", str(out)]) == 0, capsys.readouterr().err
-        said = capsys.readouterr().out
-        assert said.count("left as it is (") >= 2 or "left every pose" in said, said
-        np.testing.assert_allclose(io.read(out).Q, ros.read_bag(mcap, topic).poses.Q, atol=1e-8)
+    out = tmp_path / "amcl.tum"
+    assert main(["smooth", f"{mcap}:/amcl_pose", str(out)]) == 0, capsys.readouterr().err
+    said = capsys.readouterr().out
+    assert said.count("standard error cannot be estimated") == 2, said
+    np.testing.assert_allclose(io.read(out).Q, ros.read_bag(mcap, "/amcl_pose").poses.Q,
+                               atol=1e-8)  # fmt: skip
+    out = tmp_path / "odom.tum"
+    assert main(["smooth", f"{mcap}:/odom", str(out)]) == 0, capsys.readouterr().err
+    said = capsys.readouterr().out
+    assert "rotation: left as it is" in said and "translation: smoothed" in said, said
+    assert len(io.read(out).Q) == 2639

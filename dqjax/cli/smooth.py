@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 from typing import Any
@@ -99,12 +98,9 @@ def run(args: argparse.Namespace) -> int:
     if args.bandwidth is not None and t is None:
         raise ValueError("--bandwidth is in seconds: it needs timestamps")
     start_jax(args)
-    from ..engine import stream
-
     filt, what = make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
-    bar = stream.progress(f"smoothing {os.path.basename(args.input)}")
-    with contextlib.nullcontext() if args.quiet else bar:
-        out, t_out, what, unchanged = _smoothed(args, f, t, filt, what)
+    bar = None if args.quiet else f"smoothing {os.path.basename(args.input)}"
+    out, t_out, what, unchanged = _smoothed(args, f, t, filt, what, bar)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
                            out_topic=args.out_topic, overwrite=args.force)  # fmt: skip
@@ -182,22 +178,24 @@ def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
     return filt, f"{method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
 
 
-def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str):
+def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, bar: str | None):
     """The smoothed poses, their times, the words for the summary line, and whether the
-    filter left every pose as it is (the default, where it smooths neither block)."""
+    filter left every pose as it is (the default, where it smooths neither block); ``bar``:
+    the progress bar's description (``None``: none)."""
     from .. import filters, smooth
 
     if args.at:
         if t is None:
             raise ValueError("--at needs the input's timestamps")
         t_out = _query_times(args.at)
-        out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate)
+        out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate,
+                     progress=bar)  # fmt: skip
         return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False
     if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
-        out, choice = filt.choose_and_smooth(f.Q, t)
+        out, choice = filt.choose_and_smooth(f.Q, t, progress=bar)
         alone = not (choice.rotation.smoothed or choice.translation.smoothed)
         return out, f.t, f"default: {choice}", alone
-    return smooth(f.Q, filt, timestamps=t), f.t, what, False
+    return smooth(f.Q, filt, timestamps=t, progress=bar), f.t, what, False
 
 
 def _query_times(path: str) -> np.ndarray:

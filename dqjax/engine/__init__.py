@@ -1,6 +1,7 @@
 """The window engine: gathers every window of every sequence at once, lifts it into the
 tangent space at its centre, hands it to a filter's local fit, and maps the result back.
 
+- :mod:`~dqjax.engine.call`: the settings of one call, passed down as an argument;
 - :mod:`~dqjax.engine.data`: the checks of the poses and timestamps every entry point makes;
 - :mod:`~dqjax.engine.windows`: offsets, masks, gathered rows, time offsets;
 - :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
@@ -11,6 +12,6 @@ tangent space at its centre, hands it to a filter's local fit, and maps the resu
 - :mod:`~dqjax.engine.compiled`: how those kernels are compiled (a filter's XLA options).
 """
 
-from . import compiled, data, lift, sharded, stream, windows
+from . import call, compiled, data, lift, sharded, stream, windows
 
-__all__ = ["compiled", "data", "lift", "sharded", "stream", "windows"]
+__all__ = ["call", "compiled", "data", "lift", "sharded", "stream", "windows"]

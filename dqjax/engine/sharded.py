@@ -23,7 +23,7 @@ Inside the caller's ``jit`` or ``grad`` the same program is traced in place, whe
 placement is known (:func:`placement`): from the array's type, when the mesh's axes are
 explicit (``jax.make_mesh(..., axis_types=(AxisType.Explicit,))`` and ``jax.set_mesh``);
 else from ``dqjax.smooth(..., sharding=)`` (a ``NamedSharding``, or a ``PartitionSpec``
-over the mesh set by ``jax.set_mesh``), which :func:`given` holds for the call. Without
+over the mesh set by ``jax.set_mesh``), which the call's settings carry. Without
 either, a traced array's placement is unknown and XLA partitions the single-device program
 (it gathers the windows: pass ``sharding=``).
 """
@@ -31,7 +31,6 @@ either, a traced array's placement is unknown and XLA partitions the single-devi
 from __future__ import annotations
 
 import contextlib
-import contextvars
 from collections.abc import Iterator
 from typing import Any
 
@@ -47,7 +46,6 @@ from .lift import LocalFit, Opts
 __all__ = [
     "spec_of",
     "placement",
-    "given",
     "auto_axes",
     "place_like",
     "whole_in_time",
@@ -55,20 +53,6 @@ __all__ = [
     "run",
     "any_bad",
 ]
-
-_GIVEN: contextvars.ContextVar[Any] = contextvars.ContextVar("dqjax_sharding", default=None)
-
-
-@contextlib.contextmanager
-def given(sharding: Any) -> Iterator[None]:
-    """Within this context a traced ``Q`` is taken to lie as ``sharding`` says (a
-    :class:`NamedSharding`, or a :class:`PartitionSpec` over the mesh of ``jax.set_mesh``);
-    ``None`` changes nothing. :func:`dqjax.smooth`'s ``sharding=`` sets it for its call."""
-    token = _GIVEN.set(sharding)
-    try:
-        yield
-    finally:
-        _GIVEN.reset(token)
 
 
 def named(sharding: Any) -> NamedSharding:
@@ -89,12 +73,13 @@ def named(sharding: Any) -> NamedSharding:
     )
 
 
-def placement(x: Any) -> tuple[Any, PartitionSpec] | None:
+def placement(x: Any, given: Any = None) -> tuple[Any, PartitionSpec] | None:
     """The mesh and partition spec (one entry per axis of ``x``) of a ``Q`` split over more
     than one device: a concrete array's :class:`NamedSharding`; for a traced one, the
-    sharding given for the call (:func:`given`), else the sharding in its type (explicit
-    mesh axes). ``None`` where it is on one device, replicated, or unknown."""
-    s = _GIVEN.get()
+    sharding ``given`` for the call (:class:`~dqjax.engine.call.Call`), else the sharding in
+    its type (explicit mesh axes). ``None`` where it is on one device, replicated, or
+    unknown."""
+    s = given
     traced = isinstance(x, jax.core.Tracer)
     if s is not None and traced:  # as given
         s = named(s)
@@ -162,12 +147,12 @@ def _explicit(mesh: Any) -> bool:
     return AxisType.Explicit in getattr(mesh, "axis_types", ())
 
 
-def whole_in_time(Q: Array, dt: Array | None) -> tuple[Array, Array | None, Any]:
+def whole_in_time(Q: Array, dt: Array | None, given: Any = None) -> tuple[Array, Array | None, Any]:
     """For a filter that runs along the whole sequence (the Kalman scan): ``Q`` with its
     time axis whole on each device (its batch axes as they were), the time steps ``dt``
     ``(..., N)`` placed alike, and the function that places a result back as ``Q`` lay.
-    A ``Q`` not split over devices is returned as it is."""
-    placed = placement(Q)
+    A ``Q`` not split over devices is returned as it is (``given``: :func:`placement`)."""
+    placed = placement(Q, given)
     if placed is None:
         return Q, dt, lambda x: x
     mesh, spec = placed

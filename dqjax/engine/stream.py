@@ -8,10 +8,7 @@ A batch that fits one block is one piece.
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import functools
-from collections.abc import Iterator
 from typing import IO, Any
 
 import jax
@@ -22,7 +19,7 @@ from jaxtyping import Array, Float
 from . import compiled, windows
 from .lift import LocalFit, Opts, smooth_block
 
-__all__ = ["CHUNK", "bucket", "layout", "map_blocks", "progress", "run"]
+__all__ = ["CHUNK", "bucket", "layout", "map_blocks", "run"]
 
 CHUNK = 1 << 13
 """Windows per block when streaming concrete input: small enough for the kernel's working
@@ -47,24 +44,6 @@ def _block(
     serves every block, batch size and sequence length with the same block shape."""
     m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L)
     return smooth_block(blk, tblk, m, filt, bw, opts)
-
-
-_PROGRESS: contextvars.ContextVar[tuple[str, IO[str] | None] | None] = contextvars.ContextVar(
-    "dqjax_stream_progress", default=None
-)
-
-
-@contextlib.contextmanager
-def progress(desc: str = "smoothing", file: IO[str] | None = None) -> Iterator[None]:
-    """Within this context a streamed call of more than one block shows a progress bar
-    (tqdm, in poses) as its blocks complete; each block is then waited for before the next
-    is dispatched. On ``file`` when given, else on stderr and only when stderr is a
-    terminal. (The command line's ``smooth`` uses it; ``--quiet`` turns it off.)"""
-    token = _PROGRESS.set((desc, file))
-    try:
-        yield
-    finally:
-        _PROGRESS.reset(token)
 
 
 def bucket(n: int) -> int:
@@ -140,9 +119,13 @@ def run(
     bw: Array | None,
     opts: Opts,
     stream: bool,
+    progress: tuple[str, IO[str] | None] | None = None,
 ) -> Float[Array, "*batch N 8"]:
     """Smooth every window of ``Q`` with the filter ``filt``; ``weights`` ``(W,)`` are the
-    window's weights per offset of ``opts.offs``, ``bw`` the kernel half-width."""
+    window's weights per offset of ``opts.offs``, ``bw`` the kernel half-width. A streamed
+    call of more than one block with ``progress`` ``(description, file)`` shows a progress
+    bar (tqdm, in poses) as its blocks complete, each block then waited for before the next
+    is dispatched; on ``file``, else on stderr where it is a terminal."""
     shape = Q.shape
     n = shape[-2]
     lo, hi = windows.reach(opts.offs)
@@ -183,7 +166,7 @@ def run(
             tblk = (tblk - tblk[:, lo : lo + 1]).astype(P.dtype)
         return kernel(P[rows, cols], tblk, np.int32(j * L), *args, length, L=L, opts=opts)
 
-    pb = _bar(b * n) if nb * na > 1 else None
+    pb = _bar(b * n, progress) if nb * na > 1 else None
 
     def done(i: int, j: int) -> Array:
         r = block(i, j)
@@ -223,9 +206,8 @@ def run(
     return jnp.asarray(res.reshape(shape))
 
 
-def _bar(total: int) -> Any:
-    """The progress bar over ``total`` poses that :func:`progress` asked for, or ``None``."""
-    bar = _PROGRESS.get()
+def _bar(total: int, bar: tuple[str, IO[str] | None] | None) -> Any:
+    """The progress bar ``(description, file)`` over ``total`` poses, or ``None``."""
     if bar is None:
         return None
     from tqdm.auto import tqdm

@@ -63,6 +63,7 @@ from jaxtyping import Array, ArrayLike
 
 from ..checks import is_concrete
 from ..engine import compiled, frame, sharded
+from ..engine.call import Call
 from ..engine.data import prepare
 from ..geometry import algebra, dualquat
 from ..geometry.components import stack, unstack
@@ -212,18 +213,24 @@ class Auto(Filter):
         return out[0] if Qc.ndim == 2 else out
 
     def choose_and_smooth(
-        self, Q: ArrayLike, timestamps: ArrayLike | None = None, *, normalize: bool = False
+        self,
+        Q: ArrayLike,
+        timestamps: ArrayLike | None = None,
+        *,
+        normalize: bool = False,
+        progress: str | None = None,
     ) -> tuple[Array, Choice | list[Choice]]:
         """The smoothed poses and :meth:`choose`'s result (what
         ``dqjax.smooth(Q, Auto(), timestamps=t)`` returns, float64 NumPy poses as precise,
-        and the choice it made)."""
+        and the choice it made); ``progress``: as :func:`dqjax.smooth`'s."""
         local = frame.localize(Q) if frame.wants_local(Q) else None
         Qc, t, concrete = prepare(
             Q if local is None else local.Q, timestamps, normalize, func="Auto.choose_and_smooth"
         )
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose_and_smooth: needs concrete poses and timestamps")
-        out, cs = self._run(Qc, t)
+        bar = None if progress is None else (progress, None)
+        out, cs = self._run(Qc, t, call=Call(True, None, bar))
         if local is not None:
             out = local.restore(out)
         return out, (cs[0] if Qc.ndim == 2 else cs)
@@ -283,7 +290,7 @@ class Auto(Filter):
             dtype=dtype,
         )
 
-    def _apply_all(self, Q: Array, t: Array | None, cs: list[Choice]) -> Array:
+    def _apply_all(self, Q: Array, t: Array | None, cs: list[Choice], call: Call) -> Array:
         """Each trajectory smoothed by its choice (a block left alone is the input's)."""
         n = Q.shape[-2]
         Qf = Q.reshape(-1, n, 8)
@@ -294,31 +301,34 @@ class Auto(Filter):
                 outs.append(Qf[b])
                 continue
             if len(cs) == 1:  # the input as it lies (a sharded one's fit stays sharded)
-                fit = c.filter.run(Q, t, True).reshape(n, 8)
+                fit = c.filter.run(Q, t, call).reshape(n, 8)
             else:
-                fit = c.filter.run(Qf[b : b + 1], None if tf is None else tf[b : b + 1], True)[0]
+                tb = None if tf is None else tf[b : b + 1]
+                fit = c.filter.run(Qf[b : b + 1], tb, call)[0]
             if not (c.rotation.smoothed and c.translation.smoothed):  # exactly the input's
                 rot = fit if c.rotation.smoothed else Qf[b]
                 fit = compiled.jit(_assemble)(rot, fit if c.translation.smoothed else Qf[b])
             outs.append(fit)
         return jnp.stack(outs).reshape(Q.shape)
 
-    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
-        if not concrete or (t is not None and not is_concrete(t)):
+    def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
+        if not call.concrete or (t is not None and not is_concrete(t)):
             raise ValueError(
                 "smooth: the default filter (dqjax.filters.Auto) chooses its filter from "
                 "concrete data and cannot run inside jit/grad/vmap; choose first "
                 "(filt = dqjax.filters.Auto().choose(Q, t).filter) and trace that, or pass "
                 "a filter such as dqjax.filters.Loess()"
             )
-        return self._run(Q, t)[0]
+        return self._run(Q, t, call=call)[0]
 
-    def _run(self, Q: Array, t: Array | None, smooth: bool = True) -> tuple[Any, list[Choice]]:
+    def _run(
+        self, Q: Array, t: Array | None, smooth: bool = True, call: Call | None = None
+    ) -> tuple[Any, list[Choice]]:
         """The choices and (``smooth``) the smoothed poses, placed as ``Q`` is. Each
         trajectory's choice and fit are made apart, on a sharded ``Q``'s devices with the
         mesh's axes typed auto (the slices and stacks of one trajectory at a time are then
         XLA's to partition, also when the caller's mesh has explicit axes)."""
         with sharded.auto_axes(Q) as Qa:
             cs = self._choose_all(Qa, t)
-            out = self._apply_all(Qa, t, cs) if smooth else None
+            out = self._apply_all(Qa, t, cs, call or Call()) if smooth else None
         return (None if out is None else sharded.place_like(out, Q)), cs

@@ -17,6 +17,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ..checks import is_concrete
+from ..engine.call import Call
 
 __all__ = ["Filter", "leaf", "log", "check_choice", "check_positive"]
 
@@ -116,10 +117,11 @@ class Filter:
         (the identity here; see :meth:`dqjax.filters.window.Windowed.project`)."""
         return self
 
-    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+    def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
         """Smooth checked poses ``Q`` ``(..., N, 8)`` (timestamps ``t`` ``(..., N)`` seconds
-        from the first sample, in ``Q``'s dtype, or ``None``); :func:`dqjax.smooth` is the
-        entry point that checks the data and calls this."""
+        from the first sample, in ``Q``'s dtype, or ``None``) under the settings ``call``
+        (:class:`~dqjax.engine.call.Call`); :func:`dqjax.smooth` is the entry point that
+        checks the data and calls this."""
         raise NotImplementedError
 
 

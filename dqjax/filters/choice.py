@@ -97,7 +97,9 @@ def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None
         return record(False, 0, ev.reason)
     b = int(np.nanargmin(ev.ratios))
     best, se = float(ev.ratios[b]), float(ev.se[b])
-    if not np.isfinite(se):  # a part of the sequence on its own cannot score the best
+    if not (np.isfinite(se) and (se > 0 or best >= 1 - gain)):
+        # no part of the sequence on its own scores the best (nan), or every part alike (0:
+        # degenerate statistics, as of a few uneven updates): no evidence either way
         return record(False, b, f"predicted one-frame RPE {best:.2f} of the raw at best, "
                                 "but its standard error cannot be estimated")  # fmt: skip
     white = ev.white and not np.isnan(ev.level).all()

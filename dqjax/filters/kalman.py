@@ -12,6 +12,7 @@ from jaxtyping import Array
 
 from ..checks import is_concrete
 from ..engine import sharded
+from ..engine.call import Call
 from ..fits import kalman
 from .base import Filter, check_choice, check_positive, leaf, log
 from .window import median_step
@@ -63,22 +64,22 @@ class Kalman(Filter):
         return not self.rts
 
     # Operations.
-    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+    def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
         # the scan runs along the whole sequence: a sharded Q is first gathered along time
         # (its batch axes stay where they are), and the result placed back
         with sharded.auto_axes(Q) as Qa:
-            out = self._smooth(Qa, t, concrete)
+            out = self._smooth(Qa, t, call)
         return sharded.place_like(out, Q)
 
-    def _smooth(self, Q: Array, t: Array | None, concrete: bool) -> Array:
+    def _smooth(self, Q: Array, t: Array | None, call: Call) -> Array:
         dt = None
         if t is not None:  # the differences in the times' own precision, then Q's dtype
             xp = np if isinstance(t, np.ndarray) else jnp
             dt = xp.diff(t, axis=-1) / median_step(t)
             dt = jnp.asarray(xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1), Q.dtype)
         noise = self.noise
-        Qw, dt, back = sharded.whole_in_time(Q, dt)
-        if concrete and self.is_concrete() and (t is None or is_concrete(t)):
+        Qw, dt, back = sharded.whole_in_time(Q, dt, call.sharding)
+        if call.concrete and self.is_concrete() and (t is None or is_concrete(t)):
             # one compiled call: op-by-op dispatch around the scan costs about 2x
             return back(_kalman_jit(Qw, noise, dt=dt, rts=self.rts))
         return back(kalman.kalman_smooth(Qw, noise, dt=dt, rts=self.rts))

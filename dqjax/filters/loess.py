@@ -18,6 +18,7 @@ from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
 from ..engine import compiled, query, windows
+from ..engine.call import Call
 from ..engine.lift import Opts
 from ..fits import loess, prior
 from .base import check_choice, check_positive, log
@@ -137,8 +138,8 @@ class Loess(Windowed):
     def _uses_time_kernel(self, timed: bool) -> bool:
         return True
 
-    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
-        return self.run(Q, t, concrete, 0.0 if self.leave_out else 1.0)
+    def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
+        return self.run(Q, t, call, 0.0 if self.leave_out else 1.0)
 
     def at(self, Q: Array, t: Array, tq: Array, twist: bool = False) -> Array | tuple[Array, Array]:
         """The fitted curve at the query times: ``Q`` ``(B, N, 8)``, timestamps ``t``

@@ -43,8 +43,6 @@ explain, and then the block is left alone: the best model's weighted residual ab
 ``MISFIT[0]`` (about the ``1e-4`` upper quantile of a sum of eight squared Student-t
 variables with ``PARTS - 1`` degrees of freedom, its law where a model holds) and above
 ``MISFIT[1]`` times the number of pairs (large, not merely significant in a long sequence).
-So is a block where most candidates' risk estimates are at or below zero, which no smoother
-has: the models read more noise than the increments hold (odometry nearly free of noise).
 What no second-order statistic tells apart: a velocity that itself changes within a few
 samples (a camera shaken at a third of its sampling rate) reads as an estimator's
 correlated noise, and is smoothed.
@@ -296,7 +294,6 @@ def _ratios(
     terms: tuple[np.ndarray, np.ndarray],
     ok: np.ndarray,
     weights: np.ndarray,
-    strict: bool = True,
 ) -> tuple[np.ndarray, float]:
     """Each candidate's predicted ratio (``nan`` where not ``ok``): the root of the mean,
     over the :data:`MODELS` with ``weights``, of ``R / gamma(0)`` (``terms``: :func:`_terms`
@@ -309,8 +306,6 @@ def _ratios(
         return np.full(len(A), np.nan), g0
     a = A @ Gd
     r = np.stack([(a + B[:, : len(x)] @ x) / x[0] for x in gams])  # (models, K)
-    if strict:  # a risk at or below zero is no smoother's: more noise than the data hold
-        ok = ok & (weights @ r > 0)
     return np.where(ok, np.sqrt(weights @ np.maximum(r, 0.0)), np.nan), g0
 
 
@@ -356,8 +351,6 @@ def evidence(
     noise = math.sqrt(max(g0, 0.0))
     if not g0 > (1e3 * eps) ** 2 * max(Sd[:, 0].sum() / max(cd[0], 1.0), 0.0):
         return none(noise, "no noise in the increments")
-    if (ok & np.isnan(ratios)).sum() > ok.sum() / 2:  # most risks at or below zero
-        return none(noise, "the noise models read more noise than the increments hold")
     if np.isnan(ratios).all():
         return none(noise, few)
     if misfit > MISFIT[0] and misfit > MISFIT[1] * cu[0]:
@@ -366,8 +359,7 @@ def evidence(
             f"the increments fit no noise beside a smooth motion (misfit "
             f"{misfit:.0f}): motion at the kernels' scale, as a vibration's",
         )
-    jack = np.stack([_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts, strict=False)[0]
-                     for p in range(PARTS)])  # fmt: skip
+    jack = np.stack([_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)])
     se = np.sqrt(jvar(jack))
     # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
     # the poses' noise is shared with neighbours, or a random walk) and no power at

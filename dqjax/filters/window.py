@@ -27,6 +27,7 @@ from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
 from ..engine import sharded, stream, windows
+from ..engine.call import Call
 from ..engine.lift import Opts
 from .base import Filter, check_choice, check_positive, leaf, log
 
@@ -321,10 +322,10 @@ class Windowed(Filter):
         return {}
 
     # Operations.
-    def apply(self, Q: Array, t: Array | None, concrete: bool) -> Array:
-        return self.run(Q, t, concrete)
+    def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
+        return self.run(Q, t, call)
 
-    def run(self, Q: Array, t: Array | None, concrete: bool, centre: float = 1.0) -> Array:
+    def run(self, Q: Array, t: Array | None, call: Call, centre: float = 1.0) -> Array:
         """:meth:`apply` with the centre's weight in its own window (``0``: each pose
         predicted from its neighbours alone, the leave-one-out fit); the weight is an
         argument of the compiled kernel, so both share one compilation."""
@@ -336,9 +337,9 @@ class Windowed(Filter):
             weights = (np if is_concrete(weights) else jnp).asarray(weights) * factors
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
         known = self.is_concrete()
-        stream_it = concrete and (t is None or is_concrete(t)) and known
+        stream_it = call.concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
-        placed = sharded.placement(Q)
+        placed = sharded.placement(Q, call.sharding)
         if placed is not None:  # on the devices that hold Q (inside a trace too)
             return sharded.run(Q, t, self, weights, bw, opts, placed, traced=not stream_it)
-        return stream.run(Q, t, self, weights, bw, opts, stream_it)
+        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress)

@@ -1,0 +1,21 @@
+"""The settings of one :func:`dqjax.smooth` call, built once there and passed down to the
+filter and the engine as an argument (no hidden state: the same filter may run in two
+calls at once, on two threads, with two settings)."""
+
+from __future__ import annotations
+
+from typing import IO, Any, NamedTuple
+
+__all__ = ["Call"]
+
+
+class Call(NamedTuple):
+    """``concrete``: the poses are concrete arrays, not traced (the kernels can then be
+    compiled once and the windows streamed); ``sharding``: where a traced ``Q`` lies (a
+    ``NamedSharding``, or a ``PartitionSpec`` over the mesh of ``jax.set_mesh``; ``None``:
+    from its type, or unknown); ``progress``: ``(description, file)`` of a progress bar over
+    the streamed blocks (``file`` ``None``: stderr, where it is a terminal), or ``None``."""
+
+    concrete: bool = True
+    sharding: Any = None
+    progress: tuple[str, IO[str] | None] | None = None
