@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import shutil
 import signal
 import subprocess
@@ -526,11 +527,10 @@ def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
 def _evo(tool, fmt, gt, est, *extra):
     """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean and median of
     its statistic (translation part), at full precision (from its saved results)."""
+    import tempfile
     import zipfile
 
-    res = est.parent / f"{est.stem}_{tool}.zip"
-    if res.exists():
-        res.unlink()
+    res = pathlib.Path(tempfile.mkdtemp()) / f"{est.stem}_{tool}.zip"  # never beside the data
     subprocess.run([shutil.which(tool), fmt, str(gt), str(est), *extra, "--save_results",
                     str(res), "--no_warnings"], check=True, capture_output=True, text=True,
                    timeout=300)  # fmt: skip
@@ -570,20 +570,32 @@ def test_eval_gives_evos_numbers_with_the_defaults(tmp_path, capsys, pair):
     np.testing.assert_allclose(ours, _evo("evo_ape", "tum", gt, est, "-a"), rtol=1e-4)
 
 
+KITTI00 = data.DATA / "kitti"
+
+
 @pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
-def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsys):
+@pytest.mark.parametrize("pair", ["synthetic", "kitti00"])
+def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsys, pair):
     """KITTI files without times: compared pose by pose, as evo does; the APE (no alignment,
-    evo's default for KITTI; and rigid) and the RPE over consecutive pairs 10 m of the
-    path apart (``evo_rpe kitti GT EST --delta 10 --delta_unit m``) equal evo's
-    within 1e-4 relative (evo takes the pairs along the estimate's path). Different lengths
-    without times: refused."""
-    rng = np.random.default_rng(10)
-    G, E = truth_and_noisy(rng, 600, noise=0.01, speed=0.02)
-    gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
-    io.write(gt, None, G, "kitti")
-    io.write(est, None, E, "kitti")
-    step = float(np.median(np.linalg.norm(np.diff(_rt(G)[1], axis=0), axis=1)))
-    D = round(40 * step, 3)  # some forty steps of the path
+    evo's default for KITTI; and rigid) and the RPE over consecutive pairs a distance of the
+    path apart (``evo_rpe kitti GT EST --delta D --delta_unit m``; KITTI's 10 m on KITTI 00)
+    equal evo's within 1e-4 relative (evo takes the pairs along the estimate's path), on a
+    synthetic pair and on evo's KITTI 00 files (``KITTI_00_gt.txt``, ``KITTI_00_ORB.txt``
+    in the data folder's ``kitti/``, an optional set: skipped with the reason where it is
+    not there). Different lengths without times: refused."""
+    if pair == "kitti00":
+        gt, est = KITTI00 / "KITTI_00_gt.txt", KITTI00 / "KITTI_00_ORB.txt"
+        if not (gt.is_file() and est.is_file()):
+            pytest.skip(f"evo's KITTI 00 files are not in {KITTI00} (an optional data set)")
+        G, E, D = io.read(gt, "kitti").Q, io.read(est, "kitti").Q, 10.0
+    else:
+        rng = np.random.default_rng(10)
+        G, E = truth_and_noisy(rng, 600, noise=0.01, speed=0.02)
+        gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
+        io.write(gt, None, G, "kitti")
+        io.write(est, None, E, "kitti")
+        step = float(np.median(np.linalg.norm(np.diff(_rt(G)[1], axis=0), axis=1)))
+        D = round(40 * step, 3)  # some forty steps of the path
     for ours, theirs in [
         (["--align", "none"], ("evo_ape", [])),
         ([], ("evo_ape", ["-a"])),
@@ -593,10 +605,12 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
         assert main(["eval", str(est), str(gt), "--format", "kitti", "--truth-format", "kitti",
                      "--json", *ours]) == 0  # fmt: skip
         r = json.loads(capsys.readouterr().out)
-        assert r["matched"] == 600 and "by index" in r["association"]
+        assert r["matched"] == len(E) and "by index" in r["association"]
         s = r["rpe_t"] if theirs[0] == "evo_rpe" else r["ate_t"]
         got = (s["rmse"], s["mean"], s["median"])
         np.testing.assert_allclose(got, _evo(theirs[0], "kitti", gt, est, *theirs[1]), rtol=1e-4)
+    if pair == "kitti00":
+        return
     short = tmp_path / "short.txt"
     io.write(short, None, E[:500], "kitti")
     assert main(["eval", str(short), str(gt), "--format", "kitti", "--truth-format", "kitti"]) == 2
