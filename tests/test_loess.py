@@ -8,6 +8,7 @@ import pytest
 import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters
+from dqjax.engine.call import Call
 from dqjax.filters import Loess
 from dqjax.tune import make_loss
 from tests.conftest import tol
@@ -199,9 +200,9 @@ def test_float32_fits_do_not_depend_on_the_batch():
     f = Loess(3, degree=2, space="split", bandwidth=1.3, max_window=15)
     tk = np.stack([t * s for s in (1.0, 0.6, 0.3)])
     Qk = np.broadcast_to(Q, (3,) + Q.shape)
-    batch = np.asarray(f.run(jnp.asarray(Qk), tk, True, centre=0.0))
+    batch = np.asarray(f.run(jnp.asarray(Qk), tk, Call(), centre=0.0))
     for k in range(3):
-        one = np.asarray(f.run(jnp.asarray(Qk[k : k + 1]), tk[k : k + 1], True, centre=0.0))[0]
+        one = np.asarray(f.run(jnp.asarray(Qk[k : k + 1]), tk[k : k + 1], Call(), centre=0.0))[0]
         assert np.abs(batch[k] - one).max() < 2e-6 * max(1, np.abs(one).max()), k
 
 
