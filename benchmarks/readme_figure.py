@@ -37,8 +37,8 @@ def main() -> int:
     import matplotlib.pyplot as plt
 
     from dqjax import filters, io, metrics, samples
+    from dqjax.geometry.align import match
     from dqjax.tools.io.common import rt_from_dq
-    from dqjax.tune.runs import match
 
     if args.data:
         est, gt = (io.read(pathlib.Path(args.data) / f) for f in (RUN, TRUTH))

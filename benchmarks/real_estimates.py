@@ -43,8 +43,8 @@ import dqjax  # noqa: E402
 from dqjax import filters, io, metrics  # noqa: E402
 from dqjax.cli import main as cli  # noqa: E402
 from dqjax.geometry import algebra  # noqa: E402
+from dqjax.geometry.align import MATCH_TOL, match  # noqa: E402
 from dqjax.tune import start  # noqa: E402
-from dqjax.tune.runs import MATCH_TOL, match  # noqa: E402
 
 NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot", "t med", "t mean", "rot med",
          "rot mean")  # fmt: skip

@@ -10,7 +10,7 @@ import pytest
 import dqjax
 from dqjax import io, metrics, samples
 from dqjax.cli import main
-from dqjax.tune.runs import match
+from dqjax.geometry.align import match
 from tests.data import data_file, needs_data
 
 

@@ -72,8 +72,7 @@ def by_index(files: Sequence[Any], names: Sequence[str], truths: Sequence[Any],
     files; lengths must agree), and ``True``. One file with times and its pair without is
     an error that names the option to give."""
     pairs = list(zip(files, names, truths, truth_names, strict=True))
-    untimed = [n for f, n, g, gn in pairs for x, y in ((f, n), (g, gn)) if x.t is None]
-    if not untimed:
+    if all(f.t is not None and g.t is not None for f, _, g, _ in pairs):
         return list(files), list(truths), False
     for f, n, g, gn in pairs:
         if (f.t is None) != (g.t is None):

@@ -162,8 +162,8 @@ def _real(args: argparse.Namespace, wanted: set[str]) -> int:
     import jax
 
     from .. import smooth
+    from ..geometry.align import match
     from ..tools import metrics, samples
-    from ..tune.runs import match
 
     s = samples.load()
     est, gt = s.estimate, s.truth

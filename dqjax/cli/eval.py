@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..tune.runs import MATCH_TOL
+from ..geometry.align import MATCH_TOL
 from .common import add_format, add_times, add_topic, by_index, check_positive, read, start_jax
 
 __all__ = ["add", "run"]

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..tune.runs import MATCH_TOL
+from ..geometry.align import MATCH_TOL
 from .common import (
     add_format,
     add_times,
@@ -116,8 +116,8 @@ def _over_span(gt: Any, files: list) -> Any:
 def _aligned(args: argparse.Namespace, files: list, gt: Any) -> dict[str, tuple]:
     """Each file's ``(t, Q)`` by its label, aligned onto ``gt`` (timed) unless
     ``--align none``."""
+    from ..geometry.align import match
     from ..tools import metrics
-    from ..tune.runs import match
 
     est = {}
     for name, p, f in zip(labels(args.files), args.files, files, strict=True):
@@ -135,7 +135,7 @@ def _aligned(args: argparse.Namespace, files: list, gt: Any) -> dict[str, tuple]
 
 def _matched(args: argparse.Namespace, est: dict, gt: Any) -> dict[str, tuple]:
     """Each estimate's ``(t, Q, truth)`` at its samples matched to the ground truth."""
-    from ..tune.runs import match
+    from ..geometry.align import match
 
     err = {}
     for name, (t, Q) in est.items():

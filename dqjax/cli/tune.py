@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..tune.runs import MATCH_TOL
+from ..geometry.align import MATCH_TOL
 from .common import (
     add_format,
     add_times,
