@@ -54,7 +54,7 @@ def main() -> None:
             p = res.filter
             tuned = rm(dqjax.smooth(test.noisy, p), test.truth)
             print(f"{'':<10} {label:<22} {tuned[0]:13.4f} {tuned[1]:11.5f} {res.window:7d}"
-                  f"   (h = {float(p.h):.2f}, scale = {float(p.scale):.3f}, "
+                  f"   (h = {float(p.window.h):.2f}, scale = {float(p.scale):.3f}, "
                   f"placement = {float(p.placement):.3f})")  # fmt: skip
             print(f"{'':<10} {'  lower by':<22} {100 * (1 - tuned[0] / base[0]):12.1f}% "
                   f"{100 * (1 - tuned[1] / base[1]):10.1f}%")  # fmt: skip

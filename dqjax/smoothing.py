@@ -13,7 +13,8 @@ from .checks import is_concrete
 from .engine import frame, sharded
 from .engine.call import Call
 from .engine.data import prepare
-from .filters import Auto, Filter, Loess, make
+from .filters import Auto, Filter, make
+from .filters.base import check_filter
 
 __all__ = ["smooth", "prepare"]  # prepare: the data checks, from dqjax.engine.data
 
@@ -30,9 +31,10 @@ def smooth(
     unit_tol: float | None = None,
     sharding: Any = None,
     progress: str | tuple[str, IO[str] | None] | None = None,
+    report: bool = False,
     method: str | None = None,
     **options: Any,
-) -> Float[Array, "*batch N 8"]:
+) -> Float[Array, "*batch N 8"] | tuple[Any, Any]:
     """Smooth pose sequences ``Q`` ``(..., N, 8)`` (unit dual quaternions, one trajectory per
     leading index) with the filter ``filt``; returns the smoothed poses, same shape and dtype.
 
@@ -66,9 +68,12 @@ def smooth(
       progress: a progress bar over a long concrete call's blocks of windows (tqdm, in
         poses; on stderr, shown where it is a terminal): its description, or
         ``(description, file)`` to write it to ``file``. ``None`` (default): no bar.
+      report: return ``(poses, report)``, the filter's account of what it did (the
+        default's :class:`~dqjax.filters.Choice`, one for ``(N, 8)`` and a list for a
+        batch; ``None`` for a filter that has nothing to report).
       method, **options: the string form, instead of ``filt``:
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
-        (see :func:`dqjax.filters.make`).
+        (see :func:`dqjax.filters.make`); options need ``method=``.
 
     Precision: float64 NumPy poses (what :func:`dqjax.io.read` gives; with a concrete
     filter, outside a trace) are smoothed relative to each trajectory's centre
@@ -91,16 +96,39 @@ def smooth(
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
     bar = (progress, None) if isinstance(progress, str) else progress
-    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, method)
-    known = (filt is None or (isinstance(filt, Filter) and filt.is_concrete())) and all(
-        x is None or is_concrete(x) for x in (timestamps, at)
-    )
+    filt = _filter(filt, method, options)
+    if report and at is not None:
+        raise ValueError("smooth: report= goes with the poses at the samples, not with at=")
+    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report)
+    known = filt.is_concrete() and all(x is None or is_concrete(x) for x in (timestamps, at))
     if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
-        return _in_precision(local, _smooth(local.Q, *args, options), twist)
+        out = _smooth(local.Q, *args)
+        if report:
+            return local.restore(out[0]), out[1]
+        return _in_precision(local, out, twist)
     if is_concrete(Q):
         frame.check_precision(Q, "smooth")
-    return _smooth(Q, *args, options)
+    return _smooth(Q, *args)
+
+
+def _filter(filt: Filter | None, method: str | None, options: dict[str, Any]) -> Filter:
+    """The filter of :func:`smooth`'s arguments: ``filt``, the string form, or the
+    default."""
+    if method is not None:
+        if filt is not None:
+            raise ValueError("smooth: give a filter or method= with its options, not both")
+        return make(method, **options)
+    if options:
+        names = ", ".join(f"{k}=" for k in options)
+        raise ValueError(
+            f"smooth: {names} are options of a method: give method= (e.g. method='loess') or "
+            "a filter (dqjax.filters.Loess(...)); the default filter chooses its own"
+        )
+    if filt is None:
+        return Auto()
+    check_filter(filt, "smooth")
+    return filt
 
 
 def _smooth(
@@ -114,18 +142,9 @@ def _smooth(
     unit_tol: float | None,
     sharding: Any,
     progress: tuple[str, IO[str] | None] | None,
-    method: str | None,
-    options: dict[str, Any],
+    report: bool,
 ) -> Any:
     """:func:`smooth` on poses in the frame they are smoothed in."""
-    if method is not None or options:
-        if filt is not None:
-            raise ValueError("smooth: give a filter or method= with its options, not both")
-        filt = make(method or "loess", **options)
-    elif filt is None:
-        filt = Auto()
-    elif not isinstance(filt, Filter):
-        raise TypeError(f"smooth: filt must be a dqjax.filters filter, got {type(filt)!r}")
     if sharding is not None and is_concrete(Q):
         Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
     Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
@@ -133,7 +152,8 @@ def _smooth(
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
-        return filt.apply(Q, t, Call(concrete, sharding, progress))
+        call = Call(concrete, sharding, progress)
+        return filt.apply_reported(Q, t, call) if report else filt.apply(Q, t, call)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)
@@ -141,22 +161,7 @@ def _smooth(
     Qf = Q.reshape(-1, n, 8)
     tf = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
-    if isinstance(filt, Auto):  # the choice of each trajectory, then its fit at the queries
-        choices = filt.choose(Qf, np.asarray(tf))
-        outs = [c.filter.at(Qf[b : b + 1], tf[b : b + 1], tqf[b : b + 1], twist)
-                for b, c in enumerate(choices)]  # fmt: skip
-        out = (
-            tuple(jnp.concatenate(parts) for parts in zip(*outs, strict=True))
-            if twist
-            else jnp.concatenate(outs)
-        )
-    elif isinstance(filt, Loess):
-        out = filt.at(Qf, tf, tqf, twist)
-    else:
-        raise ValueError(
-            f"smooth: at= needs a filter that fits a curve in time (Loess, or the default); "
-            f"{type(filt).__name__} fits each window at its own sample"
-        )
+    out = filt.at(Qf, tf, tqf, twist)
     shape = tq.shape
     if twist:
         return out[0].reshape(shape + (8,)), out[1].reshape(shape + (6,))

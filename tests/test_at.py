@@ -104,7 +104,8 @@ def test_batch_default_filter_and_gradients():
     # differentiable in the bandwidth and in the query times, also inside jit
     loss = lambda g, s: jnp.sum(dqjax.smooth(Q[0], g, timestamps=t, at=s) ** 2)
     gf, gs = jax.jit(jax.grad(loss, argnums=(0, 1)))(f, jnp.asarray(tq))
-    assert np.all(np.isfinite(np.asarray(gf.bandwidth))) and np.abs(gf.bandwidth).sum() > 0
+    gb = np.asarray(gf.window.bandwidth)
+    assert np.all(np.isfinite(gb)) and np.abs(gb).sum() > 0
     assert np.all(np.isfinite(np.asarray(gs)))
 
 

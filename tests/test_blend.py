@@ -29,7 +29,7 @@ def test_blend_moves_along_the_geodesic_and_zero_leaves_the_block(dtype):
         filters.Loess(blend=1.5)
     with pytest.raises(ValueError, match="pair"):
         filters.Loess(blend=(0.1, 0.2, 0.3))
-    with pytest.raises(ValueError, match="a bandwidth per block is Loess's"):
+    with pytest.raises(ValueError, match="per block is Loess's"):
         filters.IRLS(bandwidth=(0.1, 0.2))
 
 

@@ -160,7 +160,7 @@ def test_smooth_formats_and_bandwidth(tmp_path, capsys):
     argv = ["smooth", str(est), "-o", str(out), "--out-format", "kitti", "--filter", "loess"]
     assert main(argv + ["--bandwidth", "0.2"]) == 0
     msg = capsys.readouterr()
-    assert "window 9" in msg.out and "est.tum: tum" in msg.err  # the guess is reported
+    assert "bandwidth 0.2 s" in msg.out and "est.tum: tum" in msg.err  # the guess is reported
     k = io.read_kitti(out)
     assert k.Q.shape == e.Q.shape and k.t is None
     for argv2, why in (

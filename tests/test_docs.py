@@ -18,8 +18,9 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PUBLIC = [
     "dqjax", "dqjax.smoothing", "dqjax.filters", "dqjax.filters.risk", "dqjax.filters.choice",
-    "dqjax.filters.noise",
-    "dqjax.tune", "dqjax.tune.loop", "dqjax.tune.losses", "dqjax.tune.runs", "dqjax.tune.start",
+    "dqjax.filters.noise", "dqjax.filters.windowing",
+    "dqjax.tune", "dqjax.tune.loop", "dqjax.tune.losses", "dqjax.tune.masks", "dqjax.tune.runs",
+    "dqjax.tune.start",
     "dqjax.tools", "dqjax.tools.io", "dqjax.tools.metrics", "dqjax.tools.plot",
     "dqjax.tools.samples", "dqjax.tools.synthetic", "dqjax.tools.compilation", "dqjax.geometry",
     "dqjax.geometry.quat", "dqjax.geometry.dualquat", "dqjax.geometry.manifold",

@@ -224,7 +224,7 @@ def _learnable(entry, dtype=None):
     # a half-width between integers: at h = 1 loess's kernel reaches the outermost
     # neighbours with weight exactly 0, and they join the robust median as h grows (a kink
     # of the loss that a finite difference straddles)
-    return f.replace(h=np.asarray(1.3, f.h.dtype))
+    return f.replace(window=f.window.replace(h=np.asarray(1.3, f.window.h.dtype)))
 
 
 def _loss(out, truth):
@@ -281,17 +281,22 @@ def test_gradients_match_finite_differences(entry):
     fd = float(loss(delta + eps * u, Q, truth, f)) - float(loss(delta - eps * u, Q, truth, f))
     fd /= 2 * eps
     np.testing.assert_allclose(np.sum(np.asarray(gd) * u), fd, rtol=1e-5, atol=1e-10)
-    for name in f.leaf_names:
-        x = np.asarray(getattr(f, name))
+    leaves, tree = jax.tree_util.tree_flatten_with_path(f)
+    grads = jax.tree_util.tree_leaves(gf)
+    assert len(grads) == len(leaves)
+    for k, (path, x) in enumerate(leaves):
+        name = path[-1].name  # the window's h is (window, h)
+        x = np.asarray(x)
         u = rng.normal(size=x.shape)
         if name == "L":
             u = np.tril(u)
 
-        def step(s, name=name, x=x, u=u):
-            return float(loss(delta, Q, truth, f.replace(**{name: jnp.asarray(x + s * u)})))
+        def step(s, k=k, x=x, u=u):
+            moved = [jnp.asarray(x + s * u) if i == k else v for i, (_, v) in enumerate(leaves)]
+            return float(loss(delta, Q, truth, jax.tree_util.tree_unflatten(tree, moved)))
 
         fd = (step(eps) - step(-eps)) / (2 * eps)
-        got = float(np.sum(np.asarray(getattr(gf, name)) * u))
+        got = float(np.sum(np.asarray(grads[k]) * u))
         if name == "log_scale" and (entry.name.endswith("split") or entry.name.startswith("loess")):
             # the scale couples the dual coordinates of a joint fit only: a split fit and
             # loess's blocks fitted apart are invariant to it
@@ -340,16 +345,18 @@ def test_default_filter_equals_the_string_form(entry):
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
         np.testing.assert_array_equal(x, y)
     if entry.windowed:
-        assert a.window == filters.DEFAULT_WINDOW
+        assert a.window.size == filters.DEFAULT_WINDOW
 
 
 def test_smooth_without_a_filter_is_the_data_only_choice():
     Q = curved(np.random.default_rng(8), 40, noise=0.01)
     a = np.asarray(dqjax.smooth(Q))
     np.testing.assert_array_equal(a, np.asarray(dqjax.smooth(Q, filters.Auto())))
-    # the string form without a method is loess
+    # a method's options without the method are an error, not a silent swap for loess
     b = np.asarray(dqjax.smooth(Q, filters.Loess(9)))
-    np.testing.assert_array_equal(b, np.asarray(dqjax.smooth(Q, window=9)))
+    np.testing.assert_array_equal(b, np.asarray(dqjax.smooth(Q, method="loess", window=9)))
+    with pytest.raises(ValueError, match="window= are options of a method: give method="):
+        dqjax.smooth(Q, window=9)
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=repr)

@@ -134,4 +134,4 @@ def test_tuning_starts_from_each_block_chosen_with_the_truth():
     (d, h), s = min(scores.items(), key=lambda kv: kv[1])
     assert tr.smoothed and (tr.degree, tr.halfwidth) == (d, h)
     np.testing.assert_allclose(tr.score, s, rtol=1e-6)
-    assert float(filt.blend[1]) == 1.0 and np.isclose(float(filt.bandwidth[1]), h * step)
+    assert float(filt.blend[1]) == 1.0 and np.isclose(float(filt.window.bandwidth[1]), h * step)

@@ -77,3 +77,49 @@ def test_no_function_is_over_80_lines_of_code():
                 if node.end_lineno - start + 1 > 80:
                     long.append(f"{p.relative_to(ROOT.parent)}:{node.lineno} {node.name}")
     assert not long, "split: " + ", ".join(long)
+
+
+def _filter_classes() -> set[str]:
+    """The names of every class that ``dqjax.filters`` defines (filters and windows)."""
+    names = set()
+    for path in (ROOT / "filters").glob("*.py"):
+        names |= {
+            n.name for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.ClassDef)
+        }
+    return names
+
+
+def _isinstance_on(tree: ast.AST, classes: set[str]) -> list[int]:
+    """Lines where ``isinstance``/``issubclass`` tests against one of ``classes``."""
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", None) in (
+            "isinstance",
+            "issubclass",
+        ):
+            kinds = node.args[1:2]
+            kinds = kinds[0].elts if kinds and isinstance(kinds[0], ast.Tuple) else kinds
+            named = {getattr(k, "id", getattr(k, "attr", None)) for k in kinds}
+            if named & classes:
+                lines.append(node.lineno)
+    return lines
+
+
+def test_no_dispatch_on_filter_classes_outside_the_filters_and_no_context_variables():
+    """Every filter is called the same way (``apply``, ``apply_reported``, ``at``): only
+    ``dqjax.filters`` may test a filter's class; settings travel as arguments."""
+    classes = _filter_classes()
+    assert {"Auto", "Loess", "Filter", "Fixed", "Seconds"} <= classes
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        text = path.read_text()
+        if "contextvars" in text:
+            found.append(f"{path.relative_to(ROOT.parent)}: contextvars")
+        if path.parent.name == "filters":
+            continue
+        found += [
+            f"{path.relative_to(ROOT.parent)}:{n}" for n in _isinstance_on(ast.parse(text), classes)
+        ]
+    assert not found, "\n".join(found)
+    # the check itself can fail
+    assert _isinstance_on(ast.parse("isinstance(f, (int, filters.Auto))"), classes) == [1]

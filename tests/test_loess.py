@@ -137,10 +137,10 @@ def test_gradients_finite_and_learnable(dtype, space):
         for leaf in jax.tree_util.tree_leaves(g):
             assert np.all(np.isfinite(leaf))
     g = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
-    assert float(jnp.abs(g.h)) > 0 and float(jnp.abs(g.log_robust).max()) > 0  # bandwidth, scale
+    assert float(jnp.abs(g.window.h)) > 0 and float(jnp.abs(g.log_robust).max()) > 0
     assert float(jnp.abs(jnp.tril(g.L)).max()) > 0  # metric
     gb = jax.grad(loss)(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
-    assert np.isfinite(float(gb.bandwidth)) and float(jnp.abs(gb.bandwidth)) > 0
+    assert np.isfinite(float(gb.window.bandwidth)) and float(jnp.abs(gb.window.bandwidth)) > 0
 
 
 @pytest.mark.parametrize(

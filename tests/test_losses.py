@@ -10,6 +10,8 @@ import pytest
 
 from dqjax import dualquat as dq
 from dqjax import filters, metrics, tune
+from dqjax.filters import Loess, Seconds
+from dqjax.tune import fit, losses
 from tests.oracles import rpe_oracle
 from tests.trajectories import timed_runs, truth_and_noisy
 
@@ -74,17 +76,57 @@ def test_real_data_loss_gradients_are_finite_and_match_finite_differences(dtype,
 
     g = jax.jit(jax.grad(loss))(f)
     loss = jax.jit(loss)
-    for name in f.leaf_names:
-        assert np.all(np.isfinite(np.asarray(getattr(g, name)))), name
+    for x in jax.tree_util.tree_leaves(g):
+        assert np.all(np.isfinite(np.asarray(x)))
     if dtype != np.float64:
         return
     rng = np.random.default_rng(3)
-    for name in ("bandwidth", "blend", "log_robust"):
-        x = np.asarray(getattr(f, name))
+    win = lambda f: f.window
+    for name, of in (("bandwidth", win), ("blend", lambda f: f), ("log_robust", lambda f: f)):
+        x = np.asarray(getattr(of(f), name))
         u = rng.normal(size=x.shape)
-        step = lambda s, x=x, u=u, name=name: float(loss(f.replace(**{name: x + s * u})))
+
+        def moved(s, x=x, u=u, name=name, of=of):
+            if of is win:
+                return f.replace(window=f.window.replace(**{name: x + s * u}))
+            return f.replace(**{name: x + s * u})
+
+        step = lambda s, moved=moved: float(loss(moved(s)))
         fd = (step(1e-6) - step(-1e-6)) / 2e-6
         np.testing.assert_allclose(
-            float(np.sum(np.asarray(getattr(g, name)) * u)), fd, rtol=1e-5, atol=1e-9, err_msg=name
+            float(np.sum(np.asarray(getattr(of(g), name)) * u)),
+            fd,
+            rtol=1e-5,
+            atol=1e-9,
+            err_msg=name,
         )
         assert abs(fd) > 1e-8, name
+
+
+@pytest.mark.slow
+def test_loss_objects_are_the_named_losses_with_their_options():
+    """``loss=RPE(frames=(1, 3))`` is ``loss="rpe", rpe_frames=(1, 3)`` step for step, and
+    the options matter."""
+    est, gt = timed_runs(np.random.default_rng(2), lengths=(30, 26))
+    start = Loess(Seconds(0.2, max_window=9), space="split")
+    kw = dict(steps=1, progress=False)
+    by_object = fit(start, est, gt, loss=tune.RPE(frames=(1, 3), translation_weight=2.0), **kw)
+    by_name = fit(start, est, gt, loss="rpe", rpe_frames=(1, 3), translation_weight=2.0, **kw)
+    np.testing.assert_array_equal(by_object.history, by_name.history)
+    plain = fit(start, est, gt, loss="rpe", **kw)
+    assert not np.array_equal(plain.history, by_name.history)
+
+
+def test_loss_names_are_short_for_the_objects():
+    """The options of a name go into its object; beside an object they are an error."""
+    assert losses.loss_of("huber", huber_delta=0.1) == tune.Huber(delta=0.1)
+    assert losses.loss_of(None, "abs") == tune.Abs() == losses.loss_of("mse")
+    assert losses.loss_of("rpe", rpe_frames=[1, 3]) == tune.RPE(frames=(1, 3))
+    est, gt = timed_runs(np.random.default_rng(2), lengths=(30, 26))
+    start = Loess(Seconds(0.2, max_window=9), space="split")
+    with pytest.raises(ValueError, match="translation_weight belong to the loss object"):
+        fit(start, est, gt, loss=tune.ATE(), translation_weight=2.0, steps=1)
+    with pytest.raises(ValueError, match="loss must be one of"):
+        fit(start, est, gt, loss="l2", steps=1)
+    with pytest.raises(ValueError, match="translation_weight must be >= 0"):
+        tune.RPE(translation_weight=-1.0)

@@ -21,14 +21,14 @@ class TestBadInput:
         with pytest.raises(ValueError, match=r"\(\.\.\., 8\)"):
             dqjax.smooth(np.zeros((20, 7)))
         with pytest.raises(ValueError, match="N = 1"):
-            dqjax.smooth(self.Q[:1], window=3)
+            dqjax.smooth(self.Q[:1], method="loess", window=3)
 
     @pytest.mark.parametrize("window", [4, 1, 2, 3.0, True])
     def test_window(self, window):
         with pytest.raises(ValueError, match="window must be an odd integer"):
             filters.IRLS(window)
-        with pytest.raises(ValueError, match="window"):
-            dqjax.smooth(self.Q, window=window)
+        with pytest.raises(ValueError, match="IRLS: window must be an odd integer"):
+            dqjax.smooth(self.Q, method="irls", window=window)
 
     def test_window_longer_than_the_sequence(self):
         with pytest.raises(ValueError, match=r"window 21 is longer than the sequence \(N = 20"):
@@ -75,8 +75,10 @@ class TestBadInput:
             filters.IRLS(7, max_window=5)
         with pytest.raises(ValueError, match="noise must be positive"):
             filters.Kalman((0.5, 2.0, 0.0, 1.0))
-        with pytest.raises(ValueError, match="rts applies to method='kalman' only"):
+        with pytest.raises(ValueError, match="rts= are options of a method"):
             dqjax.smooth(self.Q, rts=True)
+        with pytest.raises(ValueError, match="rts applies to method='kalman' only"):
+            dqjax.smooth(self.Q, method="loess", rts=True)
         with pytest.raises(ValueError, match="degree applies to method='loess' only"):
             dqjax.smooth(self.Q, method="irls", degree=2)
         with pytest.raises(ValueError, match="causal"):

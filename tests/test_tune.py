@@ -79,7 +79,7 @@ def test_wider_window_is_learned_on_a_noisy_geodesic():
     assert l15 < 0.7 * l5
     init = filters.PCA(3, max_window=21)
     res = fit(init, noisy, truth, steps=40, progress=False, optimizer=optax.adam(0.2))
-    assert float(res.filter.h) > float(init.h) + 2, float(res.filter.h)
+    assert float(res.filter.window.h) > float(init.window.h) + 2, float(res.filter.window.h)
     assert res.window >= 7
 
 
@@ -90,14 +90,35 @@ def test_freeze_holds_named_leaves():
     res = fit(init, noisy, truth, steps=3, progress=False, freeze=freeze)
     assert float(res.filter.placement) == 0.0
     np.testing.assert_array_equal(np.asarray(res.filter.L), np.asarray(init.L))
-    assert float(res.filter.h) != float(init.h)
+    assert float(res.filter.window.h) != float(init.window.h)
     assert float(res.filter.blend[0]) == 0.5 and float(res.filter.blend[1]) != 0.5
     res = fit(init, noisy, truth, steps=3, progress=False)
     assert float(res.filter.placement) != 0.0
     with pytest.raises(ValueError, match="unknown leaves"):
-        fit(init, noisy, truth, steps=1, freeze=("window",))
+        fit(init, noisy, truth, steps=1, freeze=("bandwidth",))  # a Soft window has h
     with pytest.raises(ValueError, match=r"blend\[2\].*shape \(2,\)"):
         fit(init, noisy, truth, steps=1, freeze=("blend[2]",))
+
+
+def test_freeze_takes_a_mask_pytree_as_the_names_do():
+    """A filter-shaped mask (optax's form) holds what the names hold: the same filter after
+    the same steps, bit for bit; the window's leaf by the window's path."""
+    noisy, truth = _problem(5, B=2, N=20, noise=0.02)
+    init = filters.WPCA(filters.Soft(5, max_window=7), blend=(0.5, 0.5))
+    mask = jax.tree_util.tree_map(lambda _: False, init)
+    mask = mask.replace(L=True, blend=np.array([True, False]),
+                        window=mask.window.replace(h=True))  # fmt: skip
+    by_mask = fit(init, noisy, truth, steps=3, progress=False, freeze=mask).filter
+    by_name = fit(init, noisy, truth, steps=3, progress=False, freeze=("L", "blend[0]", "window"))
+    for a, b in zip(jax.tree_util.tree_leaves(by_mask), jax.tree_util.tree_leaves(by_name.filter),
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert float(by_mask.window.h) == 2.0 and float(by_mask.blend[0]) == 0.5
+    assert float(by_mask.blend[1]) != 0.5 and float(by_mask.placement) != 0.0
+    with pytest.raises(ValueError, match="mask shaped like the filter"):
+        fit(init, noisy, truth, steps=1, freeze=mask.replace(window=True))
+    with pytest.raises(ValueError, match="mask of blend has shape"):
+        fit(init, noisy, truth, steps=1, freeze=mask.replace(blend=np.ones(3, bool)))
 
 
 def test_fit_checks_its_input():

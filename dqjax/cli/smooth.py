@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bandwidth is not None and t is None:
         raise ValueError("--bandwidth is in seconds: it needs timestamps")
     start_jax(args)
-    filt, what = make_filter(args, 1.0 if t is None else float(np.median(np.diff(t))))
+    filt, what = make_filter(args)
     bar = None if args.quiet else f"smoothing {os.path.basename(args.input)}"
     out, t_out, what, unchanged = _smoothed(args, f, t, filt, what, bar)
     if to_bag:
@@ -140,7 +140,7 @@ def _format_for(out: str, given: str | None = None) -> str | None:
     return None if given is not None else "tum"
 
 
-def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
+def make_filter(args: argparse.Namespace) -> tuple[Any, str]:
     """The filter that ``--filter``/``--window``/``--bandwidth``/``--space``/``--params``
     describe, and its description in words."""
     from .. import filters
@@ -166,23 +166,26 @@ def make_filter(args: argparse.Namespace, step: float) -> tuple[Any, str]:
             raise ValueError("--filter kalman has no window, bandwidth or space")
         return filters.Kalman(), "kalman"
     kw: dict = dict(space=args.space or "dual", window=19 if args.window is None else args.window)
+    words = [f"space {kw['space']}", f"window {kw['window']}"]
     if args.bandwidth is not None:
         if not args.bandwidth > 0:
             raise ValueError(f"--bandwidth must be positive (seconds), got {args.bandwidth}")
         if method != "loess":
             raise ValueError("--bandwidth is the loess kernel's half-width: use --filter loess")
-        kw["bandwidth"] = args.bandwidth
-        if args.window is None:  # gather the whole kernel: its half-width in samples
-            kw["window"] = 2 * max(1, int(np.ceil(args.bandwidth / step - 1e-3))) + 1
+        # the kernel windows; --window, where given, is the number of poses gathered
+        kw["window"] = filters.Seconds(args.bandwidth, args.window)
+        words[1:] = [f"bandwidth {args.bandwidth} s"] + (
+            [] if args.window is None else [f"gathering {args.window} poses"]
+        )
     filt = filters.make(method, **kw)
-    return filt, f"{method}, " + ", ".join(f"{k} {v}" for k, v in kw.items())
+    return filt, f"{method}, " + ", ".join(words)
 
 
 def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, bar: str | None):
     """The smoothed poses, their times, the words for the summary line, and whether the
     filter left every pose as it is (the default, where it smooths neither block); ``bar``:
     the progress bar's description (``None``: none)."""
-    from .. import filters, smooth
+    from .. import smooth
 
     if args.at:
         if t is None:
@@ -191,11 +194,10 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, ba
         out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate,
                      progress=bar)  # fmt: skip
         return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False
-    if isinstance(filt, filters.Auto):  # one pass: the result and what was chosen
-        out, choice = filt.choose_and_smooth(f.Q, t, progress=bar)
-        alone = not (choice.rotation.smoothed or choice.translation.smoothed)
-        return out, f.t, f"default: {choice}", alone
-    return smooth(f.Q, filt, timestamps=t, progress=bar), f.t, what, False
+    out, report = smooth(f.Q, filt, timestamps=t, progress=bar, report=True)
+    if report is None:
+        return out, f.t, what, False
+    return out, f.t, f"{what}: {report}", report.unchanged  # what the filter chose
 
 
 def _query_times(path: str) -> np.ndarray:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry.align import MATCH_TOL
+from ..tune import LEARNING_RATE, STEPS
 from .common import (
     add_format,
     add_times,
@@ -54,8 +55,9 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         choices=["rpe", "ate", "abs"],
         help="rpe (default): relative pose error over 1 frame and 1 s",
     )
-    t.add_argument("--steps", type=int, default=100, help="optimisation steps (default 100)")
-    t.add_argument("--lr", type=float, default=0.02, help="adam learning rate (default 0.02)")
+    t.add_argument("--steps", type=int, default=STEPS, help=f"optimisation steps (default {STEPS})")
+    t.add_argument("--lr", type=float, default=LEARNING_RATE,
+                   help=f"adam learning rate (default {LEARNING_RATE})")  # fmt: skip
     t.add_argument(
         "--tol",
         type=float,

@@ -5,7 +5,10 @@ cache key), its learnable leaves and their validation.
   least predicted relative pose error, a block left alone without evidence of a gain);
 - :class:`Loess`: robust local regression against time;
 - :class:`PCA`, :class:`WPCA`, :class:`IRLS`: the paper's principal-line filters;
-- :class:`Kalman`: the paper's constant-velocity baseline.
+- :class:`Kalman`: the paper's constant-velocity baseline;
+- the windows of the windowed filters: :class:`Fixed` poses, a learnable :class:`Soft`
+  window, or a half-width in :class:`Seconds` (``Loess(window=Seconds(0.3))``; the short
+  forms ``window=19``, ``max_window=`` and ``bandwidth=`` build them).
 
 ``dqjax.smooth(Q, filt)`` applies one; :func:`make` is the string form
 (``make("irls", window=11)``). A filter built with no arguments is the method's default.
@@ -22,6 +25,7 @@ from .lines import IRLS, PCA, WPCA
 from .loess import Loess
 from .store import load, save
 from .window import DEFAULT_WINDOW, SPACES, Windowed
+from .windowing import Fixed, Seconds, Soft, Window
 
 __all__ = [
     "Filter",
@@ -34,6 +38,10 @@ __all__ = [
     "IRLS",
     "Loess",
     "Kalman",
+    "Window",
+    "Fixed",
+    "Soft",
+    "Seconds",
     "make",
     "save",
     "load",

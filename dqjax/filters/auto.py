@@ -72,7 +72,7 @@ from . import risk
 from .base import Filter
 from .choice import BlockChoice, Choice
 from .loess import Loess
-from .window import median_step
+from .windowing import Seconds, median_step
 
 __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "STRETCHES"]
 
@@ -220,20 +220,16 @@ class Auto(Filter):
         normalize: bool = False,
         progress: str | None = None,
     ) -> tuple[Array, Choice | list[Choice]]:
-        """The smoothed poses and :meth:`choose`'s result (what
-        ``dqjax.smooth(Q, Auto(), timestamps=t)`` returns, float64 NumPy poses as precise,
-        and the choice it made); ``progress``: as :func:`dqjax.smooth`'s."""
+        """``dqjax.smooth(Q, self, timestamps=timestamps, report=True)``: the smoothed poses
+        (float64 NumPy poses as precise) and :meth:`choose`'s result, in one pass;
+        ``progress``: as :func:`dqjax.smooth`'s."""
         local = frame.localize(Q) if frame.wants_local(Q) else None
         Qc, t, concrete = prepare(
             Q if local is None else local.Q, timestamps, normalize, func="Auto.choose_and_smooth"
         )
-        if not concrete or (t is not None and not is_concrete(t)):
-            raise ValueError("Auto.choose_and_smooth: needs concrete poses and timestamps")
         bar = None if progress is None else (progress, None)
-        out, cs = self._run(Qc, t, call=Call(True, None, bar))
-        if local is not None:
-            out = local.restore(out)
-        return out, (cs[0] if Qc.ndim == 2 else cs)
+        out, cs = self.apply_reported(Qc, t, Call(concrete, None, bar))
+        return (out if local is None else local.restore(out)), cs
 
     def _window(self) -> int:
         """The gathered window of every chosen fit: the widest candidate's."""
@@ -281,12 +277,10 @@ class Auto(Filter):
         # a block left alone takes the other's degree: fewer kernels to compile
         on = [b.degree for b in blocks if b.smoothed] or [blocks[1].degree]
         return Loess(
-            3,
+            Seconds(tuple(b.bandwidth for b in blocks), self._window(), dtype),
             degree=tuple(b.degree if b.smoothed else on[-1] for b in blocks),
             space="split",
-            bandwidth=tuple(b.bandwidth for b in blocks),
             blend=tuple(float(b.smoothed) for b in blocks),
-            max_window=self._window(),
             dtype=dtype,
         )
 
@@ -312,6 +306,11 @@ class Auto(Filter):
         return jnp.stack(outs).reshape(Q.shape)
 
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
+        return self.apply_reported(Q, t, call)[0]
+
+    def apply_reported(self, Q: Array, t: Array | None, call: Call) -> tuple[Array, Any]:
+        """The smoothed poses and the choice (one :class:`Choice` for ``(N, 8)``, a list
+        for a batch)."""
         if not call.concrete or (t is not None and not is_concrete(t)):
             raise ValueError(
                 "smooth: the default filter (dqjax.filters.Auto) chooses its filter from "
@@ -319,7 +318,18 @@ class Auto(Filter):
                 "(filt = dqjax.filters.Auto().choose(Q, t).filter) and trace that, or pass "
                 "a filter such as dqjax.filters.Loess()"
             )
-        return self._run(Q, t, call=call)[0]
+        out, cs = self._run(Q, t, call=call)
+        return out, (cs[0] if Q.ndim == 2 else cs)
+
+    def at(self, Q: Array, t: Array, tq: Array, twist: bool = False) -> Array | tuple[Array, Array]:
+        """Each trajectory's choice, then its fit at the queries (:meth:`Loess.at
+        <dqjax.filters.Loess.at>`)."""
+        choices = self._choose_all(Q, np.asarray(t))
+        outs = [c.filter.at(Q[b : b + 1], t[b : b + 1], tq[b : b + 1], twist)
+                for b, c in enumerate(choices)]  # fmt: skip
+        if twist:
+            return tuple(jnp.concatenate(parts) for parts in zip(*outs, strict=True))
+        return jnp.concatenate(outs)
 
     def _run(
         self, Q: Array, t: Array | None, smooth: bool = True, call: Call | None = None

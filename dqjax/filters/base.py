@@ -19,18 +19,16 @@ from jaxtyping import Array
 from ..checks import is_concrete
 from ..engine.call import Call
 
-__all__ = ["Filter", "leaf", "log", "check_choice", "check_positive"]
+__all__ = ["Record", "Filter", "check_filter", "leaf", "log", "check_choice", "check_positive"]
 
 
-class Filter:
-    """Base of every filter (see the module doc). Instances are immutable: use
-    :meth:`replace` for a changed copy."""
+class Record:
+    """An immutable pytree of named fields: ``_static`` settings (aux data) and ``_leaves``
+    (arrays, ``None`` or nested records); the base of filters and of their windows
+    (:mod:`dqjax.filters.windowing`). Use :meth:`replace` for a changed copy."""
 
     _static: ClassVar[tuple[str, ...]] = ()
     _leaves: ClassVar[tuple[str, ...]] = ()
-    # XLA options for the programs that dqjax compiles for this filter
-    # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
-    compiler_options: ClassVar[tuple[tuple[str, str], ...]] = ()
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
@@ -50,7 +48,7 @@ class Filter:
         return tuple(getattr(self, n) for n in self._static)
 
     @classmethod
-    def _unflatten(cls, aux: tuple[Any, ...], leaves: Any) -> Filter:
+    def _unflatten(cls, aux: tuple[Any, ...], leaves: Any) -> Any:
         obj = object.__new__(cls)
         for n, v in zip(cls._static, aux, strict=True):
             object.__setattr__(obj, n, v)
@@ -66,7 +64,7 @@ class Filter:
         for n, v in values.items():
             object.__setattr__(self, n, v)
 
-    def replace(self, **changes: Any) -> Filter:
+    def replace(self, **changes: Any) -> Any:
         """A copy with the named fields (leaves or settings, see ``_leaves``/``_static``)
         replaced. Leaves are stored as given (reparameterised: ``log_scale``, ``L``, ...)."""
         names = set(self._static) | set(self._leaves)
@@ -80,7 +78,7 @@ class Filter:
         leaves = [changes.get(n, getattr(self, n)) for n in self._leaves]
         return self._unflatten(aux, leaves)
 
-    def astype(self, dtype: Any) -> Filter:
+    def astype(self, dtype: Any) -> Any:
         """The same filter with every floating leaf cast to ``dtype``."""
 
         def cast(x: Any) -> Any:
@@ -92,8 +90,16 @@ class Filter:
 
     @property
     def leaf_names(self) -> tuple[str, ...]:
-        """Names of the array leaves that can be learned (those that are not ``None``)."""
-        return tuple(n for n in self._leaves if getattr(self, n) is not None)
+        """Names of the array leaves that can be learned (those that are not ``None``); a
+        nested record's leaves by their own names (``window``'s ``h`` or ``bandwidth``)."""
+        out: list[str] = []
+        for n in self._leaves:
+            v = getattr(self, n)
+            if isinstance(v, Record):
+                out += v.leaf_names
+            elif v is not None:
+                out.append(n)
+        return tuple(out)
 
     def is_concrete(self) -> bool:
         """True when every leaf holds values (not a tracer)."""
@@ -105,11 +111,22 @@ class Filter:
             v = getattr(self, n)
             if v is None:
                 continue
-            if is_concrete(v) and np.size(v) <= 4:
+            if isinstance(v, Record):
+                parts.append(f"{n}={v!r}")
+            elif is_concrete(v) and np.size(v) <= 4:
                 parts.append(f"{n}={np.asarray(v).tolist()!r}")
             else:
                 parts.append(f"{n}=<{getattr(v, 'shape', '?')} {getattr(v, 'dtype', '')}>")
         return f"{type(self).__name__}({', '.join(parts)})"
+
+
+class Filter(Record):
+    """Base of every filter (see the module doc). Instances are immutable: use
+    :meth:`replace` for a changed copy."""
+
+    # XLA options for the programs that dqjax compiles for this filter
+    # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
+    compiler_options: ClassVar[tuple[tuple[str, str], ...]] = ()
 
     # Operations.
     def project(self) -> Filter:
@@ -123,6 +140,27 @@ class Filter:
         (:class:`~dqjax.engine.call.Call`); :func:`dqjax.smooth` is the entry point that
         checks the data and calls this."""
         raise NotImplementedError
+
+    def apply_reported(self, Q: Array, t: Array | None, call: Call) -> tuple[Array, Any]:
+        """:meth:`apply` and the filter's account of what it did (``None`` here; the
+        default filter's choice, :class:`~dqjax.filters.Choice`)."""
+        return self.apply(Q, t, call), None
+
+    def at(self, Q: Array, t: Array, tq: Array, twist: bool = False) -> Array | tuple[Array, Array]:
+        """The smoothed trajectory at query times ``tq`` ``(B, M)`` from poses ``Q`` ``(B,
+        N, 8)`` at ``t`` ``(B, N)`` (both offsets from each trajectory's first sample, in
+        seconds; ``dqjax.smooth(at=)`` checks them); with ``twist`` also the body twist ``(B,
+        M, 6)``. Only a filter that fits a curve in time has one: an error here."""
+        raise ValueError(
+            f"smooth: at= needs a filter that fits a curve in time (Loess, or the default); "
+            f"{type(self).__name__} fits each window at its own sample"
+        )
+
+
+def check_filter(filt: Any, func: str) -> None:
+    """Raise ``TypeError`` unless ``filt`` is a filter of :mod:`dqjax.filters`."""
+    if not isinstance(filt, Filter):
+        raise TypeError(f"{func}: filt must be a dqjax.filters filter, got {type(filt)!r}")
 
 
 def leaf(value: Any, dtype: Any, name: str, owner: str, shape: tuple[int, ...] = ()) -> Array:

@@ -12,6 +12,7 @@ import numpy as np
 
 from .loess import Loess
 from .risk import Evidence
+from .windowing import Seconds
 
 __all__ = ["BlockChoice", "Choice", "decide"]
 
@@ -45,13 +46,17 @@ class Choice(NamedTuple):
     translation: BlockChoice
     step: float
 
+    @property
+    def unchanged(self) -> bool:
+        """Whether both blocks are left as they are (the poses come out as they went in)."""
+        return not (self.rotation.smoothed or self.translation.smoothed)
+
     def tunable(self, reach: float = 3.0) -> Loess:
         """The chosen filter as a starting point for :func:`dqjax.tune.fit`: the same
         bandwidths and blend, gathering ``reach`` times the wider bandwidth (9 to 41
         poses) so that the bandwidths can grow."""
-        bw = float(np.max(np.asarray(self.filter.bandwidth)))
-        half = int(np.clip(math.ceil(reach * bw / self.step), 4, 20))
-        return self.filter.replace(max_window=2 * half + 1)
+        bw = self.filter.window.bandwidth
+        return self.filter.replace(window=Seconds.reaching(bw, self.step, reach, (4, 20)))
 
     def __str__(self) -> str:
         def one(name: str, b: BlockChoice, unit: str, k: float) -> str:

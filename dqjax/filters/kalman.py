@@ -15,7 +15,7 @@ from ..engine import sharded
 from ..engine.call import Call
 from ..fits import kalman
 from .base import Filter, check_choice, check_positive, leaf, log
-from .window import median_step
+from .windowing import median_step
 
 __all__ = ["Kalman"]
 

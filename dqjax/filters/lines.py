@@ -52,12 +52,12 @@ class PCA(Windowed):
         placement: Any = 0.0,
         **options: Unpack[WindowOptions],
     ) -> None:
-        if np.shape(options.get("bandwidth")) == (2,):
-            raise ValueError(
-                f"{type(self).__name__}: one bandwidth for both blocks (a bandwidth per block "
-                "is Loess's)"
-            )
         dtype = self._init_window(window, **options)
+        if self.window.paired:
+            raise ValueError(
+                f"{type(self).__name__}: one window for both blocks (a window or bandwidth per "
+                "block is Loess's)"
+            )
         self._set(placement=leaf(placement, dtype, "placement", type(self).__name__))
 
     # Operations.

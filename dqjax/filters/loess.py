@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window, is_concrete
+from ..checks import is_concrete
 from ..engine import compiled, query, windows
 from ..engine.call import Call
 from ..engine.lift import Opts
@@ -26,11 +26,11 @@ from .window import (
     DEFAULT_WINDOW,
     Windowed,
     WindowOptions,
-    median_step,
     metric_factor,
     metric_of,
     pair,
 )
+from .windowing import Window
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
@@ -55,10 +55,12 @@ class Loess(Windowed):
     each with its own kernel, degree and robust weights).
 
     Args:
-      window: odd number of poses in a full window (>= 3), or a pair ``(rotation,
-        translation)``. The kernel half-width of a block is ``window // 2 + 1`` samples,
-        times the median time step with timestamps, unless the ``bandwidth`` option gives it
-        (seconds, one or a pair); causal: the past half of the window predicts the centre.
+      window: a :class:`~dqjax.filters.windowing.Window`, or its short form: an odd number
+        of poses (>= 3), or a pair ``(rotation, translation)`` of them. The kernel
+        half-width of a block is ``window // 2 + 1`` samples, times the median time step
+        with timestamps, unless a :class:`~dqjax.filters.windowing.Seconds` window (or the
+        ``bandwidth`` option) gives it in seconds, one or a pair; causal: the past half of
+        the window predicts the centre.
       degree: the local polynomial degree, 0, 1 (default: a geodesic in time is a fixed
         point) or 2; one or a pair.
       robust: ``"bisquare"`` (default: removes outliers) or ``"huber"`` (down-weights them).
@@ -73,7 +75,7 @@ class Loess(Windowed):
         ``bandwidth``, ``causal``, ``space``, ``scale``, ``blend``, ``dtype``).
     """
 
-    _static = Windowed._static + ("degree", "robust", "iters", "relative", "windows", "leave_out")
+    _static = Windowed._static + ("degree", "robust", "iters", "relative", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
     # its gradient's window sums (the transposes of broadcasts along the window) are
     # reductions, which XLA's YNN fusions run many times slower (dqjax.engine.compiled)
@@ -81,7 +83,7 @@ class Loess(Windowed):
 
     def __init__(
         self,
-        window: int | tuple[int, int] = DEFAULT_WINDOW,
+        window: int | tuple[int, int] | Window = DEFAULT_WINDOW,
         *,
         degree: int | tuple[int, int] = 1,
         robust: str = "bisquare",
@@ -98,16 +100,7 @@ class Loess(Windowed):
         check_choice(leave_out, (False, True), "leave_out", "Loess")
         if not isinstance(iters, (int, np.integer)) or isinstance(iters, bool) or iters < 0:
             raise ValueError(f"Loess: iters must be a non-negative integer, got {iters!r}")
-        wins = _pair_of(window, "window")
-        if wins[0] != wins[1] and options.get("max_window") is not None:
-            if options.get("bandwidth") is None:
-                raise ValueError(
-                    "Loess: a learnable window is one for both blocks; learn a bandwidth per "
-                    "block instead (bandwidth=(rotation, translation), max_window=...)"
-                )
-        for w in wins:
-            check_window(w, None, "Loess")
-        dtype = self._init_window(max(wins), **options)
+        dtype = self._init_window(window, **options)
         if robust_c is None:
             robust_c = loess.BISQUARE_C if robust == "bisquare" else loess.HUBER_C
         c = pair(robust_c, dtype, "robust_c", "Loess")
@@ -117,7 +110,6 @@ class Loess(Windowed):
             robust=robust,
             iters=int(iters),
             relative=False,
-            windows=None if wins[0] == wins[1] else tuple(int(w) for w in wins),
             leave_out=bool(leave_out),
             log_robust=log(c),
             L=None if metric is None else metric_factor(metric, dtype, "Loess"),
@@ -149,7 +141,7 @@ class Loess(Windowed):
         is; returns the poses ``(B, M, 8)``, and with ``twist`` also the body twist ``(B, M,
         6)`` (radians and length units per second, :func:`dqjax.engine.query.body_twist`)."""
         owner = "smooth(at=)"
-        if self.causal or self.leave_out or self.h is not None:
+        if self.causal or self.leave_out or self.window.soft:
             raise ValueError(
                 f"{owner}: the fit at any time is for a centred Loess with a fixed window or a "
                 "bandwidth (not causal, leave_out or a learnable soft window)"
@@ -168,9 +160,6 @@ class Loess(Windowed):
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
-        if self.bandwidth is None and self.windows is not None:
-            unit = 1.0 if t is None else median_step(t)
-            return jnp.asarray([(w // 2 + 1) * unit for w in self.windows], dtype)
         return jnp.broadcast_to(super().kernel_halfwidth(t, dtype), (2,))
 
     def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:

@@ -1,35 +1,22 @@
-"""What every windowed filter shares: the window (hard, or soft and learnable), the kernel
-half-width over time, the space, causality, and the call into the window engine.
-
-The window:
-- ``window=19`` alone: a fixed window of 19 poses (the gathered window; the half-width is not
-  a leaf);
-- ``max_window=31``: a learnable half-width ``h`` (leaf, starting at ``(window - 1) / 2``);
-  neighbour ``k`` gets ``sigmoid((h + 1/2 - |k|) / tau)`` over the ``max_window`` gathered
-  poses, the hard window of ``2 h + 1`` poses at integer ``h`` as ``tau -> 0``;
-- ``bandwidth=0.5``: the kernel half-width in seconds (in samples without timestamps), a leaf;
-  the gathered window is the most poses within it, from the data's timestamps (or
-  ``max_window`` where given, required when the timestamps are traced); the kernel alone
-  windows.
-
-Without ``bandwidth`` the kernel half-width is ``h + 1`` samples, times the median time step
-with timestamps.
+"""What every windowed filter shares: the window (an object of
+:mod:`dqjax.filters.windowing`: fixed, soft and learnable, or a half-width in seconds), the
+space, causality, the blend, and the call into the window engine.
 """
 
 from __future__ import annotations
 
 from typing import Any, TypedDict
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window, is_concrete
+from ..checks import is_concrete
 from ..engine import sharded, stream, windows
 from ..engine.call import Call
 from ..engine.lift import Opts
 from .base import Filter, check_choice, check_positive, leaf, log
+from .windowing import Window, window_of
 
 __all__ = [
     "Windowed",
@@ -38,7 +25,6 @@ __all__ = [
     "DEFAULT_WINDOW",
     "metric_factor",
     "metric_of",
-    "median_step",
     "pair",
 ]
 
@@ -52,12 +38,13 @@ DEFAULT_WINDOW = 19
 class WindowOptions(TypedDict, total=False):
     """The keyword options every windowed filter takes (defaults in brackets).
 
-    - ``max_window`` (``None``): make the window learnable, a soft window over this many
-      gathered poses (module doc);
+    - ``max_window`` (``None``): short for ``window=Soft(window, max_window, tau)``, a
+      learnable window (:class:`~dqjax.filters.windowing.Soft`); with ``bandwidth``, the
+      poses gathered;
     - ``tau`` (``0.25``): softness of a learnable window, in poses;
-    - ``bandwidth`` (``None``): the kernel half-width in seconds (samples without
-      timestamps) instead of ``window``; with timestamps, neighbours farther than the
-      half-width get no weight;
+    - ``bandwidth`` (``None``): short for ``window=Seconds(bandwidth, max_window)``, the
+      kernel half-width in seconds (samples without timestamps); with timestamps,
+      neighbours farther than the half-width get no weight;
     - ``causal`` (``False``): keep only the centre and the past half of each window;
     - ``space`` (``"dual"``): jointly on DH1, or ``"split"``: rotation and translation apart;
     - ``scale`` (``1.0``): length units per radian of the dual coordinates (the paper's 1);
@@ -68,25 +55,13 @@ class WindowOptions(TypedDict, total=False):
     """
 
     max_window: int | None
-    tau: float
+    tau: float | None
     bandwidth: Any
     causal: bool
     space: str
     scale: Any
     blend: Any
     dtype: Any
-
-
-def median_step(t: Array) -> Array:
-    """The median of the positive time steps of timestamps ``(..., N)`` (repeated timestamps
-    are simultaneous samples and do not count); NaN where there are none. NumPy in, NumPy
-    out."""
-    if isinstance(t, np.ndarray):
-        d = np.diff(t, axis=-1)
-        d = d[d > 0]
-        return np.median(d).astype(t.dtype) if d.size else np.asarray(np.nan, t.dtype)
-    d = jnp.diff(t, axis=-1)
-    return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan))
 
 
 def pair(value: Any, dtype: Any, name: str, owner: str) -> Array:
@@ -137,16 +112,15 @@ def metric_of(L: Array | None) -> Array | None:
 
 
 class Windowed(Filter):
-    """Base of the windowed filters (module doc). Settings: ``max_window`` (the gathered
-    window, or ``None`` to gather from ``bandwidth``), ``tau`` (``None``: a fixed window),
-    ``causal``, ``space``; leaves: ``h``, ``bandwidth``, ``log_scale`` (length units per
-    radian between the two halves of the dual coordinates: the fits run on ``(a, b / scale)``;
-    unused in ``space="split"``)."""
+    """Base of the windowed filters (module doc). Settings: ``causal``, ``space``; leaves:
+    ``window`` (a :class:`~dqjax.filters.windowing.Window`, with its own leaves),
+    ``log_scale`` (length units per radian between the two halves of the dual coordinates:
+    the fits run on ``(a, b / scale)``; unused in ``space="split"``) and ``blend``."""
 
-    _static = ("max_window", "tau", "causal", "space")
-    _leaves = ("h", "bandwidth", "log_scale", "blend")
+    _static = ("causal", "space")
+    _leaves = ("window", "log_scale", "blend")
 
-    def _init_window(self, window: int, **options: Any) -> Any:
+    def _init_window(self, window: int | tuple[int, int] | Window, **options: Any) -> Any:
         unknown = sorted(set(options) - set(WindowOptions.__annotations__))
         if unknown:
             raise TypeError(
@@ -157,9 +131,9 @@ class Windowed(Filter):
 
     def _store_window(
         self,
-        window: int,
+        window: int | tuple[int, int] | Window,
         max_window: int | None = None,
-        tau: float = 0.25,
+        tau: float | None = None,
         bandwidth: Any = None,
         causal: bool = False,
         space: str = "dual",
@@ -172,32 +146,12 @@ class Windowed(Filter):
         owner = type(self).__name__
         sc = leaf(scale, dtype, "scale", owner)
         check_positive(sc, "scale", owner, " (length units per radian)")
-        check_window(window, None, owner)
-        if max_window is not None:
-            check_window(max_window, None, owner, "max_window")
-            if max_window < window and bandwidth is None:
-                raise ValueError(f"{owner}: max_window {max_window} is below window {window}")
-            if not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
-                raise ValueError(f"{owner}: tau must be a positive number, got {tau!r}")
         check_choice(space, SPACES, "space", owner)
         check_choice(causal, (False, True), "causal", owner)
-        # with a bandwidth the kernel does the windowing: max_window is only the gather size
-        soft = max_window is not None and bandwidth is None
-        if bandwidth is not None:
-            if np.shape(bandwidth) not in ((), (2,)):
-                raise ValueError(
-                    f"{owner}: bandwidth must be a number or a (rotation, translation) pair, "
-                    f"got shape {np.shape(bandwidth)}"
-                )
-            bandwidth = leaf(bandwidth, dtype, "bandwidth", owner, np.shape(bandwidth))
-            check_positive(bandwidth, "bandwidth", owner, " (seconds)")
         self._set(
-            max_window=max_window if soft or bandwidth is not None else int(window),
-            tau=float(tau) if soft else None,
+            window=window_of(window, max_window, tau, bandwidth, dtype, owner),
             causal=bool(causal),
             space=space,
-            h=np.asarray((window - 1) / 2, dtype) if soft else None,
-            bandwidth=bandwidth,
             log_scale=log(sc),
             blend=pair(blend, dtype, "blend", owner),
         )
@@ -207,56 +161,19 @@ class Windowed(Filter):
 
     # Accessors.
     @property
-    def window(self) -> int:
-        """The window in poses: fixed, or the learned ``2 round(h) + 1`` within
-        ``[3, max_window]``."""
-        if self.h is None:
-            if self.max_window is None:
-                raise ValueError(
-                    f"{type(self).__name__}: the window follows the bandwidth and the data"
-                )
-            return self.max_window
-        h = int(np.clip(np.round(float(self.h)), 1, (self.max_window - 1) // 2))
-        return 2 * h + 1
-
-    @property
     def scale(self) -> Array:
         return jnp.exp(self.log_scale)
 
     def learnable(self, max_window: int | None = None, tau: float = 0.25) -> Windowed:
         """The same filter with a learnable soft window over ``max_window`` gathered poses
         (default ``2 window - 1``), starting at the current window."""
-        w = self.window
-        return self.replace(
-            max_window=max_window or 2 * w - 1,
-            tau=float(tau),
-            h=np.asarray((w - 1) / 2, self.log_scale.dtype),
-        )
+        win = self.window.learnable(max_window, tau, self.log_scale.dtype)
+        return self.replace(window=win)
 
     def _gather(self, n: int, t: Array | None) -> tuple[int, ...]:
         """The gathered window's offsets for ``n`` poses (timestamps ``t``)."""
-        owner = type(self).__name__
-        win = self.max_window
-        if win is None:  # gathered from the bandwidth and the data
-            if not is_concrete(self.bandwidth) or (t is not None and not is_concrete(t)):
-                raise ValueError(
-                    f"{owner}: inside a trace a bandwidth needs max_window= (the gathered "
-                    "window cannot follow traced values)"
-                )
-            win = windows.window_for_bandwidth(np.max(self.bandwidth), t, n, 3)
-        if win > n:
-            what = "window" if self.h is None else "maximum window"
-            raise ValueError(
-                f"{owner}: the {what} {win} is longer than the sequence (N = {n} poses)"
-            )
+        win = self.window.gather(n, t, type(self).__name__)
         return windows.offsets((win - 1) // 2, self.causal)
-
-    def window_weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
-        """Weights ``(W,)`` per offset: the soft window, or ones."""
-        if self.h is None:
-            return jnp.ones(len(offs), dtype)
-        k = jnp.abs(jnp.asarray(offs, dtype))
-        return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
 
     def dual_scale(self, dtype: Any) -> Array:
         return self.scale.astype(dtype)
@@ -267,23 +184,14 @@ class Windowed(Filter):
 
     def project(self) -> Windowed:
         """The filter with its leaves moved back into their domain (a gradient step may
-        leave it): blend within ``[0, 1]``, a learnable half-width within ``[1, (max_window
-        - 1) / 2]``, a bandwidth at least a thousandth of its gathered reach."""
-        changes: dict[str, Any] = {"blend": jnp.clip(self.blend, 0, 1)}
-        if self.h is not None:
-            changes["h"] = jnp.clip(self.h, 1, (self.max_window - 1) / 2)
-        if self.bandwidth is not None:
-            changes["bandwidth"] = jnp.maximum(self.bandwidth, 1e-6)
-        return self.replace(**changes)
+        leave it): blend within ``[0, 1]``, the window's own (:meth:`Window.project
+        <dqjax.filters.windowing.Window.project>`)."""
+        return self.replace(blend=jnp.clip(self.blend, 0, 1), window=self.window.project())
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        """The kernel half-width: ``bandwidth``, else ``h + 1`` samples (times the median
-        step with timestamps)."""
-        if self.bandwidth is not None:
-            return jnp.asarray(self.bandwidth, dtype)
-        h = (self.max_window - 1) / 2 if self.h is None else self.h
-        unit = 1.0 if t is None else median_step(t)
-        return jnp.asarray((h + 1) * unit, dtype)
+        """The kernel half-width (:meth:`Window.halfwidth
+        <dqjax.filters.windowing.Window.halfwidth>`)."""
+        return self.window.halfwidth(t, dtype)
 
     def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:
         """Time offsets over the half-width, and the mask with the time kernel: for the
@@ -331,7 +239,7 @@ class Windowed(Filter):
         argument of the compiled kernel, so both share one compilation."""
         n = Q.shape[-2]
         offs = self._gather(n, t)
-        weights = self.window_weights(offs, Q.dtype)
+        weights = self.window.weights(offs, Q.dtype)
         if centre != 1.0:
             factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
             weights = (np if is_concrete(weights) else jnp).asarray(weights) * factors

@@ -9,9 +9,15 @@ from typing import TYPE_CHECKING
 
 from .._lazy import attach
 
+STEPS = 100
+"""The optimisation steps of :func:`fit` and ``dqjax tune`` by default."""
+LEARNING_RATE = 0.02
+"""The adam learning rate of :func:`fit` and ``dqjax tune`` by default."""
+
 _NAMES = {
     "losses": ".losses",
     "loop": ".loop",
+    "masks": ".masks",
     "runs": ".runs",
     "start": ".start",
     "from_truth": ".start:from_truth",
@@ -19,17 +25,30 @@ _NAMES = {
     "fit": ".loop:fit",
     "run_loss": ".loop:run_loss",
     "make_loss": ".losses:make_loss",
+    "Loss": ".losses:Loss",
+    "RPE": ".losses:RPE",
+    "ATE": ".losses:ATE",
+    "Abs": ".losses:Abs",
+    "Huber": ".losses:Huber",
     "pose_loss": ".losses:pose_loss",
     "Run": ".runs:Run",
     "match": ".runs:match",
 }
 __getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
+    "STEPS",
+    "LEARNING_RATE",
     "FitResult",
+    "Loss",
+    "RPE",
+    "ATE",
+    "Abs",
+    "Huber",
     "Run",
     "fit",
     "losses",
     "loop",
+    "masks",
     "make_loss",
     "match",
     "pose_loss",
@@ -40,8 +59,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from . import loop, losses, runs, start
+    from . import loop, losses, masks, runs, start
     from .loop import FitResult, fit, run_loss
-    from .losses import make_loss, pose_loss
+    from .losses import ATE, RPE, Abs, Huber, Loss, make_loss, pose_loss
     from .runs import Run, match
     from .start import from_truth

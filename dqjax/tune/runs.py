@@ -7,7 +7,7 @@ without a partner are smoothed with the rest but do not enter the loss.
 
 A :class:`Run` is one batch the loss sees: the estimates ``Q`` ``(B, N, 8)`` (all of them
 smoothed), their timestamps, the indices ``idx`` ``(M,)`` of the matched samples and the
-ground truth ``truth`` ``(B, M, 8)`` at them, and for relative errors the index pairs of every
+ground truth ``ref`` ``(B, M, 8)`` at them, and for relative errors the index pairs of every
 delta (in frames of the matched samples, or in seconds).
 """
 
@@ -31,7 +31,7 @@ class Run(NamedTuple):
     Q: np.ndarray
     t: np.ndarray | None
     idx: np.ndarray
-    truth: np.ndarray
+    ref: np.ndarray
     pairs: dict[str, tuple[np.ndarray, np.ndarray]]
 
 
@@ -53,22 +53,20 @@ def _trajectory(x: Any, what: str, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def runs_from(
-    estimates: Sequence[Any],
-    truths: Sequence[Any],
+    est: Sequence[Any],
+    ref: Sequence[Any],
     tol: float = MATCH_TOL,
     frames: Sequence[int] = (1,),
     seconds: Sequence[float] = (),
 ) -> list[Run]:
     """One :class:`Run` per estimate/ground-truth pair (matched by position in the two
     lists), matched by time (:func:`match`)."""
-    if len(estimates) != len(truths):
-        raise ValueError(
-            f"fit: {len(estimates)} estimates but {len(truths)} ground truths (one each)"
-        )
-    if not estimates:
+    if len(est) != len(ref):
+        raise ValueError(f"fit: {len(est)} estimates but {len(ref)} ground truths (one each)")
+    if not est:
         raise ValueError("fit: no training trajectories")
     runs = []
-    for k, (e, g) in enumerate(zip(estimates, truths, strict=True)):
+    for k, (e, g) in enumerate(zip(est, ref, strict=True)):
         te, Qe = _trajectory(e, "estimate", k)
         tg, Qg = _trajectory(g, "ground truth", k)
         ie, ig = match(te, tg, tol)

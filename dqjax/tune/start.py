@@ -13,13 +13,12 @@ leaves alone stays alone, and one it smooths too little starts far from the opti
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..filters import Loess
+from ..filters import Loess, Seconds
 from ..smoothing import smooth
 from ..tools import metrics
 from .runs import MATCH_TOL
@@ -50,11 +49,11 @@ class BlockStart(NamedTuple):
         )
 
 
-def _score(est: Sequence[Any], truth: Sequence[Any], raw: list, filt: Loess, cols, tol: float):
+def _score(est: Sequence[Any], ref: Sequence[Any], raw: list, filt: Loess, cols, tol: float):
     """The mean over the runs of the figures ``cols`` (indices into
     :class:`~dqjax.tools.metrics.Figures`) as ratios to the raw estimate's."""
     ratios = []
-    for e, g, r in zip(est, truth, raw, strict=True):
+    for e, g, r in zip(est, ref, raw, strict=True):
         out = np.asarray(smooth(e.Q, filt, timestamps=e.t))
         f = metrics.evaluate(e.t, out, g.t, g.Q, tol)
         ratios += [f[c] / r[c] for c in cols if np.isfinite(f[c]) and r[c] > 0]
@@ -62,8 +61,8 @@ def _score(est: Sequence[Any], truth: Sequence[Any], raw: list, filt: Loess, col
 
 
 def best_of_grid(
-    estimates: Sequence[Any],
-    truths: Sequence[Any],
+    est: Sequence[Any],
+    ref: Sequence[Any],
     block: int,
     cols: Sequence[int],
     *,
@@ -75,52 +74,50 @@ def best_of_grid(
     1: translation; the other left as it is) on the runs, by the mean ratio of the figures
     ``cols`` (:class:`~dqjax.tools.metrics.Figures` indices) to the raw estimates'; the
     block left alone (score 1) where no candidate beats the raw estimate."""
-    step = float(np.median(np.concatenate([np.diff(np.asarray(e.t)) for e in estimates])))
-    raw = [
-        metrics.evaluate(e.t, e.Q, g.t, g.Q, tol) for e, g in zip(estimates, truths, strict=True)
-    ]
-    grid = 2 * math.ceil(max(halfwidths) + 1) + 1  # one kernel for every half-width
+    step = float(np.median(np.concatenate([np.diff(np.asarray(e.t)) for e in est])))
+    raw = [metrics.evaluate(e.t, e.Q, g.t, g.Q, tol) for e, g in zip(est, ref, strict=True)]
+    widest = max(halfwidths)  # one gathered window (one kernel) for every half-width
     blend = (1.0, 0.0) if block == 0 else (0.0, 1.0)
     best = BlockStart(False, 2, float(halfwidths[0]), halfwidths[0] * step, 1.0)
     for degree in degrees:
         for h in halfwidths:
-            f = Loess(3, degree=degree, space="split", bandwidth=h * step, blend=blend,
-                      max_window=grid)  # fmt: skip
-            s = _score(estimates, truths, raw, f, cols, tol)
+            window = Seconds.reaching(h * step, 1.0, margin=1, widest=widest)
+            f = Loess(window, degree=degree, space="split", blend=blend)
+            s = _score(est, ref, raw, f, cols, tol)
             if s < best.score:
                 best = BlockStart(True, degree, float(h), h * step, s)
     return best
 
 
 def from_truth(
-    estimates: Sequence[Any],
-    truths: Sequence[Any],
+    est: Sequence[Any],
+    ref: Sequence[Any],
     *,
     halfwidths: Sequence[float] = HALFWIDTHS,
     degrees: Sequence[int] = (1, 2),
     tol: float = MATCH_TOL,
 ) -> tuple[Loess, tuple[BlockStart, BlockStart]]:
     """The starting :class:`~dqjax.filters.Loess` for :func:`dqjax.tune.fit` on the runs
-    ``estimates`` and ``truths`` (each with ``t`` seconds and ``Q`` ``(N, 8)``, as
+    ``est`` and ``ref`` (each with ``t`` seconds and ``Q`` ``(N, 8)``, as
     :func:`dqjax.io.read` gives), and each block's :class:`BlockStart` (module doc). Its
     window gathers 1.5 times the widest chosen half-width, so that tuning can widen it."""
-    if not estimates or len(estimates) != len(truths):
+    if not est or len(est) != len(ref):
         raise ValueError("tune.start.from_truth: give one ground truth per estimate")
-    for e in estimates:
+    for e in est:
         if e.t is None:
             raise ValueError("tune.start.from_truth: the estimates need timestamps")
     kw = dict(halfwidths=halfwidths, degrees=degrees, tol=tol)
     # the "rpe" loss's terms of each block: one frame and one second (Figures' indices)
-    rot = best_of_grid(estimates, truths, 0, (2, 4), **kw)
-    tr = best_of_grid(estimates, truths, 1, (1, 3), **kw)
-    smoothed = [b.halfwidth for b in (rot, tr) if b.smoothed]
-    half = int(min(max(4, math.ceil(1.5 * max(smoothed, default=4) + 1)), 36))
+    rot = best_of_grid(est, ref, 0, (2, 4), **kw)
+    tr = best_of_grid(est, ref, 1, (1, 3), **kw)
+    # the window gathers 1.5 times the widest smoothed half-width and a pose (in samples)
+    widest = max([b.halfwidth for b in (rot, tr) if b.smoothed], default=4)
+    window = Seconds.reaching((rot.bandwidth, tr.bandwidth), 1.0, 1.5, (4, 36), margin=1,
+                              widest=widest)  # fmt: skip
     start = Loess(
-        3,
+        window,
         degree=(rot.degree, tr.degree),
         space="split",
-        bandwidth=(rot.bandwidth, tr.bandwidth),
         blend=(float(rot.smoothed), float(tr.smoothed)),
-        max_window=2 * half + 1,
     )
     return start, (rot, tr)
