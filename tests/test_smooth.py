@@ -71,7 +71,7 @@ class TestBadInput:
             filters.Loess(bandwidth=-1.0)
         with pytest.raises(ValueError, match="iters"):
             filters.IRLS(iters=-1)
-        with pytest.raises(ValueError, match="max_window 5 is below window 7"):
+        with pytest.raises(ValueError, match="IRLS: max_window 5 is below the window 7"):
             filters.IRLS(7, max_window=5)
         with pytest.raises(ValueError, match="noise must be positive"):
             filters.Kalman((0.5, 2.0, 0.0, 1.0))

@@ -275,11 +275,7 @@ def window_of(
         if bandwidth is not None:
             return Seconds(bandwidth, max_window, dtype)
         if max_window is not None:
-            if isinstance(window, (tuple, list)):
-                return Fixed(window).learnable(max_window, 0.25 if tau is None else tau)
-            if max_window < window:
-                raise ValueError(f"max_window {max_window} is below window {window}")
-            return Soft(window, max_window, 0.25 if tau is None else tau, dtype)
+            return Fixed(window).learnable(max_window, 0.25 if tau is None else tau, dtype)
         return Fixed(window)
     except ValueError as e:
         msg = str(e).split(": ", 1)[-1] if str(e).split(": ", 1)[0] in _NAMES else str(e)
