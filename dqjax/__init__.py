@@ -43,6 +43,7 @@ _NAMES = {
     "samples": ".tools.samples",
     "synthetic": ".tools.synthetic",
     "smooth": ".smoothing:smooth",
+    "smooth_many": ".fleet:smooth_many",
 }
 __getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
@@ -60,6 +61,7 @@ __all__ = [
     "samples",
     "series",
     "smooth",
+    "smooth_many",
     "synthetic",
     "tools",
     "tune",
@@ -68,6 +70,7 @@ __all__ = [
 
 if TYPE_CHECKING:
     from . import engine, filters, fits, geometry, tools, tune
+    from .fleet import smooth_many
     from .geometry import components, dualquat, manifold, quat, series
     from .smoothing import smooth
     from .tools import io, metrics, plot, samples, synthetic

@@ -7,10 +7,10 @@ from typing import IO, Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float, Int
 
-from .checks import is_concrete
-from .engine import frame, sharded
+from .checks import float_array, is_concrete, last_axis
+from .engine import frame, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare
 from .filters import Auto, Filter, make
@@ -32,6 +32,7 @@ def smooth(
     sharding: Any = None,
     progress: str | tuple[str, IO[str] | None] | None = None,
     report: bool = False,
+    lengths: Int[ArrayLike, "*batch"] | None = None,
     method: str | None = None,
     **options: Any,
 ) -> Float[Array, "*batch N 8"] | tuple[Any, Any]:
@@ -68,6 +69,14 @@ def smooth(
       progress: a progress bar over a long concrete call's blocks of windows (tqdm, in
         poses; on stderr, shown where it is a terminal): its description, or
         ``(description, file)`` to write it to ``file``. ``None`` (default): no bar.
+      lengths: ``(...)`` the valid length of each trajectory of a padded batch ``Q``
+        ``(..., N, 8)`` (and ``timestamps`` ``(..., N)``): trajectory ``b`` is its first
+        ``lengths[b]`` poses, the rest padding of any value (NaN too), which comes out as
+        it went in. Each trajectory is smoothed as if alone (the default chooses for each
+        from its own poses), under ``jit``/``vmap``/``grad`` and sharded too
+        (:mod:`dqjax.engine.ragged`). A window in samples takes its time unit from the
+        batch's median step, as for any batch. For a list of trajectories,
+        :func:`dqjax.smooth_many` pads them for you.
       report: return ``(poses, report)``, the filter's account of what it did (the
         default's :class:`~dqjax.filters.Choice`, one for ``(N, 8)`` and a list for a
         batch; ``None`` for a filter that has nothing to report).
@@ -99,7 +108,29 @@ def smooth(
     filt = _filter(filt, method, options)
     if report and at is not None:
         raise ValueError("smooth: report= goes with the poses at the samples, not with at=")
-    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report)
+    Q0 = Q
+    if lengths is not None:
+        if at is not None:
+            raise ValueError("smooth: lengths= goes with the poses at the samples, not with at=")
+        Q0 = Q if isinstance(Q, np.ndarray) else float_array(Q, 8, "Q", "smooth")
+        last_axis(Q0, 8, "Q", "smooth")
+        if Q0.ndim < 2:
+            raise ValueError(f"smooth: Q must have shape (..., N, 8), got {Q0.shape}")
+        lengths = ragged.check_lengths(lengths, Q0.shape[:-2], Q0.shape[-2], "smooth")
+        Q, timestamps = ragged.fill(Q0, timestamps, lengths)
+    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report,
+            lengths)  # fmt: skip
+    out = _in_frame(Q, args, report, twist)
+    if lengths is None:
+        return out
+    if report:
+        return ragged.restore(out[0], Q0, lengths), out[1]
+    return ragged.restore(out, Q0, lengths)
+
+
+def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
+    """:func:`_smooth` of float64 poses near them (moved back in float64), else as given."""
+    filt, timestamps, at = args[:3]
     known = filt.is_concrete() and all(x is None or is_concrete(x) for x in (timestamps, at))
     if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
@@ -143,6 +174,7 @@ def _smooth(
     sharding: Any,
     progress: tuple[str, IO[str] | None] | None,
     report: bool,
+    lengths: Any,
 ) -> Any:
     """:func:`smooth` on poses in the frame they are smoothed in."""
     if sharding is not None and is_concrete(Q):
@@ -152,7 +184,7 @@ def _smooth(
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
-        call = Call(concrete, sharding, progress)
+        call = Call(concrete, sharding, progress, lengths)
         return filt.apply_reported(Q, t, call) if report else filt.apply(Q, t, call)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")

@@ -70,6 +70,21 @@ def main() -> int:
         print(f"explicit axes {name}: {err:.1e}, {out.sharding.spec}")
         if err > 2e-5 or not out.sharding.is_equivalent_to(Qs.sharding, Q.ndim):
             return 4
+    # a padded batch of trajectories of different lengths (lengths=), sharded over the batch
+    # and over both axes: as on one device, and the padding (NaN) as it went in
+    lens = np.array([256, 200, 131, 250, 90, 256, 177, 60])
+    Qp, tp = Q64.astype(np.float32), t.copy()
+    for b, n in enumerate(lens):
+        Qp[b, n:], tp[b, n:] = np.nan, np.nan
+    for filt in (filters.Loess(9), filters.PCA(7), filters.Kalman(rts=True)):
+        ref = np.asarray(dqjax.smooth(Qp, filt, timestamps=tp, lengths=lens))
+        for mesh, spec in (batch, both):
+            Qs = jax.device_put(Qp, NamedSharding(mesh, spec))
+            out = np.asarray(dqjax.smooth(Qs, filt, timestamps=tp, lengths=lens))
+            err = float(np.nanmax(np.abs(out - ref)))
+            print(f"lengths= {type(filt).__name__} {spec}: {err:.1e}")
+            if err > 2e-5 or not np.array_equal(np.isnan(out), np.isnan(Qp)):
+                return 5
     # a shard along time shorter than the window's reach is an error that says so
     Qs = jax.device_put(Q64[:1, :40], NamedSharding(line, P(None, "d")))
     try:

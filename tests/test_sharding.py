@@ -49,6 +49,7 @@ def test_sharded_over_batch_time_and_both_equals_one_device():
     run = _eight_devices("tests.sharded_run")
     assert run.stdout.count("timed=") == 14 and "short shards" in run.stdout, run.stdout
     assert run.stdout.count("explicit axes") == 3, run.stdout
+    assert run.stdout.count("lengths=") == 6, run.stdout
 
 
 def test_a_sharding_that_cannot_be_used_is_an_error():

@@ -7,11 +7,12 @@ tangent space at its centre, hands it to a filter's local fit, and maps the resu
 - :mod:`~dqjax.engine.lift`: the dual / split tangent-space lift of a block of windows;
 - :mod:`~dqjax.engine.stream`: blocks of windows with their halo, streamed through one
   compiled kernel for concrete input, through ``lax.map`` inside a trace;
+- :mod:`~dqjax.engine.ragged`: padded batches of trajectories of different lengths;
 - :mod:`~dqjax.engine.sharded`: an input sharded over devices, smoothed where it lies
   (``shard_map``, halos by ``ppermute``);
 - :mod:`~dqjax.engine.compiled`: how those kernels are compiled (a filter's XLA options).
 """
 
-from . import call, compiled, data, lift, sharded, stream, windows
+from . import call, compiled, data, lift, ragged, sharded, stream, windows
 
-__all__ = ["call", "compiled", "data", "lift", "sharded", "stream", "windows"]
+__all__ = ["call", "compiled", "data", "lift", "ragged", "sharded", "stream", "windows"]

@@ -14,8 +14,11 @@ class Call(NamedTuple):
     compiled once and the windows streamed); ``sharding``: where a traced ``Q`` lies (a
     ``NamedSharding``, or a ``PartitionSpec`` over the mesh of ``jax.set_mesh``; ``None``:
     from its type, or unknown); ``progress``: ``(description, file)`` of a progress bar over
-    the streamed blocks (``file`` ``None``: stderr, where it is a terminal), or ``None``."""
+    the streamed blocks (``file`` ``None``: stderr, where it is a terminal), or ``None``;
+    ``lengths``: the valid length of each trajectory of a padded batch, its padding filled
+    (:mod:`dqjax.engine.ragged`), or ``None``."""
 
     concrete: bool = True
     sharding: Any = None
     progress: tuple[str, IO[str] | None] | None = None
+    lengths: Any = None

@@ -66,10 +66,12 @@ def smooth_block(
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
     or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``bw`` the kernel
     half-width (seconds, or samples without timestamps; ``None``: no time kernel; ``(2,)``:
-    one per block). The filter fits the rotation block ``Xr`` and the translation block
-    ``Xt`` (``(W, 3, n)`` each: in ``space="dual"`` the two halves of the dual tangent
-    coordinates) and returns the fitted tangent points ``(3, n)`` of each; both are scaled
-    by the filter's blend (0: the input, 1: the fit) before they go back.
+    one per block; ``(n,)`` or ``(2, n)``: one per centre,
+    :func:`~dqjax.engine.windows.per_centre`). The filter fits the rotation block ``Xr`` and
+    the translation block ``Xt`` (``(W, 3, n)`` each: in ``space="dual"``
+    the two halves of the dual tangent coordinates) and returns the fitted tangent points
+    ``(3, n)`` of each; both are scaled by the filter's blend (0: the input, 1: the fit)
+    before they go back.
 
     ``m`` may also be ``(W, B, L)``, a mask per window; ``t_centre`` ``(B, L)``: the times
     the fits are evaluated at (the centres' own by default), the coordinates staying at the

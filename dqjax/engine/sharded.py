@@ -203,8 +203,10 @@ def _shard(
     time_axis: str | None,
     devices: int,
     opts: Opts,
+    lengths: Array | None = None,
 ) -> Array:
-    """One device's shard ``(..., n_loc, 8)``: its halos, its blocks, its centres."""
+    """One device's shard ``(..., n_loc, 8)``: its halos, its blocks, its centres
+    (``lengths``: the shard's trajectories' valid lengths, :mod:`dqjax.engine.ragged`)."""
     shape = Q.shape
     n_loc = shape[-2]
     lo, hi = windows.reach(opts.offs)
@@ -241,7 +243,8 @@ def _shard(
 
     P = pad(Qf)
     Pt = None if tf is None else pad(tf)
-    out = stream.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start)
+    bw, rows = stream.per_sequence(bw, lengths, b, nb * gb, n, jnp)  # the shard's, padded
+    out = stream.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start, rows)
     return out[:b, :n_loc].reshape(shape)
 
 
@@ -255,20 +258,25 @@ def _program(
     mesh: Any,
     spec: PartitionSpec,
     opts: Opts,
+    lengths: Array | None = None,
 ) -> Array:
     n = Q.shape[-2]
     time_axis = spec[-2]
     devices = _axis_size(mesh, time_axis)
     tspec = PartitionSpec(*spec[:-1])
 
-    def body(q: Array, tq: Array | None, f: LocalFit, w: Array, h: Array | None) -> Array:
-        return _shard(q, tq, f, w, h, n, time_axis, devices, opts)
+    def body(q: Array, tq: Array | None, f: LocalFit, w: Array, h: Array | None,
+             ln: Array | None) -> Array:  # fmt: skip
+        return _shard(q, tq, f, w, h, n, time_axis, devices, opts, ln)
 
     rep = PartitionSpec()
-    in_specs = (spec, None if t is None else tspec, rep, rep, rep)
+    lspec = None if lengths is None else PartitionSpec(*spec[:-2])
+    per_row = bw is not None and jnp.ndim(bw) >= 2  # one per sequence: placed as they are
+    bspec = PartitionSpec(*spec[:-2], None) if per_row else rep
+    in_specs = (spec, None if t is None else tspec, rep, rep, bspec, lspec)
     # check_vma off: the fits start loops from window masks, which do not vary by device
     return jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=spec, check_vma=False)(
-        Q, t, filt, weights, bw
+        Q, t, filt, weights, bw, lengths
     )
 
 
@@ -281,27 +289,36 @@ def run(
     opts: Opts,
     placed: tuple[Any, PartitionSpec],
     traced: bool = False,
+    lengths: Array | None = None,
 ) -> Float[Array, "*batch N 8"]:
     """:func:`dqjax.engine.stream.run` of a ``Q`` that lies as ``placed`` (its mesh and
     partition spec, :func:`placement`) says (module doc), on its devices; returns an array
     with that sharding. Timestamps are placed with the same sharding (less the pose axis).
     ``traced``: inside the caller's trace (the program is traced in place, not compiled
-    apart)."""
+    apart). ``lengths``: the valid length of each trajectory of a padded batch
+    (:mod:`dqjax.engine.ragged`), placed as the batch axes are."""
     mesh, spec = placed
     check(Q, spec, mesh, windows.reach(opts.offs))
+    rows = NamedSharding(mesh, PartitionSpec(*spec[:-2]))  # per sequence: as the batch axes
+    place = jax.device_put if not traced else jax.reshard if _explicit(mesh) else None
+    if place is not None and bw is not None and jnp.ndim(bw) >= 2:
+        bw = place(bw, NamedSharding(mesh, PartitionSpec(*spec[:-2], None)))
+    if place is not None and lengths is not None:
+        lengths = place(jnp.asarray(lengths, jnp.int32), rows)
     if traced:
         if t is not None:
             t = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
             if _explicit(mesh):  # placed as Q's type is
                 t = jax.reshard(t, NamedSharding(mesh, PartitionSpec(*spec[:-1])))
-        return _program(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts)
+        return _program(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts,
+                        lengths=lengths)  # fmt: skip
     if t is not None:
         t = jax.device_put(
             jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]),
             NamedSharding(mesh, PartitionSpec(*spec[:-1])),
         )
     kernel = compiled.jit(_program, filt.compiler_options, ("mesh", "spec", "opts"))
-    return kernel(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts)
+    return kernel(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts, lengths=lengths)
 
 
 def any_bad(Q: Array, tol: float | None) -> bool:

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import compiled, windows
+from . import compiled, ragged, windows
 from .lift import LocalFit, Opts, smooth_block
 
 __all__ = ["CHUNK", "bucket", "layout", "map_blocks", "run"]
@@ -35,15 +35,31 @@ def _block(
     weights: Array,
     bw: Array | None,
     n: Any,
+    rows: Array | None,
     L: int,
     opts: Opts,
 ) -> Array:
     """One block of a streamed call: the padded poses ``blk`` ``(gb, L + lo + hi, 8)`` (and
-    timestamps) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses. ``a0`` and
-    ``n`` are traced and the block is sliced by the caller, so that one compiled kernel
-    serves every block, batch size and sequence length with the same block shape."""
-    m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L)
-    return smooth_block(blk, tblk, m, filt, bw, opts)
+    timestamps) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses (``rows``
+    ``(gb,)``: the valid length of each, :mod:`dqjax.engine.ragged`). ``a0`` and ``n`` are
+    traced and the block is sliced by the caller, so that one compiled kernel serves every
+    block, batch size and sequence length with the same block shape."""
+    m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L, rows)
+    return smooth_block(blk, tblk, m, filt, windows.per_centre(bw, L), opts)
+
+
+def per_sequence(bw: Any, lengths: Any, b: int, rows: int, n: int, xp: Any) -> tuple[Any, Any]:
+    """The kernel half-width of each of ``b`` sequences ``(rows, k)`` where it is one per
+    sequence (else as it is) and their valid lengths ``(rows,)`` (or ``None``), the batch
+    padded to ``rows``: a padded row is a whole sequence of ``n`` poses with the last
+    one's half-width."""
+    if bw is not None and jnp.ndim(bw) >= 2:
+        bw = jnp.reshape(jnp.asarray(bw), (b, -1))
+        bw = jnp.concatenate([bw, jnp.repeat(bw[-1:], rows - b, axis=0)])
+    if lengths is not None:
+        r = xp.asarray(ragged.row_lengths(lengths, b), np.int32)
+        lengths = xp.concatenate([r, xp.full(rows - b, n, np.int32)])
+    return bw, lengths
 
 
 def bucket(n: int) -> int:
@@ -78,6 +94,7 @@ def map_blocks(
     gb: int,
     opts: Opts,
     start: Any = 0,
+    rows: Array | None = None,
 ) -> Array:
     """Inside a trace: the blocks of the padded ``P`` ``(nb * gb, na * L + lo + hi, 8)``
     (and timestamps ``Pt``), each with its halo, gathered into one stacked array and smoothed
@@ -87,7 +104,8 @@ def map_blocks(
     inputs and recomputes one block's forward pass at a time, so its memory grows with the
     sequence as the forward pass's does. ``args`` are ``(filt, weights, bw)``; ``P``'s first
     centre is the sequence's pose ``start`` (a shard of a longer sequence of ``n`` poses,
-    :mod:`dqjax.engine.sharded`; both may be traced). Returns ``(nb * gb, na * L, 8)``."""
+    :mod:`dqjax.engine.sharded`; both may be traced); ``rows`` ``(nb * gb,)``: each
+    sequence's valid length (or ``None``). Returns ``(nb * gb, na * L, 8)``."""
     lo, hi = windows.reach(opts.offs)
     size = L + lo + hi
     nb, na = P.shape[0] // gb, (P.shape[1] - lo - hi) // L
@@ -100,12 +118,24 @@ def map_blocks(
     a0 = start + jnp.asarray(np.tile(L * np.arange(na), nb), jnp.int32)
     length = jnp.asarray(n, jnp.int32)
 
+    filt, weights, bw = args
+    per_row = bw is not None and jnp.ndim(bw) == 2  # (nb * gb, k): per sequence
+
     @functools.partial(jax.checkpoint, prevent_cse=False)
     def one(x: tuple) -> Array:
-        blk, tblk, a = x
-        return _block(blk, tblk, a, *args, length, L=L, opts=opts)
+        blk, tblk, a, r, h = x
+        return _block(blk, tblk, a, filt, weights, h if per_row else bw, length, r, L=L,
+                      opts=opts)  # fmt: skip
 
-    xs = (blocks(P), None if Pt is None else blocks(Pt), a0)
+    r = None
+    if rows is not None:  # (nb * gb,) -> (nb * na, gb), the rows of each block
+        r = jnp.repeat(jnp.asarray(rows, jnp.int32).reshape(nb, 1, gb), na, axis=1)
+        r = r.reshape(nb * na, gb)
+    h = None
+    if per_row:  # (nb * gb, k) -> (nb * na, gb, k)
+        h = jnp.repeat(jnp.asarray(bw).reshape(nb, 1, gb, -1), na, axis=1)
+        h = h.reshape(nb * na, gb, -1)
+    xs = (blocks(P), None if Pt is None else blocks(Pt), a0, r, h)
     out = jax.lax.map(one, xs)  # (nb * na, gb, L, 8)
     out = jnp.swapaxes(out.reshape(nb, na, gb, L, 8), 1, 2)
     return out.reshape(nb * gb, na * L, 8)
@@ -120,12 +150,15 @@ def run(
     opts: Opts,
     stream: bool,
     progress: tuple[str, IO[str] | None] | None = None,
+    lengths: Any = None,
 ) -> Float[Array, "*batch N 8"]:
     """Smooth every window of ``Q`` with the filter ``filt``; ``weights`` ``(W,)`` are the
     window's weights per offset of ``opts.offs``, ``bw`` the kernel half-width. A streamed
     call of more than one block with ``progress`` ``(description, file)`` shows a progress
     bar (tqdm, in poses) as its blocks complete, each block then waited for before the next
-    is dispatched; on ``file``, else on stderr where it is a terminal."""
+    is dispatched; on ``file``, else on stderr where it is a terminal. ``lengths``
+    ``batch``: the valid length of each sequence of a padded batch whose padding is filled
+    (:mod:`dqjax.engine.ragged`), or ``None``."""
     shape = Q.shape
     n = shape[-2]
     lo, hi = windows.reach(opts.offs)
@@ -140,20 +173,19 @@ def run(
     b = Qf.shape[0]
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
-    if not stream and nb * na == 1:  # inside a trace, one block: in one piece
-        m = windows.mask(n, opts.offs, weights, Q.dtype)
-        Pt = None if tf is None else windows.pad(tf, lo, hi)
-        return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, bw, opts).reshape(shape)
+    if not stream and (nb * na == 1 or b * n <= CHUNK):  # inside a trace, one block's worth:
+        # in one piece (the blocks' rounding would pad 5 sequences of 1,357 poses to 12,288)
+        return _one_piece(Qf, tf, filt, weights, bw, opts, lengths).reshape(shape)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
+    bw, rows = per_sequence(bw, lengths, b, nb * gb, n, xp)
     args = (filt, weights, bw)
     if not stream:
-        out = map_blocks(P, Pt, args, n, L, gb, opts)
+        out = map_blocks(P, Pt, args, n, L, gb, opts, rows=rows)
         return out[:b, :n].reshape(shape)
     kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
-    length = np.int32(n)
-    size = L + lo + hi
+    length, lens, size = np.int32(n), rows, L + lo + hi
 
     def block(i: int, j: int) -> Array:
         rows, cols = slice(i * gb, (i + 1) * gb), slice(j * L, j * L + size)
@@ -164,7 +196,10 @@ def run(
             # offsets from a long sequence's start would round (1e-3 s at 10,000 s)
             tblk = Pt[rows, cols]
             tblk = (tblk - tblk[:, lo : lo + 1]).astype(P.dtype)
-        return kernel(P[rows, cols], tblk, np.int32(j * L), *args, length, L=L, opts=opts)
+        r = None if lens is None else lens[rows]
+        h = bw[rows] if bw is not None and jnp.ndim(bw) == 2 else bw
+        return kernel(P[rows, cols], tblk, np.int32(j * L), filt, weights, h, length, r, L=L,
+                      opts=opts)  # fmt: skip
 
     pb = _bar(b * n, progress) if nb * na > 1 else None
 
@@ -204,6 +239,18 @@ def run(
         if pb is not None:
             pb.close()
     return jnp.asarray(res.reshape(shape))
+
+
+def _one_piece(
+    Qf: Array, tf: Array | None, filt: LocalFit, weights: Array, bw: Any, opts: Opts, lengths: Any
+) -> Array:
+    """:func:`run` of the sequences ``Qf`` ``(b, n, 8)`` inside a trace, in one piece."""
+    b, n = Qf.shape[:2]
+    lo, hi = windows.reach(opts.offs)
+    bw, rows = per_sequence(bw, lengths, b, b, n, jnp)
+    m = windows.mask(n, opts.offs, weights, Qf.dtype, rows=rows)
+    Pt = None if tf is None else windows.pad(tf, lo, hi)
+    return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, windows.per_centre(bw, n), opts)
 
 
 def _bar(total: int, bar: tuple[str, IO[str] | None] | None) -> Any:

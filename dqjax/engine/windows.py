@@ -22,6 +22,7 @@ __all__ = [
     "offsets",
     "reach",
     "mask",
+    "per_centre",
     "pad",
     "neighbours",
     "rows",
@@ -43,22 +44,43 @@ def reach(offs: tuple[int, ...]) -> tuple[int, int]:
 
 
 def mask(
-    n: int,
+    n: Any,
     offs: tuple[int, ...],
     weights: Float[Array, " W"],
     dtype: Any,
     start: Any = 0,
     length: int | None = None,
-) -> Float[Array, "W length"]:
+    rows: Any = None,
+) -> Float[Array, "W length"] | Float[Array, "W B length"]:
     """Neighbour weights ``(W, length)`` for the centres ``start .. start + length`` of a
     sequence of ``n`` poses: 1 where the neighbour exists, times the window's ``weights``
     per offset. ``start`` may be traced; centres at or past ``n`` (padding of a last block)
-    get no neighbours."""
+    get no neighbours.
+
+    ``rows`` ``(B,)``: the valid length of each sequence of a padded batch
+    (:mod:`dqjax.engine.ragged`), then ``(W, B, length)``: a valid centre's neighbours are
+    those before its sequence's length, a padded centre's those of the whole ``n``."""
     length = n if length is None else length
-    idx = start + jnp.arange(length)[None, :] + jnp.asarray(offs)[:, None]
-    centre_ok = (start + jnp.arange(length)) < n
+    centre = start + jnp.arange(length)
+    idx = centre[None, :] + jnp.asarray(offs)[:, None]
+    centre_ok = centre < n
+    if rows is not None:
+        r = jnp.asarray(rows)[:, None]
+        lim = jnp.where(centre[None, :] < r, r, n)  # (B, length)
+        m = (idx[:, None, :] >= 0) & (idx[:, None, :] < lim[None]) & centre_ok[None, None, :]
+        return m.astype(dtype) * weights.astype(dtype)[:, None, None]
     m = ((idx >= 0) & (idx < n) & centre_ok[None, :]).astype(dtype)
     return m * weights.astype(dtype)[:, None]
+
+
+def per_centre(bw: Any, L: int) -> Any:
+    """A kernel half-width per sequence ``(B, k)`` as one per centre of ``B`` sequences of
+    ``L`` centres: ``(B * L,)`` (``k = 1``) or ``(k, B * L)``; any other as it is (``None``,
+    one for all, ``()``, or per block, ``(2,)``)."""
+    if bw is None or jnp.ndim(bw) != 2:
+        return bw
+    cols = jnp.repeat(jnp.asarray(bw), L, axis=0).T  # (k, B * L), as the centres are flat
+    return cols[0] if cols.shape[0] == 1 else cols
 
 
 def pad(x: Array, lo: int, hi: int, extra_b: int = 0, extra_n: int = 0) -> Array:

@@ -138,7 +138,7 @@ def _increments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _assemble(rot: Array, trans: Array) -> Array:
     """Poses ``(N, 8)`` with the rotation of ``rot`` and the translation of ``trans``."""
-    return dualquat.from_rt(rot[:, :4], dualquat.translation(trans))
+    return dualquat.from_rt(rot[..., :4], dualquat.translation(trans))
 
 
 class Auto(Filter):
@@ -235,12 +235,16 @@ class Auto(Filter):
         """The gathered window of every chosen fit: the widest candidate's."""
         return 2 * int(math.ceil(max(self.halfwidths))) + 1
 
-    def _choose_all(self, Q: Array, t: Array | None) -> list[Choice]:
+    def _choose_all(self, Q: Array, t: Array | None, lengths: Any = None) -> list[Choice]:
         n = Q.shape[-2]
-        if n < 7:
-            raise ValueError(f"Auto: N = {n} poses are too few to choose a filter (need 7)")
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
+        if lengths is not None:  # a padded batch: each trajectory's own poses
+            rows = [int(k) for k in np.asarray(lengths).reshape(-1)]
+            cut = lambda x, b, k: None if x is None else x[b : b + 1, :k]
+            return [self._choose_all(cut(Qf, b, k), cut(tf, b, k))[0] for b, k in enumerate(rows)]
+        if n < 7:
+            raise ValueError(f"Auto: N = {n} poses are too few to choose a filter (need 7)")
         idx = _sampled(n)
         incs = _increments(_host(Qf, idx))
         eps = float(jnp.finfo(Q.dtype).eps)
@@ -289,6 +293,8 @@ class Auto(Filter):
         n = Q.shape[-2]
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else jnp.broadcast_to(t, Q.shape[:-1]).reshape(-1, n)
+        if call.lengths is not None:
+            return self._apply_padded(Qf, tf, cs, call).reshape(Q.shape)
         outs = []
         for b, c in enumerate(cs):
             if not (c.rotation.smoothed or c.translation.smoothed):
@@ -304,6 +310,30 @@ class Auto(Filter):
                 fit = compiled.jit(_assemble)(rot, fit if c.translation.smoothed else Qf[b])
             outs.append(fit)
         return jnp.stack(outs).reshape(Q.shape)
+
+    def _apply_padded(self, Qf: Array, tf: Array | None, cs: list[Choice], call: Call) -> Array:
+        """:meth:`_apply_all` of a padded batch ``(B, N, 8)`` (``call.lengths``): the
+        trajectories of one choice smoothed together, as one padded batch."""
+        rows = np.asarray(call.lengths).reshape(-1)
+        groups: dict[tuple, list[int]] = {}
+        for b, c in enumerate(cs):
+            f = c.filter
+            bw, blend = np.asarray(f.window.bandwidth), np.asarray(f.blend)
+            key = (bw.tobytes(), f.degree, blend.tobytes())
+            groups.setdefault(key, []).append(b)
+        out = jnp.asarray(Qf)
+        for idx in groups.values():
+            c = cs[idx[0]]
+            if c.unchanged:
+                continue
+            i = np.asarray(idx)
+            q = Qf[i]
+            fit = c.filter.run(q, None if tf is None else tf[i], call._replace(lengths=rows[i]))
+            if not (c.rotation.smoothed and c.translation.smoothed):  # exactly the input's
+                rot = fit if c.rotation.smoothed else q
+                fit = compiled.jit(_assemble)(rot, fit if c.translation.smoothed else q)
+            out = out.at[i].set(fit)
+        return out
 
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
         return self.apply_reported(Q, t, call)[0]
@@ -339,6 +369,6 @@ class Auto(Filter):
         mesh's axes typed auto (the slices and stacks of one trajectory at a time are then
         XLA's to partition, also when the caller's mesh has explicit axes)."""
         with sharded.auto_axes(Q) as Qa:
-            cs = self._choose_all(Qa, t)
+            cs = self._choose_all(Qa, t, (call or Call()).lengths)
             out = self._apply_all(Qa, t, cs, call or Call()) if smooth else None
         return (None if out is None else sharded.place_like(out, Q)), cs

@@ -15,7 +15,7 @@ from ..engine import sharded
 from ..engine.call import Call
 from ..fits import kalman
 from .base import Filter, check_choice, check_positive, leaf, log
-from .windowing import median_step
+from .windowing import unit_step
 
 __all__ = ["Kalman"]
 
@@ -75,11 +75,11 @@ class Kalman(Filter):
         dt = None
         if t is not None:  # the differences in the times' own precision, then Q's dtype
             xp = np if isinstance(t, np.ndarray) else jnp
-            dt = xp.diff(t, axis=-1) / median_step(t)
+            dt = xp.diff(t, axis=-1) / unit_step(t)  # each trajectory's own median step
             dt = jnp.asarray(xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1), Q.dtype)
         noise = self.noise
         Qw, dt, back = sharded.whole_in_time(Q, dt, call.sharding)
         if call.concrete and self.is_concrete() and (t is None or is_concrete(t)):
             # one compiled call: op-by-op dispatch around the scan costs about 2x
-            return back(_kalman_jit(Qw, noise, dt=dt, rts=self.rts))
-        return back(kalman.kalman_smooth(Qw, noise, dt=dt, rts=self.rts))
+            return back(_kalman_jit(Qw, noise, dt=dt, rts=self.rts, lengths=call.lengths))
+        return back(kalman.kalman_smooth(Qw, noise, dt=dt, rts=self.rts, lengths=call.lengths))

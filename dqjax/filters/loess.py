@@ -160,7 +160,8 @@ class Loess(Windowed):
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
-        return jnp.broadcast_to(super().kernel_halfwidth(t, dtype), (2,))
+        bw = super().kernel_halfwidth(t, dtype)
+        return jnp.broadcast_to(bw, bw.shape[:-1] + (2,) if bw.ndim >= 2 else (2,))
 
     def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:
         tau = tau / bw
@@ -216,8 +217,9 @@ def _at(
     """:meth:`Loess.at` for each trajectory of the batch (one compiled kernel per shape and
     setting, as the streamed smoothing has; inside a caller's trace it is inlined)."""
 
-    def one(q: Array, tt: Array, s: Array) -> Any:
-        f = lambda s: query.at(q, tt, s, filt, weights, bw, opts)
+    def one(q: Array, tt: Array, s: Array, h: Array) -> Any:
+        f = lambda s: query.at(q, tt, s, filt, weights, h, opts)
         return query.body_twist(f, s) if twist else f(s)
 
-    return jax.vmap(one)(Q, t, tq)
+    per_row = bw.ndim >= 2  # a window in samples: each trajectory's own time unit
+    return jax.vmap(one, in_axes=(0, 0, 0, 0 if per_row else None))(Q, t, tq, bw)

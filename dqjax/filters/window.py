@@ -239,6 +239,9 @@ class Windowed(Filter):
         argument of the compiled kernel, so both share one compilation."""
         n = Q.shape[-2]
         offs = self._gather(n, t)
+        lengths = call.lengths
+        if lengths is not None and is_concrete(lengths):  # the shortest trajectory's window
+            self.window.fits(int(np.min(lengths)), type(self).__name__)
         weights = self.window.weights(offs, Q.dtype)
         if centre != 1.0:
             factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
@@ -249,5 +252,5 @@ class Windowed(Filter):
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
         placed = sharded.placement(Q, call.sharding)
         if placed is not None:  # on the devices that hold Q (inside a trace too)
-            return sharded.run(Q, t, self, weights, bw, opts, placed, traced=not stream_it)
-        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress)
+            return sharded.run(Q, t, self, weights, bw, opts, placed, not stream_it, lengths)
+        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)

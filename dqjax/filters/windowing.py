@@ -13,10 +13,10 @@ diffrax's step-size controllers own the step):
   ``max_window`` poses where given: required when the timestamps are traced).
 
 A window in samples is over time where there are timestamps: a sample is the median step
-(:func:`median_step`). Every caller asks the window for what it needs: :meth:`Window.gather`
-(the poses gathered about each centre), :meth:`Window.weights` (per offset) and
-:meth:`Window.halfwidth` (the kernel's reach); :meth:`Seconds.reaching` is the one place that
-turns a reach in seconds into a gathered window.
+of each trajectory (:func:`unit_step`). Every caller asks the window for what it needs:
+:meth:`Window.gather` (the poses gathered about each centre), :meth:`Window.weights` (per
+offset) and :meth:`Window.halfwidth` (the kernel's reach); :meth:`Seconds.reaching` is the
+one place that turns a reach in seconds into a gathered window.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from ..checks import check_window, is_concrete
 from ..engine import windows
 from .base import Record, check_positive, leaf
 
-__all__ = ["Window", "Fixed", "Soft", "Seconds", "window_of", "median_step"]
+__all__ = ["Window", "Fixed", "Soft", "Seconds", "window_of", "median_step", "unit_step"]
 
 
 def median_step(t: Array) -> Array:
@@ -46,6 +46,24 @@ def median_step(t: Array) -> Array:
         return np.median(d).astype(t.dtype) if d.size else np.asarray(np.nan, t.dtype)
     d = jnp.diff(t, axis=-1)
     return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan))
+
+
+def unit_step(t: Array | None) -> Any:
+    """The time unit of a window in samples: ``1`` without timestamps, the median step
+    (:func:`median_step`) of one trajectory's timestamps ``(N,)``, and each trajectory's own
+    ``(..., 1)`` of a batch's ``(..., N)`` (a fleet's clocks need not agree)."""
+    if t is None:
+        return 1.0
+    if np.ndim(t) <= 1:
+        return median_step(t)
+    if isinstance(t, np.ndarray):
+        d = np.diff(t, axis=-1)
+        d = np.where(d > 0, d, np.nan)
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(np.where(np.isnan(d).all(-1, keepdims=True), 1.0, d), axis=-1)
+        return med[..., None].astype(t.dtype)
+    d = jnp.diff(t, axis=-1)
+    return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan), axis=-1)[..., None]
 
 
 def _largest_odd(n: int) -> int:
@@ -73,13 +91,18 @@ class Window(Record):
         ``t``); an error where the window is longer than the sequence."""
         raise NotImplementedError
 
+    def fits(self, n: int, owner: str) -> None:
+        """Raise where the window is longer than a trajectory of ``n`` poses (the shortest
+        of a padded batch); a window that follows the data fits any."""
+
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
         """Weights ``(W,)`` per offset of the gathered window (ones but for :class:`Soft`)."""
         return jnp.ones(len(offs), dtype)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width ``()`` or per block ``(2,)``: seconds with timestamps ``t``,
-        samples without."""
+        samples without; a window in samples of a batch's timestamps ``(..., N)``, one per
+        trajectory, ``(..., 1)`` or ``(..., 2)`` (:func:`unit_step`)."""
         raise NotImplementedError
 
     def project(self) -> Window:
@@ -91,10 +114,6 @@ class Window(Record):
     ) -> Window:
         """The window whose reach can be learned (:class:`Soft` from a fixed one)."""
         return self
-
-
-def _samples(size: int, t: Array | None) -> Any:
-    return (size // 2 + 1) * (1.0 if t is None else median_step(t))
 
 
 class Fixed(Window):
@@ -126,9 +145,12 @@ class Fixed(Window):
             )
         return self.size
 
+    def fits(self, n: int, owner: str) -> None:
+        self.gather(n, None, owner)
+
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        hw = [_samples(s, t) for s in self.sizes]
-        return jnp.asarray(hw[0] if len(hw) == 1 else hw, dtype)
+        hw = jnp.asarray([s // 2 + 1 for s in self.sizes], dtype) * jnp.asarray(unit_step(t), dtype)
+        return hw[0] if len(self.sizes) == 1 and hw.ndim == 1 else hw
 
     def learnable(
         self, max_window: int | None = None, tau: float = 0.25, dtype: Any = None
@@ -176,13 +198,15 @@ class Soft(Window):
             )
         return self.max_window
 
+    def fits(self, n: int, owner: str) -> None:
+        self.gather(n, None, owner)
+
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
         k = jnp.abs(jnp.asarray(offs, dtype))
         return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        unit = 1.0 if t is None else median_step(t)
-        return jnp.asarray((self.h + 1) * unit, dtype)
+        return jnp.asarray((self.h + 1) * jnp.asarray(unit_step(t), dtype), dtype)
 
     def project(self) -> Window:
         return self.replace(h=jnp.clip(self.h, 1, (self.max_window - 1) / 2))

@@ -19,7 +19,7 @@ in the noise parameters.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -74,16 +74,24 @@ def _smoother_gain(Pf: Array, F: Array, Pp: Array) -> Array:
     )
 
 
-def _gain(Pp: Array, r: Array) -> tuple[Array, Array]:
+def _gain(Pp: Array, r: Array, on: Array) -> tuple[Array, Array]:
+    """The Kalman gain and the updated covariance of a measurement (``on`` 1), or none and
+    the prediction's (``on`` 0: not measured)."""
     S = Pp[0, 0] + r
     K = Pp[:, 0] / S
     P = Pp - K[:, None] * Pp[0][None, :]
-    return K, P
+    return K * on, jnp.where(on > 0, P, Pp)
 
 
 def _filter_one(
-    Q: Float[Array, "N 8"], noise: KalmanNoise, dt: Float[Array, " N"], rts: bool
+    Q: Float[Array, "N 8"],
+    noise: KalmanNoise,
+    dt: Float[Array, " N"],
+    rts: bool,
+    seen: Float[Array, " N"],
 ) -> Float[Array, "N 8"]:
+    """One sequence; ``seen`` ``(N,)`` 1 where a pose is measured, 0 past a padded
+    trajectory's end (predicted only: the smoother then corrects nothing through it)."""
     dtype = Q.dtype
     r_meas, t_meas = dualquat.to_rt(Q)
     qr, rr, qt, rt = (jnp.asarray(x, dtype) for x in noise)
@@ -94,7 +102,7 @@ def _filter_one(
 
     def step(carry, inp):
         r, om, Pr, t, vt, Pt = carry
-        z_r, z_t, h = inp
+        z_r, z_t, h, on = inp
         # predict
         F, Ppr = _predict(Pr, qr, h)
         _, Ppt = _predict(Pt, qt, h)
@@ -103,8 +111,8 @@ def _filter_one(
         t_p = t + vt * h
         vt_p = vt
         # update
-        Kr, Pr_new = _gain(Ppr, rr)
-        Kt, Pt_new = _gain(Ppt, rt)
+        Kr, Pr_new = _gain(Ppr, rr, on)
+        Kt, Pt_new = _gain(Ppt, rt, on)
         y_r = quat.log(quat.mul(quat.conj(r_p), z_r))
         y_t = z_t - t_p
         r_new = quat.normalize(quat.mul(r_p, quat.exp(Kr[0] * y_r)))
@@ -115,7 +123,7 @@ def _filter_one(
         return (r_new, om_new, Pr_new, t_new, vt_new, Pt_new), out
 
     # the first measurement initialises the state; filter the rest
-    _, hist = jax.lax.scan(step, init, (r_meas[1:], t_meas[1:], dt[1:]), unroll=UNROLL)
+    _, hist = jax.lax.scan(step, init, (r_meas[1:], t_meas[1:], dt[1:], seen[1:]), unroll=UNROLL)
     rf = jnp.concatenate([r_meas[:1], hist[0]])
     omf = jnp.concatenate([zero3[None], hist[1]])
     Prf = jnp.concatenate([P0r[None], hist[2]])
@@ -170,11 +178,14 @@ def kalman_smooth(
     *,
     dt: Float[Array, "*batch N"] | None = None,
     rts: bool = False,
+    lengths: Any = None,
 ) -> Float[Array, "*batch N 8"]:
     """Constant-velocity Kalman filter (``rts=True``: RTS smoother) of unit poses.
 
     ``dt`` are the steps between samples (``dt[..., 0]`` is ignored); default 1 per sample.
-    Returns poses on the input's hemisphere (sign-aligned with the input).
+    Returns poses on the input's hemisphere (sign-aligned with the input). ``lengths``
+    ``batch``: the valid length of each trajectory of a padded batch (its padding filled,
+    :mod:`dqjax.engine.ragged`); the poses past it are predicted, not measured.
     """
     if dt is None:
         dt = jnp.ones(Q.shape[:-1], Q.dtype)
@@ -182,5 +193,10 @@ def kalman_smooth(
     lead = Q.shape[:-2]
     flatQ = Q.reshape(-1, *Q.shape[-2:])
     flatdt = dt.reshape(-1, Q.shape[-2])
-    out = jax.vmap(lambda q, h: _filter_one(q, noise, h, rts))(flatQ, flatdt)
+    n = Q.shape[-2]
+    if lengths is None:
+        seen = jnp.ones(flatdt.shape, Q.dtype)
+    else:
+        seen = (jnp.arange(n) < jnp.reshape(jnp.asarray(lengths), (-1, 1))).astype(Q.dtype)
+    out = jax.vmap(lambda q, h, s: _filter_one(q, noise, h, rts, s))(flatQ, flatdt, seen)
     return dualquat.align(out.reshape(*lead, *Q.shape[-2:]), Q)

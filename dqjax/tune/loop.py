@@ -13,8 +13,10 @@ of training data:
   (:mod:`dqjax.tune.runs`), the relative pose error ``"rpe"`` by default.
 
 The losses are in :mod:`dqjax.tune.losses`; ``"rpe"`` and ``"ate"`` are normalised by the raw
-estimate (the raw input scores 1). The loss is evaluated over all the training data at once,
-the step is jitted, and ``result.history[-1]`` is the loss of ``result.filter``.
+estimate (the raw input scores 1). The loss is evaluated over all the training data at once
+(trajectories of their own lengths as padded batches, one per length bucket:
+:func:`~dqjax.tune.runs.packs`), the step is jitted, and ``result.history[-1]`` is the loss
+of ``result.filter``.
 
 A filter's window is learned when it is learnable (``IRLS(Soft(19, max_window=31))``, or
 ``filt.learnable(31)``; for loess also ``Seconds(0.2, max_window=31)``, a bandwidth); a
@@ -40,7 +42,7 @@ from ..filters.base import check_filter
 from ..smoothing import smooth
 from . import LEARNING_RATE, STEPS, losses
 from .masks import frozen
-from .runs import MATCH_TOL, Run, pairs, runs_from
+from .runs import MATCH_TOL, Pack, Run, packs, pairs, runs_from
 
 __all__ = ["FitResult", "fit", "run_loss"]
 
@@ -82,7 +84,12 @@ def run_loss(
     if batch is not None:
         Q, ref = jnp.asarray(Q)[batch], jnp.asarray(ref)[batch]
         t = None if t is None else jnp.asarray(t)[batch]
-    est = smooth(Q, filt, timestamps=t)[..., run.idx, :]
+    return _scored(smooth(Q, filt, timestamps=t)[..., run.idx, :], ref, run, spec, raw)
+
+
+def _scored(est: Array, ref: Any, run: Run, spec: losses.Loss, raw: dict | None) -> Array:
+    """The loss ``spec`` of the smoothed estimate ``est`` at the matched samples of ``run``
+    against ``ref`` (:func:`run_loss`)."""
     w = spec.translation_weight
     if spec.kind in ("huber", "abs"):  # pose by pose: rotation + weighted translation
         return losses.pose_loss(est, ref, spec.kind, w, getattr(spec, "delta", 0.05))
@@ -90,6 +97,20 @@ def run_loss(
     if raw is not None:
         tm = {k: v / raw[k] for k, v in tm.items()}
     return losses.weighted(tm, w)
+
+
+def _packed_loss(
+    f: Filter, pk: list[Pack], runs: list[Run], spec: losses.Loss, raws: list
+) -> Array:
+    """The mean of the runs' losses, each length bucket ``pk`` smoothed in one padded call
+    and each run scored on its row (the same loss as :func:`run_loss` run by run)."""
+    vals = []
+    for p in pk:
+        S = smooth(jnp.asarray(p.Q), f, timestamps=p.t, lengths=p.lengths)
+        for k, i in enumerate(p.members):
+            r = runs[i]
+            vals.append(_scored(S[k : k + 1, r.idx], r.ref, r, spec, raws[i]))
+    return sum(vals) / len(vals)
 
 
 def _raw_terms(run: Run, kind: str, dtype: Any) -> dict[str, Any]:
@@ -185,6 +206,8 @@ def fit(
     optimizer = frozen(optimizer or optax.adam(LEARNING_RATE), filt, freeze)
     raws = [_raw_terms(r, kind, dtype) if kind in ("rpe", "ate") else None for r in runs]
     B = runs[0].Q.shape[0]
+    # trajectories of their own lengths: padded batches, one per length bucket (runs.packs)
+    pk = packs(runs) if len(runs) > 1 and not callable(loss) else None
     if batch_size is not None and key is None:
         key = jax.random.PRNGKey(0)
 
@@ -195,6 +218,8 @@ def fit(
             t = t if idx is None or t is None else jnp.asarray(t, dtype)[idx]
             idx = slice(None) if idx is None else idx
             return loss(smooth(jnp.asarray(r.Q)[idx], f, timestamps=t), jnp.asarray(r.ref)[idx])
+        if pk is not None:
+            return _packed_loss(f, pk, runs, spec, raws)
         vals = [run_loss(f, r, spec, raw=raw, batch=idx) for r, raw in zip(runs, raws, strict=True)]
         return sum(vals) / len(vals)
 

@@ -20,7 +20,8 @@ import numpy as np
 
 from ..geometry.align import MATCH_TOL, match, pairs
 
-__all__ = ["Run", "match", "pairs", "runs_from", "MATCH_TOL"]  # match, pairs: geometry.align
+__all__ = ["Run", "Pack", "packs", "match", "pairs", "runs_from", "MATCH_TOL"]
+# match, pairs: from geometry.align
 
 
 class Run(NamedTuple):
@@ -33,6 +34,37 @@ class Run(NamedTuple):
     idx: np.ndarray
     ref: np.ndarray
     pairs: dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+class Pack(NamedTuple):
+    """Single-trajectory :class:`Run` s of one length bucket as one padded batch, smoothed
+    in one call (``smooth(Q, timestamps=t, lengths=lengths)``): ``Q`` ``(B, N, 8)``, ``t``
+    ``(B, N)`` offsets from each trajectory's first sample (or ``None``), ``lengths``
+    ``(B,)`` and ``members``, the index of each row's run in the list."""
+
+    Q: np.ndarray
+    t: np.ndarray | None
+    lengths: np.ndarray
+    members: tuple[int, ...]
+
+
+def packs(runs: Sequence[Run]) -> list[Pack]:
+    """The runs (one trajectory each) in padded batches, one per length bucket
+    (:func:`dqjax.fleet.buckets`), each trajectory's padding its last pose."""
+    from ..fleet import buckets
+
+    out = []
+    for idx in buckets([r.Q.shape[-2] for r in runs]):
+        n = max(runs[i].Q.shape[-2] for i in idx)
+        lengths = np.asarray([runs[i].Q.shape[-2] for i in idx], np.int32)
+        Q = np.stack([np.pad(runs[i].Q[0], ((0, n - k), (0, 0)), mode="edge")
+                      for i, k in zip(idx, lengths, strict=True)])  # fmt: skip
+        t = None
+        if runs[idx[0]].t is not None:
+            t = np.stack([np.pad(runs[i].t[0] - runs[i].t[0, 0], (0, n - k), mode="edge")
+                          for i, k in zip(idx, lengths, strict=True)])  # fmt: skip
+        out.append(Pack(Q, t, lengths, tuple(idx)))
+    return out
 
 
 def _trajectory(x: Any, what: str, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,115 @@
+"""Padded batches of trajectories of different lengths (``smooth(..., lengths=)``).
+
+A batch ``Q`` ``(..., N, 8)`` with timestamps ``(..., N)`` holds trajectory ``b`` in its first
+``lengths[b]`` poses; the rest is padding, of any value (NaN too). Before any filter sees it,
+the padding is replaced (:func:`fill`): each padded pose by the trajectory's last valid pose,
+each padded time by the last valid time plus whole median steps of the valid part. The
+filters then see, past each trajectory's end, exactly what the window engine puts past the
+end of a sequence (copies of the end pose), and the neighbour mask (:func:`dqjax.engine.
+windows.mask` with the lengths) gives those poses no weight in a valid window, so each
+trajectory comes out as if smoothed alone; a padded centre's window is the filled sequence's
+(finite: a value and a gradient that are defined, though not used). :func:`restore` puts the
+padding back as it came in. The padding value never enters the computation: it is only ever
+selected away (``where``), never multiplied.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from ..checks import is_concrete
+
+__all__ = ["check_lengths", "valid", "fill", "restore", "row_lengths"]
+
+
+def check_lengths(lengths: ArrayLike, batch: tuple[int, ...], n: int, func: str) -> Array:
+    """``lengths`` as integers of the batch's shape ``batch`` (``Q.shape[:-2]``), checked
+    where concrete: whole numbers within ``[2, n]``."""
+    shape = np.shape(lengths)
+    if shape != batch:
+        raise ValueError(
+            f"{func}: lengths must have the batch shape {batch} (Q is (..., N, 8), one length "
+            f"per trajectory), got shape {shape}"
+        )
+    if not is_concrete(lengths):
+        x = jnp.asarray(lengths)
+        if not jnp.issubdtype(x.dtype, jnp.integer):
+            raise ValueError(f"{func}: lengths must be integers, got {x.dtype}")
+        return x.astype(jnp.int32)
+    x = np.asarray(lengths)
+    if x.dtype.kind == "f":
+        if not np.all(np.isfinite(x)) or np.any(x != np.round(x)):
+            raise ValueError(f"{func}: lengths must be whole numbers of poses, got {x!r}")
+    elif x.dtype.kind not in "iu":
+        raise ValueError(f"{func}: lengths must be integers, got {x.dtype}")
+    x = x.astype(np.int64)
+    for bad, what in ((x < 2, "below 2 poses"), (x > n, f"above N = {n}")):
+        if bad.any():
+            i = tuple(int(k) for k in np.argwhere(bad)[0])
+            raise ValueError(f"{func}: lengths{list(i)} = {int(x[i])} is {what}")
+    return x.astype(np.int32)
+
+
+def row_lengths(lengths: Any, rows: int) -> Any:
+    """The lengths ``(rows,)`` of the flattened batch (NumPy stays NumPy)."""
+    xp = np if isinstance(lengths, np.ndarray) else jnp
+    return xp.reshape(xp.asarray(lengths), (rows,))
+
+
+def valid(lengths: Any, n: int) -> Bool[Array, "*batch N"]:
+    """Whether each entry ``(..., N)`` is a trajectory's pose (not padding)."""
+    xp = np if isinstance(lengths, np.ndarray) else jnp
+    return xp.arange(n) < xp.asarray(lengths)[..., None]
+
+
+def _step(t: Any, ok: Any) -> Any:
+    """Each trajectory's median positive step over its valid part ``(..., 1)`` (1 where it
+    has none)."""
+    if isinstance(t, np.ndarray) and isinstance(ok, np.ndarray):
+        d = np.diff(t, axis=-1)
+        d = np.where(ok[..., 1:] & (d > 0), d, np.nan)
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(np.where(np.isnan(d).all(-1, keepdims=True), 1.0, d), axis=-1)
+        return med[..., None]
+    d = jnp.diff(t, axis=-1)
+    d = jnp.where(ok[..., 1:] & (d > 0), d, jnp.nan)
+    none = jnp.isnan(d).all(-1, keepdims=True)
+    return jnp.nanmedian(jnp.where(none, 1.0, d), axis=-1)[..., None]
+
+
+def fill(
+    Q: Float[ArrayLike, "*batch N 8"],
+    t: Float[ArrayLike, "*batch N"] | None,
+    lengths: Int[ArrayLike, "*batch"],
+) -> tuple[Any, Any]:
+    """The padded batch with its padding replaced (module doc): poses ``(..., N, 8)`` and
+    timestamps ``(..., N)`` (or ``None``). NumPy in (concrete lengths too), NumPy out."""
+    host = all(isinstance(x, np.ndarray) for x in (Q, lengths)) and (
+        t is None or isinstance(t, np.ndarray)
+    )
+    xp = np if host else jnp
+    Q = xp.asarray(Q)
+    n = Q.shape[-2]
+    ok = valid(xp.asarray(lengths), n)
+    last = xp.clip(xp.asarray(lengths) - 1, 0, n - 1)[..., None]
+    end = xp.take_along_axis(Q, last[..., None], axis=-2)  # (..., 1, 8)
+    Qf = xp.where(ok[..., None], Q, end)
+    if t is None:
+        return Qf, None
+    t = xp.asarray(t)
+    t = xp.broadcast_to(t, Q.shape[:-1])
+    tl = xp.take_along_axis(t, last, axis=-1)  # (..., 1)
+    beyond = xp.arange(n) - last  # whole steps past the end
+    tf = xp.where(ok, t, tl + beyond * _step(xp.where(ok, t, tl), ok))
+    return Qf, tf
+
+
+def restore(out: Any, Q: Any, lengths: Any) -> Any:
+    """The smoothed batch ``out`` ``(..., N, 8)`` with its padding as it came in (``Q``)."""
+    xp = np if isinstance(out, np.ndarray) else jnp
+    ok = valid(lengths if xp is np else jnp.asarray(lengths), out.shape[-2])
+    return xp.where(ok[..., None], out, xp.asarray(Q).astype(out.dtype))
