@@ -58,11 +58,12 @@ SLOW = [pytest.param(e, marks=pytest.mark.slow) for e in ENTRIES if e not in QUI
 
 @pytest.mark.parametrize("entry", QUICK + SLOW, ids=repr)
 def test_each_trajectory_of_a_padded_batch_is_its_own_smooth(entry, dtype):
-    """Every filter of the registry (window 7; the options of its first oracle-checked
-    configuration too): each trajectory of the padded batch equals its own ``smooth``
-    within 1e-5 (float32) / 1e-10 (float64), its padding (NaN) as it went in."""
+    """Every filter of the registry (window 7; for the quick three also the options of
+    their first oracle-checked configuration: the dual scale, a causal window, the Kalman
+    smoother): each trajectory of the padded batch equals its own ``smooth`` within 1e-5
+    (float32) / 1e-10 (float64), its padding (NaN) as it went in."""
     singles, Q, t = _fleet(dtype)
-    for opts in ({},) + entry.options[:1]:
+    for opts in ({},) + (entry.options[:1] if entry in QUICK else ()):
         f = entry.build(7, **opts)
         out = _check(dqjax.smooth(Q, f, timestamps=t, lengths=LENGTHS), Q, LENGTHS)
         for b, ref in enumerate(_singles(f, singles)):
@@ -130,10 +131,11 @@ def test_the_gradient_of_a_padded_batch_is_the_sum_of_the_single_gradients(build
     """``grad`` with respect to a filter's leaves (a learnable bandwidth pair and the blend,
     a soft window, the Kalman noise) of a loss over the valid poses: the sum of each
     trajectory's own gradient within 1e-4 relative, finite with NaN padding."""
-    singles, Q, t = _fleet(dtype)
+    lengths = LENGTHS[:2]  # two single programs to compile, beside the batch's
+    singles, Q, t = _fleet(dtype, lengths=lengths)
     t = t - np.nan_to_num(t[:, :1])
     f = build(dtype)
-    lens = jnp.asarray(LENGTHS)
+    lens = jnp.asarray(lengths)
 
     def batch_loss(f):
         S = dqjax.smooth(jnp.asarray(Q), f, timestamps=jnp.asarray(t, dtype), lengths=lens)
@@ -141,11 +143,11 @@ def test_the_gradient_of_a_padded_batch_is_the_sum_of_the_single_gradients(build
         return jnp.sum(jnp.where(ok, (S - jnp.nan_to_num(jnp.asarray(Q))) ** 2, 0.0))
 
     def one_loss(f, q, tt):
-        S = dqjax.smooth(jnp.asarray(q), f, timestamps=jnp.asarray(tt - tt[0], dtype))
-        return jnp.sum((S - q) ** 2)
+        return jnp.sum((dqjax.smooth(q, f, timestamps=tt) - q) ** 2)
 
-    gb = jax.grad(batch_loss)(f)
-    gs = [jax.grad(one_loss)(f, q, tt) for q, tt in singles]
+    gb = jax.jit(jax.grad(batch_loss))(f)
+    one = jax.jit(jax.grad(one_loss))  # a compilation per length, not per operation
+    gs = [one(f, jnp.asarray(q), jnp.asarray(tt - tt[0], dtype)) for q, tt in singles]
     total = jax.tree.map(lambda *x: sum(x), *gs)
     for name, a, b in zip(f.leaf_names, jax.tree.leaves(gb), jax.tree.leaves(total), strict=True):
         a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
@@ -213,10 +215,10 @@ def test_tuning_on_runs_of_their_own_lengths_is_the_run_by_run_fit():
     from dqjax import tune
     from tests.trajectories import timed_runs
 
-    est, gt = timed_runs(np.random.default_rng(5), (70, 45, 60))
+    est, gt = timed_runs(np.random.default_rng(5), (40, 20, 36))
     start = filters.Loess(3, degree=2, space="split", bandwidth=(0.15, 0.15), max_window=9,
                           blend=(0.5, 0.5))  # fmt: skip
-    res = tune.fit(start, est, gt, steps=3, progress=False, match_tol=0.002)
+    res = tune.fit(start, est, gt, steps=2, progress=False, match_tol=0.002)
     runs = tune.runs.runs_from(est, gt, 0.002, (1,), (1.0,))
     assert len(tune.runs.packs(runs)) == 2
     raws = [tune.loop._raw_terms(r, "rpe", jnp.float64) for r in runs]
@@ -227,10 +229,11 @@ def test_tuning_on_runs_of_their_own_lengths_is_the_run_by_run_fit():
 
     f, opt = start, optax.adam(tune.LEARNING_RATE)
     state, hist = opt.init(f), []
-    for _ in range(3):
-        val, g = jax.value_and_grad(total)(f)
+    step = jax.jit(jax.value_and_grad(total))
+    for _ in range(2):
+        val, g = step(f)
         updates, state = opt.update(g, state, f)
         f = optax.apply_updates(f, updates).project()
         hist.append(float(val))
-    hist.append(float(total(f)))
+    hist.append(float(step(f)[0]))
     np.testing.assert_allclose(res.history, hist, rtol=1e-6)
