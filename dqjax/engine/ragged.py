@@ -23,7 +23,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ..checks import is_concrete
 
-__all__ = ["check_lengths", "valid", "fill", "restore", "row_lengths"]
+__all__ = ["check_lengths", "valid", "fill", "restore", "row_lengths", "row_steps"]
 
 
 def check_lengths(lengths: ArrayLike, batch: tuple[int, ...], n: int, func: str) -> Array:
@@ -66,19 +66,17 @@ def valid(lengths: Any, n: int) -> Bool[Array, "*batch N"]:
     return xp.arange(n) < xp.asarray(lengths)[..., None]
 
 
-def _step(t: Any, ok: Any) -> Any:
-    """Each trajectory's median positive step over its valid part ``(..., 1)`` (1 where it
-    has none)."""
-    if isinstance(t, np.ndarray) and isinstance(ok, np.ndarray):
-        d = np.diff(t, axis=-1)
-        d = np.where(ok[..., 1:] & (d > 0), d, np.nan)
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(np.where(np.isnan(d).all(-1, keepdims=True), 1.0, d), axis=-1)
-        return med[..., None]
-    d = jnp.diff(t, axis=-1)
-    d = jnp.where(ok[..., 1:] & (d > 0), d, jnp.nan)
-    none = jnp.isnan(d).all(-1, keepdims=True)
-    return jnp.nanmedian(jnp.where(none, 1.0, d), axis=-1)[..., None]
+def row_steps(t: Any, ok: Any = None) -> Any:
+    """Each trajectory's median positive time step ``(..., 1)`` of timestamps ``(..., N)``,
+    over its valid part where ``ok`` ``(..., N)`` is given (1 where it has none). NumPy in,
+    NumPy out, in ``t``'s dtype."""
+    xp = np if isinstance(t, np.ndarray) and (ok is None or isinstance(ok, np.ndarray)) else jnp
+    d = xp.diff(t, axis=-1)
+    keep = d > 0 if ok is None else ok[..., 1:] & (d > 0)
+    d = xp.where(keep, d, np.nan)
+    d = xp.where(xp.isnan(d).all(-1, keepdims=True), 1.0, d)
+    with np.errstate(all="ignore"):
+        return xp.nanmedian(d, axis=-1)[..., None].astype(d.dtype if xp is jnp else t.dtype)
 
 
 def fill(
@@ -104,7 +102,7 @@ def fill(
     t = xp.broadcast_to(t, Q.shape[:-1])
     tl = xp.take_along_axis(t, last, axis=-1)  # (..., 1)
     beyond = xp.arange(n) - last  # whole steps past the end
-    tf = xp.where(ok, t, tl + beyond * _step(xp.where(ok, t, tl), ok))
+    tf = xp.where(ok, t, tl + beyond * row_steps(xp.where(ok, t, tl), ok))
     return Qf, tf
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
-from ..engine import windows
+from ..engine import ragged, windows
 from .base import Record, check_positive, leaf
 
 __all__ = ["Window", "Fixed", "Soft", "Seconds", "window_of", "median_step", "unit_step"]
@@ -56,14 +56,7 @@ def unit_step(t: Array | None) -> Any:
         return 1.0
     if np.ndim(t) <= 1:
         return median_step(t)
-    if isinstance(t, np.ndarray):
-        d = np.diff(t, axis=-1)
-        d = np.where(d > 0, d, np.nan)
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(np.where(np.isnan(d).all(-1, keepdims=True), 1.0, d), axis=-1)
-        return med[..., None].astype(t.dtype)
-    d = jnp.diff(t, axis=-1)
-    return jnp.nanmedian(jnp.where(d > 0, d, jnp.nan), axis=-1)[..., None]
+    return ragged.row_steps(t)
 
 
 def _largest_odd(n: int) -> int:
