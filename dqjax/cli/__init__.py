@@ -2,6 +2,8 @@
 
     dqjax demo                          the built-in synthetic example, with errors
     dqjax smooth IN OUT                 smooth a trajectory file (the default filter)
+    dqjax stream [IN] --lag S --filter F
+                                        smooth TUM lines as they arrive (a fixed lag)
     dqjax eval EST GT                   ATE and RPE of an estimate against a ground truth
     dqjax plot FILE... -o fig.png       draw trajectories (and their errors)
     dqjax tune EST... --truth GT... -o tuned.json
@@ -16,8 +18,8 @@ status 0 on success and 2 on bad input, with a one-line message (the traceback w
 turns it off.
 """
 
-# One module per command (demo, smooth, eval, plot, tune, topics), each defining its arguments
-# (`add`) and its run (`run`); this module's docstring is the top-level --help.
+# One module per command (demo, smooth, stream, eval, plot, tune, topics), each defining its
+# arguments (`add`) and its run (`run`); this module's docstring is the top-level --help.
 
 from __future__ import annotations
 
@@ -27,12 +29,12 @@ import signal
 import sys
 import threading
 
-from . import demo, plot, smooth, topics, tune
+from . import demo, plot, smooth, stream, topics, tune
 from . import eval as evaluate
 
 __all__ = ["main", "parser"]
 
-COMMANDS = (demo, smooth, evaluate, plot, tune, topics)
+COMMANDS = (demo, smooth, stream, evaluate, plot, tune, topics)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -146,6 +146,31 @@ class Filter(Record):
         default filter's choice, :class:`~dqjax.filters.Choice`)."""
         return self.apply(Q, t, call), None
 
+    # Streaming (:mod:`dqjax.online`).
+    def streamed(self, rate: float | None) -> tuple[Filter, int]:
+        """The filter as a fixed-lag stream runs it (its window one that can be gathered
+        inside a trace; ``rate`` Hz, the highest sampling rate, sizes a window in seconds)
+        and its reach into the past in poses; an error for a filter that cannot stream."""
+        raise ValueError(
+            f"Stream: {type(self).__name__} cannot stream (it reads the whole sequence); "
+            "pass a windowed filter or Kalman"
+        )
+
+    def carry(self, slots: int, dtype: Any) -> Any:
+        """What a stream keeps per buffer slot beyond the poses (``None``: nothing; a
+        windowed filter needs only the poses in its window)."""
+        return None
+
+    def carry_push(self, carry: Any, full: Array, k: Array, Q: Array, t: Array) -> Any:
+        """``carry`` after the pose at slot ``k`` of the buffer ``Q`` ``(M, 8)``, ``t``
+        ``(M,)`` arrived (the buffer shifted by a slot first where it was ``full``)."""
+        return carry
+
+    def carry_poses(self, carry: Any, count: Array, Q: Array) -> Array:
+        """The stream's result at every slot of the buffer of ``count`` poses, from the
+        ``carry``; only a filter with a carry has one."""
+        raise NotImplementedError
+
     def at(self, Q: Array, t: Array, tq: Array, twist: bool = False) -> Array | tuple[Array, Array]:
         """The smoothed trajectory at query times ``tq`` ``(B, M)`` from poses ``Q`` ``(B,
         N, 8)`` at ``t`` ``(B, N)`` (both offsets from each trajectory's first sample, in

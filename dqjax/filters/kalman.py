@@ -15,7 +15,7 @@ from ..engine import sharded
 from ..engine.call import Call
 from ..fits import kalman
 from .base import Filter, check_choice, check_positive, leaf, log
-from .windowing import unit_step
+from .windowing import median_step, unit_step
 
 __all__ = ["Kalman"]
 
@@ -70,6 +70,24 @@ class Kalman(Filter):
         with sharded.auto_axes(Q) as Qa:
             out = self._smooth(Qa, t, call)
         return sharded.place_like(out, Q)
+
+    # Streaming: the forward filter's state per slot of the buffer (dqjax.online).
+    def streamed(self, rate: float | None) -> tuple[Kalman, int]:
+        return self, 0
+
+    def carry(self, slots: int, dtype: Any) -> Any:
+        return kalman.history(slots, dtype)
+
+    def carry_push(self, carry: Any, full: Array, k: Array, Q: Array, t: Array) -> Any:
+        # the step in units of the buffer's median step (the batch: the sequence's)
+        valid = jnp.arange(t.shape[0]) <= k
+        unit = median_step(jnp.where(valid, t, t[k]))
+        unit = jnp.where(jnp.isfinite(unit), unit, jnp.ones((), t.dtype))
+        h = (t[k] - t[jnp.maximum(k - 1, 0)]) / unit
+        return kalman.push(carry, full, k, Q[k], h, k == 0, self.noise)
+
+    def carry_poses(self, carry: Any, count: Array, Q: Array) -> Array:
+        return kalman.fixed_lag(carry, count, self.noise, self.rts)
 
     def _smooth(self, Q: Array, t: Array | None, call: Call) -> Array:
         dt = None

@@ -175,6 +175,10 @@ class Windowed(Filter):
         win = self.window.gather(n, t, type(self).__name__)
         return windows.offsets((win - 1) // 2, self.causal)
 
+    def streamed(self, rate: float | None) -> tuple[Windowed, int]:
+        win, size = self.window.for_stream(rate, type(self).__name__)
+        return self.replace(window=win), (size - 1) // 2
+
     def dual_scale(self, dtype: Any) -> Array:
         return self.scale.astype(dtype)
 

@@ -33,7 +33,16 @@ from ..checks import check_window, is_concrete
 from ..engine import ragged, windows
 from .base import Record, check_positive, leaf
 
-__all__ = ["Window", "Fixed", "Soft", "Seconds", "window_of", "median_step", "unit_step"]
+__all__ = [
+    "Window",
+    "Fixed",
+    "Soft",
+    "Seconds",
+    "window_of",
+    "median_step",
+    "unit_step",
+    "frames",
+]
 
 
 def median_step(t: Array) -> Array:
@@ -57,6 +66,19 @@ def unit_step(t: Array | None) -> Any:
     if np.ndim(t) <= 1:
         return median_step(t)
     return ragged.row_steps(t)
+
+
+def frames(span: float | int, rate: float | None, what: str) -> int:
+    """A span in samples: an int as it is, seconds at the sampling ``rate`` (Hz) rounded up
+    and one more (an error naming ``what`` without a rate)."""
+    if isinstance(span, (int, np.integer)):
+        return int(span)
+    if rate is None:
+        raise ValueError(
+            f"Stream: {what} is in seconds, so the buffer's size needs rate= (the highest "
+            "sampling rate the stream will see, Hz)"
+        )
+    return math.ceil(float(span) * rate - 1e-9) + 1
 
 
 def _largest_odd(n: int) -> int:
@@ -87,6 +109,12 @@ class Window(Record):
     def fits(self, n: int, owner: str) -> None:
         """Raise where the window is longer than a trajectory of ``n`` poses (the shortest
         of a padded batch); a window that follows the data fits any."""
+
+    def for_stream(self, rate: float | None, owner: str) -> tuple[Window, int]:
+        """The window as a fixed-lag stream gathers it (:mod:`dqjax.online`: the same
+        window, or one of a fixed size that the sampling ``rate`` (Hz) gives a window in
+        seconds) and the poses it gathers about a centre."""
+        return self, self.size
 
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
         """Weights ``(W,)`` per offset of the gathered window (ones but for :class:`Soft`)."""
@@ -194,6 +222,9 @@ class Soft(Window):
     def fits(self, n: int, owner: str) -> None:
         self.gather(n, None, owner)
 
+    def for_stream(self, rate: float | None, owner: str) -> tuple[Window, int]:
+        return self, self.max_window
+
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
         k = jnp.abs(jnp.asarray(offs, dtype))
         return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
@@ -260,6 +291,12 @@ class Seconds(Window):
                 "cannot follow traced values)"
             )
         return windows.window_for_bandwidth(np.max(self.bandwidth), t, n, 3)
+
+    def for_stream(self, rate: float | None, owner: str) -> tuple[Window, int]:
+        if self.max_window is not None:
+            return self, self.max_window
+        half = frames(float(np.max(np.asarray(self.bandwidth))), rate, f"{owner}'s bandwidth")
+        return self.replace(max_window=2 * half + 1), 2 * half + 1
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
         return jnp.asarray(self.bandwidth, dtype)

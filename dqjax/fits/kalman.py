@@ -27,7 +27,7 @@ from jaxtyping import Array, Float
 
 from ..geometry import dualquat, quat
 
-__all__ = ["KalmanNoise", "DEFAULT_NOISE", "kalman_smooth"]
+__all__ = ["KalmanNoise", "DEFAULT_NOISE", "kalman_smooth", "history", "push", "fixed_lag"]
 
 
 class KalmanNoise(NamedTuple):
@@ -83,6 +83,55 @@ def _gain(Pp: Array, r: Array, on: Array) -> tuple[Array, Array]:
     return K * on, jnp.where(on > 0, P, Pp)
 
 
+def _start(z_r: Array, z_t: Array, noise: KalmanNoise) -> tuple:
+    """The state the first measurement initialises: ``(r, omega, P_r, t, v, P_t)``."""
+    dtype = z_r.dtype
+    _, rr, _, rt = (jnp.asarray(x, dtype) for x in noise)
+    zero3 = jnp.zeros(3, dtype)
+    return (z_r, zero3, jnp.diag(jnp.stack([rr, rr])), z_t, zero3, jnp.diag(jnp.stack([rt, rt])))
+
+
+def _step(noise: KalmanNoise, carry: tuple, inp: tuple) -> tuple[tuple, tuple]:
+    """One step of the filter: the state ``carry`` predicted ``h`` steps ahead and updated
+    by the measurement ``(z_r, z_t)`` where ``on`` is 1; returns the new state and, for the
+    smoother, the state beside the prediction ``(r_p, omega_p, P_r^p, t_p, v_p, P_t^p, F)``."""
+    r, om, Pr, t, vt, Pt = carry
+    z_r, z_t, h, on = inp
+    qr, rr, qt, rt = (jnp.asarray(x, z_t.dtype) for x in noise)
+    # predict
+    F, Ppr = _predict(Pr, qr, h)
+    _, Ppt = _predict(Pt, qt, h)
+    r_p = quat.mul(r, quat.exp(om * h))
+    t_p = t + vt * h
+    # update
+    Kr, Pr_new = _gain(Ppr, rr, on)
+    Kt, Pt_new = _gain(Ppt, rt, on)
+    y_r = quat.log(quat.mul(quat.conj(r_p), z_r))
+    y_t = z_t - t_p
+    r_new = quat.normalize(quat.mul(r_p, quat.exp(Kr[0] * y_r)))
+    new = (r_new, om + Kr[1] * y_r, Pr_new, t_p + Kt[0] * y_t, vt + Kt[1] * y_t, Pt_new)
+    return new, new + (r_p, om, Ppr, t_p, vt, Ppt, F)
+
+
+def _back(carry: tuple, inp: tuple) -> tuple[tuple, tuple]:
+    """One step of the RTS smoother: the smoothed state ``(r, omega, t, v)`` at ``k + 1``
+    and the filtered state at ``k`` beside the prediction of ``k + 1`` give the smoothed
+    state at ``k`` (the rotation residuals in the tangent space of the prediction)."""
+    rs, oms, ts, vts = carry
+    r_f, om_f, P_fr, t_f, vt_f, P_ft, rp1, omp1, Pp1r, tp1, vtp1, Pp1t, F1 = inp
+    Gr = _smoother_gain(P_fr, F1, Pp1r)
+    Gt = _smoother_gain(P_ft, F1, Pp1t)
+    d_r = quat.log(quat.mul(quat.conj(rp1), rs))
+    d_om = oms - omp1
+    corr_r = Gr[0, 0] * d_r + Gr[0, 1] * d_om
+    r_s = quat.normalize(quat.mul(r_f, quat.exp(corr_r)))
+    om_s = om_f + Gr[1, 0] * d_r + Gr[1, 1] * d_om
+    d_t, d_v = ts - tp1, vts - vtp1
+    t_s = t_f + Gt[0, 0] * d_t + Gt[0, 1] * d_v
+    vt_s = vt_f + Gt[1, 0] * d_t + Gt[1, 1] * d_v
+    return (r_s, om_s, t_s, vt_s), (r_s, t_s)
+
+
 def _filter_one(
     Q: Float[Array, "N 8"],
     noise: KalmanNoise,
@@ -92,84 +141,73 @@ def _filter_one(
 ) -> Float[Array, "N 8"]:
     """One sequence; ``seen`` ``(N,)`` 1 where a pose is measured, 0 past a padded
     trajectory's end (predicted only: the smoother then corrects nothing through it)."""
-    dtype = Q.dtype
     r_meas, t_meas = dualquat.to_rt(Q)
-    qr, rr, qt, rt = (jnp.asarray(x, dtype) for x in noise)
-    P0r = jnp.diag(jnp.stack([rr, rr]))
-    P0t = jnp.diag(jnp.stack([rt, rt]))
-    zero3 = jnp.zeros(3, dtype)
-    init = (r_meas[0], zero3, P0r, t_meas[0], zero3, P0t)
-
-    def step(carry, inp):
-        r, om, Pr, t, vt, Pt = carry
-        z_r, z_t, h, on = inp
-        # predict
-        F, Ppr = _predict(Pr, qr, h)
-        _, Ppt = _predict(Pt, qt, h)
-        r_p = quat.mul(r, quat.exp(om * h))
-        om_p = om
-        t_p = t + vt * h
-        vt_p = vt
-        # update
-        Kr, Pr_new = _gain(Ppr, rr, on)
-        Kt, Pt_new = _gain(Ppt, rt, on)
-        y_r = quat.log(quat.mul(quat.conj(r_p), z_r))
-        y_t = z_t - t_p
-        r_new = quat.normalize(quat.mul(r_p, quat.exp(Kr[0] * y_r)))
-        om_new = om_p + Kr[1] * y_r
-        t_new = t_p + Kt[0] * y_t
-        vt_new = vt_p + Kt[1] * y_t
-        out = (r_new, om_new, Pr_new, t_new, vt_new, Pt_new, r_p, om_p, Ppr, t_p, vt_p, Ppt, F)
-        return (r_new, om_new, Pr_new, t_new, vt_new, Pt_new), out
-
+    init = _start(r_meas[0], t_meas[0], noise)
+    step = lambda carry, inp: _step(noise, carry, inp)
     # the first measurement initialises the state; filter the rest
     _, hist = jax.lax.scan(step, init, (r_meas[1:], t_meas[1:], dt[1:], seen[1:]), unroll=UNROLL)
-    rf = jnp.concatenate([r_meas[:1], hist[0]])
-    omf = jnp.concatenate([zero3[None], hist[1]])
-    Prf = jnp.concatenate([P0r[None], hist[2]])
-    tf = jnp.concatenate([t_meas[:1], hist[3]])
-    vtf = jnp.concatenate([zero3[None], hist[4]])
-    Ptf = jnp.concatenate([P0t[None], hist[5]])
+    filtered = tuple(jnp.concatenate([a[None], b]) for a, b in zip(init, hist[:6], strict=True))
+    rf, omf, _, tf, vtf, _ = filtered
     if not rts:
         return dualquat.from_rt(rf, tf)
-
-    r_p, om_p, Ppr, t_p, vt_p, Ppt, F = hist[6:]
-
-    def back(carry, inp):
-        rs, oms, ts, vts = carry  # smoothed state at k+1
-        r_f, om_f, P_fr, t_f, vt_f, P_ft, rp1, omp1, Pp1r, tp1, vtp1, Pp1t, F1 = inp
-        Gr = _smoother_gain(P_fr, F1, Pp1r)
-        Gt = _smoother_gain(P_ft, F1, Pp1t)
-        d_r = quat.log(quat.mul(quat.conj(rp1), rs))
-        d_om = oms - omp1
-        corr_r = Gr[0, 0] * d_r + Gr[0, 1] * d_om
-        r_s = quat.normalize(quat.mul(r_f, quat.exp(corr_r)))
-        om_s = om_f + Gr[1, 0] * d_r + Gr[1, 1] * d_om
-        d_t, d_v = ts - tp1, vts - vtp1
-        t_s = t_f + Gt[0, 0] * d_t + Gt[0, 1] * d_v
-        vt_s = vt_f + Gt[1, 0] * d_t + Gt[1, 1] * d_v
-        return (r_s, om_s, t_s, vt_s), (r_s, t_s)
-
     last = (rf[-1], omf[-1], tf[-1], vtf[-1])
-    xs = (
-        rf[:-1],
-        omf[:-1],
-        Prf[:-1],
-        tf[:-1],
-        vtf[:-1],
-        Ptf[:-1],
-        r_p,
-        om_p,
-        Ppr,
-        t_p,
-        vt_p,
-        Ppt,
-        F,
-    )
-    _, (rs, ts) = jax.lax.scan(back, last, xs, reverse=True, unroll=UNROLL)
+    xs = tuple(a[:-1] for a in filtered) + hist[6:]
+    _, (rs, ts) = jax.lax.scan(_back, last, xs, reverse=True, unroll=UNROLL)
     rs = jnp.concatenate([rs, rf[-1:]])
     ts = jnp.concatenate([ts, tf[-1:]])
     return dualquat.from_rt(rs, ts)
+
+
+def history(M: int, dtype: Any) -> tuple:
+    """The per-slot record of a fixed-lag stream (:mod:`dqjax.online`), ``M`` slots: each
+    slot's filtered state and the prediction that led to it (13 arrays, leading axis ``M``)."""
+    I2 = jnp.broadcast_to(jnp.eye(2, dtype=dtype), (M, 2, 2))
+    r = jnp.zeros((M, 4), dtype).at[:, 0].set(1)
+    z3 = jnp.zeros((M, 3), dtype)
+    state = (r, z3, I2, z3, z3, I2)
+    return state + state + (I2,)
+
+
+def push(hist: tuple, full: Array, k: Array, z: Array, h: Array, first: Array,
+         noise: KalmanNoise) -> tuple:  # fmt: skip
+    """The record ``hist`` after the measurement ``z`` ``(8,)``, ``h`` steps after the one
+    before: shifted by a slot where ``full``, the new state written at slot ``k`` from the
+    state at ``k - 1`` (``first``: the stream's first pose initialises it)."""
+    hist = tuple(jnp.where(full, jnp.roll(a, -1, axis=0), a) for a in hist)
+    z_r, z_t = dualquat.to_rt(z)
+    prev = tuple(a[jnp.maximum(k - 1, 0)] for a in hist[:6])
+    new, rec = _step(noise, prev, (z_r, z_t, h, jnp.ones((), z.dtype)))
+    init = _start(z_r, z_t, noise)
+    rec = tuple(jnp.where(first, a, b) for a, b in zip(init + rec[6:], rec, strict=True))
+    return tuple(
+        jax.lax.dynamic_update_index_in_dim(a, v, k, 0) for a, v in zip(hist, rec, strict=True)
+    )
+
+
+def fixed_lag(hist: tuple, cnt: Array, noise: KalmanNoise, rts: bool) -> Float[Array, "M 8"]:
+    """The poses of a stream's record ``hist`` of ``cnt`` valid slots: filtered, or
+    (``rts``) smoothed on every slot up to the newest, as the RTS smoother of the whole
+    sequence so far would give them."""
+    rf, omf, _, tf, vtf, _ = hist[:6]
+    if not rts:
+        return dualquat.from_rt(rf, tf)
+    M = rf.shape[0]
+    newest = jnp.maximum(cnt - 1, 0)
+    pick = lambda a: a[newest]
+    last = (pick(rf), pick(omf), pick(tf), pick(vtf))
+
+    def back(carry: tuple, inp: tuple) -> tuple[tuple, tuple]:
+        s, x = inp[0], inp[1:]
+        nxt, out = _back(carry, x)
+        keep = s < newest  # slots from the newest on keep their filtered state
+        carry = tuple(
+            jnp.where(keep, a, b) for a, b in zip(nxt, (x[0], x[1], x[3], x[4]), strict=True)
+        )
+        return carry, (jnp.where(keep, out[0], x[0]), jnp.where(keep, out[1], x[3]))
+
+    xs = (jnp.arange(M - 1),) + tuple(a[:-1] for a in hist[:6]) + tuple(a[1:] for a in hist[6:])
+    _, (rs, ts) = jax.lax.scan(back, last, xs, reverse=True)
+    return dualquat.from_rt(jnp.concatenate([rs, rf[-1:]]), jnp.concatenate([ts, tf[-1:]]))
 
 
 def kalman_smooth(

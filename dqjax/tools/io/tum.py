@@ -10,6 +10,7 @@ import numpy as np
 from .common import (
     NORMALIZE_TOL,
     Digits,
+    FormatError,
     PoseFile,
     atomic_write,
     check_times,
@@ -21,9 +22,37 @@ from .common import (
     stamps_for,
 )
 
-__all__ = ["read_tum", "write_tum"]
+__all__ = ["read_tum", "write_tum", "parse_line", "format_line"]
 
 HEADER = "# timestamp tx ty tz qx qy qz qw"
+_T, _XYZ, _WXYZ = 0, [1, 2, 3], [7, 4, 5, 6]  # the columns of a line
+
+
+def parse_line(
+    text: str, no: int, source: str = "<stdin>", normalize_tol: float = NORMALIZE_TOL
+) -> tuple[str, float, np.ndarray] | None:
+    """One line of a TUM stream: ``(stamp as written, t, Q (8,))`` float64, or ``None`` for a
+    blank or ``#`` line; errors name ``source`` and the line ``no`` as :func:`read_tum`'s
+    do (the order of timestamps is the caller's to check)."""
+    s = text.strip()
+    if not s or s.startswith("#"):
+        return None
+    parts = s.replace(",", " ").split()
+    if len(parts) != 8:
+        raise FormatError(
+            f"{source}:{no}: expected 8 columns (t tx ty tz qx qy qz qw), got {len(parts)}"
+        )
+    a = np.asarray([numbers(source, no, parts)])
+    Q = poses_from(source, np.asarray([no]), a[:, _T], a[:, _WXYZ], a[:, _XYZ], normalize_tol)
+    return parts[_T], float(a[0, _T]), Q[0]
+
+
+def format_line(
+    stamp: str, xyz: np.ndarray, wxyz: np.ndarray, dx: str = ".9f", dq: str = ".9f"
+) -> str:
+    """A TUM line of a pose: its stamp as written, the translation and the rotation (wxyz)."""
+    (x, y, z), (qw, qx, qy, qz) = xyz, wxyz
+    return f"{stamp} {x:{dx}} {y:{dx}} {z:{dx}} {qx:{dq}} {qy:{dq}} {qz:{dq}} {qw:{dq}}"
 
 
 def read_tum(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> PoseFile:
@@ -32,9 +61,8 @@ def read_tum(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     far from unit length (nearer than ``normalize_tol`` ones are normalised)."""
     fields, lines = data_lines(path, lambda k: k == 8, "8 columns (t tx ty tz qx qy qz qw)")
     a = np.asarray([numbers(path, no, p) for no, p in zip(lines, fields, strict=True)])
-    t = a[:, 0]
-    r = a[:, [7, 4, 5, 6]]
-    Q = poses_from(path, np.asarray(lines), t, r, a[:, 1:4], normalize_tol)
+    t = a[:, _T]
+    Q = poses_from(path, np.asarray(lines), t, a[:, _WXYZ], a[:, _XYZ], normalize_tol)
     digits = digits_of(fields, ((0,), (1, 2, 3), (4, 5, 6, 7)))
     return PoseFile(t, Q, "tum", tuple(p[0] for p in fields), digits)
 
@@ -55,8 +83,5 @@ def write_tum(
         raise ValueError("write_tum: TUM files need timestamps")
     dt, dx, dq = (like.digits if like is not None else Digits()).specs()
     stamps = stamps_for(t, like, dt)
-    body = [
-        f"{s} {x:{dx}} {y:{dx}} {z:{dx}} {qx:{dq}} {qy:{dq}} {qz:{dq}} {qw:{dq}}"
-        for s, (x, y, z), (qw, qx, qy, qz) in zip(stamps, tr, r, strict=True)
-    ]
+    body = [format_line(s, a, b, dx, dq) for s, a, b in zip(stamps, tr, r, strict=True)]
     atomic_write(path, "\n".join([HEADER, *body]) + "\n", overwrite)

@@ -1,0 +1,211 @@
+"""``dqjax stream [IN]``: smooth a live stream of TUM lines with a fixed lag
+(:class:`dqjax.online.Stream`), each smoothed line written to standard output, and flushed,
+as soon as it is final: ``tail -f run.txt | dqjax stream --lag 0.2 > smooth.txt``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from .common import start_jax
+from .smooth import FILTERS, make_filter
+
+__all__ = ["add", "run"]
+
+FIRST = 8
+"""Poses read before the stream starts where its rate must be estimated."""
+CHUNK = 256
+"""The most poses pushed in one compiled call (the lines a pipe holds at once)."""
+
+
+def add(sub: Any, common: argparse.ArgumentParser) -> None:
+    s = sub.add_parser(
+        "stream", parents=[common], help="smooth TUM lines as they arrive (a fixed lag)"
+    )
+    s.add_argument(
+        "input",
+        metavar="IN",
+        nargs="?",
+        default="-",
+        help="TUM lines: a file, or - for standard input (default -)",
+    )
+    lag = s.add_mutually_exclusive_group(required=True)
+    lag.add_argument("--lag", type=float, metavar="SECONDS", help="how long a pose waits")
+    lag.add_argument("--lag-frames", type=int, metavar="K", help="the lag in poses instead")
+    s.add_argument(
+        "--filter", "--method", dest="filter", choices=FILTERS[1:],
+        help="loess, pca, wpca, irls or kalman (the forward filter at lag 0, else the "
+        "fixed-lag RTS smoother)",
+    )  # fmt: skip
+    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
+    s.add_argument("--window", type=int, help="poses per window (default 19)")
+    s.add_argument(
+        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
+    )
+    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
+    s.add_argument(
+        "--rate", type=float, metavar="HZ",
+        help="the highest sampling rate, for a lag or window in seconds (default: 1.25 times "
+        f"the fastest of the first {FIRST} steps)",
+    )  # fmt: skip
+    s.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..filters import Kalman
+
+    if args.filter is None and args.params is None:
+        raise ValueError(
+            "the default filter does not stream yet: give --filter (e.g. --filter loess "
+            "--bandwidth 0.3) or --params"
+        )
+    lag: float | int = args.lag if args.lag is not None else args.lag_frames
+    if lag < 0:
+        raise ValueError(f"the lag must be at least 0, got {lag}")
+    filt, _ = make_filter(args)
+    if args.filter == "kalman":  # beyond lag 0, the fixed-lag smoother
+        filt = Kalman(rts=lag > 0)
+    name = "<stdin>" if args.input == "-" else args.input
+    fd = sys.stdin.fileno() if args.input == "-" else os.open(args.input, os.O_RDONLY)
+    start_jax(args)
+    try:
+        _Run(filt, lag, args.rate, name).run(_batches(fd, name))
+    finally:
+        if args.input != "-":
+            os.close(fd)
+    return 0
+
+
+def _batches(fd: int, name: str) -> Iterator[list[tuple[str, float, np.ndarray]]]:
+    """The poses of the lines that are in the pipe at each read (a read waits only while
+    there are none), parsed: ``(stamp as written, t, Q)``."""
+    from ..tools.io.tum import parse_line
+
+    rest, no = b"", 0
+    while True:
+        data = os.read(fd, 1 << 16)
+        lines = (rest + data).split(b"\n")
+        rest = lines.pop() if data else b""
+        poses = []
+        for raw in lines:
+            no += 1
+            p = parse_line(raw.decode("utf-8"), no, name)
+            if p is not None:
+                poses.append(p)
+        if poses:
+            yield poses
+        if not data:
+            return
+
+
+class _Run:
+    """One stream from lines to standard output: the poses moved to the first one's
+    position and clock in float64 (float32 then sees local motion only), pushed, and each
+    released one moved back and written."""
+
+    def __init__(self, filt: Any, lag: float | int, rate: float | None, name: str) -> None:
+        self.filt, self.lag, self.rate, self.name = filt, lag, rate, name
+        self.stream: Any = None
+        self.waiting: list = []  # poses read before the stream is built
+        self.stamps: dict[int, str] = {}
+        self.count, self.last = 0, -np.inf
+
+    def run(self, batches: Iterator[list]) -> None:
+        sys.stdout.write("# timestamp tx ty tz qx qy qz qw\n")
+        sys.stdout.flush()
+        for poses in batches:
+            self._take(poses)
+        if self.stream is None:
+            if len(self.waiting) < 2:
+                raise ValueError(f"{self.name}: fewer than 2 poses")
+            self._start(self.waiting)
+            self._push(self.waiting)
+        self._write(self.stream.flush(self.state))
+
+    def _take(self, poses: list) -> None:
+        for stamp, t, _ in poses:
+            if t < self.last:
+                raise ValueError(
+                    f"{self.name}: timestamp {stamp} is before the previous one "
+                    "(timestamps must not decrease)"
+                )
+            self.last = t
+        if self.stream is None:
+            self.waiting += poses
+            if not self._ready():
+                return
+            poses, self.waiting = self.waiting, []
+            self._start(poses)
+        self._push(poses)
+
+    def _ready(self) -> bool:
+        from ..online import Stream
+
+        if self.rate is not None or len(self.waiting) >= FIRST:
+            return True
+        try:
+            Stream(self.filt, lag=self.lag)
+        except ValueError:
+            return False
+        return True
+
+    def _start(self, w: list) -> None:
+        """The stream, its clock and origin from the first poses ``w``."""
+        import jax
+
+        from ..online import Stream
+        from ..tools.io.common import rt_from_dq
+
+        self.t0 = w[0][1]
+        self.p0 = rt_from_dq(w[0][2][None])[1][0]
+        rate = self.rate
+        if rate is None and len(w) > 1:
+            d = np.diff([p[1] for p in w])
+            rate = 1.25 / float(d[d > 0].min()) if np.any(d > 0) else None
+        self.stream = Stream(self.filt, lag=self.lag, rate=rate)
+        self.state = self.stream.init()
+        self.one = jax.jit(self.stream.push)
+        self.many = jax.jit(self.stream.push_many)
+
+    def _push(self, poses: list) -> None:
+        from ..tools.io.common import dq_from_rt, rt_from_dq
+
+        r, p = rt_from_dq(np.stack([q for _, _, q in poses]))
+        Q = dq_from_rt(r, p - self.p0).astype(np.float32)
+        t = (np.asarray([x[1] for x in poses]) - self.t0).astype(np.float32)
+        for k, (stamp, _, _) in enumerate(poses):
+            self.stamps[self.count + k] = stamp
+        self.count += len(poses)
+        for a in range(0, len(poses), CHUNK):
+            b = min(a + CHUNK, len(poses))
+            if b - a < 16:
+                for j in range(a, b):
+                    self.state, out = self.one(self.state, t[j], Q[j])
+                    self._write(out)
+                continue
+            on = np.arange(CHUNK) < b - a
+            fill = np.minimum(np.arange(a, a + CHUNK), b - 1)  # the padding repeats the last
+            self.state, out = self.many(self.state, t[fill], Q[fill], on)
+            self._write(out)
+
+    def _write(self, out: Any) -> None:
+        from ..tools.io.common import rt_from_dq
+        from ..tools.io.tum import format_line
+
+        ready = np.asarray(out.ready).reshape(-1)
+        if not ready.any():
+            return
+        index = np.asarray(out.index).reshape(-1)[ready]
+        q = np.asarray(out.q, np.float64).reshape(-1, 8)[ready]
+        r, p = rt_from_dq(q / np.linalg.norm(q[:, :4], axis=1, keepdims=True))
+        p = p + self.p0
+        lines = [
+            format_line(self.stamps.pop(int(i)), a, b) for i, a, b in zip(index, p, r, strict=True)
+        ]
+        sys.stdout.write("\n".join(lines) + "\n")
+        sys.stdout.flush()

@@ -1,0 +1,170 @@
+"""Online smoothing (``dqjax.online.Stream``, ``dqjax stream``): every pose out of the stream
+against the oracle of its definition, ``smooth`` of the prefix known when it was released
+(a plain loop of batch calls), each pose released exactly once and when its lag is met;
+``push_many`` and ``vmap`` against single pushes; the command line against the Python stream.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dqjax
+from dqjax import filters, io
+from dqjax.online import Stream
+from tests.trajectories import curved
+
+TOL = {np.float32: 2e-5, np.float64: 1e-10}
+N = 36
+RATE = 20.0
+
+
+def _data(dtype, n=N, seed=0):
+    rng = np.random.default_rng(seed)
+    return curved(rng, n).astype(dtype), (np.arange(n) / RATE).astype(dtype)
+
+
+def _released(stream, Q, t):
+    """``{index: (the push that released it, pose)}`` over the whole stream and its flush
+    (push ``len(t)``)."""
+    push = jax.jit(stream.push)
+    state, out = stream.init(Q.dtype), {}
+
+    def take(o, j):
+        for k in np.nonzero(np.asarray(o.ready))[0]:
+            i = int(o.index[k])
+            assert i not in out, f"sample {i} released twice"
+            out[i] = (j, np.asarray(o.q[k]))
+
+    for j in range(len(t)):
+        state, o = push(state, t[j], Q[j])
+        take(o, j)
+    take(jax.jit(stream.flush)(state), len(t))
+    return out
+
+
+CASES = [
+    (filters.Loess(9), 2),
+    (filters.Loess(9, degree=2, space="split"), 4),
+    (filters.Loess(bandwidth=0.2), 0.1),
+    (filters.PCA(7), 1),
+    (filters.IRLS(5), 3),
+    (filters.Kalman(), 0),
+    (filters.Kalman(rts=True), 5),
+]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)), ids=lambda k: type(CASES[k][0]).__name__)
+def test_stream_is_the_prefix_smooth(case, dtype):
+    filt, lag = CASES[case]
+    Q, t = _data(dtype)
+    stream = Stream(filt.astype(dtype), lag=lag, rate=RATE)
+    out = _released(stream, Q, t)
+    assert sorted(out) == list(range(N))  # each exactly once
+    win = filt.window.size if hasattr(filt, "window") and not isinstance(lag, float) else 1
+    checked = 0
+    for i, (j, q) in out.items():
+        if j < N:  # released on time: the lag met, and not before
+            wait = j - i if isinstance(lag, int) else t[j] - t[i]
+            assert wait >= lag - 1e-6
+            before = j - 1 - i if isinstance(lag, int) else t[j - 1] - t[i]
+            assert j == i or before < lag - 1e-6
+        j = min(j, N - 1)
+        if j + 1 >= max(win, stream.capacity) and (i + j) % 3 == 0:
+            ref = np.asarray(dqjax.smooth(Q[: j + 1], filt, timestamps=t[: j + 1]))[i]
+            np.testing.assert_allclose(q, ref, atol=TOL[dtype], err_msg=f"sample {i} at {j}")
+            checked += 1
+    assert checked >= 5
+
+
+def test_stream_at_the_half_width_is_the_batch(dtype):
+    Q, t = _data(dtype)
+    filt = filters.Loess(9)
+    out = _released(Stream(filt, lag=4), Q, t)
+    batch = np.asarray(dqjax.smooth(Q, filt, timestamps=t))
+    got = np.stack([out[i][1] for i in range(N)])
+    np.testing.assert_allclose(got, batch, atol=TOL[dtype])
+
+
+def test_push_many_and_vmap_equal_single_pushes():
+    Q, t = _data(np.float32)
+    stream = Stream(filters.Loess(9), lag=3)
+    one = _released(stream, Q, t)
+    state, outs = jax.jit(stream.push_many)(stream.init(np.float32), t, Q)
+    got = {}
+    for j in range(N):
+        for k in np.nonzero(np.asarray(outs.ready[j]))[0]:
+            got[int(outs.index[j, k])] = np.asarray(outs.q[j, k])
+    assert sorted(got) == [i for i in range(N) if one[i][0] < N]
+    for i, q in got.items():
+        np.testing.assert_array_equal(q, one[i][1])
+    # two streams side by side (the second reversed in time order of poses)
+    Q2, _ = _data(np.float32, seed=1)
+    states = jax.vmap(lambda _: stream.init(np.float32))(jnp.arange(2))
+    push = jax.jit(jax.vmap(stream.push))
+    for j in range(12):
+        states, o = push(states, jnp.stack([t[j], t[j]]), jnp.stack([Q[j], Q2[j]]))
+    k = np.nonzero(np.asarray(o.ready[0]))[0][0]
+    np.testing.assert_allclose(np.asarray(o.q[0, k]), one[int(o.index[0, k])][1], atol=2e-6)
+    alone = _released(stream, Q2[:12], t[:12])
+    np.testing.assert_allclose(np.asarray(o.q[1, k]), alone[int(o.index[1, k])][1], atol=2e-6)
+
+
+def test_stream_errors():
+    with pytest.raises(ValueError, match="rate="):
+        Stream(filters.Loess(9), lag=0.2)
+    with pytest.raises(ValueError, match="rate="):
+        Stream(filters.Loess(bandwidth=0.2), lag=2)
+    with pytest.raises(ValueError, match="lag must be at least 0"):
+        Stream(filters.Loess(9), lag=-1)
+    with pytest.raises(ValueError, match="lag must be seconds"):
+        Stream(filters.Loess(9), lag=True)
+    with pytest.raises(ValueError, match="does not stream yet"):
+        Stream(None, lag=2)
+    with pytest.raises(ValueError, match="cannot stream"):
+        Stream(filters.Auto(), lag=2)
+    with pytest.raises(ValueError, match=r"q must be \(8,\)"):
+        Stream(filters.Loess(9), lag=2).push(Stream(filters.Loess(9), lag=2).init(), 0.0, [1, 0])
+
+
+def test_command_line_equals_the_python_stream(tmp_path):
+    Q, t = _data(np.float64, n=60)
+    t = t + 1.4e9  # epoch seconds: the command line streams them relative to the first
+    far = dqjax.dualquat.from_rt(np.array([1.0, 0, 0, 0]), np.array([4.6e5, 5.4e6, 0]))
+    Q = np.asarray(dqjax.dualquat.mul(far, Q))  # georeferenced
+    path = tmp_path / "in.txt"
+    io.write(str(path), t, Q)
+    text = path.read_text().splitlines()
+    text.insert(5, "# a comment in the stream")
+    args = [sys.executable, "-m", "dqjax.cli", "stream", "--lag-frames", "3", "--filter", "loess",
+            "--window", "9", "--no-cache"]  # fmt: skip
+    res = subprocess.run(args, input="\n".join(text) + "\n", capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    lines = [s for s in res.stdout.splitlines() if not s.startswith("#")]
+    assert len(lines) == 60
+    out_path = tmp_path / "out.txt"
+    out_path.write_text(res.stdout)
+    got = io.read(str(out_path))
+    # the Python stream on the same poses moved to the first one's origin and clock
+    r, p = dqjax.dualquat.to_rt(Q)
+    p0 = np.asarray(p)[0]
+    local = np.asarray(dqjax.dualquat.from_rt(np.asarray(r), np.asarray(p) - p0), np.float32)
+    stream = Stream(filters.Loess(9), lag=3)
+    ref = _released(stream, local, (t - t[0]).astype(np.float32))
+    want = np.stack([ref[i][1] for i in range(60)]).astype(np.float64)
+    rw, pw = dqjax.dualquat.to_rt(want)
+    rg, pg = dqjax.dualquat.to_rt(np.asarray(got.Q))
+    np.testing.assert_allclose(np.asarray(pg) - p0, np.asarray(pw), atol=2e-6)
+    dots = np.abs(np.sum(np.asarray(rg) * np.asarray(rw), axis=1))
+    assert np.all(np.abs(dots - 1) < 1e-6)  # float32 rotations, 9 digits written
+    np.testing.assert_array_equal(got.t, t)
+    bad = subprocess.run(args, input="1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", text=True,
+                         capture_output=True)  # fmt: skip
+    assert bad.returncode == 2 and "before the previous one" in bad.stderr
+    bad = subprocess.run(args, input="1.0 0 0 0 0 0 nan 1\n", text=True, capture_output=True)
+    assert bad.returncode == 2 and "<stdin>:1: NaN" in bad.stderr
