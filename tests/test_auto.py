@@ -355,3 +355,83 @@ def test_evidence_without_a_standard_error_leaves_the_block_alone():
     assert not b.smoothed and "standard error cannot be estimated" in b.reason
     ev = ev._replace(se=np.array([0.05, 0.04]))
     assert choice.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed
+
+
+@pytest.mark.parametrize("lag", [0, 2])
+def test_predicted_rpe_of_a_fixed_lag_stream_is_what_it_does(dtype, lag):
+    """``choose(lag=)``: each candidate scored as a fixed-lag stream runs it (the fit sees
+    ``lag`` samples after its centre) against the ratio that stream gives, measured with
+    the ground truth; within 0.1 as in the batch test."""
+    from dqjax.online import Stream
+
+    rng = np.random.default_rng(4)
+    n = 1200
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = _noisy(rng, truth, False).astype(dtype)
+    t = (np.arange(n) * STEP).astype(dtype)
+    c = filters.Auto().choose(noisy, t, lag=lag)
+    batch = filters.Auto().choose(noisy, t)
+    i = np.arange(n - 1)
+    a0, t0 = rpe_oracle(noisy, truth, i, i + 1)
+    checked = 0
+    for deg, bw, pred in zip(c.translation.degrees, c.translation.bandwidths,
+                             c.translation.scores, strict=True):  # fmt: skip
+        if round(bw / STEP) not in (3, 6) or (lag == 0 and deg == 2):
+            continue
+        f = filters.Loess(3, degree=int(deg), space="split", bandwidth=float(bw), max_window=25,
+                          iters=0, dtype=dtype)  # fmt: skip
+        stream = Stream(f, lag=lag)
+        state, out = jax.jit(stream.push_many)(stream.init(dtype), t, noisy)
+        S = np.zeros_like(noisy)
+        r = np.asarray(out.ready)
+        S[np.asarray(out.index)[r]] = np.asarray(out.q)[r]
+        o = jax.jit(stream.flush)(state)
+        S[np.asarray(o.index)[np.asarray(o.ready)]] = np.asarray(o.q)[np.asarray(o.ready)]
+        meas = np.sqrt(rpe_oracle(S.astype(np.float64), truth, i, i + 1)[1] / t0)
+        assert abs(pred - meas) < 0.1, (deg, bw / STEP, pred, meas)
+        checked += 1
+    assert checked >= 2
+    # a shorter lag can only see less: its best predicted ratio is no better than the batch's
+    assert np.nanmin(c.translation.scores) >= np.nanmin(batch.translation.scores) - 1e-9
+    del a0
+
+
+def test_the_default_stream_warms_up_then_smooths(dtype):
+    """``Stream(None, lag=)``: the first ``WARMUP`` poses out unchanged as they arrive, every
+    pose out exactly once, and the one-frame RPE well down on white noise; an exact motion
+    comes out as it went in."""
+    from dqjax import online
+
+    rng = np.random.default_rng(5)
+    n = 700
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = _noisy(rng, truth, False).astype(dtype)
+    t = (np.arange(n) * STEP).astype(dtype)
+    s = online.Stream(None, lag=4)
+    state = s.init(dtype)
+    seen = {}
+    for j in range(0, n, 50):  # pushes of 50 and of one
+        if j == 100:
+            for k in range(100, 150):
+                state, o = s.push(state, t[k], noisy[k])
+                for i, q in zip(o.index[o.ready], o.q[o.ready], strict=True):
+                    seen[int(i)] = (k, q)
+            continue
+        state, o = s.push_many(state, t[j : j + 50], noisy[j : j + 50])
+        for i, q in zip(o.index[o.ready], o.q[o.ready], strict=True):
+            assert int(i) not in seen
+            seen[int(i)] = (j, q)
+    o = s.flush(state)
+    for i, q in zip(o.index[o.ready], o.q[o.ready], strict=True):
+        seen[int(i)] = (n, q)
+    assert sorted(seen) == list(range(n))
+    for i in range(online.WARMUP):
+        np.testing.assert_array_equal(seen[i][1], noisy[i])
+    assert seen[120][0] == 120  # pushed one at a time: out on arrival during the warm-up
+    S = np.stack([seen[i][1] for i in range(n)]).astype(np.float64)
+    i = np.arange(n - 1)
+    assert rpe_oracle(S, truth, i, i + 1)[1] < 0.5 * rpe_oracle(noisy, truth, i, i + 1)[1]
+    exact = truth.astype(dtype)
+    out = online.Stream(None, lag=2).push_many(online.Stream(None, lag=2).init(dtype), t, exact)[1]
+    r = out.ready
+    np.testing.assert_allclose(out.q[r], exact[out.index[r]], atol=10 * np.finfo(dtype).eps)

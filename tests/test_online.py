@@ -124,8 +124,6 @@ def test_stream_errors():
         Stream(filters.Loess(9), lag=-1)
     with pytest.raises(ValueError, match="lag must be seconds"):
         Stream(filters.Loess(9), lag=True)
-    with pytest.raises(ValueError, match="does not stream yet"):
-        Stream(None, lag=2)
     with pytest.raises(ValueError, match="cannot stream"):
         Stream(filters.Auto(), lag=2)
     with pytest.raises(ValueError, match=r"q must be \(8,\)"):

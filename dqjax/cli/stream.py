@@ -59,15 +59,10 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..filters import Kalman
 
-    if args.filter is None and args.params is None:
-        raise ValueError(
-            "the default filter does not stream yet: give --filter (e.g. --filter loess "
-            "--bandwidth 0.3) or --params"
-        )
     lag: float | int = args.lag if args.lag is not None else args.lag_frames
     if lag < 0:
         raise ValueError(f"the lag must be at least 0, got {lag}")
-    filt, _ = make_filter(args)
+    filt = None if args.filter is None and args.params is None else make_filter(args)[0]
     if args.filter == "kalman":  # beyond lag 0, the fixed-lag smoother
         filt = Kalman(rts=lag > 0)
     name = "<stdin>" if args.input == "-" else args.input
@@ -169,8 +164,9 @@ class _Run:
             rate = 1.25 / float(d[d > 0].min()) if np.any(d > 0) else None
         self.stream = Stream(self.filt, lag=self.lag, rate=rate)
         self.state = self.stream.init()
-        self.one = jax.jit(self.stream.push)
-        self.many = jax.jit(self.stream.push_many)
+        host = self.filt is None  # the default chooses on the host
+        self.one = self.stream.push if host else jax.jit(self.stream.push)
+        self.many = self.stream.push_many if host else jax.jit(self.stream.push_many)
 
     def _push(self, poses: list) -> None:
         from ..tools.io.common import dq_from_rt, rt_from_dq

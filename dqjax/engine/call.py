@@ -16,9 +16,13 @@ class Call(NamedTuple):
     from its type, or unknown); ``progress``: ``(description, file)`` of a progress bar over
     the streamed blocks (``file`` ``None``: stderr, where it is a terminal), or ``None``;
     ``lengths``: the valid length of each trajectory of a padded batch, its padding filled
-    (:mod:`dqjax.engine.ragged`), or ``None``."""
+    (:mod:`dqjax.engine.ragged`), or ``None``; ``centres``: ``(a0, L)``, only the centres
+    ``a0 .. a0 + L`` of each sequence are smoothed (``a0`` traced, ``L`` static: a stream's
+    newest, :mod:`dqjax.online`), the result ``(..., L, 8)``, for the windowed filters
+    inside a trace; ``None``: every centre."""
 
     concrete: bool = True
     sharding: Any = None
     progress: tuple[str, IO[str] | None] | None = None
     lengths: Any = None
+    centres: Any = None

@@ -201,15 +201,23 @@ class Auto(Filter):
         timestamps: ArrayLike | None = None,
         *,
         normalize: bool = False,
+        lag: int | None = None,
     ) -> Choice | list[Choice]:
         """The choice for poses ``Q`` ``(N, 8)`` (one :class:`Choice`) or ``(..., N, 8)``
-        (a list, one per trajectory in row-major order), timestamps ``(..., N)`` seconds."""
+        (a list, one per trajectory in row-major order), timestamps ``(..., N)`` seconds;
+        ``lag``: the choice for a fixed-lag stream (:mod:`dqjax.online`) that sees ``lag``
+        samples after each pose (each candidate scored as that stream runs it), else for
+        the batch."""
+        if lag is not None and (isinstance(lag, bool) or not isinstance(lag, (int, np.integer))
+                                or lag < 0):  # fmt: skip
+            raise ValueError(f"Auto.choose: lag must be a number of samples >= 0, got {lag!r}")
         if frame.wants_local(Q):  # the evidence is of the local motion
             Q = frame.localize(Q).Q
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
         if not concrete or (t is not None and not is_concrete(t)):
             raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
-        _, out = self._run(Qc, t, smooth=False)
+        with sharded.auto_axes(Qc) as Qa:
+            out = self._choose_all(Qa, t, None, lag)
         return out[0] if Qc.ndim == 2 else out
 
     def choose_and_smooth(
@@ -235,7 +243,9 @@ class Auto(Filter):
         """The gathered window of every chosen fit: the widest candidate's."""
         return 2 * int(math.ceil(max(self.halfwidths))) + 1
 
-    def _choose_all(self, Q: Array, t: Array | None, lengths: Any = None) -> list[Choice]:
+    def _choose_all(
+        self, Q: Array, t: Array | None, lengths: Any = None, lag: int | None = None
+    ) -> list[Choice]:
         n = Q.shape[-2]
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
@@ -266,6 +276,7 @@ class Auto(Filter):
                         # the noise from steps in the body frame, where a screw motion's
                         # are constant; the smoothing's effect from the world frame's
                         noise_from=np.asarray(incs[2 * k][b], np.float64),
+                        lag=lag,
                     ),
                     step,
                     self.gain[k],

@@ -186,10 +186,16 @@ def _taps(h: float) -> tuple[np.ndarray, np.ndarray]:
     return j, np.clip(1 - np.abs(j / h) ** 3, 0, None) ** 3
 
 
-def kernel(h: float, degree: int) -> np.ndarray:
+def kernel(h: float, degree: int, lag: int | None = None) -> np.ndarray | None:
     """The equivalent kernel ``(2J + 1,)`` of a local polynomial of ``degree`` with the
-    tricube weight of half-width ``h`` samples, at an interior sample of an even grid."""
+    tricube weight of half-width ``h`` samples, at an interior sample of an even grid;
+    ``lag``: the fit of a fixed-lag stream, which sees only ``lag`` samples after the centre
+    (zero taps beyond; ``None`` if it holds too few samples for the degree)."""
     j, w = _taps(h)
+    if lag is not None:
+        w = np.where(j <= lag, w, 0.0)
+        if np.count_nonzero(w) <= degree:
+            return None
     X = np.stack([j**p for p in range(degree + 1)], 1)
     return np.linalg.solve(X.T @ (w[:, None] * X), (X * w[:, None]).T)[0]
 
@@ -206,8 +212,8 @@ def _terms(k: np.ndarray, lags: int) -> tuple[np.ndarray, np.ndarray]:
     a = np.zeros(lags + 1)
     a[: len(full)] = full * np.where(np.arange(len(full)) > 0, 2.0, 1.0)
     b = np.zeros(lags + 1)
-    b[: J + 1] = 2 * k[J:] * np.where(np.arange(J + 1) > 0, 2.0, 1.0)
-    b[0] -= 1.0
+    b[0] = 2 * k[J] - 1.0
+    b[1 : J + 1] = 2 * (k[J + 1 :] + k[:J][::-1])  # both signs of j (one-sided: a stream)
     return a, b
 
 
@@ -316,13 +322,19 @@ def evidence(
     degrees: tuple[int, ...],
     eps: float,
     noise_from: np.ndarray | None = None,
+    lag: int | None = None,
 ) -> Evidence:
     """The evidence for one block from its increments ``d`` ``(N - 1, 3)`` on the grid
     ``g``; ``eps`` is the input's rounding (a noise below it is none); ``noise_from``: the
     increments ``(N - 1, 3)`` whose second differences give the noise (default ``d``; the
-    translation's in the body frame, where a screw motion's are constant)."""
+    translation's in the body frame, where a screw motion's are constant); ``lag``: the
+    candidates as a fixed-lag stream runs them (:func:`kernel`; the risk of a one-sided
+    linear smoother is written the same way), each scored on its increments alone (no
+    leave-one-out pose error: that is of the symmetric fit)."""
     cands = [(deg, float(h)) for deg in degrees for h in halfwidths]
-    ks = [kernel(h, deg) for deg, h in cands]
+    ks = [kernel(h, deg, lag) for deg, h in cands]
+    usable = np.asarray([k is not None for k in ks])
+    ks = [k if k is not None else kernel(h, 0) for k, (_, h) in zip(ks, cands, strict=True)]
     lags = max(2 * (len(k) // 2) for k in ks)
     rate = g.rate[:, None]  # each increment at the median step (a jittering clock)
     X, M = _on_grid(d * rate, g)
@@ -338,7 +350,7 @@ def evidence(
     few = "too few evenly spaced samples to tell noise from motion"
     if not enough(cu).all():
         return none(float("nan"), few)
-    ok = np.asarray([enough(cd[: len(k)]).all() for k in ks])
+    ok = np.asarray([enough(cd[: len(k)]).all() for k in ks]) & usable
     mean = lambda S, C: S / np.maximum(C, 1.0)
     Gu = mean(Su.sum(0), cu)
     # the jackknife: each part left out in turn (the sums are additive over the parts)
@@ -367,6 +379,6 @@ def evidence(
     gm = [fit_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
-    white = lag1 < -0.25 and zero < 0.5
+    white = lag1 < -0.25 and zero < 0.5 and lag is None
     level = _level_cv(*_levels(d * rate, g), cands) if white else nan
     return Evidence(cands, ratios, se, white, level, noise, "", lag1)

@@ -254,7 +254,8 @@ class Windowed(Filter):
         known = self.is_concrete()
         stream_it = call.concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
-        placed = sharded.placement(Q, call.sharding)
+        placed = sharded.placement(Q, call.sharding) if call.centres is None else None
         if placed is not None:  # on the devices that hold Q (inside a trace too)
             return sharded.run(Q, t, self, weights, bw, opts, placed, not stream_it, lengths)
-        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)
+        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths,
+                          call.centres)  # fmt: skip

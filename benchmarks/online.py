@@ -1,0 +1,211 @@
+"""Online smoothing (``dqjax.online.Stream``, ``dqjax stream``): the latency of a push, many
+streams vmapped, the command line through a pipe, and the one-frame RPE against the lag on
+every shared run beside a One-Euro filter (the everyday peer, ``pip install -e ".[bench]"``:
+the authors' ``OneEuroFilter`` package). Every figure is measured in this run; ratios are to
+the raw estimate (RPE) or to one stream (poses per second) measured here too.
+
+    python benchmarks/online.py [--data ../shared/data] [--only latency,pipe,lags]
+
+- ``latency``: one pose a ``push`` (jitted, after a warm-up), p50 / p99 / max in
+  microseconds, for each filter at a lag of its half-width; 64 streams in one vmapped push,
+  their poses per second against one stream's.
+- ``pipe``: ``dqjax stream`` with a file piped to its standard input, poses per second
+  (whole process, and after its first poses), and the largest difference from the Python
+  stream on the same poses.
+- ``lags``: per shared run, the one-frame RPE (RMSE, translation / rotation) of the stream
+  of the default (``Stream(None, ...)``) at lags of 0, 1, 2, 4 and 8 frames and of the batch
+  default, beside One-Euro filters on the position and the quaternion (their usual defaults,
+  and the best of a grid chosen with the ground truth, per block).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import dqjax  # noqa: E402
+from dqjax import dualquat, filters, io  # noqa: E402
+from dqjax.online import Stream  # noqa: E402
+
+print = functools.partial(print, flush=True)  # noqa: A001 (a long run: each line as it comes)
+
+LAGS = (0, 1, 2, 4, 8)
+
+
+def local(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """A file's poses moved to its first position, float32, and its times from the first."""
+    f = io.read(path)
+    r, p = dualquat.to_rt(np.asarray(f.Q, np.float64))
+    Q = np.asarray(dualquat.from_rt(np.asarray(r), np.asarray(p) - np.asarray(p)[0]), np.float32)
+    return Q, np.asarray(f.t - f.t[0], np.float32)
+
+
+def released(stream: Stream, Q: np.ndarray, t: np.ndarray, chunk: int = 512) -> np.ndarray:
+    """Every pose of a stream over ``Q`` ``(N, 8)``, in order (``push_many`` in chunks)."""
+    host = stream.filt is None  # the default: its choices on the host
+    many = stream.push_many if host else jax.jit(stream.push_many)
+    state = stream.init(Q.dtype)
+    out = np.zeros_like(Q)
+    for a in range(0, len(t), chunk):
+        idx = np.minimum(np.arange(a, a + chunk), len(t) - 1)
+        state, o = many(state, t[idx], Q[idx], np.arange(a, a + chunk) < len(t))
+        r = np.asarray(o.ready)
+        out[np.asarray(o.index)[r]] = np.asarray(o.q)[r]
+    o = stream.flush(state) if host else jax.jit(stream.flush)(state)
+    r = np.asarray(o.ready)
+    out[np.asarray(o.index)[r]] = np.asarray(o.q)[r]
+    return out
+
+
+def latency(data: str) -> None:
+    Q, t = local(os.path.join(data, "euroc", "MH_01_easy_vio_stereo_estimate.tum"))
+    cases = [("Loess(19)", filters.Loess(19), 9), ("Loess(bandwidth=0.3)", filters.Loess(bandwidth=0.3), 0.3),
+             ("PCA(19)", filters.PCA(19), 9), ("WPCA(19)", filters.WPCA(19), 9),
+             ("IRLS(19)", filters.IRLS(19), 9), ("Kalman(rts=True)", filters.Kalman(rts=True), 9)]  # fmt: skip
+    print("| filter, lag | p50 us | p99 us | max us | 64 streams vmapped: poses/s against one |")
+    print("|---|---|---|---|---|")
+    for name, f, lag in cases:
+        s = Stream(f, lag=lag, rate=25.0)
+        push = jax.jit(s.push)
+        state = s.init(np.float32)
+        lat = []
+        for j in range(min(len(t), 2200)):
+            a = time.perf_counter()
+            state, o = push(state, t[j], Q[j])
+            o.q.block_until_ready()
+            lat.append(time.perf_counter() - a)
+        lat = np.asarray(lat[200:]) * 1e6
+        vpush = jax.jit(jax.vmap(s.push))
+        states = jax.vmap(lambda _: s.init(np.float32))(jnp.arange(64))
+        tt, QQ = np.tile(t[:, None], (1, 64)), np.tile(Q[:, None], (1, 64, 1))
+        for j in range(50):
+            states, o = vpush(states, tt[j], QQ[j])
+        o.q.block_until_ready()
+        a = time.perf_counter()
+        for j in range(50, 350):
+            states, o = vpush(states, tt[j], QQ[j])
+        o.q.block_until_ready()
+        per = (time.perf_counter() - a) / 300
+        ratio = (64 / per) / (1 / (np.median(lat) * 1e-6))
+        p50, p99, top = np.percentile(lat, [50, 99, 100])
+        print(f"| {name}, lag {lag} | {p50:.0f} | {p99:.0f} | {top:.0f} | {ratio:.1f} |")
+
+
+def pipe(data: str, repeat: int = 10) -> None:
+    src = os.path.join(data, "euroc", "MH_01_easy_vio_stereo_estimate.tum")
+    f = io.read(src)
+    span = f.t[-1] - f.t[0] + 0.05
+    with tempfile.TemporaryDirectory() as tmp:
+        one = os.path.join(tmp, "one.txt")
+        io.write(one, f.t, f.Q)
+        many = os.path.join(tmp, "many.txt")
+        io.write(many, np.concatenate([f.t + k * span for k in range(repeat)]),
+                 np.concatenate([f.Q] * repeat))  # fmt: skip
+        args = ["dqjax", "stream", "--lag-frames", "9", "--filter", "loess", "--window", "19"]
+        for path, n in ((one, len(f.t)), (many, repeat * len(f.t))):
+            with open(path) as fin:
+                a = time.perf_counter()
+                res = subprocess.run(args, stdin=fin, capture_output=True, text=True, check=True)
+                wall = time.perf_counter() - a
+            print(f"dqjax stream, {n} poses through a pipe: {wall:.2f} s, {n / wall:,.0f} poses/s "
+                  "(the whole process: start, compilation, reading, writing)")  # fmt: skip
+        out = os.path.join(tmp, "out.txt")
+        with open(out, "w") as fo:
+            fo.write(res.stdout)
+        g = io.read(out)
+    Q, t = local(many)
+    ref = released(Stream(filters.Loess(19), lag=9), Q, t)
+    r0, p0 = dualquat.to_rt(np.asarray(f.Q[:1], np.float64))
+    _, pg = dualquat.to_rt(np.asarray(g.Q))
+    _, pr = dualquat.to_rt(ref.astype(np.float64))
+    diff = np.abs(np.asarray(pg) - np.asarray(p0) - np.asarray(pr)).max()
+    print(f"the same poses as the Python stream: largest position difference {diff:.1e} "
+          "(the file's 9 decimals)")  # fmt: skip
+
+
+def one_euro(Q: np.ndarray, t: np.ndarray, block: int, mincutoff: float, beta: float) -> np.ndarray:
+    """A One-Euro filter (``OneEuroFilter``, per coordinate) on the position (``block`` 1)
+    or on the quaternion's components (``block`` 0, each on the hemisphere of the one
+    before, normalised after); the other block as it is."""
+    from OneEuroFilter import OneEuroFilter
+
+    r, p = (np.asarray(x, np.float64) for x in dualquat.to_rt(np.asarray(Q, np.float64)))
+    x = r.copy() if block == 0 else p.copy()
+    if block == 0:
+        for i in range(1, len(x)):
+            if x[i] @ x[i - 1] < 0:
+                x[i:] *= -1
+    rate = 1 / float(np.median(np.diff(t)))
+    fs = [OneEuroFilter(rate, mincutoff, beta) for _ in range(x.shape[1])]
+    tt = np.asarray(t, np.float64)
+    for i in range(len(x)):
+        x[i] = [fs[c](float(x[i, c]), float(tt[i] + 1.0 + 1e-9 * i)) for c in range(x.shape[1])]
+    if block == 0:
+        r = x / np.linalg.norm(x, axis=1, keepdims=True)
+    else:
+        p = x
+    return np.asarray(dualquat.from_rt(r, p))
+
+
+def lags(data: str) -> None:
+    import real_estimates as R
+
+    grid = [(m, b) for m in (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0) for b in (0.0, 0.01, 0.1, 1.0)]
+    print("| run | block | " + " | ".join(f"lag {k}" for k in LAGS)
+          + " | batch | One-Euro (defaults) | One-Euro (best of grid, truth) |")  # fmt: skip
+    print("|---|---|" + "---|" * (len(LAGS) + 3))
+    for run in R.runs_in(data):
+        e, g = io.read(run["est"]), io.read(run["gt"])
+        Q, t = local(run["est"])
+        r0, p0 = dualquat.to_rt(np.asarray(e.Q[:1], np.float64))
+        back = lambda q: np.asarray(dualquat.mul(dualquat.from_rt(np.array([1.0, 0, 0, 0]), np.asarray(p0)[0]),
+                                                 np.asarray(q, np.float64)))  # fmt: skip
+        raw = R.figures(e, g, e.Q)
+        rows = {0: [], 1: []}
+        for k in LAGS:
+            fr = R.figures(e, g, back(default_stream(Q, t, k))) / raw
+            rows[0].append(fr[2])
+            rows[1].append(fr[1])
+        fb = R.figures(e, g, dqjax.smooth(e.Q, timestamps=e.t)) / raw
+        for blk, col in ((1, 1), (0, 2)):
+            d = R.figures(e, g, back(one_euro(Q, t, blk, 1.0, 0.0)))[col] / raw[col]
+            best = min(R.figures(e, g, back(one_euro(Q, t, blk, m, b)))[col] / raw[col]
+                       for m, b in grid)  # fmt: skip
+            cells = " | ".join(f"{x:.3f}" for x in rows[blk])
+            name = "translation" if blk == 1 else "rotation"
+            print(f"| {run['name']} | {name} | {cells} | {fb[col]:.3f} | {d:.3f} | {best:.3f} |")
+
+
+def default_stream(Q: np.ndarray, t: np.ndarray, lag: int) -> np.ndarray:
+    """The stream of the default at ``lag`` frames over a run."""
+    return released(Stream(None, lag=lag), Q, t)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--data", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data")
+    )
+    ap.add_argument("--only", default="latency,pipe,lags")
+    a = ap.parse_args()
+    print(f"jax {jax.__version__}, {jax.devices()[0].device_kind}, float32")
+    for part in a.only.split(","):
+        print(f"\n## {part}")
+        {"latency": latency, "pipe": pipe, "lags": lags}[part](a.data)
+
+
+if __name__ == "__main__":
+    main()
