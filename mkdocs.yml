@@ -55,6 +55,7 @@ nav:
       - Batches and real data: notebooks/04_batch_and_real_data.ipynb
   - API reference:
       - smooth: api/smooth.md
+      - online: api/online.md
       - filters: api/filters.md
       - geometry: api/geometry.md
       - tune: api/tune.md

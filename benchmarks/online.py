@@ -37,7 +37,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import dqjax  # noqa: E402
-from dqjax import dualquat, filters, io  # noqa: E402
+from dqjax import dualquat, filters, io, online  # noqa: E402
 from dqjax.online import Stream  # noqa: E402
 
 print = functools.partial(print, flush=True)  # noqa: A001 (a long run: each line as it comes)
@@ -46,11 +46,12 @@ LAGS = (0, 1, 2, 4, 8)
 
 
 def local(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """A file's poses moved to its first position, float32, and its times from the first."""
+    """A file's poses moved to its first position, float32, and its times from the first
+    (float64: :func:`released` keeps them small)."""
     f = io.read(path)
     r, p = dualquat.to_rt(np.asarray(f.Q, np.float64))
     Q = np.asarray(dualquat.from_rt(np.asarray(r), np.asarray(p) - np.asarray(p)[0]), np.float32)
-    return Q, np.asarray(f.t - f.t[0], np.float32)
+    return Q, np.asarray(f.t - f.t[0], np.float64)
 
 
 def released(stream: Stream, Q: np.ndarray, t: np.ndarray, chunk: int = 512) -> np.ndarray:
@@ -59,9 +60,14 @@ def released(stream: Stream, Q: np.ndarray, t: np.ndarray, chunk: int = 512) -> 
     many = stream.push_many if host else jax.jit(stream.push_many)
     state = stream.init(Q.dtype)
     out = np.zeros_like(Q)
+    t, origin = np.asarray(t, np.float64), 0.0
     for a in range(0, len(t), chunk):
         idx = np.minimum(np.arange(a, a + chunk), len(t) - 1)
-        state, o = many(state, t[idx], Q[idx], np.arange(a, a + chunk) < len(t))
+        while t[a] - origin >= 128.0:  # float32 times kept small (online.rebase)
+            origin += 64.0
+            state = online.rebase(state, 64.0)
+        tt = (t[idx] - origin).astype(Q.dtype)
+        state, o = many(state, tt, Q[idx], np.arange(a, a + chunk) < len(t))
         r = np.asarray(o.ready)
         out[np.asarray(o.index)[r]] = np.asarray(o.q)[r]
     o = stream.flush(state) if host else jax.jit(stream.flush)(state)
@@ -89,7 +95,7 @@ def latency(data: str) -> None:
             lat.append(time.perf_counter() - a)
         lat = np.asarray(lat[200:]) * 1e6
         vpush = jax.jit(jax.vmap(s.push))
-        states = jax.vmap(lambda _: s.init(np.float32))(jnp.arange(64))
+        states = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 64), s.init(np.float32))
         tt, QQ = np.tile(t[:, None], (1, 64)), np.tile(Q[:, None], (1, 64, 1))
         for j in range(50):
             states, o = vpush(states, tt[j], QQ[j])
@@ -115,25 +121,31 @@ def pipe(data: str, repeat: int = 10) -> None:
         io.write(many, np.concatenate([f.t + k * span for k in range(repeat)]),
                  np.concatenate([f.Q] * repeat))  # fmt: skip
         args = ["dqjax", "stream", "--lag-frames", "9", "--filter", "loess", "--window", "19"]
+        walls = []
         for path, n in ((one, len(f.t)), (many, repeat * len(f.t))):
             with open(path) as fin:
                 a = time.perf_counter()
                 res = subprocess.run(args, stdin=fin, capture_output=True, text=True, check=True)
-                wall = time.perf_counter() - a
-            print(f"dqjax stream, {n} poses through a pipe: {wall:.2f} s, {n / wall:,.0f} poses/s "
-                  "(the whole process: start, compilation, reading, writing)")  # fmt: skip
+                walls.append(time.perf_counter() - a)
+            print(f"dqjax stream, {n} poses through a pipe: {walls[-1]:.2f} s, "
+                  f"{n / walls[-1]:,.0f} poses/s (the whole process: start, compilation, "
+                  "reading, writing)")  # fmt: skip
+        extra = (repeat - 1) * len(f.t) / max(walls[1] - walls[0], 1e-9)
+        print(f"past the first {len(f.t)} poses (the difference of the two): {extra:,.0f} poses/s")
         out = os.path.join(tmp, "out.txt")
         with open(out, "w") as fo:
             fo.write(res.stdout)
         g = io.read(out)
-    Q, t = local(many)
+        Q, t = local(many)
     ref = released(Stream(filters.Loess(19), lag=9), Q, t)
     r0, p0 = dualquat.to_rt(np.asarray(f.Q[:1], np.float64))
     _, pg = dualquat.to_rt(np.asarray(g.Q))
     _, pr = dualquat.to_rt(ref.astype(np.float64))
-    diff = np.abs(np.asarray(pg) - np.asarray(p0) - np.asarray(pr)).max()
-    print(f"the same poses as the Python stream: largest position difference {diff:.1e} "
-          "(the file's 9 decimals)")  # fmt: skip
+    d = np.abs(np.asarray(pg) - np.asarray(p0) - np.asarray(pr)).max(axis=1)
+    cut = len(f.t) - 20  # the first copy, away from its jump back to the start
+    print(f"the same poses as the Python stream (blocks cut elsewhere): largest position "
+          f"difference {d[:cut].max():.1e} in the first copy, {d.max():.1e} across the jumps "
+          "between copies (metres, smoothed with their robust weights)")  # fmt: skip
 
 
 def one_euro(Q: np.ndarray, t: np.ndarray, block: int, mincutoff: float, beta: float) -> np.ndarray:
@@ -160,6 +172,11 @@ def one_euro(Q: np.ndarray, t: np.ndarray, block: int, mincutoff: float, beta: f
     return np.asarray(dualquat.from_rt(r, p))
 
 
+def moved(move: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Poses ``q`` of :func:`local` moved back to the file's first position, float64."""
+    return np.asarray(dualquat.mul(move, np.asarray(q, np.float64)))
+
+
 def lags(data: str) -> None:
     import real_estimates as R
 
@@ -170,9 +187,8 @@ def lags(data: str) -> None:
     for run in R.runs_in(data):
         e, g = io.read(run["est"]), io.read(run["gt"])
         Q, t = local(run["est"])
-        r0, p0 = dualquat.to_rt(np.asarray(e.Q[:1], np.float64))
-        back = lambda q: np.asarray(dualquat.mul(dualquat.from_rt(np.array([1.0, 0, 0, 0]), np.asarray(p0)[0]),
-                                                 np.asarray(q, np.float64)))  # fmt: skip
+        move = dualquat.from_rt(np.array([1.0, 0, 0, 0]), dualquat.to_rt(np.asarray(e.Q[0]))[1])
+        back = functools.partial(moved, np.asarray(move))
         raw = R.figures(e, g, e.Q)
         rows = {0: [], 1: []}
         for k in LAGS:

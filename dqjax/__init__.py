@@ -9,6 +9,7 @@ Layers, each importing only the ones before it (``tests/test_layers.py`` keeps i
 - ``dqjax.engine``: windows, the tangent-space lift, streaming;
 - ``dqjax.fits``: principal lines, loess, the Kalman baseline;
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
+  ``dqjax.online``: a fixed-lag stream;
 - ``dqjax.tune``: learning a filter from ground truth (optax);
 - the command line.
 
@@ -44,6 +45,7 @@ _NAMES = {
     "synthetic": ".tools.synthetic",
     "smooth": ".smoothing:smooth",
     "smooth_many": ".fleet:smooth_many",
+    "online": ".online",
 }
 __getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
@@ -56,6 +58,7 @@ __all__ = [
     "io",
     "manifold",
     "metrics",
+    "online",
     "plot",
     "quat",
     "samples",
@@ -69,7 +72,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from . import engine, filters, fits, geometry, tools, tune
+    from . import engine, filters, fits, geometry, online, tools, tune
     from .fleet import smooth_many
     from .geometry import components, dualquat, manifold, quat, series
     from .smoothing import smooth

@@ -10,7 +10,8 @@ import ast
 import pathlib
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "dqjax"
-ORDER = ["checks", "geometry", "tools", "engine", "fits", "filters", "smoothing", "tune", "cli"]
+ORDER = ["checks", "geometry", "tools", "engine", "fits", "filters", "smoothing", "fleet",
+         "online", "tune", "cli"]  # fmt: skip
 
 
 def _layer(module: str) -> str | None:

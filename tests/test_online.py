@@ -95,14 +95,24 @@ def test_push_many_and_vmap_equal_single_pushes():
     Q, t = _data(np.float32)
     stream = Stream(filters.Loess(9), lag=3)
     one = _released(stream, Q, t)
-    state, outs = jax.jit(stream.push_many)(stream.init(np.float32), t, Q)
-    got = {}
-    for j in range(N):
-        for k in np.nonzero(np.asarray(outs.ready[j]))[0]:
-            got[int(outs.index[j, k])] = np.asarray(outs.q[j, k])
+    many = jax.jit(stream.push_many)
+    state, got = stream.init(np.float32), {}
+    for a, b in ((0, 5), (5, 6), (6, 30), (30, N)):  # blocks of 5, 1 and 24 poses, padded
+        pad = np.minimum(np.arange(a, a + 24), b - 1)
+        state, o = many(state, t[pad], Q[pad], np.arange(24) < b - a)
+        for k in np.nonzero(np.asarray(o.ready))[0]:
+            assert int(o.index[k]) not in got
+            got[int(o.index[k])] = np.asarray(o.q[k])
     assert sorted(got) == [i for i in range(N) if one[i][0] < N]
-    for i, q in got.items():
-        np.testing.assert_array_equal(q, one[i][1])
+    for i, q in got.items():  # one engine call for a block: the same fits, rounded apart
+        np.testing.assert_allclose(q, one[i][1], atol=2e-6, err_msg=str(i))
+    # Kalman's pushes run as a scan: the same poses
+    ks = Stream(filters.Kalman(rts=True), lag=3)
+    kone = _released(ks, Q, t)
+    _, o = jax.jit(ks.push_many)(ks.init(np.float32), t, Q)
+    r = np.asarray(o.ready)
+    for i, q in zip(np.asarray(o.index)[r], np.asarray(o.q)[r], strict=True):
+        np.testing.assert_array_equal(q, kone[int(i)][1])
     # two streams side by side (the second reversed in time order of poses)
     Q2, _ = _data(np.float32, seed=1)
     states = jax.vmap(lambda _: stream.init(np.float32))(jnp.arange(2))

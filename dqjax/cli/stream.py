@@ -21,6 +21,8 @@ FIRST = 8
 """Poses read before the stream starts where its rate must be estimated."""
 CHUNK = 256
 """The most poses pushed in one compiled call (the lines a pipe holds at once)."""
+REBASE = 64.0
+"""Seconds the clock's origin moves by, each time the times reach twice it."""
 
 
 def add(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -76,24 +78,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _batches(fd: int, name: str) -> Iterator[list[tuple[str, float, np.ndarray]]]:
+def _batches(fd: int, name: str) -> Iterator[tuple[list[str], np.ndarray, np.ndarray]]:
     """The poses of the lines that are in the pipe at each read (a read waits only while
-    there are none), parsed: ``(stamp as written, t, Q)``."""
-    from ..tools.io.tum import parse_line
+    there are none), parsed: the stamps as written, the times and the poses."""
+    from ..tools.io.tum import parse_lines
 
-    rest, no = b"", 0
+    rest, no = b"", 1
     while True:
         data = os.read(fd, 1 << 16)
         lines = (rest + data).split(b"\n")
         rest = lines.pop() if data else b""
-        poses = []
-        for raw in lines:
-            no += 1
-            p = parse_line(raw.decode("utf-8"), no, name)
-            if p is not None:
-                poses.append(p)
-        if poses:
-            yield poses
+        stamps, t, Q = parse_lines([x.decode("utf-8") for x in lines], no, name)
+        no += len(lines)
+        if stamps:
+            yield stamps, t, Q
         if not data:
             return
 
@@ -106,42 +104,45 @@ class _Run:
     def __init__(self, filt: Any, lag: float | int, rate: float | None, name: str) -> None:
         self.filt, self.lag, self.rate, self.name = filt, lag, rate, name
         self.stream: Any = None
-        self.waiting: list = []  # poses read before the stream is built
+        self.waiting: list = []  # batches read before the stream is built
         self.stamps: dict[int, str] = {}
         self.count, self.last = 0, -np.inf
 
-    def run(self, batches: Iterator[list]) -> None:
+    def run(self, batches: Iterator[tuple]) -> None:
         sys.stdout.write("# timestamp tx ty tz qx qy qz qw\n")
         sys.stdout.flush()
-        for poses in batches:
-            self._take(poses)
+        for batch in batches:
+            self._take(batch)
         if self.stream is None:
-            if len(self.waiting) < 2:
+            batch = _joined(self.waiting)
+            if len(batch[0]) < 2:
                 raise ValueError(f"{self.name}: fewer than 2 poses")
-            self._start(self.waiting)
-            self._push(self.waiting)
+            self._start(batch)
+            self._push(batch)
         self._write(self.stream.flush(self.state))
 
-    def _take(self, poses: list) -> None:
-        for stamp, t, _ in poses:
-            if t < self.last:
-                raise ValueError(
-                    f"{self.name}: timestamp {stamp} is before the previous one "
-                    "(timestamps must not decrease)"
-                )
-            self.last = t
+    def _take(self, batch: tuple) -> None:
+        stamps, t, _ = batch
+        d = np.diff(np.concatenate([[self.last], t]))
+        if np.any(d < 0):
+            k = int(np.argmax(d < 0))
+            raise ValueError(
+                f"{self.name}: timestamp {stamps[k]} is before the previous one "
+                "(timestamps must not decrease)"
+            )
+        self.last = t[-1]
         if self.stream is None:
-            self.waiting += poses
+            self.waiting.append(batch)
             if not self._ready():
                 return
-            poses, self.waiting = self.waiting, []
-            self._start(poses)
-        self._push(poses)
+            batch, self.waiting = _joined(self.waiting), []
+            self._start(batch)
+        self._push(batch)
 
     def _ready(self) -> bool:
         from ..online import Stream
 
-        if self.rate is not None or len(self.waiting) >= FIRST:
+        if self.rate is not None or sum(len(b[0]) for b in self.waiting) >= FIRST:
             return True
         try:
             Stream(self.filt, lag=self.lag)
@@ -149,18 +150,19 @@ class _Run:
             return False
         return True
 
-    def _start(self, w: list) -> None:
-        """The stream, its clock and origin from the first poses ``w``."""
+    def _start(self, batch: tuple) -> None:
+        """The stream, its clock and origin from the first poses."""
         import jax
 
         from ..online import Stream
         from ..tools.io.common import rt_from_dq
 
-        self.t0 = w[0][1]
-        self.p0 = rt_from_dq(w[0][2][None])[1][0]
+        _, t, Q = batch
+        self.t0 = float(t[0])
+        self.p0 = rt_from_dq(Q[:1])[1][0]
         rate = self.rate
-        if rate is None and len(w) > 1:
-            d = np.diff([p[1] for p in w])
+        if rate is None and len(t) > 1:
+            d = np.diff(t[:FIRST])
             rate = 1.25 / float(d[d > 0].min()) if np.any(d > 0) else None
         self.stream = Stream(self.filt, lag=self.lag, rate=rate)
         self.state = self.stream.init()
@@ -168,17 +170,21 @@ class _Run:
         self.one = self.stream.push if host else jax.jit(self.stream.push)
         self.many = self.stream.push_many if host else jax.jit(self.stream.push_many)
 
-    def _push(self, poses: list) -> None:
+    def _push(self, batch: tuple) -> None:
+        from ..online import rebase
         from ..tools.io.common import dq_from_rt, rt_from_dq
 
-        r, p = rt_from_dq(np.stack([q for _, _, q in poses]))
+        stamps, tt, QQ = batch
+        r, p = rt_from_dq(QQ)
         Q = dq_from_rt(r, p - self.p0).astype(np.float32)
-        t = (np.asarray([x[1] for x in poses]) - self.t0).astype(np.float32)
-        for k, (stamp, _, _) in enumerate(poses):
-            self.stamps[self.count + k] = stamp
-        self.count += len(poses)
-        for a in range(0, len(poses), CHUNK):
-            b = min(a + CHUNK, len(poses))
+        while tt[0] - self.t0 >= 2 * REBASE:  # float32 times stay below 128 s
+            self.t0 += REBASE
+            self.state = rebase(self.state, REBASE)
+        t = (tt - self.t0).astype(np.float32)
+        self.stamps.update(zip(range(self.count, self.count + len(stamps)), stamps, strict=True))
+        self.count += len(stamps)
+        for a in range(0, len(t), CHUNK):
+            b = min(a + CHUNK, len(t))
             if b - a < 16:
                 for j in range(a, b):
                     self.state, out = self.one(self.state, t[j], Q[j])
@@ -200,8 +206,18 @@ class _Run:
         q = np.asarray(out.q, np.float64).reshape(-1, 8)[ready]
         r, p = rt_from_dq(q / np.linalg.norm(q[:, :4], axis=1, keepdims=True))
         p = p + self.p0
-        lines = [
-            format_line(self.stamps.pop(int(i)), a, b) for i, a, b in zip(index, p, r, strict=True)
-        ]
+        lines = [format_line(self.stamps.pop(int(i)), a, b)
+                 for i, a, b in zip(index, p, r, strict=True)]  # fmt: skip
         sys.stdout.write("\n".join(lines) + "\n")
         sys.stdout.flush()
+
+
+def _joined(batches: list[tuple]) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Batches of ``(stamps, t, Q)`` as one."""
+    if not batches:
+        return [], np.zeros(0), np.zeros((0, 8))
+    return (
+        [x for b in batches for x in b[0]],
+        np.concatenate([b[1] for b in batches]),
+        np.concatenate([b[2] for b in batches]),
+    )

@@ -19,10 +19,12 @@ class Call(NamedTuple):
     (:mod:`dqjax.engine.ragged`), or ``None``; ``centres``: ``(a0, L)``, only the centres
     ``a0 .. a0 + L`` of each sequence are smoothed (``a0`` traced, ``L`` static: a stream's
     newest, :mod:`dqjax.online`), the result ``(..., L, 8)``, for the windowed filters
-    inside a trace; ``None``: every centre."""
+    inside a trace; ``None``: every centre. ``lead``: how many samples after its centre a
+    window reaches at most (a fixed-lag stream's lag), ``None``: the window's own reach."""
 
     concrete: bool = True
     sharding: Any = None
     progress: tuple[str, IO[str] | None] | None = None
     lengths: Any = None
     centres: Any = None
+    lead: int | None = None

@@ -151,7 +151,6 @@ def run(
     stream: bool,
     progress: tuple[str, IO[str] | None] | None = None,
     lengths: Any = None,
-    centres: tuple[Any, int] | None = None,
 ) -> Float[Array, "*batch N 8"]:
     """Smooth every window of ``Q`` with the filter ``filt``; ``weights`` ``(W,)`` are the
     window's weights per offset of ``opts.offs``, ``bw`` the kernel half-width. A streamed
@@ -159,9 +158,7 @@ def run(
     bar (tqdm, in poses) as its blocks complete, each block then waited for before the next
     is dispatched; on ``file``, else on stderr where it is a terminal. ``lengths``
     ``batch``: the valid length of each sequence of a padded batch whose padding is filled
-    (:mod:`dqjax.engine.ragged`), or ``None``. ``centres`` ``(a0, L)``: only the centres
-    ``a0 .. a0 + L`` of each sequence, inside a trace (:class:`~dqjax.engine.call.Call`),
-    the result ``(..., L, 8)``."""
+    (:mod:`dqjax.engine.ragged`), or ``None``."""
     shape = Q.shape
     n = shape[-2]
     lo, hi = windows.reach(opts.offs)
@@ -176,9 +173,6 @@ def run(
     b = Qf.shape[0]
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
-    if centres is not None:
-        out = _some(Qf, tf, filt, weights, bw, opts, lengths, *centres)
-        return out.reshape(shape[:-2] + out.shape[-2:])
     if not stream and (nb * na == 1 or b * n <= CHUNK):  # inside a trace, one block's worth:
         # in one piece (the blocks' rounding would pad 5 sequences of 1,357 poses to 12,288)
         return _one_piece(Qf, tf, filt, weights, bw, opts, lengths).reshape(shape)
@@ -259,18 +253,24 @@ def _one_piece(
     return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, windows.per_centre(bw, n), opts)
 
 
-def _some(
-    Qf: Array, tf: Array | None, filt: LocalFit, weights: Array, bw: Any, opts: Opts,
-    lengths: Any, a0: Any, L: int,
-) -> Array:  # fmt: skip
-    """:func:`run` of the centres ``a0 .. a0 + L`` of the sequences ``Qf`` ``(b, n, 8)``
-    inside a trace: their block sliced out of the padded sequences, one kernel call."""
-    b, n = Qf.shape[:2]
+def some(
+    Q: Float[Array, "*batch N 8"], t: Float[Array, "*batch N"] | None, filt: LocalFit,
+    weights: Array, bw: Any, opts: Opts, lengths: Any, a0: Any, L: int,
+) -> Float[Array, "*batch L 8"]:  # fmt: skip
+    """:func:`run` of the centres ``a0 .. a0 + L`` of each sequence only (``a0`` traced),
+    inside a trace: their block sliced out of the padded sequences, one kernel call (a
+    stream's newest poses, :mod:`dqjax.online`)."""
+    n = Q.shape[-2]
+    Qf = jnp.asarray(Q).reshape(-1, n, 8)
+    b = Qf.shape[0]
+    tf = None if t is None else jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
+    tf = None if tf is None else tf.reshape(-1, n)
     lo, hi = windows.reach(opts.offs)
     bw, rows = per_sequence(bw, lengths, b, b, n, jnp)
     cut = lambda x: jax.lax.dynamic_slice_in_dim(windows.pad(x, lo, hi), a0, L + lo + hi, 1)
     tblk = None if tf is None else cut(tf)
-    return _block(cut(Qf), tblk, a0, filt, weights, bw, n, rows, L, opts)
+    out = _block(cut(Qf), tblk, a0, filt, weights, bw, n, rows, L, opts)
+    return out.reshape(Q.shape[:-2] + (L, 8))
 
 
 def _bar(total: int, bar: tuple[str, IO[str] | None] | None) -> Any:

@@ -17,6 +17,11 @@ and leaving the block alone has ``R = gamma(0)``: Mallows' C_p (Stein's unbiased
 linear smoother, written for correlated noise. The first term is read off the data, from the
 increments' autocovariance ``Gamma_d``; only ``gamma`` needs a model.
 
+**A fixed-lag stream** (:mod:`dqjax.online`) fits each pose from the poses up to ``lag``
+samples after it: a one-sided (``lag = 0``) or lagged local polynomial, still a fixed linear
+filter in the interior (:func:`kernel` with ``lag``: its taps past the lag are zero), whose
+risk is written the same way, ``gamma`` counted at both signs of each tap's offset.
+
 **The noise.** An estimator's error is shared by neighbouring poses (its filter state, its
 map), so the noise of the increments is correlated over a few samples, while the true motion
 is smooth at the sampling rate. The second differences ``u = d_{i+1} - d_i`` remove most of

@@ -170,10 +170,12 @@ class Windowed(Filter):
         win = self.window.learnable(max_window, tau, self.log_scale.dtype)
         return self.replace(window=win)
 
-    def _gather(self, n: int, t: Array | None) -> tuple[int, ...]:
-        """The gathered window's offsets for ``n`` poses (timestamps ``t``)."""
+    def _gather(self, n: int, t: Array | None, lead: int | None = None) -> tuple[int, ...]:
+        """The gathered window's offsets for ``n`` poses (timestamps ``t``), at most ``lead``
+        after the centre where given."""
         win = self.window.gather(n, t, type(self).__name__)
-        return windows.offsets((win - 1) // 2, self.causal)
+        offs = windows.offsets((win - 1) // 2, self.causal)
+        return offs if lead is None else tuple(k for k in offs if k <= lead)
 
     def streamed(self, rate: float | None) -> tuple[Windowed, int]:
         win, size = self.window.for_stream(rate, type(self).__name__)
@@ -242,7 +244,7 @@ class Windowed(Filter):
         predicted from its neighbours alone, the leave-one-out fit); the weight is an
         argument of the compiled kernel, so both share one compilation."""
         n = Q.shape[-2]
-        offs = self._gather(n, t)
+        offs = self._gather(n, t, call.lead)
         lengths = call.lengths
         if lengths is not None and is_concrete(lengths):  # the shortest trajectory's window
             self.window.fits(int(np.min(lengths)), type(self).__name__)
@@ -254,8 +256,9 @@ class Windowed(Filter):
         known = self.is_concrete()
         stream_it = call.concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
-        placed = sharded.placement(Q, call.sharding) if call.centres is None else None
+        if call.centres is not None:  # a stream's newest poses alone
+            return stream.some(Q, t, self, weights, bw, opts, lengths, *call.centres)
+        placed = sharded.placement(Q, call.sharding)
         if placed is not None:  # on the devices that hold Q (inside a trace too)
             return sharded.run(Q, t, self, weights, bw, opts, placed, not stream_it, lengths)
-        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths,
-                          call.centres)  # fmt: skip
+        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)

@@ -22,29 +22,42 @@ from .common import (
     stamps_for,
 )
 
-__all__ = ["read_tum", "write_tum", "parse_line", "format_line"]
+__all__ = ["read_tum", "write_tum", "parse_lines", "format_line"]
 
 HEADER = "# timestamp tx ty tz qx qy qz qw"
 _T, _XYZ, _WXYZ = 0, [1, 2, 3], [7, 4, 5, 6]  # the columns of a line
 
 
-def parse_line(
-    text: str, no: int, source: str = "<stdin>", normalize_tol: float = NORMALIZE_TOL
-) -> tuple[str, float, np.ndarray] | None:
-    """One line of a TUM stream: ``(stamp as written, t, Q (8,))`` float64, or ``None`` for a
-    blank or ``#`` line; errors name ``source`` and the line ``no`` as :func:`read_tum`'s
-    do (the order of timestamps is the caller's to check)."""
-    s = text.strip()
-    if not s or s.startswith("#"):
-        return None
-    parts = s.replace(",", " ").split()
-    if len(parts) != 8:
-        raise FormatError(
-            f"{source}:{no}: expected 8 columns (t tx ty tz qx qy qz qw), got {len(parts)}"
-        )
-    a = np.asarray([numbers(source, no, parts)])
-    Q = poses_from(source, np.asarray([no]), a[:, _T], a[:, _WXYZ], a[:, _XYZ], normalize_tol)
-    return parts[_T], float(a[0, _T]), Q[0]
+def parse_lines(
+    texts: list[str], first: int = 1, source: str = "<stdin>", normalize_tol: float = NORMALIZE_TOL
+) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Lines of a TUM stream, the first of them line ``first``: the stamps as written, the
+    times ``(K,)`` and poses ``(K, 8)`` float64 of the data lines (blank and ``#`` lines
+    skipped); errors name ``source`` and the line as :func:`read_tum`'s do (the order of
+    timestamps is the caller's to check, across lines read apart)."""
+    fields, lines = [], []
+    for no, text in enumerate(texts, start=first):
+        s = text.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        if len(parts) != 8:
+            raise FormatError(
+                f"{source}:{no}: expected 8 columns (t tx ty tz qx qy qz qw), got {len(parts)}"
+            )
+        fields.append(parts)
+        lines.append(no)
+    if not fields:
+        return [], np.zeros(0), np.zeros((0, 8))
+    try:
+        a = np.asarray(fields, np.float64)
+    except ValueError:  # the line and column named
+        a = np.asarray([numbers(source, no, p) for no, p in zip(lines, fields, strict=True)])
+    Q = poses_from(source, np.asarray(lines), None, a[:, _WXYZ], a[:, _XYZ], normalize_tol)
+    bad = ~np.isfinite(a[:, _T])
+    if bad.any():
+        raise FormatError(f"{source}:{lines[int(np.argmax(bad))]}: NaN or Inf")
+    return [p[_T] for p in fields], a[:, _T], Q
 
 
 def format_line(

@@ -22,16 +22,7 @@ with ``lengths=`` sees a padded sequence).
 fixed-lag Rauch-Tung-Striebel smoother (``rts=True``): the buffer keeps the forward filter's
 states, and each push runs the backward pass over them.
 
-**The default** (``filt=None``) chooses as :class:`~dqjax.filters.Auto` does, from the data
-alone, for the lag it is given (``Auto.choose(..., lag=)``: each candidate's risk is that of
-the one-sided or lagged fit the stream runs, a linear smoother's risk too; a block whose
-predicted gain is not sure is left as it is). It passes the first :data:`WARMUP` poses
-through unchanged, as they arrive; it then chooses from the poses so far, and again each
-time their count doubles, from the last :data:`HISTORY` at most, each choice on the host in
-NumPy (a pause of up to about a second at that pose), and streams the chosen filter's
-compiled pushes in between; poses waiting at a choice are released by the new filter. Its
-state (:class:`Default`) lives on the host, so its ``push`` is not jittable; a chosen filter
-(``Auto().choose(Q, t, lag=k).filter``) streams as any other.
+**The default** (``filt=None``): :mod:`dqjax.online.default`.
 
 **Where the stream and the batch can differ.**
 
@@ -44,12 +35,13 @@ state (:class:`Default`) lives on the host, so its ``push`` is not jittable; a c
   the oldest pose waiting is released when it would leave the buffer (before its lag), and
   a centre's window loses the poses that have left.
 - Timestamps are in the poses' dtype: in float32 pass seconds since the start of the stream,
-  not epoch seconds (``dqjax stream`` does), which float32 rounds to minutes.
+  not epoch seconds, which float32 rounds to minutes; on a long stream keep them small with
+  :func:`rebase` (``dqjax stream`` moves its clock's origin by 64 s each time the times
+  reach 128 s, so that float32 resolves them to 8 microseconds).
 """
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -57,13 +49,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from .engine.call import Call
-from .filters import Filter
-from .filters.base import Record, check_filter
-from .filters.windowing import frames
-from .geometry import dualquat
+from ..engine.call import Call
+from ..filters import Filter
+from ..filters.base import Record, check_filter
+from ..filters.windowing import frames
+from ..geometry import dualquat
+from . import default
 
-__all__ = ["Stream", "State", "Out", "CLOCK"]
+__all__ = ["Stream", "State", "Out", "rebase", "CLOCK"]
 
 
 class State(NamedTuple):
@@ -118,7 +111,7 @@ class Stream(Record):
             raise ValueError(f"Stream: rate must be a positive number of Hz, got {rate!r}")
         lag = int(lag) if isinstance(lag, (int, np.integer)) else float(lag)
         if filt is None:  # the default: chosen on the host (Default)
-            self._set(filt=None, lag=lag, capacity=HISTORY, rate=rate)
+            self._set(filt=None, lag=lag, capacity=0, rate=rate)
             return
         check_filter(filt, "Stream")
         filt, half = filt.streamed(rate)
@@ -145,7 +138,7 @@ class Stream(Record):
         """The empty state, in ``dtype`` (default: JAX's default float)."""
         dtype = dtype or jnp.result_type(float)
         if self.filt is None:
-            return Default(np.zeros((0, 8), dtype), np.zeros(0, dtype), 0, 0, None, None)
+            return default.start(dtype)
         M = self.capacity
         Q = jnp.zeros((M, 8), dtype).at[:, 0].set(1)
         zero = jnp.zeros((), jnp.int32)
@@ -155,7 +148,7 @@ class Stream(Record):
         """Take the pose ``q`` ``(8,)`` at time ``t`` (seconds, after the last); returns the
         new state and the poses released (:class:`Out`)."""
         if self.filt is None:
-            return _default(self, state, np.asarray([t]), np.asarray([q]))
+            return default.push(self, state, np.asarray([t]), np.asarray([q]))
         M = self.capacity
         dtype = state.Q.dtype
         q = jnp.asarray(q, dtype)
@@ -195,15 +188,21 @@ class Stream(Record):
         return new, out
 
     def push_many(self, state: State, t: Any, q: Any, active: Any = None) -> tuple[State, Out]:
-        """:meth:`push` of ``K`` poses in turn, ``t`` ``(K,)`` and ``q`` ``(K, 8)``, as one
-        ``lax.scan`` (a recording replayed, or the lines a pipe holds at once); ``active``
-        ``(K,)``: which of them to push (the rest padding, so that one compiled size serves
-        any count). Returns the state and each push's :class:`Out`, stacked ``(K, M)``."""
+        """:meth:`push` of ``K`` poses in turn, ``t`` ``(K,)`` and ``q`` ``(K, 8)`` (a
+        recording replayed, or the lines a pipe holds at once); ``active`` ``(K,)``: the
+        first of them to push (the rest padding, so that one compiled size serves any
+        count). Returns the state and the poses released over the pushes, :class:`Out` of
+        one flat axis. A windowed filter at a lag in samples fits them all in one call of
+        the window engine (each window cut at its lag, as it was when its pose was due);
+        else the pushes run in a ``lax.scan``."""
         if self.filt is None:
             on = slice(None) if active is None else np.asarray(active, bool)
-            return _default(self, state, np.asarray(t)[on], np.asarray(q)[on])
+            return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
         t = jnp.asarray(t, state.Q.dtype)
+        q = jnp.asarray(q, state.Q.dtype)
         active = jnp.ones(t.shape, bool) if active is None else jnp.asarray(active, bool)
+        if isinstance(self.lag, int) and state.carry is None:
+            return self._block(state, t, q, jnp.sum(active, dtype=jnp.int32))
 
         def one(st: State, x: tuple) -> tuple[State, Out]:
             tj, qj, on = x
@@ -211,14 +210,44 @@ class Stream(Record):
             new = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), new, st)
             return new, out._replace(ready=out.ready & on)
 
-        return jax.lax.scan(one, state, (t, jnp.asarray(q, state.Q.dtype), active))
+        state, out = jax.lax.scan(one, state, (t, q, active))
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])
+        return state, Out(*(flat(x) for x in out))
+
+    def _block(self, state: State, t: Array, q: Array, count: Array) -> tuple[State, Out]:
+        """:meth:`push_many` of the first ``count`` of ``K`` poses at a lag in samples, for a
+        windowed filter: the buffer and the new poses as one sequence, the poses due out
+        (at most ``K``) fitted in one engine call, each window reaching ``lag`` samples past
+        its centre."""
+        M, K, lag = self.capacity, t.shape[0], self.lag
+        cnt = jnp.minimum(state.n, M)  # the valid slots of the buffer
+        base = state.n - cnt  # the stream index of slot 0
+        E = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([state.Q, q]), q, cnt, 0)
+        Et = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([state.t, t]), t, cnt, 0)
+        valid, n = cnt + count, state.n + count
+        first = state.done - base  # the slot of the oldest pose waiting
+        filt = self.filt.astype(E.dtype)
+        call = Call(False, None, None, jnp.maximum(valid, 2), (first, K), lag)
+        fit = filt.apply(E, Et - Et[0], call)  # (K, 8)
+        index = state.done + jnp.arange(K)
+        if lag == 0:  # the stream's first pose at lag 0 sees itself alone: as it is
+            own = jax.lax.dynamic_slice_in_dim(E, first, K, 0)
+            fit = jnp.where((index == 0)[:, None], own, fit)
+        ready = index <= n - 1 - lag
+        start = jnp.maximum(valid - M, 0)
+        new = State(
+            jax.lax.dynamic_slice_in_dim(E, start, M, 0),
+            jax.lax.dynamic_slice_in_dim(Et, start, M, 0),
+            n,
+            state.done + jnp.sum(ready, dtype=jnp.int32),
+            None,
+        )
+        return new, Out(index, jax.lax.dynamic_slice_in_dim(Et, first, K, 0), fit, ready)
 
     def flush(self, state: State) -> Out:
         """Every pose still waiting, released on what is known (the end of the stream)."""
         if self.filt is None:
-            if state.stream is None:  # every pose already out
-                return _none(state.Q.dtype)
-            return _out(jax.jit(Stream.flush)(state.stream, state.state))
+            return default.flush(state)
         M = self.capacity
         slot = jnp.arange(M)
         cnt = jnp.minimum(state.n, M)
@@ -260,102 +289,11 @@ CLOCK = 16
 the steps whose median is its time unit."""
 
 
-HISTORY = 4096
-"""The poses the default stream keeps for its choice (the last ones)."""
-WARMUP = 128
-"""The poses the default stream passes through unchanged before its first choice; it chooses
-again, from every pose it keeps, each time the count doubles, up to :data:`HISTORY`."""
-
-
-class Default(NamedTuple):
-    """The default stream's state, on the host: the last poses ``Q`` ``(K, 8)`` and times
-    ``t`` (up to :data:`HISTORY`), ``n`` the poses pushed, ``done`` released, and the stream
-    of the filter chosen so far with its state (``None`` during the warm-up)."""
-
-    Q: np.ndarray
-    t: np.ndarray
-    n: int
-    done: int
-    stream: Any
-    state: Any
-
-
-def _none(dtype: Any) -> Out:
-    z = np.zeros(0, np.int32)
-    return Out(z, np.zeros(0, dtype), np.zeros((0, 8), dtype), np.zeros(0, bool))
-
-
-def _out(o: Out) -> Out:
-    """An :class:`Out` flattened to NumPy ``(K,)``."""
-    ready = np.asarray(o.ready).reshape(-1)
-    flat = lambda x, *tail: np.asarray(x).reshape((-1,) + tail)
-    return Out(flat(o.index), flat(o.t), flat(o.q, 8), ready)
-
-
-def _choose(stream: Stream, st: Default) -> Stream:
-    """The stream of the default's choice from the poses ``st`` keeps, for the lag."""
-    from .filters import Auto
-    from .filters.windowing import median_step
-
-    step = float(median_step(np.asarray(st.t, np.float64)))
-    lag = stream.lag if isinstance(stream.lag, int) else int(np.floor(stream.lag / step + 1e-6))
-    choice = Auto().choose(st.Q, st.t, lag=lag)
-    return Stream(choice.filter, lag=stream.lag, rate=stream.rate or 1.5 / step)
-
-
-def _default(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Default, Out]:
-    """The default stream's pushes of the poses ``q`` ``(K, 8)`` at ``t`` ``(K,)``: during
-    the warm-up each pose out as it came in; at each choice the chosen stream primed with
-    the poses kept (those not yet out stay waiting); between choices, its compiled pushes."""
-    outs = []
-    i = 0
-    while i < len(t):
-        n = st.n
-        if st.stream is None and n < WARMUP:  # the warm-up: out as it came in
-            k = min(len(t) - i, WARMUP - n)
-            idx = np.arange(n, n + k, dtype=np.int32)
-            outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool)))
-            st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
-            i += k
-            continue
-        if n >= WARMUP and (n & (n - 1)) == 0 and n <= HISTORY:  # a power of two: choose
-            new = _choose(stream, st)
-            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done))
-        nxt = 1 << n.bit_length()  # the next choice
-        k = min(len(t) - i, nxt - n) if nxt <= HISTORY else len(t) - i
-        state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
-        outs.append(_out(o))
-        released = int(np.sum(outs[-1].ready))
-        st = _kept(st, t[i : i + k], q[i : i + k])._replace(state=state, done=st.done + released)
-        i += k
-    if not outs:
-        return st, _none(st.Q.dtype)
-    return st, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
-
-
-def _kept(st: Default, t: np.ndarray, q: np.ndarray) -> Default:
-    """``st`` with the poses ``q`` at ``t`` pushed onto what it keeps."""
-    Q = np.concatenate([st.Q, np.asarray(q, st.Q.dtype)])[-HISTORY:]
-    tt = np.concatenate([st.t, np.asarray(t, st.t.dtype)])[-HISTORY:]
-    return st._replace(Q=Q, t=tt, n=st.n + len(t))
-
-
-_CHUNK = 256
-
-
-def _push_many(stream: Stream, state: State, t: np.ndarray, q: np.ndarray) -> tuple[State, Out]:
-    """:meth:`Stream.push_many` in chunks of one compiled size."""
-    outs = []
-    for a in range(0, len(t), _CHUNK):
-        b = min(a + _CHUNK, len(t))
-        idx = np.minimum(np.arange(a, a + _CHUNK), b - 1)
-        state, o = _compiled()(stream, state, t[idx], q[idx], np.arange(a, a + _CHUNK) < b)
-        outs.append(_out(o))
-    return state, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
-
-
-@functools.cache
-def _compiled() -> Any:
-    """:meth:`Stream.push_many`, jitted with the stream as an argument (one program per
-    filter configuration, whatever its bandwidths)."""
-    return jax.jit(Stream.push_many)
+def rebase(state: Any, seconds: float) -> Any:
+    """The state with its times moved ``seconds`` earlier: the times pushed next are then
+    ``seconds`` earlier too (a new origin of the clock; keep it a power of two below the
+    times held, so that float32 subtracts it exactly)."""
+    if isinstance(state, default.Default):
+        inner = None if state.state is None else rebase(state.state, seconds)
+        return state._replace(t=state.t - np.asarray(seconds, state.t.dtype), state=inner)
+    return state._replace(t=state.t - jnp.asarray(seconds, state.t.dtype))

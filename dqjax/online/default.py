@@ -1,0 +1,140 @@
+"""The default online (``Stream(None, lag=...)``): the choice of :class:`~dqjax.filters.Auto`
+for the lag, made on the host as the poses come.
+
+The default chooses as :class:`~dqjax.filters.Auto` does, from the data
+alone, for the lag it is given (``Auto.choose(..., lag=)``: each candidate's risk is that of
+the one-sided or lagged fit the stream runs, a linear smoother's risk too; a block whose
+predicted gain is not sure is left as it is). It passes the first :data:`WARMUP` poses
+through unchanged, as they arrive; it then chooses from the poses so far, and again each
+time their count doubles, from the last :data:`HISTORY` at most, each choice on the host in
+NumPy (a pause of up to about a second at that pose), and streams the chosen filter's
+compiled pushes in between; poses waiting at a choice are released by the new filter. Its
+state (:class:`Default`) lives on the host, so its ``push`` is not jittable; a chosen filter
+(``Auto().choose(Q, t, lag=k).filter``) streams as any other.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+
+__all__ = ["Default", "WARMUP", "HISTORY", "start", "push", "flush"]
+
+
+HISTORY = 4096
+"""The poses the default stream keeps for its choice (the last ones)."""
+WARMUP = 128
+"""The poses the default stream passes through unchanged before its first choice; it chooses
+again, from every pose it keeps, each time the count doubles, up to :data:`HISTORY`."""
+
+
+class Default(NamedTuple):
+    """The default stream's state, on the host: the last poses ``Q`` ``(K, 8)`` and times
+    ``t`` (up to :data:`HISTORY`), ``n`` the poses pushed, ``done`` released, and the stream
+    of the filter chosen so far with its state (``None`` during the warm-up)."""
+
+    Q: np.ndarray
+    t: np.ndarray
+    n: int
+    done: int
+    stream: Any
+    state: Any
+
+
+def _none(dtype: Any) -> Out:
+    z = np.zeros(0, np.int32)
+    return Out(z, np.zeros(0, dtype), np.zeros((0, 8), dtype), np.zeros(0, bool))
+
+
+def _out(o: Out) -> Out:
+    """An :class:`Out` flattened to NumPy ``(K,)``."""
+    ready = np.asarray(o.ready).reshape(-1)
+    flat = lambda x, *tail: np.asarray(x).reshape((-1,) + tail)
+    return Out(flat(o.index), flat(o.t), flat(o.q, 8), ready)
+
+
+def _choose(stream: Stream, st: Default) -> Stream:
+    """The stream of the default's choice from the poses ``st`` keeps, for the lag."""
+    from ..filters import Auto
+    from ..filters.windowing import median_step
+
+    step = float(median_step(np.asarray(st.t, np.float64)))
+    lag = stream.lag if isinstance(stream.lag, int) else int(np.floor(stream.lag / step + 1e-6))
+    choice = Auto().choose(st.Q, st.t, lag=lag)
+    return Stream(choice.filter, lag=stream.lag, rate=stream.rate or 1.5 / step)
+
+
+def start(dtype: Any) -> Default:
+    """The default stream's empty state."""
+    return Default(np.zeros((0, 8), dtype), np.zeros(0, dtype), 0, 0, None, None)
+
+
+def flush(st: Default) -> Out:
+    """Every pose still waiting (none during the warm-up: each is out on arrival)."""
+    if st.stream is None:
+        return _none(st.Q.dtype)
+    return _out(jax.jit(Stream.flush)(st.stream, st.state))
+
+
+def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Default, Out]:
+    """The default stream's pushes of the poses ``q`` ``(K, 8)`` at ``t`` ``(K,)``: during
+    the warm-up each pose out as it came in; at each choice the chosen stream primed with
+    the poses kept (those not yet out stay waiting); between choices, its compiled pushes."""
+    outs = []
+    i = 0
+    while i < len(t):
+        n = st.n
+        if st.stream is None and n < WARMUP:  # the warm-up: out as it came in
+            k = min(len(t) - i, WARMUP - n)
+            idx = np.arange(n, n + k, dtype=np.int32)
+            outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool)))
+            st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
+            i += k
+            continue
+        if n >= WARMUP and (n & (n - 1)) == 0 and n <= HISTORY:  # a power of two: choose
+            new = _choose(stream, st)
+            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done))
+        nxt = 1 << n.bit_length()  # the next choice
+        k = min(len(t) - i, nxt - n) if nxt <= HISTORY else len(t) - i
+        state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
+        outs.append(_out(o))
+        released = int(np.sum(outs[-1].ready))
+        st = _kept(st, t[i : i + k], q[i : i + k])._replace(state=state, done=st.done + released)
+        i += k
+    if not outs:
+        return st, _none(st.Q.dtype)
+    return st, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
+
+
+def _kept(st: Default, t: np.ndarray, q: np.ndarray) -> Default:
+    """``st`` with the poses ``q`` at ``t`` pushed onto what it keeps."""
+    Q = np.concatenate([st.Q, np.asarray(q, st.Q.dtype)])[-HISTORY:]
+    tt = np.concatenate([st.t, np.asarray(t, st.t.dtype)])[-HISTORY:]
+    return st._replace(Q=Q, t=tt, n=st.n + len(t))
+
+
+_CHUNK = 256
+
+
+def _push_many(stream: Stream, state: State, t: np.ndarray, q: np.ndarray) -> tuple[State, Out]:
+    """:meth:`Stream.push_many` in chunks of one compiled size."""
+    outs = []
+    for a in range(0, len(t), _CHUNK):
+        b = min(a + _CHUNK, len(t))
+        idx = np.minimum(np.arange(a, a + _CHUNK), b - 1)
+        state, o = _compiled()(stream, state, t[idx], q[idx], np.arange(a, a + _CHUNK) < b)
+        outs.append(_out(o))
+    return state, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
+
+
+@functools.cache
+def _compiled() -> Any:
+    """:meth:`Stream.push_many`, jitted with the stream as an argument (one program per
+    filter configuration, whatever its bandwidths)."""
+    return jax.jit(Stream.push_many)
+
+
+from .stream import Out, State, Stream  # noqa: E402  (the stream is built on this module's state)
