@@ -180,7 +180,7 @@ def moved(move: np.ndarray, q: np.ndarray) -> np.ndarray:
 def lags(data: str) -> None:
     import real_estimates as R
 
-    grid = [(m, b) for m in (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0) for b in (0.0, 0.01, 0.1, 1.0)]
+    grid = [(m, b) for m in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0) for b in (0.0, 0.1, 1.0, 10.0)]
     print("| run | block | " + " | ".join(f"lag {k}" for k in LAGS)
           + " | batch | One-Euro (defaults) | One-Euro (best of grid, truth) |")  # fmt: skip
     print("|---|---|" + "---|" * (len(LAGS) + 3))

@@ -435,3 +435,18 @@ def test_the_default_stream_warms_up_then_smooths(dtype):
     out = online.Stream(None, lag=2).push_many(online.Stream(None, lag=2).init(dtype), t, exact)[1]
     r = out.ready
     np.testing.assert_allclose(out.q[r], exact[out.index[r]], atol=10 * np.finfo(dtype).eps)
+
+
+def test_the_default_stream_at_lag_zero_passes_poses_through(dtype):
+    """At a lag of 0 the default's fits would extrapolate (``dqjax.online.default``): every
+    pose out on arrival, as it came in, past the warm-up too."""
+    from dqjax import online
+
+    rng = np.random.default_rng(6)
+    noisy = _noisy(rng, curved(rng, 300, noise=0.0, speed=0.01), False).astype(dtype)
+    t = (np.arange(300) * STEP).astype(dtype)
+    s = online.Stream(None, lag=0)
+    state, out = s.push_many(s.init(dtype), t, noisy)
+    assert out.ready.all() and list(out.index) == list(range(300))
+    np.testing.assert_array_equal(out.q, noisy)
+    assert not s.flush(state).ready.any()

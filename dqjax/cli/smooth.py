@@ -18,7 +18,7 @@ import numpy as np
 from ..tools.io import FORMATS
 from .common import add_format, add_topic, check_output, read, source, start_jax
 
-__all__ = ["add", "run"]
+__all__ = ["add", "run", "add_filter", "make_filter"]
 
 FILTERS = ("auto", "loess", "pca", "wpca", "irls", "kalman")
 
@@ -42,19 +42,7 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         "beside it, OUT's name with .times.txt)",
     )
     s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
-    s.add_argument(
-        "--filter",
-        "--method",
-        dest="filter",
-        choices=FILTERS,
-        help="default: auto, each block's bandwidth chosen from the data",
-    )
-    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
-    s.add_argument("--window", type=int, help="poses per window (default 19)")
-    s.add_argument(
-        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
-    )
-    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
+    add_filter(s, FILTERS, "default: auto, each block's bandwidth chosen from the data")
     s.add_argument(
         "--at",
         metavar="TIMES",
@@ -138,6 +126,19 @@ def _format_for(out: str, given: str | None = None) -> str | None:
     if out.endswith(".csv") and given not in ("csv", "euroc"):
         return "csv"
     return None if given is not None else "tum"
+
+
+def add_filter(s: argparse.ArgumentParser, choices: tuple[str, ...], what: str) -> None:
+    """The options that describe a filter (:func:`make_filter`): ``--filter`` of
+    ``choices`` (its help ``what``), ``--params``, ``--window``, ``--bandwidth``,
+    ``--space``."""
+    s.add_argument("--filter", "--method", dest="filter", choices=choices, help=what)
+    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
+    s.add_argument("--window", type=int, help="poses per window (default 19)")
+    s.add_argument(
+        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
+    )
+    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
 
 
 def make_filter(args: argparse.Namespace) -> tuple[Any, str]:

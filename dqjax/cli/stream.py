@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .common import start_jax
-from .smooth import FILTERS, make_filter
+from .smooth import FILTERS, add_filter, make_filter
 
 __all__ = ["add", "run"]
 
@@ -39,17 +39,9 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     lag = s.add_mutually_exclusive_group(required=True)
     lag.add_argument("--lag", type=float, metavar="SECONDS", help="how long a pose waits")
     lag.add_argument("--lag-frames", type=int, metavar="K", help="the lag in poses instead")
-    s.add_argument(
-        "--filter", "--method", dest="filter", choices=FILTERS[1:],
-        help="loess, pca, wpca, irls or kalman (the forward filter at lag 0, else the "
-        "fixed-lag RTS smoother)",
-    )  # fmt: skip
-    s.add_argument("--params", metavar="JSON", help="a filter saved by dqjax tune")
-    s.add_argument("--window", type=int, help="poses per window (default 19)")
-    s.add_argument(
-        "--bandwidth", type=float, metavar="SECONDS", help="loess: the kernel half-width"
-    )
-    s.add_argument("--space", choices=["dual", "split"], help="with --filter (default dual)")
+    what = ("default: the default online, chosen for the lag after a warm-up; kalman: the "
+            "forward filter at lag 0, else the fixed-lag RTS smoother")  # fmt: skip
+    add_filter(s, FILTERS[1:], what)
     s.add_argument(
         "--rate", type=float, metavar="HZ",
         help="the highest sampling rate, for a lag or window in seconds (default: 1.25 times "

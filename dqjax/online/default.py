@@ -5,12 +5,19 @@ The default chooses as :class:`~dqjax.filters.Auto` does, from the data
 alone, for the lag it is given (``Auto.choose(..., lag=)``: each candidate's risk is that of
 the one-sided or lagged fit the stream runs, a linear smoother's risk too; a block whose
 predicted gain is not sure is left as it is). It passes the first :data:`WARMUP` poses
-through unchanged, as they arrive; it then chooses from the poses so far, and again each
-time their count doubles, from the last :data:`HISTORY` at most, each choice on the host in
-NumPy (a pause of up to about a second at that pose), and streams the chosen filter's
+through unchanged, as they arrive; it then chooses from the poses so far, and again after
+each :data:`WARMUP` more, from the last :data:`HISTORY` at most (candidates of degree 0 too:
+:data:`DEGREES`), each choice on the host in NumPy (a pause of a fraction of a second at
+that pose), and streams the chosen filter's
 compiled pushes in between; poses waiting at a choice are released by the new filter. Its
 state (:class:`Default`) lives on the host, so its ``push`` is not jittable; a chosen filter
 (``Auto().choose(Q, t, lag=k).filter``) streams as any other.
+
+At a lag of 0 the default passes every pose through as it comes: there the fit extrapolates
+to its newest pose, and on real runs (``benchmarks/README.md``) the risk estimate of those
+one-sided fits missed in the harmful direction (a predicted 0.76 of the raw one-frame error
+measured 0.94-1.0, and one run's choice raised it by 4 %); for a causal smoother pass a
+filter (``Kalman()``, ``Loess(..., causal=True)``).
 """
 
 from __future__ import annotations
@@ -21,14 +28,18 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-__all__ = ["Default", "WARMUP", "HISTORY", "start", "push", "flush"]
+__all__ = ["Default", "WARMUP", "HISTORY", "DEGREES", "start", "push", "flush"]
 
 
 HISTORY = 4096
 """The poses the default stream keeps for its choice (the last ones)."""
 WARMUP = 128
 """The poses the default stream passes through unchanged before its first choice; it chooses
-again, from every pose it keeps, each time the count doubles, up to :data:`HISTORY`."""
+again, from the poses it keeps, after each as many more."""
+DEGREES = (0, 1, 2)
+"""The degrees of the default stream's candidates: the batch's, and the local mean, which a
+short lag needs (a one-sided line or quadratic extrapolates to its centre, and its slope's
+noise with it; a lagged mean's error in an increment is the motion's change over the lag)."""
 
 
 class Default(NamedTuple):
@@ -63,7 +74,7 @@ def _choose(stream: Stream, st: Default) -> Stream:
 
     step = float(median_step(np.asarray(st.t, np.float64)))
     lag = stream.lag if isinstance(stream.lag, int) else int(np.floor(stream.lag / step + 1e-6))
-    choice = Auto().choose(st.Q, st.t, lag=lag)
+    choice = Auto(degrees=DEGREES).choose(st.Q, st.t, lag=lag)
     return Stream(choice.filter, lag=stream.lag, rate=stream.rate or 1.5 / step)
 
 
@@ -87,18 +98,18 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
     i = 0
     while i < len(t):
         n = st.n
-        if st.stream is None and n < WARMUP:  # the warm-up: out as it came in
-            k = min(len(t) - i, WARMUP - n)
+        causal = stream.lag == 0  # no pose after the centre: out as it came in (module doc)
+        if st.stream is None and (n < WARMUP or causal):  # the warm-up: out as it came in
+            k = len(t) - i if causal else min(len(t) - i, WARMUP - n)
             idx = np.arange(n, n + k, dtype=np.int32)
             outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool)))
             st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
             i += k
             continue
-        if n >= WARMUP and (n & (n - 1)) == 0 and n <= HISTORY:  # a power of two: choose
+        if n % WARMUP == 0:  # every WARMUP poses: choose again from what is kept
             new = _choose(stream, st)
             st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done))
-        nxt = 1 << n.bit_length()  # the next choice
-        k = min(len(t) - i, nxt - n) if nxt <= HISTORY else len(t) - i
+        k = min(len(t) - i, WARMUP - n % WARMUP)  # up to the next choice
         state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
         outs.append(_out(o))
         released = int(np.sum(outs[-1].ready))
