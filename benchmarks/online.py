@@ -13,9 +13,11 @@ the raw estimate (RPE) or to one stream (poses per second) measured here too.
   (whole process, and after its first poses), and the largest difference from the Python
   stream on the same poses.
 - ``lags``: per shared run, the one-frame RPE (RMSE, translation / rotation) of the stream
-  of the default (``Stream(None, ...)``) at lags of 0, 1, 2, 4 and 8 frames and of the batch
-  default, beside One-Euro filters on the position and the quaternion (their usual defaults,
-  and the best of a grid chosen with the ground truth, per block).
+  of the default (``Stream(None, ...)``, :func:`dqjax.online.replay`) at lags of 0, 1, 2, 4
+  and 8 frames and at the batch default's half-width (and the share of the batch's gain it
+  takes), and of the batch default, beside One-Euro filters on the position and the
+  quaternion (their usual defaults, and the best of a grid chosen with the ground truth,
+  per block).
 """
 
 from __future__ import annotations
@@ -52,28 +54,6 @@ def local(path: str) -> tuple[np.ndarray, np.ndarray]:
     r, p = dualquat.to_rt(np.asarray(f.Q, np.float64))
     Q = np.asarray(dualquat.from_rt(np.asarray(r), np.asarray(p) - np.asarray(p)[0]), np.float32)
     return Q, np.asarray(f.t - f.t[0], np.float64)
-
-
-def released(stream: Stream, Q: np.ndarray, t: np.ndarray, chunk: int = 512) -> np.ndarray:
-    """Every pose of a stream over ``Q`` ``(N, 8)``, in order (``push_many`` in chunks)."""
-    host = stream.filt is None  # the default: its choices on the host
-    many = stream.push_many if host else jax.jit(stream.push_many)
-    state = stream.init(Q.dtype)
-    out = np.zeros_like(Q)
-    t, origin = np.asarray(t, np.float64), 0.0
-    for a in range(0, len(t), chunk):
-        idx = np.minimum(np.arange(a, a + chunk), len(t) - 1)
-        while t[a] - origin >= 128.0:  # float32 times kept small (online.rebase)
-            origin += 64.0
-            state = online.rebase(state, 64.0)
-        tt = (t[idx] - origin).astype(Q.dtype)
-        state, o = many(state, tt, Q[idx], np.arange(a, a + chunk) < len(t))
-        r = np.asarray(o.ready)
-        out[np.asarray(o.index)[r]] = np.asarray(o.q)[r]
-    o = stream.flush(state) if host else jax.jit(stream.flush)(state)
-    r = np.asarray(o.ready)
-    out[np.asarray(o.index)[r]] = np.asarray(o.q)[r]
-    return out
 
 
 def latency(data: str) -> None:
@@ -136,12 +116,11 @@ def pipe(data: str, repeat: int = 10) -> None:
         with open(out, "w") as fo:
             fo.write(res.stdout)
         g = io.read(out)
-        Q, t = local(many)
-    ref = released(Stream(filters.Loess(19), lag=9), Q, t)
-    r0, p0 = dualquat.to_rt(np.asarray(f.Q[:1], np.float64))
+        m = io.read(many)
+    ref, _ = online.replay(m.Q, m.t, filters.Loess(19), lag=9)
     _, pg = dualquat.to_rt(np.asarray(g.Q))
-    _, pr = dualquat.to_rt(ref.astype(np.float64))
-    d = np.abs(np.asarray(pg) - np.asarray(p0) - np.asarray(pr)).max(axis=1)
+    _, pr = dualquat.to_rt(ref)
+    d = np.abs(np.asarray(pg) - np.asarray(pr)).max(axis=1)
     cut = len(f.t) - 20  # the first copy, away from its jump back to the start
     print(f"the same poses as the Python stream (blocks cut elsewhere): largest position "
           f"difference {d[:cut].max():.1e} in the first copy, {d.max():.1e} across the jumps "
@@ -172,42 +151,38 @@ def one_euro(Q: np.ndarray, t: np.ndarray, block: int, mincutoff: float, beta: f
     return np.asarray(dualquat.from_rt(r, p))
 
 
-def moved(move: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Poses ``q`` of :func:`local` moved back to the file's first position, float64."""
-    return np.asarray(dualquat.mul(move, np.asarray(q, np.float64)))
-
-
 def lags(data: str) -> None:
     import real_estimates as R
 
     grid = [(m, b) for m in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0) for b in (0.0, 0.1, 1.0, 10.0)]
     print("| run | block | " + " | ".join(f"lag {k}" for k in LAGS)
-          + " | batch | One-Euro (defaults) | One-Euro (best of grid, truth) |")  # fmt: skip
-    print("|---|---|" + "---|" * (len(LAGS) + 3))
+          + " | lag of the batch's half-width (frames; share of its gain) | batch "
+          "| One-Euro (defaults) | One-Euro (best of grid, truth) |")  # fmt: skip
+    print("|---|---|" + "---|" * (len(LAGS) + 4))
     for run in R.runs_in(data):
         e, g = io.read(run["est"]), io.read(run["gt"])
-        Q, t = local(run["est"])
-        move = dualquat.from_rt(np.array([1.0, 0, 0, 0]), dualquat.to_rt(np.asarray(e.Q[0]))[1])
-        back = functools.partial(moved, np.asarray(move))
         raw = R.figures(e, g, e.Q)
         rows = {0: [], 1: []}
         for k in LAGS:
-            fr = R.figures(e, g, back(default_stream(Q, t, k))) / raw
+            fr = R.figures(e, g, online.replay(e.Q, e.t, None, lag=k)[0]) / raw
             rows[0].append(fr[2])
             rows[1].append(fr[1])
-        fb = R.figures(e, g, dqjax.smooth(e.Q, timestamps=e.t)) / raw
+        sb, ch = dqjax.smooth(e.Q, timestamps=e.t, report=True)
+        fb = R.figures(e, g, sb) / raw
+        half = max(int(np.ceil(b.bandwidth / ch.step - 1e-6)) if b.smoothed else 0
+                   for b in (ch.rotation, ch.translation))  # fmt: skip
+        fh = R.figures(e, g, online.replay(e.Q, e.t, None, lag=half)[0]) / raw
         for blk, col in ((1, 1), (0, 2)):
-            d = R.figures(e, g, back(one_euro(Q, t, blk, 1.0, 0.0)))[col] / raw[col]
-            best = min(R.figures(e, g, back(one_euro(Q, t, blk, m, b)))[col] / raw[col]
+            d = R.figures(e, g, one_euro(e.Q, e.t, blk, 1.0, 0.0))[col] / raw[col]
+            best = min(R.figures(e, g, one_euro(e.Q, e.t, blk, m, b))[col] / raw[col]
                        for m, b in grid)  # fmt: skip
             cells = " | ".join(f"{x:.3f}" for x in rows[blk])
             name = "translation" if blk == 1 else "rotation"
-            print(f"| {run['name']} | {name} | {cells} | {fb[col]:.3f} | {d:.3f} | {best:.3f} |")
-
-
-def default_stream(Q: np.ndarray, t: np.ndarray, lag: int) -> np.ndarray:
-    """The stream of the default at ``lag`` frames over a run."""
-    return released(Stream(None, lag=lag), Q, t)
+            gain = (1 - fh[col]) / (1 - fb[col]) if fb[col] < 1 else float("nan")
+            print(
+                f"| {run['name']} | {name} | {cells} | {fh[col]:.3f} ({half}; {gain:.0%}) | "
+                f"{fb[col]:.3f} | {d:.3f} | {best:.3f} |"
+            )
 
 
 def main() -> None:

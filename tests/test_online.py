@@ -176,3 +176,26 @@ def test_command_line_equals_the_python_stream(tmp_path):
     assert bad.returncode == 2 and "before the previous one" in bad.stderr
     bad = subprocess.run(args, input="1.0 0 0 0 0 0 nan 1\n", text=True, capture_output=True)
     assert bad.returncode == 2 and "<stdin>:1: NaN" in bad.stderr
+
+
+def test_replay_far_away_on_an_epoch_clock_is_the_stream_at_the_origin():
+    """``online.replay`` of a georeferenced trajectory on an epoch clock (float64) against
+    the stream of the same poses at the origin from time 0, moved back: within 5e-6 m (float32
+    at 8 m from the start, the pushes blocked apart); and
+    ``released_by`` is the stream's rule (a lag in seconds: the first pose at least as
+    late)."""
+    from dqjax import online
+
+    Q, t = _data(np.float64, n=60)
+    far = dqjax.dualquat.from_rt(np.array([1.0, 0, 0, 0]), np.array([4.6e5, 5.4e6, 163.0]))
+    got, by = online.replay(np.asarray(dqjax.dualquat.mul(far, Q)), t + 1.4e9, filters.Loess(9),
+                            lag=0.1, rate=RATE)  # fmt: skip
+    ref = _released(Stream(filters.Loess(9), lag=0.1, rate=RATE), Q.astype(np.float32),
+                    t.astype(np.float32))  # fmt: skip
+    at0 = np.stack([ref[i][1] for i in range(60)]).astype(np.float64)
+    at0 /= np.linalg.norm(at0[:, :4], axis=1, keepdims=True)  # unit in float64 before the move
+    want = np.asarray(dqjax.dualquat.mul(far, at0))
+    _, pg = dqjax.dualquat.to_rt(got)
+    _, pw = dqjax.dualquat.to_rt(want)
+    np.testing.assert_allclose(np.asarray(pg), np.asarray(pw), atol=5e-6, rtol=0)
+    assert [int(b) for b in by[:5]] == [ref[i][0] for i in range(5)]

@@ -566,3 +566,30 @@ def test_the_default_on_the_real_recordings_runs_and_says_what_it_chose(tmp_path
     said = capsys.readouterr().out
     assert "rotation: left as it is" in said and "translation: smoothed" in said, said
     assert len(io.read(out).Q) == 2639
+
+
+def test_a_recording_replayed_as_if_live(tmp_path):
+    """``dqjax smooth BAG --topic T --lag-frames 3 -o OUT``: the new topic holds the poses of
+    ``dqjax.online.replay`` (the stream's), each message recorded when the pose that
+    released it was (``released_by``), in time order among the copied messages, which are
+    unchanged."""
+    from dqjax import online
+
+    src = _odom_bag(tmp_path, "mcap")
+    out = tmp_path / "live.mcap"
+    argv = ["smooth", str(src), "--topic", "/odom", "-o", str(out), "--filter", "loess",
+            "--window", "9", "--lag-frames", "3", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    b = ros.read_bag(src, "/odom")
+    want, by = online.replay(b.poses.Q, b.poses.t, filters.Loess(9), lag=3)
+    np.testing.assert_array_equal(by, np.minimum(np.arange(N) + 3, N - 1))
+    back = ros.read_bag(out, "/odom/smoothed")
+    np.testing.assert_allclose(_signed(back.poses.Q, want), want, atol=1e-6, rtol=0)
+    np.testing.assert_array_equal(back.recorded, b.recorded[by])
+    assert back.poses.stamps == b.poses.stamps
+    before, _ = _raw(src)
+    after, _ = _raw(out)
+    for topic, msgs in before.items():
+        assert after[topic] == msgs, topic
+    with pytest.raises(ValueError, match="recorded must be"):
+        ros.write_bag(src, tmp_path / "x.mcap", "/odom", b.poses.Q, recorded=b.recorded[:3])

@@ -52,6 +52,13 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--extrapolate", action="store_true", help="with --at: allow times outside IN's span"
     )
+    lag = s.add_mutually_exclusive_group()
+    lag.add_argument(
+        "--lag", type=float, metavar="SECONDS",
+        help="as a live stream of this lag would have given it (dqjax.online); to a "
+        "recording, each new message at the time its pose was out",
+    )  # fmt: skip
+    lag.add_argument("--lag-frames", type=int, metavar="K", help="the lag in poses instead")
     s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
     s.add_argument("--quiet", action="store_true", help="no progress bar (shown on a terminal)")
     s.add_argument("--force", action="store_true", help="replace OUT if it exists")
@@ -88,10 +95,19 @@ def run(args: argparse.Namespace) -> int:
     start_jax(args)
     filt, what = make_filter(args)
     bar = None if args.quiet else f"smoothing {os.path.basename(args.input)}"
-    out, t_out, what, unchanged = _smoothed(args, f, t, filt, what, bar)
+    recorded = None
+    if args.lag is not None or args.lag_frames is not None:
+        out, released = _live(args, f, t)
+        t_out, unchanged = f.t, False
+        what = f"{what}, as a stream of lag {_lag_words(args)} gave it"
+        if to_bag:  # each new message when its pose was out
+            recorded = io.read_bag(path, topic).recorded[released]
+    else:
+        out, t_out, what, unchanged = _smoothed(args, f, t, filt, what, bar)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
-                           out_topic=args.out_topic, overwrite=args.force)  # fmt: skip
+                           out_topic=args.out_topic, overwrite=args.force,
+                           recorded=recorded)  # fmt: skip
         print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}")
         return 0
     fmt = args.out_format or _format_for(out_path, None if topic is not None else f.format)
@@ -199,6 +215,29 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, ba
     if report is None:
         return out, f.t, what, False
     return out, f.t, f"{what}: {report}", report.unchanged  # what the filter chose
+
+
+def _live(args: argparse.Namespace, f: Any, t: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The poses a live stream of ``--lag``/``--lag-frames`` would have given
+    (:func:`dqjax.online.replay`), and the index of the pose that released each."""
+    from ..filters import Kalman
+    from ..online import replay
+
+    if t is None or args.at:
+        raise ValueError("--lag replays a stream: it needs the timestamps, and not --at")
+    lag = args.lag if args.lag is not None else args.lag_frames
+    if lag < 0:
+        raise ValueError(f"the lag must be at least 0, got {lag}")
+    filt = None if args.filter in (None, "auto") and args.params is None else make_filter(args)[0]
+    if args.filter == "kalman":  # beyond lag 0, the fixed-lag smoother
+        filt = Kalman(rts=lag > 0)
+    d = np.diff(t)
+    rate = 1.25 / float(d[d > 0].min()) if np.any(d > 0) else None
+    return replay(f.Q, t, filt, lag=lag, rate=rate)
+
+
+def _lag_words(args: argparse.Namespace) -> str:
+    return f"{args.lag} s" if args.lag is not None else f"{args.lag_frames} poses"
 
 
 def _query_times(path: str) -> np.ndarray:

@@ -19,10 +19,6 @@ __all__ = ["add", "run"]
 
 FIRST = 8
 """Poses read before the stream starts where its rate must be estimated."""
-CHUNK = 256
-"""The most poses pushed in one compiled call (the lines a pipe holds at once)."""
-REBASE = 64.0
-"""Seconds the clock's origin moves by, each time the times reach twice it."""
 
 
 def add(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -146,12 +142,10 @@ class _Run:
         """The stream, its clock and origin from the first poses."""
         import jax
 
-        from ..online import Stream
-        from ..tools.io.common import rt_from_dq
+        from ..online import Local, Stream
 
         _, t, Q = batch
-        self.t0 = float(t[0])
-        self.p0 = rt_from_dq(Q[:1])[1][0]
+        self.frame = Local(t[0], Q[0])
         rate = self.rate
         if rate is None and len(t) > 1:
             d = np.diff(t[:FIRST])
@@ -163,16 +157,10 @@ class _Run:
         self.many = self.stream.push_many if host else jax.jit(self.stream.push_many)
 
     def _push(self, batch: tuple) -> None:
-        from ..online import rebase
-        from ..tools.io.common import dq_from_rt, rt_from_dq
+        from ..online.replay import CHUNK
 
         stamps, tt, QQ = batch
-        r, p = rt_from_dq(QQ)
-        Q = dq_from_rt(r, p - self.p0).astype(np.float32)
-        while tt[0] - self.t0 >= 2 * REBASE:  # float32 times stay below 128 s
-            self.t0 += REBASE
-            self.state = rebase(self.state, REBASE)
-        t = (tt - self.t0).astype(np.float32)
+        self.state, t, Q = self.frame.to(self.state, tt, QQ)
         self.stamps.update(zip(range(self.count, self.count + len(stamps)), stamps, strict=True))
         self.count += len(stamps)
         for a in range(0, len(t), CHUNK):
@@ -195,9 +183,7 @@ class _Run:
         if not ready.any():
             return
         index = np.asarray(out.index).reshape(-1)[ready]
-        q = np.asarray(out.q, np.float64).reshape(-1, 8)[ready]
-        r, p = rt_from_dq(q / np.linalg.norm(q[:, :4], axis=1, keepdims=True))
-        p = p + self.p0
+        r, p = rt_from_dq(self.frame.back(np.asarray(out.q).reshape(-1, 8)[ready]))
         lines = [format_line(self.stamps.pop(int(i)), a, b)
                  for i, a, b in zip(index, p, r, strict=True)]  # fmt: skip
         sys.stdout.write("\n".join(lines) + "\n")

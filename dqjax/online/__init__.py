@@ -1,10 +1,12 @@
 """Online smoothing: a fixed-lag smoother for a live pose stream (:class:`Stream`,
 :mod:`dqjax.online.stream`), and the default's choice for it as the poses come
-(:mod:`dqjax.online.default`)."""
+(:mod:`dqjax.online.default`); a recording replayed as if live (:mod:`dqjax.online.replay`)."""
 
 from __future__ import annotations
 
 from .default import HISTORY, WARMUP, Default
+from .replay import Local, released_by, replay
 from .stream import CLOCK, Out, State, Stream, rebase
 
-__all__ = ["Stream", "State", "Out", "Default", "rebase", "CLOCK", "WARMUP", "HISTORY"]
+__all__ = ["Stream", "State", "Out", "Default", "rebase", "replay", "released_by", "Local",
+           "CLOCK", "WARMUP", "HISTORY"]  # fmt: skip

@@ -6,7 +6,8 @@ alone, for the lag it is given (``Auto.choose(..., lag=)``: each candidate's ris
 the one-sided or lagged fit the stream runs, a linear smoother's risk too; a block whose
 predicted gain is not sure is left as it is). It passes the first :data:`WARMUP` poses
 through unchanged, as they arrive; it then chooses from the poses so far, and again after
-each :data:`WARMUP` more, from the last :data:`HISTORY` at most (candidates of degree 0 too:
+each quarter of :data:`WARMUP` more up to four times it, then after each :data:`WARMUP`, from
+the last :data:`HISTORY` at most (candidates of degree 0 too:
 :data:`DEGREES`), each choice on the host in NumPy (a pause of a fraction of a second at
 that pose), and streams the chosen filter's
 compiled pushes in between; poses waiting at a choice are released by the new filter. Its
@@ -35,7 +36,7 @@ HISTORY = 4096
 """The poses the default stream keeps for its choice (the last ones)."""
 WARMUP = 128
 """The poses the default stream passes through unchanged before its first choice; it chooses
-again, from the poses it keeps, after each as many more."""
+again from the poses it keeps (:func:`_every`)."""
 DEGREES = (0, 1, 2)
 """The degrees of the default stream's candidates: the batch's, and the local mean, which a
 short lag needs (a one-sided line or quadratic extrapolates to its centre, and its slope's
@@ -106,10 +107,11 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
             st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
             i += k
             continue
-        if n % WARMUP == 0:  # every WARMUP poses: choose again from what is kept
+        every = _every(n)
+        if n % every == 0:  # choose again from what is kept
             new = _choose(stream, st)
             st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done))
-        k = min(len(t) - i, WARMUP - n % WARMUP)  # up to the next choice
+        k = min(len(t) - i, every - n % every)  # up to the next choice
         state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
         outs.append(_out(o))
         released = int(np.sum(outs[-1].ready))
@@ -118,6 +120,13 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
     if not outs:
         return st, _none(st.Q.dtype)
     return st, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
+
+
+def _every(n: int) -> int:
+    """How many poses after ``n`` the default chooses again: a quarter of :data:`WARMUP`
+    while fewer than four times it are kept (the first evidence is thin and comes quickly),
+    then :data:`WARMUP`."""
+    return WARMUP // 4 if n < 4 * WARMUP else WARMUP
 
 
 def _kept(st: Default, t: np.ndarray, q: np.ndarray) -> Default:

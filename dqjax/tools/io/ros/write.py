@@ -4,6 +4,7 @@ path makes."""
 
 from __future__ import annotations
 
+import heapq
 import os
 import shutil
 import struct
@@ -32,6 +33,7 @@ def write_bag(
     out_topic: str | None = None,
     message: int = -1,
     overwrite: bool = False,
+    recorded: np.ndarray | None = None,
 ) -> str:
     """A copy of the recording ``src`` at ``dst`` with the poses ``Q`` ``(N, 8)`` (those of
     :func:`read_bag` of ``topic``, in its order, e.g. smoothed) as the new topic
@@ -39,7 +41,10 @@ def write_bag(
     The kind follows the input: a ROS 1 bag to ``*.bag``; a ROS 2 bag or MCAP file to a
     standalone ``*.mcap`` file or a ROS 2 bag folder (the input's storage). Written in a
     temporary folder beside ``dst`` and renamed into place: a failed write leaves nothing,
-    and an existing ``dst`` is replaced only with ``overwrite``. Returns the new topic."""
+    and an existing ``dst`` is replaced only with ``overwrite``. ``recorded`` ``(N,)``
+    integer ns: the recording time of each new message (default: its input message's; a
+    replay's: when its pose became available, :func:`dqjax.online.replay`), for a topic of
+    one pose a message. Returns the new topic."""
     src, dst = Path(src), Path(dst)
     if dst.exists() and not overwrite:
         raise FileExistsError(f"{dst} exists; pass overwrite=True (CLI: --force) to replace it")
@@ -51,6 +56,11 @@ def write_bag(
         raise ValueError(f"write_bag: Q must be finite poses (N, 8), got shape {Q.shape}")
     r, t = rt_from_dq(Q)
     chain = topic.startswith("/tf:")
+    if recorded is not None:
+        recorded = np.asarray(recorded, np.int64)
+        if chain or recorded.shape != (len(Q),):
+            raise ValueError(f"write_bag: recorded must be ({len(Q)},) times of a topic of "
+                             f"one pose a message, got {recorded.shape} for {topic!r}")  # fmt: skip
     b = read_bag(src, topic) if chain else None  # its stamps, recording times and frames
     if b is not None and len(Q) != len(b.poses.Q):
         raise ValueError(f"write_bag: Q must be ({len(b.poses.Q)}, 8) like {topic!r}'s "
@@ -73,7 +83,7 @@ def write_bag(
             else:
                 w = rb.rosbag1.Writer(product)
             with w:
-                _copy(rd, w, b, topic, new, r, t, message)
+                _copy(rd, w, b, topic, new, r, t, message, recorded)
         if target == "file":  # the MCAP storage file, on its own
             (product,) = product.glob("*.mcap")
         if dst.exists():  # overwrite: the old one out of the way first (a folder too)
@@ -104,11 +114,13 @@ def output_kind(src: str | os.PathLike, dst: str | os.PathLike) -> str:
     return "mcap" if mcap else "sqlite3"
 
 
-def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, which: int) -> None:
+def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, which: int,
+          recorded: Any = None) -> None:  # fmt: skip
     """Every connection and message of ``rd`` into the open writer ``w``, and the new topic
     beside each message of ``topic`` (for a ``Path``, message ``which`` only): a copy with
-    its pose(s) replaced by ``r``, ``t``; for a chain, new ``TransformStamped`` messages at
-    the recording times of ``b``."""
+    its pose(s) replaced by ``r``, ``t``, at its recording time or at ``recorded``'s (each
+    written in time order among the others); for a chain, new ``TransformStamped`` messages
+    at the recording times of ``b``."""
     ts = rd.typestore
     ser = ts.serialize_cdr if rd.is2 else ts.serialize_ros1
     conns = {c.id: _connection(w, ts, c, c.topic, c.msgtype, rd.is2) for c in rd.connections}
@@ -129,9 +141,14 @@ def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, wh
     mt = _norm(src[0].msgtype)
     if mt == "nav_msgs/msg/Path":
         which %= sum(1 for _ in rd.messages(connections=src))
+    if recorded is not None and mt == "nav_msgs/msg/Path":
+        raise ValueError("write_bag: recorded= is for a topic of one pose a message, not a Path")
     k = n = 0
     lay = None
+    later: list[tuple[int, int, bytes]] = []  # (time, order, data) of the new messages
     for c, rec, raw in rd.messages():
+        while later and later[0][0] <= rec:
+            w.write(out, later[0][0], heapq.heappop(later)[2])
         w.write(conns[c.id], rec, raw)
         if c.topic != topic:
             continue
@@ -143,10 +160,14 @@ def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, wh
             if k < len(r):
                 if lay is None:  # pragma: no cover - (the pose is always found)
                     _put(m, mt, r[k], t[k])
-                    w.write(out, rec, ser(m, c.msgtype))
+                    data = ser(m, c.msgtype)
                 else:
                     pose = struct.pack(f"{lay.order}7d", *t[k], *r[k][1:], r[k][0])
-                    w.write(out, rec, data[: lay.at] + pose + data[lay.at + 56 :])
+                    data = data[: lay.at] + pose + data[lay.at + 56 :]
+                if recorded is None:
+                    w.write(out, rec, data)
+                else:
+                    heapq.heappush(later, (max(int(recorded[k]), rec), k, data))
             k += 1
             continue
         n += 1
@@ -156,6 +177,9 @@ def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, wh
             for j, p in enumerate(m.poses[: len(r)]):
                 _put(p, "geometry_msgs/msg/PoseStamped", r[j], t[j])
             w.write(out, rec, ser(m, c.msgtype))
+    while later:
+        when, _, data = heapq.heappop(later)
+        w.write(out, when, data)
     if k != len(r):
         raise ValueError(f"write_bag: Q must be ({k}, 8) like {topic!r}'s poses, got "
                          f"shape {(len(r), 8)}")  # fmt: skip

@@ -1,0 +1,97 @@
+"""A recorded trajectory through a live stream (:func:`replay`): what a fixed-lag smoother
+would have given, and when; and the local frame a stream runs in (:class:`Local`), for a
+trajectory far from the origin on an epoch clock (``dqjax stream``, ``dqjax smooth
+--lag``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from jaxtyping import ArrayLike
+
+from ..geometry import dualquat
+from .stream import Stream, rebase
+
+__all__ = ["Local", "replay", "released_by", "CHUNK", "REBASE"]
+
+CHUNK = 256
+"""The most poses pushed in one compiled call."""
+REBASE = 64.0
+"""Seconds the clock's origin moves by, each time the times reach twice it."""
+
+
+class Local:
+    """The frame a stream runs in: positions from the first pose's and times from its
+    clock's origin, taken in float64 and then given in float32 (which then sees local motion
+    only), the origin moving by :data:`REBASE` seconds each time the times reach twice it."""
+
+    def __init__(self, t0: float, Q0: ArrayLike) -> None:
+        self.t0 = float(t0)
+        self.p0 = np.asarray(dualquat.to_rt(np.asarray(Q0, np.float64))[1])
+
+    def to(self, state: Any, t: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray]:
+        """The state (rebased where the clock's origin moves) and the times ``(K,)`` and
+        poses ``(K, 8)`` in the local frame, float32."""
+        t = np.asarray(t, np.float64)
+        while t[0] - self.t0 >= 2 * REBASE:  # float32 times stay below 128 s
+            self.t0 += REBASE
+            state = rebase(state, REBASE)
+        r, p = (np.asarray(x) for x in dualquat.to_rt(np.asarray(Q, np.float64)))
+        local = np.asarray(dualquat.from_rt(r, p - self.p0), np.float32)
+        return state, (t - self.t0).astype(np.float32), local
+
+    def back(self, Q: ArrayLike) -> np.ndarray:
+        """Poses ``(K, 8)`` of the local frame back in the input's, float64 (unit rotations)."""
+        q = np.asarray(Q, np.float64)
+        r, p = (
+            np.asarray(x) for x in dualquat.to_rt(q / np.linalg.norm(q[:, :4], axis=1)[:, None])
+        )
+        return np.asarray(dualquat.from_rt(r, p + self.p0))
+
+
+def replay(
+    Q: ArrayLike, t: ArrayLike, filt: Any = None, *, lag: float | int, rate: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A recorded trajectory ``Q`` ``(N, 8)`` at ``t`` ``(N,)`` seconds through
+    ``Stream(filt, lag=lag, rate=rate)``: the poses it gives ``(N, 8)`` (float64, each as it
+    was when it was released) and :func:`released_by`."""
+    Q, t = np.asarray(Q, np.float64), np.asarray(t, np.float64)
+    stream = Stream(filt, lag=lag, rate=rate)
+    frame = Local(t[0], Q[0])
+    host = stream.filt is None
+    state = stream.init(np.float32)
+    many = stream.push_many if host else _jitted(stream)
+    out = np.zeros((len(t), 8))
+    for a in range(0, len(t), CHUNK):
+        b = min(a + CHUNK, len(t))
+        idx = np.minimum(np.arange(a, a + CHUNK), b - 1)  # the padding repeats the last
+        state, tt, qq = frame.to(state, t[idx], Q[idx])
+        state, o = many(state, tt, qq, np.arange(CHUNK) < b - a)
+        _land(out, o, frame)
+    _land(out, stream.flush(state), frame)
+    return out, released_by(t, lag)
+
+
+def released_by(t: ArrayLike, lag: float | int) -> np.ndarray:
+    """For each sample of times ``t`` ``(N,)``, the index of the sample whose arrival
+    releases it from a stream of ``lag`` (samples, or seconds: the first at least ``lag``
+    later; the last sample where none is: the end of the stream)."""
+    t = np.asarray(t, np.float64)
+    n = len(t)
+    if isinstance(lag, (int, np.integer)):
+        return np.minimum(np.arange(n) + int(lag), n - 1)
+    tol = 8 * np.finfo(np.float32).eps * np.maximum(np.abs(t - t[0]), 1.0)
+    return np.minimum(np.searchsorted(t, t + lag - tol, side="left"), n - 1)
+
+
+def _land(out: np.ndarray, o: Any, frame: Local) -> None:
+    r = np.asarray(o.ready).reshape(-1)
+    if r.any():
+        out[np.asarray(o.index).reshape(-1)[r]] = frame.back(np.asarray(o.q).reshape(-1, 8)[r])
+
+
+def _jitted(stream: Stream) -> Any:
+    import jax
+
+    return jax.jit(stream.push_many)
