@@ -178,9 +178,9 @@ def lags(data: str) -> None:
                        for m, b in grid)  # fmt: skip
             cells = " | ".join(f"{x:.3f}" for x in rows[blk])
             name = "translation" if blk == 1 else "rotation"
-            gain = (1 - fh[col]) / (1 - fb[col]) if fb[col] < 1 else float("nan")
+            gain = f"{(1 - fh[col]) / (1 - fb[col]):.0%}" if fb[col] < 0.995 else "-"
             print(
-                f"| {run['name']} | {name} | {cells} | {fh[col]:.3f} ({half}; {gain:.0%}) | "
+                f"| {run['name']} | {name} | {cells} | {fh[col]:.3f} ({half}; {gain}) | "
                 f"{fb[col]:.3f} | {d:.3f} | {best:.3f} |"
             )
 
