@@ -199,3 +199,18 @@ def test_replay_far_away_on_an_epoch_clock_is_the_stream_at_the_origin():
     _, pw = dqjax.dualquat.to_rt(want)
     np.testing.assert_allclose(np.asarray(pg), np.asarray(pw), atol=5e-6, rtol=0)
     assert [int(b) for b in by[:5]] == [ref[i][0] for i in range(5)]
+
+
+def test_a_stream_shorter_than_its_window_without_jit():
+    """Flushed without ``jit`` (concrete arrays), a stream of fewer poses than the window
+    gives each pose back, fitted on the poses there are (no error)."""
+    Q, t = _data(np.float32, n=4)
+    s = Stream(filters.Loess(9, iters=0), lag=2)
+    state, got, push = s.init(np.float32), [], jax.jit(s.push)
+    for j in range(4):
+        state, o = push(state, t[j], Q[j])
+        got += [int(i) for i in np.asarray(o.index)[np.asarray(o.ready)]]
+    o = s.flush(state)
+    got += [int(i) for i in np.asarray(o.index)[np.asarray(o.ready)]]
+    assert got == [0, 1, 2, 3]
+    assert np.all(np.isfinite(np.asarray(o.q)))

@@ -107,7 +107,7 @@ class _Run:
                 raise ValueError(f"{self.name}: fewer than 2 poses")
             self._start(batch)
             self._push(batch)
-        self._write(self.stream.flush(self.state))
+        self._write(self.flush(self.state))
 
     def _take(self, batch: tuple) -> None:
         stamps, t, _ = batch
@@ -140,7 +140,6 @@ class _Run:
 
     def _start(self, batch: tuple) -> None:
         """The stream, its clock and origin from the first poses."""
-        import jax
 
         from ..online import Local, Stream
 
@@ -152,9 +151,8 @@ class _Run:
             rate = 1.25 / float(d[d > 0].min()) if np.any(d > 0) else None
         self.stream = Stream(self.filt, lag=self.lag, rate=rate)
         self.state = self.stream.init()
-        host = self.filt is None  # the default chooses on the host
-        self.one = self.stream.push if host else jax.jit(self.stream.push)
-        self.many = self.stream.push_many if host else jax.jit(self.stream.push_many)
+        self.one, self.many = self.stream.push, self.stream.push_many  # compiled programs
+        self.flush = self.stream.flush
 
     def _push(self, batch: tuple) -> None:
         from ..online.replay import CHUNK

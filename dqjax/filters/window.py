@@ -246,7 +246,8 @@ class Windowed(Filter):
         n = Q.shape[-2]
         offs = self._gather(n, t, call.lead)
         lengths = call.lengths
-        if lengths is not None and is_concrete(lengths):  # the shortest trajectory's window
+        if lengths is not None and is_concrete(lengths) and call.centres is None:
+            # the shortest trajectory's window (a stream fits its first poses on fewer)
             self.window.fits(int(np.min(lengths)), type(self).__name__)
         weights = self.window.weights(offs, Q.dtype)
         if centre != 1.0:

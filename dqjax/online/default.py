@@ -23,10 +23,8 @@ filter (``Kalman()``, ``Loess(..., causal=True)``).
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
-import jax
 import numpy as np
 
 __all__ = ["Default", "WARMUP", "HISTORY", "DEGREES", "start", "push", "flush"]
@@ -88,7 +86,7 @@ def flush(st: Default) -> Out:
     """Every pose still waiting (none during the warm-up: each is out on arrival)."""
     if st.stream is None:
         return _none(st.Q.dtype)
-    return _out(jax.jit(Stream.flush)(st.stream, st.state))
+    return _out(st.stream.flush(st.state))
 
 
 def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Default, Out]:
@@ -145,16 +143,9 @@ def _push_many(stream: Stream, state: State, t: np.ndarray, q: np.ndarray) -> tu
     for a in range(0, len(t), _CHUNK):
         b = min(a + _CHUNK, len(t))
         idx = np.minimum(np.arange(a, a + _CHUNK), b - 1)
-        state, o = _compiled()(stream, state, t[idx], q[idx], np.arange(a, a + _CHUNK) < b)
+        state, o = stream.push_many(state, t[idx], q[idx], np.arange(a, a + _CHUNK) < b)
         outs.append(_out(o))
     return state, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
-
-
-@functools.cache
-def _compiled() -> Any:
-    """:meth:`Stream.push_many`, jitted with the stream as an argument (one program per
-    filter configuration, whatever its bandwidths)."""
-    return jax.jit(Stream.push_many)
 
 
 from .stream import Out, State, Stream  # noqa: E402  (the stream is built on this module's state)

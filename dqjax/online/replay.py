@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ..geometry import dualquat
+from ..tools.io.common import dq_from_rt, rt_from_dq
 from .stream import Stream, rebase
 
 __all__ = ["Local", "replay", "released_by", "CHUNK", "REBASE"]
@@ -28,7 +28,7 @@ class Local:
 
     def __init__(self, t0: float, Q0: ArrayLike) -> None:
         self.t0 = float(t0)
-        self.p0 = np.asarray(dualquat.to_rt(np.asarray(Q0, np.float64))[1])
+        self.p0 = rt_from_dq(np.asarray(Q0, np.float64)[None])[1][0]
 
     def to(self, state: Any, t: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray]:
         """The state (rebased where the clock's origin moves) and the times ``(K,)`` and
@@ -37,17 +37,15 @@ class Local:
         while t[0] - self.t0 >= 2 * REBASE:  # float32 times stay below 128 s
             self.t0 += REBASE
             state = rebase(state, REBASE)
-        r, p = (np.asarray(x) for x in dualquat.to_rt(np.asarray(Q, np.float64)))
-        local = np.asarray(dualquat.from_rt(r, p - self.p0), np.float32)
+        r, p = rt_from_dq(np.asarray(Q, np.float64))  # NumPy float64, whatever JAX's dtype
+        local = dq_from_rt(r, p - self.p0).astype(np.float32)
         return state, (t - self.t0).astype(np.float32), local
 
     def back(self, Q: ArrayLike) -> np.ndarray:
         """Poses ``(K, 8)`` of the local frame back in the input's, float64 (unit rotations)."""
         q = np.asarray(Q, np.float64)
-        r, p = (
-            np.asarray(x) for x in dualquat.to_rt(q / np.linalg.norm(q[:, :4], axis=1)[:, None])
-        )
-        return np.asarray(dualquat.from_rt(r, p + self.p0))
+        r, p = rt_from_dq(q / np.linalg.norm(q[:, :4], axis=1)[:, None])
+        return dq_from_rt(r, p + self.p0)
 
 
 def replay(
@@ -59,15 +57,13 @@ def replay(
     Q, t = np.asarray(Q, np.float64), np.asarray(t, np.float64)
     stream = Stream(filt, lag=lag, rate=rate)
     frame = Local(t[0], Q[0])
-    host = stream.filt is None
     state = stream.init(np.float32)
-    many = stream.push_many if host else _jitted(stream)
     out = np.zeros((len(t), 8))
     for a in range(0, len(t), CHUNK):
         b = min(a + CHUNK, len(t))
         idx = np.minimum(np.arange(a, a + CHUNK), b - 1)  # the padding repeats the last
         state, tt, qq = frame.to(state, t[idx], Q[idx])
-        state, o = many(state, tt, qq, np.arange(CHUNK) < b - a)
+        state, o = stream.push_many(state, tt, qq, np.arange(CHUNK) < b - a)
         _land(out, o, frame)
     _land(out, stream.flush(state), frame)
     return out, released_by(t, lag)
@@ -89,9 +85,3 @@ def _land(out: np.ndarray, o: Any, frame: Local) -> None:
     r = np.asarray(o.ready).reshape(-1)
     if r.any():
         out[np.asarray(o.index).reshape(-1)[r]] = frame.back(np.asarray(o.q).reshape(-1, 8)[r])
-
-
-def _jitted(stream: Stream) -> Any:
-    import jax
-
-    return jax.jit(stream.push_many)

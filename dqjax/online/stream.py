@@ -42,6 +42,7 @@ states, and each push runs the backward pass over them.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -49,6 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ..checks import is_concrete
 from ..engine.call import Call
 from ..filters import Filter
 from ..filters.base import Record, check_filter
@@ -149,6 +151,8 @@ class Stream(Record):
         new state and the poses released (:class:`Out`)."""
         if self.filt is None:
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
+        if is_concrete(state.Q):  # outside a trace: one compiled program, not op by op
+            return _compiled("push")(self, state, t, q)
         M = self.capacity
         dtype = state.Q.dtype
         q = jnp.asarray(q, dtype)
@@ -198,6 +202,8 @@ class Stream(Record):
         if self.filt is None:
             on = slice(None) if active is None else np.asarray(active, bool)
             return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
+        if is_concrete(state.Q):
+            return _compiled("push_many")(self, state, t, q, active)
         t = jnp.asarray(t, state.Q.dtype)
         q = jnp.asarray(q, state.Q.dtype)
         active = jnp.ones(t.shape, bool) if active is None else jnp.asarray(active, bool)
@@ -248,6 +254,8 @@ class Stream(Record):
         """Every pose still waiting, released on what is known (the end of the stream)."""
         if self.filt is None:
             return default.flush(state)
+        if is_concrete(state.Q):
+            return _compiled("flush")(self, state)
         M = self.capacity
         slot = jnp.arange(M)
         cnt = jnp.minimum(state.n, M)
@@ -297,3 +305,10 @@ def rebase(state: Any, seconds: float) -> Any:
         inner = None if state.state is None else rebase(state.state, seconds)
         return state._replace(t=state.t - np.asarray(seconds, state.t.dtype), state=inner)
     return state._replace(t=state.t - jnp.asarray(seconds, state.t.dtype))
+
+
+@functools.cache
+def _compiled(name: str) -> Any:
+    """``Stream.<name>`` jitted with the stream as an argument: a call outside a trace runs
+    as one compiled program per filter configuration, whatever its leaves."""
+    return jax.jit(getattr(Stream, name))
