@@ -67,6 +67,8 @@ def test_stream_is_the_prefix_smooth(case, dtype):
     out = _released(stream, Q, t)
     assert sorted(out) == list(range(N))  # each exactly once
     win = filt.window.size if hasattr(filt, "window") and not isinstance(lag, float) else 1
+    first = max(win, stream.capacity) - 1  # the first prefix end that holds the buffer
+    ends = {first, first + 6, first + 12, N - 1}  # a few prefixes (a compilation each)
     checked = 0
     for i, (j, q) in out.items():
         if j < N:  # released on time: the lag met, and not before
@@ -75,11 +77,11 @@ def test_stream_is_the_prefix_smooth(case, dtype):
             before = j - 1 - i if isinstance(lag, int) else t[j - 1] - t[i]
             assert j == i or before < lag - 1e-6
         j = min(j, N - 1)
-        if j + 1 >= max(win, stream.capacity) and (i + j) % 3 == 0:
+        if j in ends:
             ref = np.asarray(dqjax.smooth(Q[: j + 1], filt, timestamps=t[: j + 1]))[i]
             np.testing.assert_allclose(q, ref, atol=TOL[dtype], err_msg=f"sample {i} at {j}")
             checked += 1
-    assert checked >= 5
+    assert checked >= 4
 
 
 def test_stream_at_the_half_width_is_the_batch(dtype):

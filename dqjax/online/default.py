@@ -23,6 +23,7 @@ filter (``Kalman()``, ``Loess(..., causal=True)``).
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -74,7 +75,10 @@ def _choose(stream: Stream, st: Default) -> Stream:
     step = float(median_step(np.asarray(st.t, np.float64)))
     lag = stream.lag if isinstance(stream.lag, int) else int(np.floor(stream.lag / step + 1e-6))
     choice = Auto(degrees=DEGREES).choose(st.Q, st.t, lag=lag)
-    return Stream(choice.filter, lag=stream.lag, rate=stream.rate or 1.5 / step)
+    rate = stream.rate
+    if rate is None and not isinstance(stream.lag, int):  # a power of two: the same at each
+        rate = 2.0 ** math.ceil(math.log2(1.5 / step))  # choice, so one compiled program
+    return Stream(choice.filter, lag=stream.lag, rate=rate)
 
 
 def start(dtype: Any) -> Default:
