@@ -4,7 +4,7 @@ every shared run beside a One-Euro filter (the everyday peer, ``pip install -e "
 the authors' ``OneEuroFilter`` package). Every figure is measured in this run; ratios are to
 the raw estimate (RPE) or to one stream (poses per second) measured here too.
 
-    python benchmarks/online.py [--data ../shared/data] [--only latency,pipe,lags]
+    python benchmarks/online.py [--data ../shared/data] [--only latency,pipe,lags,causal]
 
 - ``latency``: one pose a ``push`` (jitted, after a warm-up), p50 / p99 / max in
   microseconds, for each filter at a lag of its half-width; 64 streams in one vmapped push,
@@ -18,6 +18,10 @@ the raw estimate (RPE) or to one stream (poses per second) measured here too.
   takes), and of the batch default, beside One-Euro filters on the position and the
   quaternion (their usual defaults, and the best of a grid chosen with the ground truth,
   per block).
+- ``causal``: per shared run at lag 0, the translation's one-frame RPE of the best causal
+  fits dqjax has (a one-sided local polynomial, the forward Kalman filter), each chosen with
+  the ground truth, beside the One-Euro filter chosen so; and the default's own one-sided
+  choice, predicted and measured.
 """
 
 from __future__ import annotations
@@ -185,17 +189,72 @@ def lags(data: str) -> None:
             )
 
 
+def _translated(Q: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The rotation of ``Q`` with the position of ``S`` (a translation-only smoothing)."""
+    r, _ = dualquat.to_rt(np.asarray(Q, np.float64))
+    _, p = dualquat.to_rt(np.asarray(S, np.float64))
+    return np.asarray(dualquat.from_rt(np.asarray(r), np.asarray(p)))
+
+
+def causal(data: str) -> None:
+    """At lag 0, the translation's one-frame RPE (RMSE, ratio to the raw) of the best
+    causal fits dqjax has, each chosen with the ground truth, beside the One-Euro filter
+    chosen so: a causal local polynomial (``Loess(causal=True)``, degree 0-2, the default's
+    half-widths) and the forward Kalman filter (process to measurement noise 1e-5 .. 1e2),
+    the rotation left as it is; and the default's own one-sided choice (``Auto.choose(...,
+    lag=0)``, which the default streamed does not apply: module doc), predicted and
+    measured."""
+    import real_estimates as R
+
+    print("| run | One-Euro, best by truth | causal Loess, best by truth (degree, half-width) "
+          "| forward Kalman, best by truth | the default's one-sided choice: predicted, "
+          "measured |")  # fmt: skip
+    print("|---|---|---|---|---|")
+    for run in R.runs_in(data):
+        print(f"| {run['name']} | " + " | ".join(_causal_run(R, run)) + " |")
+
+
+def _causal_run(R, run: dict) -> list[str]:
+    """One row of :func:`causal`."""
+    from dqjax.filters.auto import HALFWIDTHS
+
+    e, g = io.read(run["est"]), io.read(run["gt"])
+    raw = R.figures(e, g, e.Q)[1]
+
+    def score(S: np.ndarray) -> float:
+        return float(R.figures(e, g, _translated(e.Q, S))[1] / raw)
+
+    def one_sided(degree: int, h: float) -> np.ndarray:
+        win = filters.Seconds(h, 2 * int(np.ceil(max(HALFWIDTHS))) + 1)
+        return dqjax.smooth(e.Q, filters.Loess(win, degree=degree, causal=True), timestamps=e.t)
+
+    grid = [(m, b) for m in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0) for b in (0.0, 0.1, 1.0, 10.0)]
+    oe = min(score(one_euro(e.Q, e.t, 1, m, b)) for m, b in grid)
+    step = float(np.median(np.diff(e.t)))
+    loess = min((score(one_sided(d, h * step)), d, h)
+                for d in (0, 1, 2) for h in HALFWIDTHS if d < 2 or h >= 3)  # fmt: skip
+    kal = min(score(dqjax.smooth(e.Q, filters.Kalman((1.0, 1.0, x, 1.0)), timestamps=e.t))
+              for x in 10.0 ** np.arange(-5, 2.01, 0.5))  # fmt: skip
+    ch = filters.Auto(degrees=online.default.DEGREES).choose(e.Q, e.t, lag=0).translation
+    mine = "left alone"
+    if ch.smoothed:  # the chosen candidate: its predicted ratio, and what it measures
+        at = (ch.degrees == ch.degree) & np.isclose(ch.bandwidths, ch.bandwidth)
+        pred = float(ch.scores[np.flatnonzero(at)[0]])
+        mine = f"{pred:.3f}, {score(one_sided(ch.degree, ch.bandwidth)):.3f}"
+    return [f"{oe:.3f}", f"{loess[0]:.3f} ({loess[1]}, {loess[2]:g})", f"{kal:.3f}", mine]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--data", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data")
     )
-    ap.add_argument("--only", default="latency,pipe,lags")
+    ap.add_argument("--only", default="latency,pipe,lags,causal")
     a = ap.parse_args()
     print(f"jax {jax.__version__}, {jax.devices()[0].device_kind}, float32")
     for part in a.only.split(","):
         print(f"\n## {part}")
-        {"latency": latency, "pipe": pipe, "lags": lags}[part](a.data)
+        {"latency": latency, "pipe": pipe, "lags": lags, "causal": causal}[part](a.data)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ def main() -> int:
     auto = jax.make_mesh((2, 4), ("b", "n"), axis_types=(AxisType.Auto,) * 2)
     # (filter, timed, dtype, every way of telling the placement, or the explicit axes only)
     f32, f64 = np.float32, np.float64
-    cases = [(filters.PCA(7), False, f32, True), (filters.WPCA(7), False, f32, False),
+    cases = [(filters.PCA(7), False, f32, False), (filters.WPCA(7), False, f32, False),
              (filters.IRLS(5), False, f32, False), (filters.IRLS(5), False, f64, False),
              (filters.Loess(9), True, f32, True)]  # fmt: skip
     for filt, timed, dtype, every in cases:

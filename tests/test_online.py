@@ -183,9 +183,8 @@ def test_command_line_equals_the_python_stream(tmp_path):
 def test_replay_far_away_on_an_epoch_clock_is_the_stream_at_the_origin():
     """``online.replay`` of a georeferenced trajectory on an epoch clock (float64) against
     the stream of the same poses at the origin from time 0, moved back: within 5e-6 m (float32
-    at 8 m from the start, the pushes blocked apart); and
-    ``released_by`` is the stream's rule (a lag in seconds: the first pose at least as
-    late)."""
+    at 8 m from the start, the pushes blocked apart); and each pose's releasing sample is the
+    push that released it from the stream."""
     from dqjax import online
 
     Q, t = _data(np.float64, n=60)
@@ -216,3 +215,45 @@ def test_a_stream_shorter_than_its_window_without_jit():
     got += [int(i) for i in np.asarray(o.index)[np.asarray(o.ready)]]
     assert got == [0, 1, 2, 3]
     assert np.all(np.isfinite(np.asarray(o.q)))
+
+
+def test_a_buffer_overrun_is_flagged_and_loses_no_pose():
+    """Poses at 40 Hz into a stream sized for 10 Hz at a lag of 0.5 s: the buffer overruns,
+    every pose still comes out exactly once, ``by`` is the push that released it, and
+    ``early`` is set exactly where its lag had not passed (checked from the times); at the
+    rate it was sized for, none is early."""
+    Q, t = _data(np.float32, n=40)
+    t = (np.arange(40) / 40.0).astype(np.float32)
+    for rate, overrun in ((10.0, True), (40.0, False)):
+        s = Stream(filters.Loess(bandwidth=0.1, iters=0), lag=0.5, rate=rate)
+        push, state, seen, flagged = jax.jit(s.push), s.init(np.float32), [], 0
+        for j in range(40):
+            state, o = push(state, t[j], Q[j])
+            r = np.asarray(o.ready)
+            for i, by, early in zip(np.asarray(o.index)[r], np.asarray(o.by)[r],
+                                    np.asarray(o.early)[r], strict=True):  # fmt: skip
+                assert by == j
+                assert early == (t[j] - t[i] < 0.5 - 1e-6), (rate, i, j)
+                seen.append(int(i))
+                flagged += int(early)
+        o = s.flush(state)
+        assert not np.asarray(o.early).any() and (np.asarray(o.by) == 39).all()
+        seen += [int(i) for i in np.asarray(o.index)[np.asarray(o.ready)]]
+        assert sorted(seen) == list(range(40)), rate
+        assert (flagged > 0) == overrun, (rate, flagged)
+
+
+def test_the_command_line_says_when_its_buffer_overran(tmp_path, capsys):
+    """``dqjax stream --rate 10`` on poses at 40 Hz: every pose is written, and standard
+    error says that some were released before their lag and to pass a higher ``--rate``."""
+    from dqjax.cli import main
+
+    Q, _ = _data(np.float64, n=40)
+    path = tmp_path / "in.txt"
+    io.write(str(path), np.arange(40) / 40.0, Q)
+    argv = ["stream", str(path), "--lag", "0.5", "--rate", "10", "--filter", "loess",
+            "--bandwidth", "0.1", "--no-cache"]  # fmt: skip
+    assert main(argv) == 0
+    res = capsys.readouterr()
+    assert len([s for s in res.out.splitlines() if not s.startswith("#")]) == 40
+    assert "pass a higher --rate" in res.err and "poses were released before their lag" in res.err

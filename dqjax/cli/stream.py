@@ -95,6 +95,7 @@ class _Run:
         self.waiting: list = []  # batches read before the stream is built
         self.stamps: dict[int, str] = {}
         self.count, self.last = 0, -np.inf
+        self.early = 0  # poses released before their lag (the buffer overran)
 
     def run(self, batches: Iterator[tuple]) -> None:
         sys.stdout.write("# timestamp tx ty tz qx qy qz qw\n")
@@ -108,6 +109,9 @@ class _Run:
             self._start(batch)
             self._push(batch)
         self._write(self.flush(self.state))
+        if self.early:
+            print(f"dqjax stream: {self.name}: {self.early} of {self.count} poses were released "
+                  "before their lag", file=sys.stderr)  # fmt: skip
 
     def _take(self, batch: tuple) -> None:
         stamps, t, _ = batch
@@ -181,6 +185,13 @@ class _Run:
         if not ready.any():
             return
         index = np.asarray(out.index).reshape(-1)[ready]
+        early = int(np.asarray(out.early).reshape(-1)[ready].sum())
+        if early and not self.early:
+            sized = "" if self.stream.rate is None else f" ({self.stream.rate:g} Hz)"
+            print(f"dqjax stream: {self.name}: poses arrive faster than the stream's buffer "
+                  f"was sized for{sized}, so some are released before their lag; pass a "
+                  "higher --rate", file=sys.stderr)  # fmt: skip
+        self.early += early
         r, p = rt_from_dq(self.frame.back(np.asarray(out.q).reshape(-1, 8)[ready]))
         lines = [format_line(self.stamps.pop(int(i)), a, b)
                  for i, a, b in zip(index, p, r, strict=True)]  # fmt: skip

@@ -40,8 +40,11 @@ class KalmanNoise(NamedTuple):
 
 
 DEFAULT_NOISE = KalmanNoise()
-# scan steps per loop iteration (measured on CPU: 2 is fastest, more compiles larger bodies)
-UNROLL = 2
+# scan steps per loop iteration. Measured on CPU (2 cores, MH_01, float32): 1 against 2
+# compiles the RTS smoother's gradient in 7.5 s instead of 18.7 s and steps it in 58 ms
+# instead of 89 ms (1,500 poses); the forward filter runs as fast, the RTS pass alone 20 %
+# slower (20.5 against 17.0 ms on 3,682 poses)
+UNROLL = 1
 
 
 def _predict(P: Array, q: Array, dt: Array) -> tuple[Array, Array]:

@@ -5,8 +5,8 @@
 from __future__ import annotations
 
 from .default import HISTORY, WARMUP, Default
-from .replay import Local, released_by, replay
+from .replay import Local, replay
 from .stream import CLOCK, Out, State, Stream, rebase
 
-__all__ = ["Stream", "State", "Out", "Default", "rebase", "replay", "released_by", "Local",
+__all__ = ["Stream", "State", "Out", "Default", "rebase", "replay", "Local",
            "CLOCK", "WARMUP", "HISTORY"]  # fmt: skip

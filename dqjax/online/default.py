@@ -24,9 +24,14 @@ filter (``Kalman()``, ``Loess(..., causal=True)``).
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
+
+from .records import Out, State
+
+if TYPE_CHECKING:
+    from .stream import Stream
 
 __all__ = ["Default", "WARMUP", "HISTORY", "DEGREES", "start", "push", "flush"]
 
@@ -56,15 +61,14 @@ class Default(NamedTuple):
 
 
 def _none(dtype: Any) -> Out:
-    z = np.zeros(0, np.int32)
-    return Out(z, np.zeros(0, dtype), np.zeros((0, 8), dtype), np.zeros(0, bool))
+    z, no = np.zeros(0, np.int32), np.zeros(0, bool)
+    return Out(z, np.zeros(0, dtype), np.zeros((0, 8), dtype), no, z, no)
 
 
 def _out(o: Out) -> Out:
     """An :class:`Out` flattened to NumPy ``(K,)``."""
-    ready = np.asarray(o.ready).reshape(-1)
     flat = lambda x, *tail: np.asarray(x).reshape((-1,) + tail)
-    return Out(flat(o.index), flat(o.t), flat(o.q, 8), ready)
+    return Out(flat(o.index), flat(o.t), flat(o.q, 8), flat(o.ready), flat(o.by), flat(o.early))
 
 
 def _choose(stream: Stream, st: Default) -> Stream:
@@ -78,7 +82,7 @@ def _choose(stream: Stream, st: Default) -> Stream:
     rate = stream.rate
     if rate is None and not isinstance(stream.lag, int):  # a power of two: the same at each
         rate = 2.0 ** math.ceil(math.log2(1.5 / step))  # choice, so one compiled program
-    return Stream(choice.filter, lag=stream.lag, rate=rate)
+    return type(stream)(choice.filter, lag=stream.lag, rate=rate)
 
 
 def start(dtype: Any) -> Default:
@@ -105,7 +109,8 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
         if st.stream is None and (n < WARMUP or causal):  # the warm-up: out as it came in
             k = len(t) - i if causal else min(len(t) - i, WARMUP - n)
             idx = np.arange(n, n + k, dtype=np.int32)
-            outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool)))
+            outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool), idx,
+                            np.zeros(k, bool)))  # fmt: skip
             st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
             i += k
             continue
@@ -150,6 +155,3 @@ def _push_many(stream: Stream, state: State, t: np.ndarray, q: np.ndarray) -> tu
         state, o = stream.push_many(state, t[idx], q[idx], np.arange(a, a + _CHUNK) < b)
         outs.append(_out(o))
     return state, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
-
-
-from .stream import Out, State, Stream  # noqa: E402  (the stream is built on this module's state)

@@ -13,7 +13,7 @@ from jaxtyping import ArrayLike
 from ..tools.io.common import dq_from_rt, rt_from_dq
 from .stream import Stream, rebase
 
-__all__ = ["Local", "replay", "released_by", "CHUNK", "REBASE"]
+__all__ = ["Local", "replay", "CHUNK", "REBASE"]
 
 CHUNK = 256
 """The most poses pushed in one compiled call."""
@@ -53,35 +53,28 @@ def replay(
 ) -> tuple[np.ndarray, np.ndarray]:
     """A recorded trajectory ``Q`` ``(N, 8)`` at ``t`` ``(N,)`` seconds through
     ``Stream(filt, lag=lag, rate=rate)``: the poses it gives ``(N, 8)`` (float64, each as it
-    was when it was released) and :func:`released_by`."""
+    was when it was released) and, for each, the index of the sample whose arrival released
+    it ``(N,)`` (``Out.by``: the last sample for those the end of the stream released)."""
     Q, t = np.asarray(Q, np.float64), np.asarray(t, np.float64)
     stream = Stream(filt, lag=lag, rate=rate)
     frame = Local(t[0], Q[0])
     state = stream.init(np.float32)
-    out = np.zeros((len(t), 8))
+    out, by = np.zeros((len(t), 8)), np.zeros(len(t), np.int64)
     for a in range(0, len(t), CHUNK):
         b = min(a + CHUNK, len(t))
         idx = np.minimum(np.arange(a, a + CHUNK), b - 1)  # the padding repeats the last
         state, tt, qq = frame.to(state, t[idx], Q[idx])
         state, o = stream.push_many(state, tt, qq, np.arange(CHUNK) < b - a)
-        _land(out, o, frame)
-    _land(out, stream.flush(state), frame)
-    return out, released_by(t, lag)
+        _land(out, by, o, frame)
+    _land(out, by, stream.flush(state), frame)
+    return out, by
 
 
-def released_by(t: ArrayLike, lag: float | int) -> np.ndarray:
-    """For each sample of times ``t`` ``(N,)``, the index of the sample whose arrival
-    releases it from a stream of ``lag`` (samples, or seconds: the first at least ``lag``
-    later; the last sample where none is: the end of the stream)."""
-    t = np.asarray(t, np.float64)
-    n = len(t)
-    if isinstance(lag, (int, np.integer)):
-        return np.minimum(np.arange(n) + int(lag), n - 1)
-    tol = 8 * np.finfo(np.float32).eps * np.maximum(np.abs(t - t[0]), 1.0)
-    return np.minimum(np.searchsorted(t, t + lag - tol, side="left"), n - 1)
-
-
-def _land(out: np.ndarray, o: Any, frame: Local) -> None:
+def _land(out: np.ndarray, by: np.ndarray, o: Any, frame: Local) -> None:
+    """The poses ``o`` releases, written into ``out`` at their indices, and who released
+    them into ``by``."""
     r = np.asarray(o.ready).reshape(-1)
     if r.any():
-        out[np.asarray(o.index).reshape(-1)[r]] = frame.back(np.asarray(o.q).reshape(-1, 8)[r])
+        i = np.asarray(o.index).reshape(-1)[r]
+        out[i] = frame.back(np.asarray(o.q).reshape(-1, 8)[r])
+        by[i] = np.asarray(o.by).reshape(-1)[r]

@@ -32,8 +32,8 @@ states, and each push runs the backward pass over them.
 - The buffer holds :attr:`Stream.capacity` poses: the window's reach into the past plus the
   lag. Where the lag or the window is in seconds this is in poses at ``rate`` (Hz), the
   highest rate the stream will see; poses that arrive faster than that overrun it, and then
-  the oldest pose waiting is released when it would leave the buffer (before its lag), and
-  a centre's window loses the poses that have left.
+  the oldest pose waiting is released when it would leave the buffer, before its lag
+  (``Out.early`` says so), and a centre's window loses the poses that have left.
 - Timestamps are in the poses' dtype: in float32 pass seconds since the start of the stream,
   not epoch seconds, which float32 rounds to minutes; on a long stream keep them small with
   :func:`rebase` (``dqjax stream`` moves its clock's origin by 64 s each time the times
@@ -43,12 +43,12 @@ states, and each push runs the backward pass over them.
 from __future__ import annotations
 
 import functools
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array
 
 from ..checks import is_concrete
 from ..engine.call import Call
@@ -57,32 +57,9 @@ from ..filters.base import Record, check_filter
 from ..filters.windowing import frames
 from ..geometry import dualquat
 from . import default
+from .records import Out, State
 
 __all__ = ["Stream", "State", "Out", "rebase", "CLOCK"]
-
-
-class State(NamedTuple):
-    """A stream's state: the buffer of the last ``M`` poses ``Q`` ``(M, 8)`` and their times
-    ``t`` ``(M,)`` (oldest first; slot ``k`` holds sample ``max(n - M, 0) + k``), ``n`` the
-    poses pushed, ``done`` the poses released, and ``carry`` what the filter keeps per slot
-    beyond the poses (``Kalman``: the forward filter's states; else ``None``)."""
-
-    Q: Float[Array, "M 8"]
-    t: Float[Array, " M"]
-    n: Int[Array, ""]
-    done: Int[Array, ""]
-    carry: Any = None
-
-
-class Out(NamedTuple):
-    """What a push or a flush gives back, per slot of the buffer ``(M,)``: ``index`` the
-    sample's index in the stream, ``t`` its time, ``q`` ``(M, 8)`` the smoothed pose, and
-    ``ready`` whether it is released now (each sample is released exactly once)."""
-
-    index: Int[Array, " M"]
-    t: Float[Array, " M"]
-    q: Float[Array, "M 8"]
-    ready: Bool[Array, " M"]
 
 
 class Stream(Record):
@@ -184,10 +161,12 @@ class Stream(Record):
         else:
             tol = 8 * jnp.finfo(dtype).eps * jnp.maximum(jnp.abs(t), 1)
             due = t - tb >= self.lag - tol
-        due = due | ((cnt == M) & (slot == 0))  # the oldest leaves the buffer next
-        ready = pending & due
+        leaves = (cnt == M) & (slot == 0)  # the oldest leaves the buffer next
+        ready = pending & (due | leaves)
         first = jnp.clip(state.done - (n - cnt), 0, M - 1)  # the oldest slot waiting
-        out = Out(index, tb, self._smoothed(Qb, tb, cnt, kal, first, jnp.sum(ready)), ready)
+        q = self._smoothed(Qb, tb, cnt, kal, first, jnp.sum(ready))
+        by = jnp.full(M, n - 1, jnp.int32)
+        out = Out(index, tb, q, ready, by, ready & ~due)
         new = State(Qb, tb, n, state.done + jnp.sum(ready, dtype=jnp.int32), kal)
         return new, out
 
@@ -214,7 +193,7 @@ class Stream(Record):
             tj, qj, on = x
             new, out = self.push(st, tj, qj)
             new = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), new, st)
-            return new, out._replace(ready=out.ready & on)
+            return new, out._replace(ready=out.ready & on, early=out.early & on)
 
         state, out = jax.lax.scan(one, state, (t, q, active))
         flat = lambda x: x.reshape((-1,) + x.shape[2:])
@@ -239,7 +218,7 @@ class Stream(Record):
         if lag == 0:  # the stream's first pose at lag 0 sees itself alone: as it is
             own = jax.lax.dynamic_slice_in_dim(E, first, K, 0)
             fit = jnp.where((index == 0)[:, None], own, fit)
-        ready = index <= n - 1 - lag
+        ready = index <= n - 1 - lag  # the buffer holds the lag: none leaves before it
         start = jnp.maximum(valid - M, 0)
         new = State(
             jax.lax.dynamic_slice_in_dim(E, start, M, 0),
@@ -248,7 +227,8 @@ class Stream(Record):
             state.done + jnp.sum(ready, dtype=jnp.int32),
             None,
         )
-        return new, Out(index, jax.lax.dynamic_slice_in_dim(Et, first, K, 0), fit, ready)
+        tout = jax.lax.dynamic_slice_in_dim(Et, first, K, 0)
+        return new, Out(index, tout, fit, ready, index + lag, jnp.zeros(K, bool))
 
     def flush(self, state: State) -> Out:
         """Every pose still waiting, released on what is known (the end of the stream)."""
@@ -262,7 +242,8 @@ class Stream(Record):
         index = jnp.maximum(state.n - M, 0) + slot
         ready = (slot < cnt) & (index >= state.done)
         q = self._smoothed(state.Q, state.t, cnt, state.carry, 0, M)
-        return Out(index, state.t, q, ready)
+        by = jnp.full(M, state.n - 1, jnp.int32)
+        return Out(index, state.t, q, ready, by, jnp.zeros(M, bool))
 
     def _smoothed(
         self, Qb: Array, tb: Array, cnt: Array, kal: Any, first: Any, count: Any
