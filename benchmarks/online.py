@@ -217,6 +217,7 @@ def causal(data: str) -> None:
 def _causal_run(R, run: dict) -> list[str]:
     """One row of :func:`causal`."""
     from dqjax.filters.auto import HALFWIDTHS
+    from dqjax.filters.windowing import median_step
 
     e, g = io.read(run["est"]), io.read(run["gt"])
     raw = R.figures(e, g, e.Q)[1]
@@ -230,7 +231,7 @@ def _causal_run(R, run: dict) -> list[str]:
 
     grid = [(m, b) for m in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0) for b in (0.0, 0.1, 1.0, 10.0)]
     oe = min(score(one_euro(e.Q, e.t, 1, m, b)) for m, b in grid)
-    step = float(np.median(np.diff(e.t)))
+    step = float(median_step(np.asarray(e.t, np.float64)))
     loess = min((score(one_sided(d, h * step)), d, h)
                 for d in (0, 1, 2) for h in HALFWIDTHS if d < 2 or h >= 3)  # fmt: skip
     kal = min(score(dqjax.smooth(e.Q, filters.Kalman((1.0, 1.0, x, 1.0)), timestamps=e.t))

@@ -222,7 +222,7 @@ def test_a_buffer_overrun_is_flagged_and_loses_no_pose():
     every pose still comes out exactly once, ``by`` is the push that released it, and
     ``early`` is set exactly where its lag had not passed (checked from the times); at the
     rate it was sized for, none is early."""
-    Q, t = _data(np.float32, n=40)
+    Q, _ = _data(np.float32, n=40)
     t = (np.arange(40) / 40.0).astype(np.float32)
     for rate, overrun in ((10.0, True), (40.0, False)):
         s = Stream(filters.Loess(bandwidth=0.1, iters=0), lag=0.5, rate=rate)
