@@ -46,6 +46,7 @@ _NAMES = {
     "smooth": ".smoothing:smooth",
     "smooth_many": ".fleet:smooth_many",
     "online": ".online",
+    "use_cache": ".tools.compilation:use_cache",
 }
 __getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
@@ -68,6 +69,7 @@ __all__ = [
     "synthetic",
     "tools",
     "tune",
+    "use_cache",
     "__version__",
 ]
 
@@ -77,3 +79,4 @@ if TYPE_CHECKING:
     from .geometry import components, dualquat, manifold, quat, series
     from .smoothing import smooth
     from .tools import io, metrics, plot, samples, synthetic
+    from .tools.compilation import use_cache

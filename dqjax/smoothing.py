@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .checks import float_array, is_concrete, last_axis
-from .engine import frame, ragged, sharded
+from .engine import compiled, frame, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare
 from .filters import Auto, Filter, make
@@ -185,7 +185,11 @@ def _smooth(
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
         call = Call(concrete, sharding, progress, lengths)
-        return filt.apply_reported(Q, t, call) if report else filt.apply(Q, t, call)
+        if report:
+            return filt.apply_reported(Q, t, call)
+        if _traced(Q, t, filt, concrete, sharding):  # one compiled program (_apply)
+            return compiled.jit(_apply)(filt, Q, t, lengths)
+        return filt.apply(Q, t, call)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)
@@ -198,6 +202,23 @@ def _smooth(
     if twist:
         return out[0].reshape(shape + (8,)), out[1].reshape(shape + (6,))
     return out.reshape(shape + (8,))
+
+
+def _traced(Q: Any, t: Any, filt: Filter, concrete: bool, sharding: Any) -> bool:
+    """Whether the call runs on traced values (a traced filter, poses or timestamps) on
+    one device, where :func:`_apply` serves it: under ``grad`` or ``vmap`` without the
+    caller's ``jit`` the filter then runs as one compiled forward program and one backward
+    program, not one program per operation (inside the caller's ``jit`` it is inlined).
+    A sharded call keeps its own path (:mod:`dqjax.engine.sharded`)."""
+    if concrete and filt.is_concrete() and (t is None or is_concrete(t)):
+        return False
+    one_device = len(getattr(getattr(Q, "sharding", None), "device_set", ())) <= 1
+    return sharding is None and one_device
+
+
+def _apply(filt: Filter, Q: Array, t: Array | None, lengths: Array | None) -> Array:
+    """``filt.apply`` of traced poses (:func:`_traced`), the call's one jitted function."""
+    return filt.apply(Q, t, Call(False, None, None, lengths))
 
 
 def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) -> Array:

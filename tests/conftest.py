@@ -18,6 +18,13 @@ import numpy as np
 import pytest
 
 from dqjax.tools import compilation
+from tests.compile_counts import (  # noqa: F401 (the plugin's hooks)
+    pytest_configure,
+    pytest_runtest_setup,
+    pytest_sessionfinish,
+    pytest_terminal_summary,
+    pytest_testnodedown,
+)
 
 # Compile time is nearly all of the suite's time (its programs are small and compiled once
 # each), so XLA's CPU back end generates fusions with its classic emitter
@@ -32,7 +39,7 @@ compilation.fast_compile()
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")
 )
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update(
     "jax_persistent_cache_min_compile_time_secs",

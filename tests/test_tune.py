@@ -165,7 +165,9 @@ def test_tuning_against_another_run_needs_no_truth():
     runs = [np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * np.array([0.002] * 3
                                                                                + [0.01] * 3))))
             for _ in range(3)]  # fmt: skip
-    start = filters.Loess(3, degree=2, space="split", bandwidth=0.1, max_window=41)
+    # a start that smooths: at 0.1 s (two steps) the tricube leaves three poses, which a
+    # quadratic interpolates, so the gradient there is rounding noise (adam follows its sign)
+    start = filters.Loess(3, degree=2, space="split", bandwidth=0.15, max_window=41)
     as_run = lambda Q: (t, Q)
     kw = dict(steps=60, progress=False)
     crossed = fit(start, [as_run(runs[0])], [as_run(runs[1])], **kw).filter

@@ -14,7 +14,16 @@ window into such a reduction: :class:`~dqjax.filters.Loess` (so the default, and
 IRLS's gradients, and the Kalman scans, run faster with the fusions and keep the default
 (the measurements: ``benchmarks/README.md``, "Why the kernels are written as they are").
 
-An option that this jaxlib's XLA does not know is dropped (tried once on a tiny program);
+:data:`TRACED` (XLA's classic CPU fusion emitter, ``xla_cpu_use_fusion_emitters`` off)
+is asked for by the programs that run a filter on traced values outside the caller's
+``jit``: the window engine's traced core (a gradient or ``vmap`` without ``jit``) and
+``tune.fit``'s step. Their compile time is most of a first gradient's, and the classic
+emitter compiles them about 1.6x faster (the README's WPCA gradient: 7.4 -> 4.6 s on a
+2-core CPU); the concrete, streamed kernels keep XLA's default, whose run time was not
+found slower (``benchmarks/README.md``). Inside the caller's own ``jit`` these options do not
+apply: the caller's program is compiled with the caller's options.
+
+An option that this jaxlib's XLA does not know is dropped (each tried once on a tiny program);
 where ``XLA_FLAGS`` sets the same flag, the user's setting wins. On other back ends the
 CPU options are inert.
 """
@@ -28,11 +37,12 @@ from typing import Any
 
 import jax
 
-__all__ = ["PLAIN_REDUCTIONS", "jit", "supported"]
+__all__ = ["PLAIN_REDUCTIONS", "TRACED", "jit", "supported"]
 
-Options = tuple[tuple[str, str], ...]
+Options = tuple[tuple[str, str | bool], ...]
 
 PLAIN_REDUCTIONS: Options = (("xla_cpu_experimental_ynn_fusion_type", ""),)
+TRACED: Options = (("xla_cpu_use_fusion_emitters", False),)
 
 
 @functools.cache
@@ -41,14 +51,18 @@ def supported(options: Options) -> dict[str, str] | None:
     does not set (``None`` when that leaves none)."""
     flags = os.environ.get("XLA_FLAGS", "")
     user = {f.lstrip("-").split("=")[0] for f in flags.split()}
-    keep = {k: v for k, v in options if k not in user}
-    if not keep:
-        return None
+    keep = {k: v for k, v in options if k not in user and _known(k, v)}
+    return keep or None
+
+
+@functools.cache
+def _known(name: str, value: str | bool) -> bool:
+    """Whether this XLA accepts the compile option ``name=value`` (a tiny program)."""
     try:
-        jax.jit(lambda x: x + 1, compiler_options=keep).lower(1.0).compile()
+        jax.jit(lambda x: x + 1, compiler_options={name: value}).lower(1.0).compile()
     except Exception:  # an unknown option: XLA's error type differs between versions
-        return None
-    return keep
+        return False
+    return True
 
 
 # the jitted kernels, one per (function, options, static argument names)

@@ -36,7 +36,7 @@ class LocalFit(Protocol):
     """What a windowed filter provides to the engine (see :mod:`dqjax.filters`)."""
 
     space: str
-    compiler_options: tuple[tuple[str, str], ...]  # dqjax.engine.compiled
+    compiler_options: tuple[tuple[str, str | bool], ...]  # dqjax.engine.compiled
 
     def blend_of(self, dtype: Any) -> Array: ...
 

@@ -173,17 +173,13 @@ def run(
     b = Qf.shape[0]
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
-    if not stream and (nb * na == 1 or b * n <= CHUNK):  # inside a trace, one block's worth:
-        # in one piece (the blocks' rounding would pad 5 sequences of 1,357 poses to 12,288)
-        return _one_piece(Qf, tf, filt, weights, bw, opts, lengths).reshape(shape)
+    if not stream:  # traced: one compiled core (module doc), blocks or one piece
+        core = compiled.jit(_traced, (), ("opts", "L", "gb"))
+        return core(Qf, tf, filt, weights, bw, lengths, opts=opts, L=L, gb=gb).reshape(shape)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
     bw, rows = per_sequence(bw, lengths, b, nb * gb, n, xp)
-    args = (filt, weights, bw)
-    if not stream:
-        out = map_blocks(P, Pt, args, n, L, gb, opts, rows=rows)
-        return out[:b, :n].reshape(shape)
     kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
     length, lens, size = np.int32(n), rows, L + lo + hi
 
@@ -239,6 +235,27 @@ def run(
         if pb is not None:
             pb.close()
     return jnp.asarray(res.reshape(shape))
+
+
+def _traced(
+    Qf: Array, tf: Array | None, filt: LocalFit, weights: Array, bw: Any, lengths: Any,
+    opts: Opts, L: int, gb: int,
+) -> Array:  # fmt: skip
+    """:func:`run` of the sequences ``Qf`` ``(b, n, 8)`` inside a trace (one jitted function:
+    under ``grad`` or ``vmap`` outside ``jit`` its forward and backward passes are each one
+    compiled program, not one per operation; inside the caller's ``jit`` it is inlined).
+    One block's worth in one piece (the blocks' rounding would pad 5 sequences of 1,357
+    poses to 12,288), else blocks of ``(gb, L)`` centres through :func:`map_blocks`."""
+    b, n = Qf.shape[:2]
+    nb, na = -(-b // gb), -(-n // L)
+    if nb * na == 1 or b * n <= CHUNK:
+        return _one_piece(Qf, tf, filt, weights, bw, opts, lengths)
+    lo, hi = windows.reach(opts.offs)
+    P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
+    Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
+    bw, rows = per_sequence(bw, lengths, b, nb * gb, n, jnp)
+    out = map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, rows=rows)
+    return out[:b, :n]
 
 
 def _one_piece(

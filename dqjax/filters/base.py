@@ -126,7 +126,7 @@ class Filter(Record):
 
     # XLA options for the programs that dqjax compiles for this filter
     # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
-    compiler_options: ClassVar[tuple[tuple[str, str], ...]] = ()
+    compiler_options: ClassVar[tuple[tuple[str, str | bool], ...]] = ()
 
     # Operations.
     def project(self) -> Filter:

@@ -38,10 +38,15 @@ def cache_dir() -> str | None:
     return os.path.join(base, "dqjax", "jax")
 
 
-def use_cache(path: str | None = None, min_compile_seconds: float = 0.5) -> str | None:
-    """Turns on JAX's persistent compilation cache at ``path`` (default :func:`cache_dir`);
-    returns the directory used, or ``None`` (turned off, or the directory cannot be created:
-    a read-only home runs without it, with a message on stderr)."""
+def use_cache(path: str | None = None, min_compile_seconds: float = 0.0) -> str | None:
+    """Turns on JAX's persistent compilation cache at ``path`` (default :func:`cache_dir`),
+    also as ``dqjax.use_cache()``: a notebook or script that calls it first compiles each
+    of its programs once, ever, and a later process with the same shapes loads them
+    (every program: ``min_compile_seconds=0``, the command line's setting; a loaded one
+    costs milliseconds). Returns the directory used, or ``None`` (turned off by
+    ``DQJAX_NO_CACHE``, or the directory cannot be created: a read-only home runs without
+    it, with a message on stderr). It caches every JAX program of the process, not only
+    dqjax's: JAX's own setting (``jax_compilation_cache_dir``)."""
     path = cache_dir() if path is None else path
     if path is None:
         return None

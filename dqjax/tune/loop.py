@@ -41,7 +41,7 @@ from ..filters import Filter
 from ..filters.base import check_filter
 from ..smoothing import smooth
 from . import LEARNING_RATE, STEPS, losses
-from .masks import frozen
+from .masks import held
 from .runs import MATCH_TOL, Pack, Run, packs, pairs, runs_from
 
 __all__ = ["FitResult", "fit", "run_loss"]
@@ -84,33 +84,103 @@ def run_loss(
     if batch is not None:
         Q, ref = jnp.asarray(Q)[batch], jnp.asarray(ref)[batch]
         t = None if t is None else jnp.asarray(t)[batch]
-    return _scored(smooth(Q, filt, timestamps=t)[..., run.idx, :], ref, run, spec, raw)
+    return _scored(smooth(Q, filt, timestamps=t)[..., run.idx, :], ref, run.pairs, spec, raw)
 
 
-def _scored(est: Array, ref: Any, run: Run, spec: losses.Loss, raw: dict | None) -> Array:
-    """The loss ``spec`` of the smoothed estimate ``est`` at the matched samples of ``run``
-    against ``ref`` (:func:`run_loss`)."""
+def _scored(est: Array, ref: Any, pairs: dict, spec: losses.Loss, raw: dict | None) -> Array:
+    """The loss ``spec`` of the smoothed estimate ``est`` at a run's matched samples against
+    ``ref`` (``pairs``: the run's RPE index pairs; :func:`run_loss`)."""
     w = spec.translation_weight
     if spec.kind in ("huber", "abs"):  # pose by pose: rotation + weighted translation
         return losses.pose_loss(est, ref, spec.kind, w, getattr(spec, "delta", 0.05))
-    tm = losses.terms(est, jnp.asarray(ref, est.dtype), spec.kind, run.pairs)
+    tm = losses.terms(est, jnp.asarray(ref, est.dtype), spec.kind, pairs)
     if raw is not None:
         tm = {k: v / raw[k] for k, v in tm.items()}
     return losses.weighted(tm, w)
 
 
-def _packed_loss(
-    f: Filter, pk: list[Pack], runs: list[Run], spec: losses.Loss, raws: list
-) -> Array:
-    """The mean of the runs' losses, each length bucket ``pk`` smoothed in one padded call
-    and each run scored on its row (the same loss as :func:`run_loss` run by run)."""
+class _How(NamedTuple):
+    """The static part of a fit's loss, hashable (part of the compiled step's key):
+    ``spec`` (a loss object) or ``loss`` (a callable of the smoothed arrays), and
+    ``members``: each padded batch's runs (:func:`~dqjax.tune.runs.packs`), or ``None``
+    (run by run)."""
+
+    spec: losses.Loss | None
+    loss: Callable | None
+    members: tuple[tuple[int, ...], ...] | None
+
+
+def _data(runs: list[Run], pk: list[Pack] | None, raws: list, dtype: Any) -> dict[str, Any]:
+    """The training data as a pytree of device arrays: arguments of the compiled step,
+    not constants in it, so that one program serves every run of the same shapes. The
+    timestamps become offsets from each trajectory's first sample in float64 first (epoch
+    seconds do not survive float32)."""
+
+    def offsets(t: Any) -> Any:
+        if t is None:
+            return None
+        t = np.asarray(t, np.float64)
+        return jnp.asarray(t - t[..., :1], dtype)
+
+    rs = [dict(Q=jnp.asarray(r.Q), t=offsets(r.t), idx=jnp.asarray(r.idx),
+               ref=jnp.asarray(r.ref), pairs=jax.tree_util.tree_map(jnp.asarray, r.pairs))
+          for r in runs]  # fmt: skip
+    packed = None
+    if pk is not None:
+        packed = [dict(Q=jnp.asarray(p.Q), t=None if p.t is None else jnp.asarray(p.t, dtype),
+                       lengths=jnp.asarray(p.lengths)) for p in pk]  # fmt: skip
+    return dict(runs=rs, packs=packed, raws=jax.tree_util.tree_map(jnp.asarray, raws))
+
+
+def _loss(f: Filter, data: dict[str, Any], idx: Array | None, how: _How) -> Array:
+    """The training loss of ``f``: the mean of the runs' losses (``idx``: the trajectories
+    of an array batch to use); padded batches smoothed one call each, each run scored on
+    its row (the same loss as :func:`run_loss` run by run)."""
+    runs, raws = data["runs"], data["raws"]
+    if how.loss is not None:  # a callable of the smoothed arrays
+        r = runs[0]
+        Q, t, ref = r["Q"], r["t"], r["ref"]
+        if idx is not None:
+            Q, ref, t = Q[idx], ref[idx], None if t is None else t[idx]
+        return how.loss(smooth(Q, f, timestamps=t), ref)
     vals = []
-    for p in pk:
-        S = smooth(jnp.asarray(p.Q), f, timestamps=p.t, lengths=p.lengths)
-        for k, i in enumerate(p.members):
-            r = runs[i]
-            vals.append(_scored(S[k : k + 1, r.idx], r.ref, r, spec, raws[i]))
+    if how.members is not None:
+        for p, members in zip(data["packs"], how.members, strict=True):
+            S = smooth(p["Q"], f, timestamps=p["t"], lengths=p["lengths"])
+            for k, i in enumerate(members):
+                r = runs[i]
+                vals.append(_scored(S[k : k + 1, r["idx"]], r["ref"], r["pairs"], how.spec,
+                                    raws[i]))  # fmt: skip
+        return sum(vals) / len(vals)
+    for r, raw in zip(runs, raws, strict=True):
+        Q, t, ref = r["Q"], r["t"], r["ref"]
+        if idx is not None:
+            Q, ref, t = Q[idx], ref[idx], None if t is None else t[idx]
+        est = smooth(Q, f, timestamps=t)[..., r["idx"], :]
+        vals.append(_scored(est, ref, r["pairs"], how.spec, raw))
     return sum(vals) / len(vals)
+
+
+def _step(
+    f: Filter, state: Any, data: dict, mask: Any, idx: Array | None, how: _How,
+    opt: optax.GradientTransformation,
+) -> tuple[Array, Filter, Any]:  # fmt: skip
+    """One optimisation step, compiled once per filter structure, loss, optimizer and data
+    shapes (:func:`fit`): the loss of ``f``, the next filter (``mask``: ``0`` where a leaf
+    is held, :func:`~dqjax.tune.masks.held`) and the optimizer's next state."""
+    val, g = jax.value_and_grad(_loss)(f, data, idx, how)
+    updates, state = opt.update(g, state, f)
+    if mask is not None:
+        updates = jax.tree_util.tree_map(lambda u, m: u * m, updates, mask)
+    return val, optax.apply_updates(f, updates).project(), state
+
+
+_ADAM: dict[float, optax.GradientTransformation] = {}
+
+
+def _default_optimizer() -> optax.GradientTransformation:
+    """``optax.adam(LEARNING_RATE)``, one object (the compiled step's key holds it)."""
+    return _ADAM.setdefault(LEARNING_RATE, optax.adam(LEARNING_RATE))
 
 
 def _raw_terms(run: Run, kind: str, dtype: Any) -> dict[str, Any]:
@@ -203,73 +273,68 @@ def fit(
     if batch_size is not None and len(runs) > 1:
         raise ValueError("fit: batch_size samples an array batch; give arrays (B, N, 8)")
     filt = filt.astype(dtype)
-    optimizer = frozen(optimizer or optax.adam(LEARNING_RATE), filt, freeze)
+    optimizer = optimizer or _default_optimizer()
+    mask = held(filt, freeze)
     raws = [_raw_terms(r, kind, dtype) if kind in ("rpe", "ate") else None for r in runs]
     B = runs[0].Q.shape[0]
     # trajectories of their own lengths: padded batches, one per length bucket (runs.packs)
     pk = packs(runs) if len(runs) > 1 and not callable(loss) else None
+    how = _How(spec, loss if spec is None else None,
+               None if pk is None else tuple(p.members for p in pk))  # fmt: skip
+    data = _data(runs, pk, raws, dtype)
     if batch_size is not None and key is None:
         key = jax.random.PRNGKey(0)
-
-    def total(f: Filter, idx: Array | None) -> Array:
-        if callable(loss):
-            r = runs[0]
-            t = None if r.t is None else r.t - r.t[..., :1]
-            t = t if idx is None or t is None else jnp.asarray(t, dtype)[idx]
-            idx = slice(None) if idx is None else idx
-            return loss(smooth(jnp.asarray(r.Q)[idx], f, timestamps=t), jnp.asarray(r.ref)[idx])
-        if pk is not None:
-            return _packed_loss(f, pk, runs, spec, raws)
-        vals = [run_loss(f, r, spec, raw=raw, batch=idx) for r, raw in zip(runs, raws, strict=True)]
-        return sum(vals) / len(vals)
-
-    # the loss and its gradient, and the update, compiled apart: the last filter's loss on the
-    # whole batch is then one more call of the first (no compilation of the loss alone)
-    options = compiled.supported(filt.compiler_options)
-    value_and_grad = jax.jit(jax.value_and_grad(total), compiler_options=options)
-
-    @jax.jit
-    def update(f, opt_state, g):
-        updates, opt_state = optimizer.update(g, opt_state, f)
-        return optax.apply_updates(f, updates).project(), opt_state
-
+    # one compiled step (loss, gradient, update), kept across calls (compiled.KERNELS);
+    # the last filter's loss on the whole batch is one more call of it
+    options = filt.compiler_options + compiled.TRACED
+    step = compiled.jit(_step, options, ("how", "opt"))
     opt_state = optimizer.init(filt)
     hist: list[float] = []
     secs: list[float] = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=steps, desc=f"tune {type(filt).__name__}", leave=False)
+    bar = _progress(progress, steps, filt)
     for _ in range(steps):
         t0 = time.perf_counter()
+        idx = None  # every trajectory
         if batch_size is not None:
             key, sub = jax.random.split(key)
             idx = jax.random.choice(sub, B, (min(batch_size, B),), replace=False)
-        else:
-            idx = None  # every trajectory (concrete timestamps: the window can follow them)
-        val, g = value_and_grad(filt, idx)
-        new, opt_state = update(filt, opt_state, g)
+        val, new, opt_state = step(filt, opt_state, data, mask, idx, how=how, opt=optimizer)
         val = float(val)  # waits for the step
         secs.append(time.perf_counter() - t0)
         if not np.isfinite(val):
             raise FloatingPointError(f"fit: the loss became {val} at step {len(hist)}")
         hist.append(val)
         filt = new
-        if bar is not None:
-            bar.update(1)
-            h = getattr(getattr(filt, "window", None), "h", None)  # a soft window's
-            post = {"loss": f"{val:.3e}"}
-            if h is not None:
-                post["window"] = f"{2 * float(h) + 1:.1f}"
-            bar.set_postfix(post)
+        _show(bar, val, filt)
     if bar is not None:
         bar.close()
     if batch_size is None:
-        hist.append(float(value_and_grad(filt, None)[0]))
+        hist.append(float(step(filt, opt_state, data, mask, None, how=how, opt=optimizer)[0]))
     else:  # the steps saw minibatches: the whole batch is another program
-        hist.append(float(jax.jit(total, static_argnums=1, compiler_options=options)(filt, None)))
+        whole = compiled.jit(_loss, options, ("how",))
+        hist.append(float(whole(filt, data, None, how=how)))
     return FitResult(filt, np.asarray(hist), np.asarray(secs))
+
+
+def _progress(progress: bool, steps: int, filt: Filter) -> Any:
+    """The progress bar of :func:`fit` (tqdm), or ``None``."""
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=steps, desc=f"tune {type(filt).__name__}", leave=False)
+
+
+def _show(bar: Any, val: float, filt: Filter) -> None:
+    """One step on the progress bar: the loss, and a soft window's size."""
+    if bar is None:
+        return
+    bar.update(1)
+    h = getattr(getattr(filt, "window", None), "h", None)
+    post = {"loss": f"{val:.3e}"}
+    if h is not None:
+        post["window"] = f"{2 * float(h) + 1:.1f}"
+    bar.set_postfix(post)
 
 
 def _training_runs(

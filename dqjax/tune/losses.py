@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from ..engine import compiled
 from ..filters import Filter
 from ..geometry import algebra, align, dualquat
 from ..smoothing import smooth
@@ -140,14 +141,23 @@ def pose_loss(
     translation_weight: float = 1.0,
     huber_delta: float = 0.05,
 ) -> Array:
-    """Mean squared (or Huber) rotation angle plus weighted translation error, pose by pose."""
+    """Mean squared (or Huber) rotation angle plus weighted translation error, pose by pose
+    (one compiled program, also under ``grad`` without ``jit``)."""
+    if kind not in ("mse", "abs", "huber"):
+        raise ValueError(f"pose_loss: kind must be 'mse', 'abs' or 'huber', got {kind!r}")
+    return compiled.jit(_pose_loss, (), ("kind",))(est, ref, translation_weight, huber_delta,
+                                                   kind=kind)  # fmt: skip
+
+
+def _pose_loss(
+    est: Array, ref: Array, translation_weight: Any, huber_delta: Any, kind: str
+) -> Array:
+    """:func:`pose_loss` (traced)."""
     ang, dist = dualquat.distance(est, ref)
     if kind in ("mse", "abs"):
         return jnp.mean(ang**2) + translation_weight * jnp.mean(dist**2)
-    if kind == "huber":
-        hub = lambda x: jnp.mean(optax.losses.huber_loss(x, delta=huber_delta))
-        return hub(ang) + translation_weight * hub(dist)
-    raise ValueError(f"pose_loss: kind must be 'mse', 'abs' or 'huber', got {kind!r}")
+    hub = lambda x: jnp.mean(optax.losses.huber_loss(x, delta=huber_delta))
+    return hub(ang) + translation_weight * hub(dist)
 
 
 def rpe_errors(
