@@ -188,7 +188,9 @@ def _smooth(
         if report:
             return filt.apply_reported(Q, t, call)
         if _traced(Q, t, filt, concrete, sharding):  # one compiled program (_apply)
-            return compiled.jit(_apply)(filt, Q, t, lengths)
+            held = compiled.Held(t) if isinstance(t, np.ndarray) else None  # float64 offsets
+            run = compiled.jit(_apply, (), ("held",))
+            return run(filt, Q, None if held else t, lengths, held=held)
         return filt.apply(Q, t, call)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
@@ -216,8 +218,12 @@ def _traced(Q: Any, t: Any, filt: Filter, concrete: bool, sharding: Any) -> bool
     return sharding is None and one_device
 
 
-def _apply(filt: Filter, Q: Array, t: Array | None, lengths: Array | None) -> Array:
-    """``filt.apply`` of traced poses (:func:`_traced`), the call's one jitted function."""
+def _apply(
+    filt: Filter, Q: Array, t: Array | None, lengths: Array | None, held: compiled.Held | None
+) -> Array:
+    """``filt.apply`` of traced poses (:func:`_traced`), the call's one jitted function;
+    concrete timestamps come as ``held`` (float64 offsets, kept concrete in the trace)."""
+    t = held.value if held is not None else t
     return filt.apply(Q, t, Call(False, None, None, lengths))
 
 

@@ -60,10 +60,26 @@ def tol(dtype, scale: float = 1.0) -> float:
     return TOL[dtype] * scale
 
 
+# A worker's resident memory above which its compiled programs are dropped after a module.
+KEEP_BYTES = 3 * 2**30
+
+
+def _resident_bytes() -> int:
+    """This process's resident memory (Linux ``/proc``; 0 where that is not there)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
-    """Each test module's compiled programs are dropped after it (a worker otherwise holds
-    every one, 8 GB by the end of the suite); a later module that needs one again loads it
-    from the persistent cache."""
+    """A worker keeps its compiled programs from module to module (a later module that runs
+    the same program neither traces nor loads it again) until it holds more than
+    ``KEEP_BYTES``; then they are dropped after the module (a worker that kept every one held
+    8 GB by the end of the suite), and a later module that needs one loads it from the
+    persistent cache."""
     yield
-    jax.clear_caches()
+    if _resident_bytes() > KEEP_BYTES:
+        jax.clear_caches()

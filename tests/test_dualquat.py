@@ -9,6 +9,7 @@ from scipy.linalg import expm, logm
 
 from dqjax import dualquat as dq
 from dqjax import manifold
+from tests import trajectories
 from tests.conftest import tol
 from tests.oracles import (
     dq_exp_series,
@@ -39,6 +40,21 @@ def test_exp_matches_maclaurin_series(xi):
         ref = np.array([dq_exp_series(v) for v in x.reshape(-1, 6).astype(np.float64)])
         err = np.abs(out.reshape(-1, 8) - ref).max()
         assert err <= tol(dtype, scale_of(x)), err
+
+
+def test_the_test_builders_closed_form_matches_exp_and_the_series():
+    """``tests/trajectories.py`` builds every filter test's input with its own NumPy
+    exponential and product: they are dqjax's (f64) and the Maclaurin series', from the
+    identity and the series' switch at 1e-3 to a 3-radian half angle."""
+    rng = np.random.default_rng(0)
+    xi = np.concatenate([rng.normal(size=(50, 6)) * s for s in (1e-8, 9e-4, 1.1e-3, 0.3, 3.0)])
+    xi[0] = 0.0
+    built = trajectories.exp(xi)
+    np.testing.assert_allclose(built, np.asarray(jexp(xi)), atol=1e-13)
+    for v, b in zip(xi[::10], built[::10], strict=True):
+        np.testing.assert_allclose(b, dq_exp_series(v), atol=1e-11 * scale_of(v))
+    P, Q = built[:125], built[125:]
+    np.testing.assert_allclose(trajectories.mul(P, Q), np.asarray(dq.mul(P, Q)), atol=1e-13)
 
 
 @SET

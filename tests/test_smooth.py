@@ -103,3 +103,28 @@ class TestBadInput:
         Q = self.Q.copy()
         dqjax.smooth(Q, filters.Loess(5), normalize=True)
         np.testing.assert_array_equal(Q, self.Q)
+
+
+def test_concrete_timestamps_keep_their_digits_when_the_poses_are_traced():
+    """Under ``jit``, ``grad`` or ``vmap`` of the poses or the filter, concrete timestamps
+    (float32 poses, epoch seconds) stay float64 offsets: the result is the eager call's,
+    and so is a gradient with respect to the filter (float64 off, as by default)."""
+    with jax.enable_x64(False):
+        _traced_calls_with_epoch_seconds()
+
+
+def _traced_calls_with_epoch_seconds():
+    rng = np.random.default_rng(4)
+    Q = curved(rng, 120, noise=0.01).astype(np.float32)
+    t = 1.4e9 + np.cumsum(rng.uniform(0.04, 0.06, 120))
+    f = filters.Loess(bandwidth=0.3, max_window=31)
+    want = np.asarray(dqjax.smooth(Q, f, timestamps=t))
+    got = np.asarray(jax.jit(lambda q: dqjax.smooth(q, f, timestamps=t))(Q))
+    assert np.abs(got - want).max() <= 5e-6
+    loss = lambda g: jax.numpy.sum(dqjax.smooth(Q, g, timestamps=t) ** 2)
+    a, b = jax.grad(loss)(f), jax.jit(jax.grad(loss))(f)
+    bw = lambda g: float(np.sum(np.asarray(g.window.bandwidth)))
+    assert bw(a) != 0
+    np.testing.assert_allclose(bw(a), bw(b), rtol=1e-4)
+    other = f.replace(window=f.window.replace(bandwidth=0.31 + 0 * f.window.bandwidth))
+    assert bw(jax.grad(loss)(other)) != bw(a)  # another filter, the same program

@@ -1,20 +1,64 @@
-"""Small synthetic trajectories for the filter tests (float64 NumPy, via dqjax's exp only
-to build inputs; the oracles never use dqjax)."""
+"""Small synthetic trajectories for the filter tests, built in float64 NumPy (the
+closed-form exponential and product below, not dqjax's: an input costs no compilation and
+does not depend on the code under test; ``test_dualquat`` checks the two agree)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from dqjax import dualquat
 from dqjax.tools.io import PoseFile
+
+
+def _qmul(p, q):
+    """Hamilton products of quaternions ``(..., 4)``."""
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def mul(P, Q):
+    """Products of dual quaternions ``(..., 8)`` (broadcast), ``[r | s]``."""
+    P, Q = np.broadcast_arrays(np.asarray(P, np.float64), np.asarray(Q, np.float64))
+    return np.concatenate(
+        [
+            _qmul(P[..., :4], Q[..., :4]),
+            _qmul(P[..., :4], Q[..., 4:]) + _qmul(P[..., 4:], Q[..., :4]),
+        ],
+        axis=-1,
+    )
+
+
+def exp(xi):
+    """``exp`` of the pure dual quaternions ``(0, a | 0, b)``, ``xi = [a | b]`` ``(..., 6)``:
+    the quaternion exponential ``(cos |a|, sinc |a| a)`` and, as the dual part, its
+    derivative at ``a`` along ``b`` (``epsilon^2 = 0``); series below ``|a| = 1e-3``."""
+    xi = np.asarray(xi, np.float64)
+    a, b = xi[..., :3], xi[..., 3:]
+    th = np.linalg.norm(a, axis=-1, keepdims=True)
+    small = th < 1e-3
+    ts = np.where(small, 1.0, th)
+    sinc = np.where(small, 1 - th**2 / 6 + th**4 / 120, np.sin(ts) / ts)
+    c2 = np.where(small, -1 / 3 + th**2 / 30, (ts * np.cos(ts) - np.sin(ts)) / ts**3)
+    ab = np.sum(a * b, axis=-1, keepdims=True)
+    r = np.concatenate([np.cos(th), sinc * a], axis=-1)
+    s = np.concatenate([-sinc * ab, sinc * b + c2 * ab * a], axis=-1)
+    return np.concatenate([r, s], axis=-1)
 
 
 def geodesic(N, step, start=None):
     """A constant-twist screw motion: ``G exp(k step)``, k = 0..N-1 (a geodesic)."""
     k = np.arange(N)[:, None]
-    Q = np.asarray(dualquat.exp(k * np.asarray(step)[None]))
+    Q = exp(k * np.asarray(step)[None])
     if start is not None:
-        Q = np.asarray(dualquat.mul(start, Q))
+        Q = mul(start, Q)
     return Q
 
 
@@ -25,15 +69,15 @@ def curved(rng, N, noise=0.005, speed=0.05):
         [0.8 * np.sin(t), 0.5 * t, 0.3 * np.cos(2 * t), 2 * t, np.sin(t) + t, 0.2 * t**2],
         axis=1,
     )
-    Q = np.asarray(dualquat.exp(xi))
+    Q = exp(xi)
     if noise:
-        Q = np.asarray(dualquat.mul(Q, dualquat.exp(noise * rng.normal(size=(N, 6)))))
+        Q = mul(Q, exp(noise * rng.normal(size=(N, 6))))
     return Q
 
 
 def truth_and_noisy(rng, N, noise=0.01, speed=0.05):
     clean = curved(rng, N, noise=0.0, speed=speed)
-    return clean, np.asarray(dualquat.mul(clean, dualquat.exp(noise * rng.normal(size=(N, 6)))))
+    return clean, mul(clean, exp(noise * rng.normal(size=(N, 6))))
 
 
 def timed_runs(rng, lengths=(40, 33), rate=20.0):
@@ -44,12 +88,8 @@ def timed_runs(rng, lengths=(40, 33), rate=20.0):
         tg = 0.3 * k + np.arange(3 * n + 6) / (3 * rate)
         truth = curved(rng, len(tg), noise=0.0, speed=0.05 / 3)
         te = tg[3:-3:3] + rng.uniform(-5e-4, 5e-4, n)
-        G = np.asarray(dualquat.exp(np.array([0.1, 0.0, -0.2, 0.5, 0.2, 0.0]) * (k + 1)))
-        noisy = np.asarray(
-            dualquat.mul(
-                G, dualquat.mul(truth[3:-3:3], dualquat.exp(0.01 * rng.normal(size=(n, 6))))
-            )
-        )
+        G = exp(np.array([0.1, 0.0, -0.2, 0.5, 0.2, 0.0]) * (k + 1))
+        noisy = mul(G, mul(truth[3:-3:3], exp(0.01 * rng.normal(size=(n, 6)))))
         est.append((te, noisy))
         gt.append(PoseFile(tg, truth))
     return est, gt

@@ -36,8 +36,9 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import numpy as np
 
-__all__ = ["PLAIN_REDUCTIONS", "TRACED", "jit", "supported"]
+__all__ = ["PLAIN_REDUCTIONS", "TRACED", "Held", "jit", "supported"]
 
 Options = tuple[tuple[str, str | bool], ...]
 
@@ -86,3 +87,23 @@ def jit(fun: Callable, options: Options = (), static_argnames: tuple[str, ...] =
         return _jitted(fun, tuple(options), tuple(static_argnames))(*args, **kwargs)
 
     return call
+
+
+class Held:
+    """A NumPy array passed to a jitted function as a static argument (hashed by its
+    dtype, shape and bytes): inside the trace it stays a concrete float64 array, where a
+    traced argument would be rounded to the poses' dtype and lose the concreteness that
+    the window engine follows (timestamps, :func:`dqjax.engine.data.prepare`). A program
+    is compiled per distinct value, which a caller holds fixed (a loss's timestamps)."""
+
+    __slots__ = ("_key", "value")
+
+    def __init__(self, value: Any) -> None:
+        self.value = np.asarray(value)
+        self._key = (self.value.dtype.str, self.value.shape, self.value.tobytes())
+
+    def __hash__(self) -> int:
+        return hash(self._key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Held) and self._key == other._key
