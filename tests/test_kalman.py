@@ -4,6 +4,8 @@ irregular steps, non-default noise)."""
 
 from __future__ import annotations
 
+import logging
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,6 +14,7 @@ import pytest
 import dqjax
 from dqjax import dualquat as dq
 from dqjax import filters
+from dqjax.engine import ragged
 from tests.oracles import pose_mats, slow_kalman
 from tests.trajectories import curved, geodesic
 
@@ -56,3 +59,24 @@ def test_kalman_matches_a_plain_per_step_loop(rts):
     d = np.diff(t) / np.median(np.diff(t))
     ref = slow_kalman(Q, tuple(noise), np.concatenate([[1.0], d]), rts=rts)
     np.testing.assert_allclose(pose_mats(out), ref, atol=1e-9)
+
+
+def test_nearby_lengths_share_one_compiled_scan_and_equal_the_loop(caplog):
+    """A concrete sequence is padded to ``ragged.scan_length`` (at most 1/16 more poses,
+    predicted and not measured): two nearby lengths run one compiled scan, and each equals
+    the plain loop (float64, <= 1e-9, the RTS smoother)."""
+    for n in range(2, 5000):
+        assert n <= ragged.scan_length(n) <= max(32, n + n // 16), n
+    rng = np.random.default_rng(12)
+    noise = dqjax.fits.kalman.KalmanNoise(0.3, 1.5, 0.1, 0.7)
+    f = filters.Kalman(noise, rts=True)
+    with caplog.at_level(logging.WARNING), jax.log_compiles(True):
+        for n in (1000, 1003):
+            Q = curved(rng, n, noise=0.02, speed=0.01)
+            t = np.cumsum(rng.uniform(0.5, 1.5, n))
+            out = dqjax.smooth(Q, f, timestamps=t)
+            d = np.diff(t) / np.median(np.diff(t))
+            ref = slow_kalman(Q, tuple(noise), np.concatenate([[1.0], d]), rts=True)
+            np.testing.assert_allclose(pose_mats(out), ref, atol=1e-9)
+    scans = [r for r in caplog.records if "Compiling jit(kalman_smooth)" in r.getMessage()]
+    assert len(scans) <= 1, [r.getMessage()[:80] for r in scans]

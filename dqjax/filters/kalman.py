@@ -5,21 +5,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
 from ..checks import is_concrete
-from ..engine import sharded
+from ..engine import compiled, ragged, sharded
 from ..engine.call import Call
 from ..fits import kalman
 from .base import Filter, check_choice, check_positive, leaf, log
 from .windowing import median_step, unit_step
 
 __all__ = ["Kalman"]
-
-_kalman_jit = jax.jit(kalman.kalman_smooth, static_argnames=("rts",))
 
 
 class Kalman(Filter):
@@ -98,6 +95,22 @@ class Kalman(Filter):
         noise = self.noise
         Qw, dt, back = sharded.whole_in_time(Q, dt, call.sharding)
         if call.concrete and self.is_concrete() and (t is None or is_concrete(t)):
-            # one compiled call: op-by-op dispatch around the scan costs about 2x
-            return back(_kalman_jit(Qw, noise, dt=dt, rts=self.rts, lengths=call.lengths))
+            return back(_padded(Qw, noise, dt, self.rts, call.lengths))
         return back(kalman.kalman_smooth(Qw, noise, dt=dt, rts=self.rts, lengths=call.lengths))
+
+
+def _padded(Q: Array, noise: Any, dt: Array | None, rts: bool, lengths: Any) -> Array:
+    """:func:`~dqjax.fits.kalman.kalman_smooth` of concrete poses ``(..., n, 8)`` as one
+    compiled call (op-by-op dispatch around the scan costs about 2x), its sequences
+    extended on the host to :func:`~dqjax.engine.ragged.scan_length` (copies of the last
+    pose, steps of 1, predicted and not measured: the valid poses come out as unpadded),
+    so that nearby lengths share one program."""
+    n = Q.shape[-2]
+    m = ragged.scan_length(n)
+    if lengths is None:
+        lengths = np.full(Q.shape[:-2], n, np.int32)
+    Qm = ragged.extend(np.asarray(Q), m, -2)
+    dtm = None if dt is None else ragged.extend(np.asarray(dt), m, -1, 1.0)
+    run = compiled.jit(kalman.kalman_smooth, (), ("rts",))
+    out = run(Qm, noise, dt=dtm, rts=rts, lengths=lengths)
+    return jnp.asarray(np.asarray(out)[..., :n, :]) if m > n else out
