@@ -12,6 +12,8 @@ Run: ``python benchmarks/first_call.py [--base REV] [--only grad_jit,grad_eager,
 - ``fit``: ``tune.fit(f, noisy, truth, steps=3)`` from the README, a first and a second call
   with the same shapes (and the compilations the second one made);
 - ``smooth``: the first ``smooth`` with the default, 150 and 10,000 poses;
+- ``kalman_lengths``: ``Kalman(rts=True)`` of eleven sequences of 1,000 to 1,040 poses, one
+  after the other (the seconds of all eleven and their compilations);
 - ``tune_cli``: the whole process of ``dqjax tune`` of a shared SLAM real-time run against its
   truth (100 steps; ``$DQJAX_DATA`` or ``../shared/data``; skipped without it).
 """
@@ -70,6 +72,16 @@ import jax, numpy as np, dqjax
 d = dqjax.synthetic.paper_batch([0], n=10_000)
 t0 = time.perf_counter(); jax.block_until_ready(dqjax.smooth(d.noisy[0], timestamps=d.t[0]))
 out["first_10000"] = time.perf_counter() - t0
+""",
+    "kalman_lengths": r"""
+import jax, numpy as np, dqjax
+d = dqjax.synthetic.paper_batch([0], n=1040)
+n0 = compiles[0]
+t0 = time.perf_counter()
+for n in range(1000, 1041, 4):  # eleven nearby lengths, as a folder of recordings brings
+    jax.block_until_ready(dqjax.smooth(d.noisy[0, :n], dqjax.filters.Kalman(rts=True)))
+out["eleven_lengths"] = time.perf_counter() - t0
+out["eleven_lengths_compilations"] = compiles[0] - n0
 """,
 }
 
@@ -143,7 +155,9 @@ def worktree(rev: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default="HEAD~1", help="the revision to compare with")
-    ap.add_argument("--only", default="grad_jit,grad_eager,fit,smooth,smooth_10k,tune_cli")
+    ap.add_argument(
+        "--only", default="grad_jit,grad_eager,fit,smooth,smooth_10k,kalman_lengths,tune_cli"
+    )
     ap.add_argument("--repeat", type=int, default=1, help="each figure's best of N processes")
     a = ap.parse_args()
     here = HERE
