@@ -25,7 +25,6 @@ from ..checks import is_concrete
 
 __all__ = [
     "check_lengths", "valid", "fill", "restore", "row_lengths", "row_steps", "scan_length",
-    "extend",
 ]  # fmt: skip
 
 SIGNIFICANT_BITS = 5
@@ -40,20 +39,6 @@ def scan_length(n: int) -> int:
     n = max(int(n), 32)
     unit = 1 << max(n.bit_length() - SIGNIFICANT_BITS, 0)
     return -(-n // unit) * unit
-
-
-def extend(x: np.ndarray, m: int, axis: int, value: Any = None) -> np.ndarray:
-    """``x`` (NumPy) extended along ``axis`` to ``m`` entries (:func:`scan_length`): copies
-    of its last entry there, or ``value`` where given."""
-    n = x.shape[axis]
-    if m == n:
-        return x
-    last = np.take(x, [n - 1], axis=axis)
-    if value is not None:
-        last = np.full_like(last, value)
-    reps = [1] * x.ndim
-    reps[axis] = m - n
-    return np.concatenate([x, np.tile(last, reps)], axis=axis)
 
 
 def check_lengths(lengths: ArrayLike, batch: tuple[int, ...], n: int, func: str) -> Array:

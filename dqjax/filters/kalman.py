@@ -109,8 +109,9 @@ def _padded(Q: Array, noise: Any, dt: Array | None, rts: bool, lengths: Any) -> 
     m = ragged.scan_length(n)
     if lengths is None:
         lengths = np.full(Q.shape[:-2], n, np.int32)
-    Qm = ragged.extend(np.asarray(Q), m, -2)
-    dtm = None if dt is None else ragged.extend(np.asarray(dt), m, -1, 1.0)
+    ends = lambda x, tail: [(0, 0)] * (x.ndim - tail) + [(0, m - n)] + [(0, 0)] * (tail - 1)
+    Qm = np.pad(np.asarray(Q), ends(Q, 2), mode="edge")
+    dtm = None if dt is None else np.pad(np.asarray(dt), ends(dt, 1), constant_values=1.0)
     run = compiled.jit(kalman.kalman_smooth, (), ("rts",))
     out = run(Qm, noise, dt=dtm, rts=rts, lengths=lengths)
     return jnp.asarray(np.asarray(out)[..., :n, :]) if m > n else out

@@ -25,6 +25,7 @@ A filter's window is learned when it is learnable (``IRLS(Soft(19, max_window=31
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -175,12 +176,10 @@ def _step(
     return val, optax.apply_updates(f, updates).project(), state
 
 
-_ADAM: dict[float, optax.GradientTransformation] = {}
-
-
-def _default_optimizer() -> optax.GradientTransformation:
-    """``optax.adam(LEARNING_RATE)``, one object (the compiled step's key holds it)."""
-    return _ADAM.setdefault(LEARNING_RATE, optax.adam(LEARNING_RATE))
+@functools.cache
+def _default_optimizer(rate: float = LEARNING_RATE) -> optax.GradientTransformation:
+    """``optax.adam(rate)``, one object per rate (the compiled step's key holds it)."""
+    return optax.adam(rate)
 
 
 def _raw_terms(run: Run, kind: str, dtype: Any) -> dict[str, Any]:
