@@ -24,6 +24,7 @@ from dqjax import io
 from dqjax.cli import main
 from dqjax.tools import compilation
 from tests import data
+from tests.data import needs_data
 from tests.oracles import rpe_oracle
 from tests.trajectories import truth_and_noisy
 
@@ -119,12 +120,16 @@ def test_eval_resamples_the_truth_at_the_estimates_times(tmp_path, capsys):
 
 def test_eval_alignment_removes_the_frame_and_the_scale(tmp_path, capsys):
     est, gt, *_ = _files(tmp_path, moved=False)
-    base = _json(capsys, ["eval", str(est), str(gt), "--json"])
     est2, gt2, *_ = _files(tmp_path / "m")
-    moved = _json(capsys, ["eval", str(est2), str(gt2), "--json"])
-    # a rigid motion of the estimate does not change the aligned figures
-    for k in ("ate_t", "ate_r", "rpe_t", "rpe_r"):
-        assert moved[k]["rmse"] == pytest.approx(base[k]["rmse"], rel=1e-6, abs=1e-9)
+    for how in ("se3", "origin"):
+        base = _json(capsys, ["eval", str(est), str(gt), "--json", "--align", how])
+        moved = _json(capsys, ["eval", str(est2), str(gt2), "--json", "--align", how])
+        # a rigid motion of the estimate does not change the aligned figures
+        for k in ("ate_t", "ate_r", "rpe_t", "rpe_r"):
+            assert moved[k]["rmse"] == pytest.approx(base[k]["rmse"], rel=1e-6, abs=1e-9)
+    base = _json(capsys, ["eval", str(est), str(gt), "--json", "--align", "se3"])
+    # unaligned (the default), the moved estimate is as far off as it was moved
+    assert _json(capsys, ["eval", str(est2), str(gt2), "--json"])["ate_t"]["rmse"] > 0.1
     # nor does a scale, with sim3 (and it is recovered)
     est3, gt3, *_ = _files(tmp_path / "s", scale=2.5)
     sim = _json(capsys, ["eval", str(est3), str(gt3), "--json", "--align", "sim3"])
@@ -133,12 +138,14 @@ def test_eval_alignment_removes_the_frame_and_the_scale(tmp_path, capsys):
     assert sim["scale"] == pytest.approx(sim0["scale"] / 2.5, rel=1e-6)
     for k in ("ate_t", "ate_r", "rpe_t", "rpe_r"):
         assert sim[k]["rmse"] == pytest.approx(sim0[k]["rmse"], rel=1e-5, abs=1e-9)
-    rigid = _json(capsys, ["eval", str(est3), str(gt3), "--json"])
+    rigid = _json(capsys, ["eval", str(est3), str(gt3), "--json", "--align", "se3"])
     assert rigid["ate_t"]["rmse"] > 5 * base["ate_t"]["rmse"]
     # the table form and the RPE over seconds
     assert main(["eval", str(est), str(gt), "--delta-seconds", "0.5"]) == 0
     text = capsys.readouterr().out
-    assert "ATE translation" in text and "RPE 0.5 s" in text
+    assert "aligned: none" in text and "RPE over 0.5 s, consecutive pairs" in text
+    rows = [line for line in text.splitlines() if line.startswith(("ATE", "RPE "))]
+    assert len(rows) == 4 and len({len(line) for line in rows}) == 1  # the columns line up
 
 
 def test_plot_writes_the_figures(tmp_path, capsys):
@@ -198,10 +205,11 @@ def test_smooth_at_the_times_of_another_file(tmp_path, capsys):
     assert len(io.read_tum(out).t) == len(g.t)
     far = tmp_path / "far.txt"
     far.write_text(f"{e.t[-1] + 5:.6f}\n")
+    capsys.readouterr()
     assert main(argv + ["--at", str(far), "--force"]) == 2
-    err = capsys.readouterr().err  # in the command line's words: the flag, no function name
-    assert "outside the samples' span" in err and "pass --extrapolate" in err, err
-    assert "dqjax: error: --at query 0 " in err and "extrapolate=True" not in err, err
+    err = capsys.readouterr().err  # in the command line's words, one line, before any work
+    assert err.startswith(f"dqjax: error: --at {far}: times ") and err.count("\n") == 1, err
+    assert "reach outside" in err and "pass --extrapolate" in err and "est.tum" in err, err
     assert main(argv + ["--at", str(far), "--force", "--extrapolate"]) == 0
 
 
@@ -506,6 +514,29 @@ def test_every_argument_has_help_with_its_default():
     assert not missing, missing
 
 
+def test_kitti_times_follow_one_naming_rule_found_by_every_command(tmp_path, capsys):
+    """``io.times_path``: OUT's name with its extension replaced by ``.times.txt``. A KITTI
+    output gets it whether ``--out-format kitti`` says so or the input is KITTI with times;
+    ``smooth``, ``eval`` and the others find it beside a KITTI input without ``--times``."""
+    est, gt, e, g = _files(tmp_path)
+    out = tmp_path / "lo.kitti"
+    assert main(["smooth", str(est), "-o", str(out), "--out-format", "kitti", "--filter",
+                 "loess", "--window", "5", "--quiet"]) == 0  # fmt: skip
+    times = tmp_path / "lo.times.txt"
+    assert io.times_path(out) == str(times) and times.is_file()
+    capsys.readouterr()
+    # found beside it: smoothing the KITTI file again keeps its times, and writes them too
+    again = tmp_path / "again.txt"
+    assert main(["smooth", str(out), str(again), "--filter", "loess", "--window", "5",
+                 "--quiet"]) == 0  # fmt: skip
+    assert f"its times from {times}" in capsys.readouterr().err
+    np.testing.assert_allclose(io.read(again, "kitti", times=tmp_path / "again.times.txt").t,
+                               e.t, rtol=0, atol=1e-9)  # fmt: skip
+    # and dqjax eval matches it by time against the TUM truth
+    r = _json(capsys, ["eval", str(out), str(gt), "--json"])
+    assert "associated within" in r["association"] and r["matched"] == len(e.t)
+
+
 def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
     """``--out-format kitti`` writes the times file beside the poses (a KITTI file holds no
     times), refused before any work where it exists; read back, the times are the input's."""
@@ -525,8 +556,9 @@ def test_kitti_output_keeps_its_times_beside_it(tmp_path, capsys):
 
 
 def _evo(tool, fmt, gt, est, *extra):
-    """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean and median of
-    its statistic (translation part), at full precision (from its saved results)."""
+    """``evo_ape``/``evo_rpe`` on the files with ``extra`` flags: the RMSE, mean, median and
+    max of its statistic, at full precision (from its saved results), and its count."""
+    import io as _io
     import tempfile
     import zipfile
 
@@ -536,38 +568,142 @@ def _evo(tool, fmt, gt, est, *extra):
                    timeout=300)  # fmt: skip
     with zipfile.ZipFile(res) as z:
         stats = json.loads(z.read("stats.json"))
-    return stats["rmse"], stats["mean"], stats["median"]
+        n = len(np.load(_io.BytesIO(z.read("error_array.npy"))))
+    return stats["rmse"], stats["mean"], stats["median"], stats["max"], n
+
+
+def _ours(s):
+    return s["rmse"], s["mean"], s["median"], s["max"], s["n"]
+
+
+# each case: dqjax eval's options, the figure, evo's tool and options, and whether the
+# estimate and the truth swap places (a dense "estimate" against a sparse reference)
+EVO_CASES = {
+    "ape_unaligned": ([], "ate_t", "evo_ape", [], False),
+    "ape_se3": (["--align", "se3"], "ate_t", "evo_ape", ["-a"], False),
+    "ape_sim3_rotation": (
+        ["--align", "sim3"],
+        "ate_r",
+        "evo_ape",
+        ["-as", "-r", "angle_deg"],
+        False,
+    ),
+    "ape_origin": (["--align", "origin"], "ate_t", "evo_ape", ["--align_origin"], False),
+    "rpe_10_consecutive": (["--delta", "10"], "rpe_t", "evo_rpe", ["--delta", "10"], False),
+    "rpe_10_all_pairs": (
+        ["--delta", "10", "--all-pairs"],
+        "rpe_t",
+        "evo_rpe",
+        ["--delta", "10", "--all_pairs"],
+        False,
+    ),
+    "rpe_rotation": (
+        ["--delta", "3"],
+        "rpe_r",
+        "evo_rpe",
+        ["--delta", "3", "-r", "angle_deg"],
+        False,
+    ),
+    "rpe_distance": (
+        ["--delta-distance", "0.5"],
+        "rpe_t",
+        "evo_rpe",
+        ["--delta", "0.5", "--delta_unit", "m"],
+        False,
+    ),
+    "rpe_distance_reference": (
+        ["--delta-distance", "0.5", "--pairs-from-reference"],
+        "rpe_t",
+        "evo_rpe",
+        ["--delta", "0.5", "--delta_unit", "m", "--pairs_from_reference"],
+        False,
+    ),
+    "rpe_distance_all_pairs": (
+        ["--delta-distance", "0.5", "--all-pairs"],
+        "rpe_t",
+        "evo_rpe",
+        ["--delta", "0.5", "--delta_unit", "m", "--all_pairs"],
+        False,
+    ),
+    "dense_estimate": (["--align", "se3"], "ate_t", "evo_ape", ["-a"], True),
+}
+
+
+@pytest.fixture(scope="module")
+def evo_pairs(tmp_path_factory):
+    """Two pairs of TUM files: a synthetic one (a 100 Hz truth, a 30 Hz estimate with a
+    jittering clock, 5-15 ms off; in its own frame) and, with the shared data, TUM RGB-D
+    fr2/desk's ORB-SLAM2 run and its 100 Hz truth (evo's own test files)."""
+    folder = tmp_path_factory.mktemp("evo")
+    rng = np.random.default_rng(9)
+    G, E = truth_and_noisy(rng, 1500, noise=0.01, speed=0.01)
+    tg = 1305031102.0 + np.arange(1500) / 100
+    keep = np.arange(0, 1500, 3)
+    te = tg[keep] + rng.uniform(-0.012, 0.012, len(keep))
+    R0 = Rotation.from_rotvec([0.3, -0.2, 0.5])  # the estimate's own frame
+    R, p = _rt(E[keep])
+    rq = (R0 * Rotation.from_matrix(R)).as_quat()
+    Em = io.common.dq_from_rt(rq[:, [3, 0, 1, 2]], 1.3 * R0.apply(p) + [1.0, -2.0, 0.5])
+    out = {"synthetic": (folder / "est.tum", folder / "gt.tum")}
+    io.write_tum(out["synthetic"][0], te, Em)
+    io.write_tum(out["synthetic"][1], tg, G)
+    if data.DATA.is_dir() or os.environ.get("CI"):
+        est = folder / "orb.tum"
+        est.write_bytes(data.data_file("tum_rgbd/freiburg2_desk_orbslam_estimate.tum").read_bytes())
+        out["tum_rgbd"] = (est, data.data_file("tum_rgbd/freiburg2_desk_groundtruth.tum"))
+    return out
 
 
 @pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
 @pytest.mark.parametrize("pair", ["synthetic", "tum_rgbd"])
-def test_eval_gives_evos_numbers_with_the_defaults(tmp_path, capsys, pair):
-    """``dqjax eval EST GT`` and ``evo_ape tum GT EST -a``, both with their defaults, on a
-    camera clock that jitters (some samples 5-10 ms from any ground-truth sample) and on
-    evo's own TUM RGB-D test files (under ``../shared``): the same RMSE, mean and median
-    within 1e-4 relative."""
-    if pair == "synthetic":
-        rng = np.random.default_rng(9)
-        G, E = truth_and_noisy(rng, 400, noise=0.01)
-        tg = 1305031102.0 + np.arange(400) / 30  # a 30 Hz truth
-        te = tg + rng.uniform(-0.015, 0.015, 400)  # estimate stamps off by up to 15 ms
-        keep = np.flatnonzero(np.diff(np.concatenate([[-1.0], te])) > 0)
-        est, gt = tmp_path / "est.tum", tmp_path / "gt.tum"
-        io.write_tum(est, te[keep][::3], E[keep][::3])
-        io.write_tum(gt, tg, G)
-    else:
-        if not data.DATA.is_dir() and not os.environ.get("CI"):
-            pytest.skip(f"real-data folder {data.DATA} not found: {data.WHERE}")
-        est = tmp_path / "est.tum"
-        est.write_bytes(data.data_file("tum_rgbd/freiburg2_desk_orbslam_estimate.tum").read_bytes())
-        gt = data.data_file("tum_rgbd/freiburg2_desk_groundtruth.tum")
-    capsys.readouterr()
-    assert main(["eval", str(est), str(gt), "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
-    if pair == "synthetic":  # some samples 5-10 ms off: the tolerance decides
-        assert 0 < r["matched"] < len(io.read(est).t)
-    ours = (r["ate_t"]["rmse"], r["ate_t"]["mean"], r["ate_t"]["median"])
-    np.testing.assert_allclose(ours, _evo("evo_ape", "tum", gt, est, "-a"), rtol=1e-4)
+@pytest.mark.parametrize("case", list(EVO_CASES))
+def test_eval_gives_evos_numbers(evo_pairs, capsys, pair, case):
+    """``dqjax eval EST GT`` and ``evo_ape`` / ``evo_rpe`` 1.38 with the same options (each
+    with its defaults where none is given): the same RMSE, mean, median and max within 1e-4
+    relative and the same count, for the alignments (none, se3, sim3, origin), the RPE's
+    consecutive and all pairs over frames and a distance (along either path), the rotation
+    figures, and a dense estimate against a sparse reference (evo's association counts each
+    reference sample once: the truth of fr2/desk against its ORB run)."""
+    if pair not in evo_pairs:
+        pytest.skip(f"real-data folder {data.DATA} not found: {data.WHERE}")
+    est, gt = evo_pairs[pair]
+    ours, key, tool, theirs, swap = EVO_CASES[case]
+    if swap:
+        est, gt = gt, est
+    r = _json(capsys, ["eval", str(est), str(gt), "--json", *ours])
+    want = _evo(tool, "tum", gt, est, *theirs)
+    np.testing.assert_allclose(_ours(r[key])[:4], want[:4], rtol=1e-4)
+    assert r[key]["n"] == want[4]
+    if swap:  # one pair per sample of the sparser side
+        assert r["matched"] == want[4] <= len(io.read(gt).t) < len(io.read(est).t)
+
+
+@pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
+@needs_data
+def test_eval_of_a_recordings_topics_as_evo_associates_them(capsys):
+    """The shared MCAP's ``/odom`` (dense) against its ``/amcl_pose`` (sparse) within 0.05 s:
+    the pairs and the APE of evo's own association and metric (its Python API on the poses
+    dqjax read: evo reads MCAP only with ``rosbags``), and ``dqjax eval``'s."""
+    from evo.core import metrics as evo_metrics
+    from evo.core import sync
+    from evo.core.trajectory import PoseTrajectory3D
+
+    bag = data.data_file("ros/nav2_turtlebot.mcap")
+    r = _json(capsys, ["eval", f"{bag}:/odom", f"{bag}:/amcl_pose", "--tol", "0.05", "--json"])
+    trajs = []
+    for topic in ("/amcl_pose", "/odom"):
+        tr = io.read_bag(bag, topic).poses
+        R, p = _rt(tr.Q)
+        q = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
+        trajs.append(PoseTrajectory3D(positions_xyz=p, orientations_quat_wxyz=q,
+                                      timestamps=np.asarray(tr.t)))  # fmt: skip
+    ref, est = sync.associate_trajectories(*trajs, max_diff=0.05)
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    st = ape.get_all_statistics()
+    assert r["matched"] == ref.num_poses
+    want = (st["rmse"], st["mean"], st["median"], st["max"], ref.num_poses)
+    np.testing.assert_allclose(_ours(r["ate_t"])[:4], want[:4], rtol=1e-4)
 
 
 KITTI00 = data.DATA / "kitti"
@@ -598,7 +734,7 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
         D = round(40 * step, 3)  # some forty steps of the path
     for ours, theirs in [
         (["--align", "none"], ("evo_ape", [])),
-        ([], ("evo_ape", ["-a"])),
+        (["--align", "se3"], ("evo_ape", ["-a"])),
         (["--delta-distance", str(D)], ("evo_rpe", ["--delta", str(D), "--delta_unit", "m"])),
     ]:
         capsys.readouterr()
@@ -607,8 +743,9 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
         r = json.loads(capsys.readouterr().out)
         assert r["matched"] == len(E) and "by index" in r["association"]
         s = r["rpe_t"] if theirs[0] == "evo_rpe" else r["ate_t"]
-        got = (s["rmse"], s["mean"], s["median"])
-        np.testing.assert_allclose(got, _evo(theirs[0], "kitti", gt, est, *theirs[1]), rtol=1e-4)
+        want = _evo(theirs[0], "kitti", gt, est, *theirs[1])
+        np.testing.assert_allclose(_ours(s)[:4], want[:4], rtol=1e-4)
+        assert s["n"] == want[4]
     if pair == "kitti00":
         return
     short = tmp_path / "short.txt"

@@ -173,11 +173,44 @@ def test_command_line_equals_the_python_stream(tmp_path):
     dots = np.abs(np.sum(np.asarray(rg) * np.asarray(rw), axis=1))
     assert np.all(np.abs(dots - 1) < 1e-6)  # float32 rotations, 9 digits written
     np.testing.assert_array_equal(got.t, t)
-    bad = subprocess.run(args, input="1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", text=True,
+    strict = args + ["--strict"]
+    bad = subprocess.run(strict, input="1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", text=True,
                          capture_output=True)  # fmt: skip
-    assert bad.returncode == 2 and "before the previous one" in bad.stderr
-    bad = subprocess.run(args, input="1.0 0 0 0 0 0 nan 1\n", text=True, capture_output=True)
-    assert bad.returncode == 2 and "<stdin>:1: NaN" in bad.stderr
+    assert bad.returncode == 2 and "<stdin>:2: timestamp 0.5 is before" in bad.stderr
+    bad = subprocess.run(strict, input="1.0 0 0 0 0 0 nan 1\n", text=True, capture_output=True)
+    assert bad.returncode == 2 and "<stdin>:1: NaN" in bad.stderr and not bad.stdout
+    # not text: stopped before anything is written, strict or not
+    bad = subprocess.run(args, input=b"1.0 0 0 0 0 0 0 1\n\xbc\xff\n", capture_output=True)
+    assert bad.returncode == 2 and not bad.stdout and b"<stdin>:2: not text" in bad.stderr
+
+
+def test_a_live_stream_skips_a_bad_line_and_says_so(tmp_path):
+    """One bad line in a live stream (NaN, a short line, a timestamp going back): the other
+    poses are written, each bad line named in one warning and counted at the end; with the
+    default filter standard error says what its warm-up does and when it ends."""
+    Q, t = _data(np.float64, n=300)
+    path = tmp_path / "in.txt"
+    io.write(str(path), t, Q)
+    text = path.read_text().splitlines()
+    first = next(k for k, x in enumerate(text) if not x.startswith("#"))
+    cols = text[first + 99].split()
+    text[first + 99] = " ".join(cols[:3] + ["nan"] + cols[4:])  # line first + 100
+    text[first + 199] = " ".join(text[first + 199].split()[:5])
+    text[first + 249] = " ".join([f"{t[10]:.6f}"] + text[first + 249].split()[1:])  # back in time
+    args = [sys.executable, "-m", "dqjax.cli", "stream", "--lag", "0.2", "--no-cache"]
+    res = subprocess.run(args, input="\n".join(text) + "\n", capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    lines = [s for s in res.stdout.splitlines() if not s.startswith("#")]
+    assert len(lines) == 297
+    err = res.stderr
+    assert f"<stdin>:{first + 100}: NaN or Inf; line skipped" in err
+    assert f"<stdin>:{first + 200}: expected 8 columns" in err
+    assert f"<stdin>:{first + 250}: timestamp" in err and "3 bad lines skipped" in err
+    assert "passes its first 128 poses through unchanged" in err
+    assert "warm-up over after 128 poses: smoothing with" in err
+    at0 = subprocess.run(args[:4] + ["--lag", "0", "--no-cache"], input="\n".join(text) + "\n",
+                         capture_output=True, text=True)  # fmt: skip
+    assert at0.returncode == 0 and "at lag 0 the default filter passes every pose" in at0.stderr
 
 
 def test_replay_far_away_on_an_epoch_clock_is_the_stream_at_the_origin():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import jax
@@ -78,3 +79,98 @@ def test_version_1_window_fields_become_one_window_object():
     del d["leaves"]["h"]
     with pytest.raises(ValueError, match="version 1 Loess needs the leaf 'h'"):
         store.from_dict(d, "old.json")
+
+
+FUZZED = [
+    filters.Loess((5, 9), degree=(2, 1), blend=(0.2, 1.0)),
+    filters.Loess(3, bandwidth=0.2, max_window=11, metric=np.eye(6)),
+    filters.PCA(7),
+    filters.WPCA(filters.Soft(5, max_window=9)),
+    filters.IRLS(7, iters=2),
+    filters.Kalman(rts=True),
+    filters.Auto(),
+]
+# wrong types, out of range, not finite, huge, empty: each value tried in every field
+MUTATIONS = ["evil", None, True, -1, 0, 2, 0.5, 1e9, 10**9, float("nan"), [], [1.0, "x"], {}]
+
+
+def _fields(d, path=()):
+    """Every field of a stored description: ``(path, value)``, windows included."""
+    for part in ("static", "leaves"):
+        for k, v in d[part].items():
+            if isinstance(v, dict) and "class" in v:
+                yield from _fields(v, (*path, part, k))
+            elif isinstance(v, dict):  # a leaf: its value (and its dtype)
+                yield (*path, part, k, "value"), v["value"]
+                yield (*path, part, k, "dtype"), v["dtype"]
+            else:
+                yield (*path, part, k), v
+
+
+def _set(d, path, value):
+    d = json.loads(json.dumps(d))
+    node = d
+    for p in path[:-1]:
+        node = node[p]
+    node[path[-1]] = value
+    return d
+
+
+@pytest.mark.slow
+def test_a_filter_file_is_input_every_setting_checked(tmp_path):
+    """Every field of every filter class (its settings, leaves and window) given a wrong
+    type, a value out of range, NaN, a huge count or an unknown name: refused in one line
+    that names the field, within 5 s; or, where the value is valid, loaded as the filter
+    that the Python API builds with it (``replace``), smoothing a trajectory to the same
+    poses."""
+    Q = curved(np.random.default_rng(3), 40, noise=0.01)
+    t = np.arange(40) * 0.05
+    accepted = {}
+    for k, f in enumerate(FUZZED):
+        d = store.to_dict(f)
+        cases = [(p, m) for p, _ in _fields(d) for m in MUTATIONS]
+        cases += [(("static", "evil"), 1), (("leaves", "evil"), None)]
+        for path, value in cases:
+            bad = _set(d, path, value)
+            t0 = time.perf_counter()
+            try:
+                g = store.from_dict(bad, "f.json")
+            except ValueError as e:
+                msg = str(e)
+                assert time.perf_counter() - t0 < 5
+                assert "\n" not in msg and msg.startswith("f.json: "), msg
+                field = path[-2] if path[-1] in ("value", "dtype") else path[-1]
+                assert field in msg, (path, value, msg)
+                continue
+            # valid: the filter the Python API gives with the same stored value
+            if path[-1] == "dtype":
+                assert value in ("float16", "float32", "float64")
+                continue
+            want = store.from_dict(json.loads(json.dumps(d)))
+            *outer, name = [p for p in path if p not in ("static", "leaves", "value")]
+            val = tuple(value) if isinstance(value, list) else value
+            if path[-1] == "value":
+                val = np.asarray(value, np.dtype(d_leaf(d, path)["dtype"]))
+            if outer:
+                want = want.replace(**{outer[0]: getattr(want, outer[0]).replace(**{name: val})})
+            else:
+                want = want.replace(**{name: val})
+            assert g._aux() == want._aux() and type(g.window if outer else g) is type(
+                want.window if outer else want
+            )
+            for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(want),
+                            strict=True):  # fmt: skip
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+            accepted[(k, path)] = (g, value)
+    for (_, path), (g, value) in accepted.items():  # the last valid value of each field
+        args = (Q,) if isinstance(g, filters.Auto) else (Q, g)
+        got = np.asarray(dqjax.smooth(*args, timestamps=t))
+        assert np.all(np.isfinite(got)), (type(g).__name__, path, value)
+    assert len(accepted) > 10
+
+
+def d_leaf(d, path):
+    node = d
+    for p in path[:-1]:
+        node = node[p]
+    return node

@@ -141,6 +141,11 @@ def read(
     from ..tools import io
 
     path, topic = source(spec, topic)
+    if topic is None and times is None and (fmt or io.guess(path)) == "kitti":
+        beside = io.times_path(path)  # KITTI's times file, where it is beside the poses
+        if os.path.isfile(beside):
+            times = beside
+            print(f"{spec}: its times from {beside}", file=sys.stderr)
     if topic is None:
         f = io.read(path, fmt, times=times)
     elif fmt is not None or times is not None:

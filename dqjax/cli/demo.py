@@ -175,7 +175,7 @@ def _real(args: argparse.Namespace, wanted: set[str]) -> int:
     )
 
     def figures(Q: Any) -> np.ndarray:
-        r = metrics.report(est.t, np.asarray(Q, np.float64), gt.t, gt.Q)
+        r = metrics.report(est.t, np.asarray(Q, np.float64), gt.t, gt.Q, align="se3")
         return np.array([r.ate_t.rmse, r.rpe_t.rmse, r.rpe_t.median, r.rpe_r.rmse,
                          r.rpe_r.median])  # fmt: skip
 

@@ -1,6 +1,8 @@
 """``dqjax eval EST GT``: the absolute and relative pose errors of an estimate against a
-ground truth, matched by timestamp and aligned (rigidly by default). NumPy only: no JAX is
-imported unless ``--resample-truth`` asks for a loess fit of the truth."""
+ground truth, as ``evo_ape`` / ``evo_rpe`` compute them with the same options (evo's
+association, no alignment unless ``--align``, consecutive RPE pairs unless ``--all-pairs``).
+NumPy only: no JAX is imported unless ``--resample-truth`` asks for a loess fit of the
+truth."""
 
 from __future__ import annotations
 
@@ -28,9 +30,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_topic(e, "ground truth", "--truth-topic")
     e.add_argument(
         "--align",
-        choices=["se3", "sim3", "none"],
-        default="se3",
-        help="align the estimate to the truth first: se3 rigid (default), sim3 with scale, or none",
+        choices=["none", "se3", "sim3", "origin"],
+        default="none",
+        help="align the estimate to the truth first: none (default, as evo), se3 rigid (evo's "
+        "-a), sim3 with scale (-as, for monocular estimates) or origin (the first poses made "
+        "equal, --align_origin)",
     )
     g = e.add_mutually_exclusive_group()
     g.add_argument("--delta", type=int, default=1, help="RPE over N matched samples (default 1)")
@@ -38,6 +42,18 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     g.add_argument("--delta-distance", type=float, metavar="D",
                    help="RPE over consecutive pairs D length units of EST's path apart (KITTI's "
                    "10 m; evo's --delta_unit m)")  # fmt: skip
+    e.add_argument(
+        "--all-pairs",
+        action="store_true",
+        help="RPE over every pair a delta apart (evo's --all_pairs), not the consecutive "
+        "pairs (default, as evo)",
+    )
+    e.add_argument(
+        "--pairs-from-reference",
+        action="store_true",
+        help="with --delta-distance: the pairs along GT's path, not EST's (evo's "
+        "--pairs_from_reference; a smoothed path is shorter than a jittery one)",
+    )
     add_times(e, "EST")
     add_times(e, "GT", "--truth-times")
     e.add_argument(
@@ -65,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     from ..tools import metrics
 
     check_positive(args, "tol", "delta", "delta_seconds", "delta_distance")
+    if args.pairs_from_reference and args.delta_distance is None:
+        raise ValueError("--pairs-from-reference applies to --delta-distance only")
     est = read(args.estimate, args.format, args.drop_first, times=args.times, topic=args.topic,
                stamps=args.stamps)  # fmt: skip
     gt = read(args.truth, args.truth_format, times=args.truth_times, topic=args.truth_topic,
@@ -78,26 +96,26 @@ def run(args: argparse.Namespace) -> int:
         how += f", {left} outside GT's span left out" if left else ""
     r = metrics.report(
         t_est, Q_est, t_gt, Q_gt, align=args.align, delta=args.delta,
-        delta_seconds=args.delta_seconds, delta_distance=args.delta_distance, tol=tol,
+        delta_seconds=args.delta_seconds, delta_distance=args.delta_distance,
+        all_pairs=args.all_pairs, pairs_from_reference=args.pairs_from_reference, tol=tol,
     )  # fmt: skip
     if args.json:
         print(json.dumps({**r.as_dict(), "association": how}, indent=2))
         return 0
-    print(
-        f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
-        f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}, "
-        f"aligned {r.align}" + (f" (scale {r.scale:.4f})" if r.align == "sim3" else "")
-    )
-    print(f"{'':<22} {'RMSE':>10} {'mean':>10} {'median':>10} {'max':>10}")
+    print(f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
+          f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}")  # fmt: skip
+    scale = f" (scale {r.scale:.6g})" if r.align == "sim3" else ""
+    print(f"aligned: {r.align}{scale}; RPE over {r.delta}, {r.pairing} ({r.rpe_t.n} pairs)")
+    print(f"{'':<14}{'RMSE':>12}{'mean':>12}{'median':>12}{'max':>12}")
     deg = 180 / np.pi
     for name, s, k in (
-        ("ATE translation", r.ate_t, 1.0),
-        ("ATE rotation [deg]", r.ate_r, deg),
-        (f"RPE {r.delta} transl.", r.rpe_t, 1.0),
-        (f"RPE {r.delta} rot [deg]", r.rpe_r, deg),
+        ("ATE transl.", r.ate_t, 1.0),
+        ("ATE rot [deg]", r.ate_r, deg),
+        ("RPE transl.", r.rpe_t, 1.0),
+        ("RPE rot [deg]", r.rpe_r, deg),
     ):
         s = s.scaled(k)
-        print(f"{name:<22} {s.rmse:10.5f} {s.mean:10.5f} {s.median:10.5f} {s.max:10.5f}")
+        print(f"{name:<14}" + "".join(f"{v:>12.6g}" for v in (s.rmse, s.mean, s.median, s.max)))
     print("(translation in the files' length unit)")
     return 0
 
@@ -107,7 +125,7 @@ def _by_index(args: argparse.Namespace, est: Any, gt: Any) -> tuple:
     where neither has any, the pose indices (:func:`~dqjax.cli.common.by_index`)."""
     (e,), (g,), indexed = by_index([est], ["EST"], [gt], ["GT"])
     if not indexed:
-        return est.t, est.Q, gt.t, gt.Q, args.tol, f"matched within {args.tol} s"
+        return est.t, est.Q, gt.t, gt.Q, args.tol, f"associated within {args.tol:g} s"
     if args.resample_truth or args.delta_seconds is not None:
         raise ValueError("--resample-truth and --delta-seconds need timestamps (--times, "
                          "--truth-times)")  # fmt: skip

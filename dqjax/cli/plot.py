@@ -41,7 +41,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_times(q, "each FILE", many=True)
     add_times(q, "GT", "--truth-times")
     q.add_argument(
-        "--align", choices=["se3", "sim3", "none"], default="se3", help="onto GT (default se3)"
+        "--align",
+        choices=["se3", "sim3", "origin", "none"],
+        default="se3",
+        help="drawn onto GT (default se3: a picture in GT's frame; dqjax eval's default is "
+        "none, as evo's)",
     )
     q.add_argument(
         "--tol",

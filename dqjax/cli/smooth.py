@@ -39,9 +39,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         "--out-format",
         choices=FORMATS,
         help="the output format (default: the input's; kitti writes the times "
-        "beside it, OUT's name with .times.txt)",
+        "beside it: OUT's name with its extension replaced by .times.txt, where every "
+        "command finds it)",
     )
-    s.add_argument("--times", metavar="FILE", help="KITTI: the times file of IN")
+    s.add_argument("--times", metavar="FILE",
+                   help="KITTI: the times file of IN (default: IN's name with .times.txt, "
+                   "where it exists)")  # fmt: skip
     add_filter(s, FILTERS, "default: auto, each block's bandwidth chosen from the data")
     s.add_argument(
         "--at",
@@ -84,16 +87,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
     if to_bag:
         io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
-    if args.out_format == "kitti":  # its times file, checked before the work too
-        check_output(_times_file(out_path), [args.input], args.force)
-    f = read(args.input, args.format, times=args.times, topic=args.topic, stamps=args.stamps)
-    if args.format is None:  # the guess, reported
-        print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
-    t = None if args.no_timestamps else f.t
-    if args.bandwidth is not None and t is None:
-        raise ValueError("--bandwidth is in seconds: it needs timestamps")
+    if args.out_format == "kitti" or (args.out_format is None and not to_bag
+                                      and _kitti_in(args, path, topic)):  # fmt: skip
+        check_output(io.times_path(out_path), [args.input], args.force)  # before the work too
     start_jax(args)
-    filt, what = make_filter(args)
+    filt, what = make_filter(args)  # every setting checked before the input is read
+    t_at = _query_times(args.at) if args.at else None
+    f = read(args.input, args.format, times=args.times, topic=args.topic, stamps=args.stamps)
+    t = None if args.no_timestamps else f.t
+    _check_input(args, f, t, t_at, filt)
+    if args.format is None:  # the guess, reported once the input is known to be usable
+        print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
     bar = None if args.quiet else f"smoothing {os.path.basename(args.input)}"
     recorded = None
     if args.lag is not None or args.lag_frames is not None:
@@ -116,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
             io.common.atomic_write(out_path, fh.read(), overwrite=args.force)
         print(f"left the {len(f.Q)} poses as they are ({what}) -> {out_path}, a copy of the input")
         return 0
-    times = _times_file(out_path) if fmt == "kitti" and t_out is not None else None
+    kitti = (fmt or f.format) == "kitti"  # the output's format: given, or the input's
+    times = io.times_path(out_path) if kitti and t_out is not None else None
     fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, times=times,
                    overwrite=args.force)  # fmt: skip
     also = f", its times in {times}" if times else ""
@@ -124,9 +129,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _times_file(out: str) -> str:
-    """The times file written beside a KITTI output (a KITTI file holds no times)."""
-    return os.path.splitext(out)[0] + ".times.txt"
+def _kitti_in(args: argparse.Namespace, path: str, topic: str | None) -> bool:
+    """Whether the input is a KITTI file (its format given or guessed) with times (given,
+    or beside it), so that a KITTI output gets a times file too."""
+    from ..tools import io
+
+    if topic is not None or (args.format or io.guess(path)) != "kitti":
+        return False
+    return args.times is not None or os.path.isfile(io.times_path(path))
 
 
 def _is_recording(out: str) -> bool:
@@ -205,8 +215,6 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, ba
     from .. import smooth
 
     if args.at:
-        if t is None:
-            raise ValueError("--at needs the input's timestamps")
         t_out = _query_times(args.at)
         out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate,
                      progress=bar)  # fmt: skip
@@ -215,6 +223,34 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, ba
     if report is None:
         return out, f.t, what, False
     return out, f.t, f"{what}: {report}", report.unchanged  # what the filter chose
+
+
+def _check_input(args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any) -> None:
+    """What can be checked of the input before any work, each error naming the input."""
+    from ..filters import Auto
+    from ..filters.auto import MIN_POSES
+
+    live = args.lag is not None or args.lag_frames is not None
+    need = MIN_POSES if isinstance(filt, Auto) and not live else 2
+    if len(f.Q) < need:
+        which = "the default filter chooses from" if need > 2 else "smoothing needs"
+        raise ValueError(
+            f"{args.input}: {len(f.Q)} pose{'s' if len(f.Q) != 1 else ''}; {which} at least {need}"
+        )
+    if args.bandwidth is not None and t is None:
+        raise ValueError(f"--bandwidth is in seconds: {args.input} has no timestamps")
+    if t_at is None:
+        return
+    if t is None:
+        raise ValueError(f"--at needs the input's timestamps: {args.input} has none")
+    if args.lag is not None or args.lag_frames is not None:
+        raise ValueError("--lag replays a stream: it needs the timestamps, and not --at")
+    lo, hi = float(np.min(t_at)), float(np.max(t_at))
+    if not args.extrapolate and (lo < t[0] or hi > t[-1]):
+        raise ValueError(
+            f"--at {args.at}: times {lo:.6f} to {hi:.6f} s reach outside {args.input}'s span "
+            f"[{t[0]:.6f}, {t[-1]:.6f}] s (pass --extrapolate to allow it)"
+        )
 
 
 def _live(args: argparse.Namespace, f: Any, t: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -68,7 +68,7 @@ from ..engine.data import prepare
 from ..geometry import algebra, dualquat
 from ..geometry.components import stack, unstack
 from . import choice as choices
-from . import risk
+from . import fields, risk
 from .base import Filter
 from .choice import BlockChoice, Choice
 from .loess import Loess
@@ -78,6 +78,8 @@ __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "ST
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
+MIN_POSES = 7
+"""The fewest poses :meth:`Auto.choose` chooses from."""
 MAX_LAG1 = (0.25, None)
 #: The most poses of one sequence the choice reads, and in how many stretches (module doc).
 SAMPLED, STRETCHES = 1 << 17, 8
@@ -162,6 +164,12 @@ class Auto(Filter):
 
     _static = ("halfwidths", "degrees", "gain", "max_lag1")
     _leaves = ()
+    _fields = {
+        "halfwidths": fields.increasing(fields.number(1, 1e6, open_lo=True), 1, 64),
+        "degrees": fields.distinct(fields.choice(0, 1, 2), 1, 3),
+        "gain": fields.tuple_of(fields.number(0, 1 - 1e-12), 2, 2),
+        "max_lag1": fields.tuple_of(fields.optional(fields.number(-1, 1)), 2, 2),
+    }
 
     def __init__(
         self,
@@ -253,8 +261,10 @@ class Auto(Filter):
             rows = [int(k) for k in np.asarray(lengths).reshape(-1)]
             cut = lambda x, b, k: None if x is None else x[b : b + 1, :k]
             return [self._choose_all(cut(Qf, b, k), cut(tf, b, k))[0] for b, k in enumerate(rows)]
-        if n < 7:
-            raise ValueError(f"Auto: N = {n} poses are too few to choose a filter (need 7)")
+        if n < MIN_POSES:
+            raise ValueError(
+                f"Auto: N = {n} poses are too few to choose a filter (need {MIN_POSES})"
+            )
         idx = _sampled(n)
         incs = _increments(_host(Qf, idx))
         eps = float(jnp.finfo(Q.dtype).eps)

@@ -29,6 +29,9 @@ class Record:
 
     _static: ClassVar[tuple[str, ...]] = ()
     _leaves: ClassVar[tuple[str, ...]] = ()
+    # what each stored field may hold (dqjax.filters.fields), checked where a record is built
+    # from a description (a filter file) rather than by its constructor
+    _fields: ClassVar[dict[str, Any]] = {}
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)

@@ -13,6 +13,7 @@ from ..checks import is_concrete
 from ..engine import compiled, ragged, sharded
 from ..engine.call import Call
 from ..fits import kalman
+from . import fields
 from .base import Filter, check_choice, check_positive, leaf, log
 from .windowing import median_step, unit_step
 
@@ -36,6 +37,7 @@ class Kalman(Filter):
 
     _static = ("rts",)
     _leaves = ("log_noise",)
+    _fields = {"rts": fields.flag, "log_noise": fields.log_leaf(((4,),))}
 
     def __init__(
         self, noise: Any = kalman.DEFAULT_NOISE, *, rts: bool = False, dtype: Any = None

@@ -22,6 +22,7 @@ from jaxtyping import Array
 
 from ..engine.lift import Opts
 from ..fits import lines, prior
+from . import fields
 from .base import leaf
 from .window import DEFAULT_WINDOW, Windowed, WindowOptions, metric_factor, metric_of
 
@@ -44,6 +45,7 @@ class PCA(Windowed):
 
     _static = Windowed._static
     _leaves = Windowed._leaves + ("placement",)
+    _fields = {**Windowed._fields, "window": fields.one_window, "placement": fields.leaf(((),))}
 
     def __init__(
         self,
@@ -90,6 +92,7 @@ class WPCA(PCA):
 
     _static = PCA._static + ("relative",)
     _leaves = PCA._leaves + ("L",)
+    _fields = {**PCA._fields, "relative": fields.flag, "L": fields.optional(fields.leaf(((6, 6),)))}
 
     def __init__(
         self,
@@ -130,6 +133,11 @@ class IRLS(WPCA):
 
     _static = WPCA._static + ("iters", "delta")
     _leaves = WPCA._leaves
+    _fields = {
+        **WPCA._fields,
+        "iters": fields.count(0, fields.MAX_ITERS),
+        "delta": fields.number(0, open_lo=True),
+    }
 
     def __init__(
         self,
@@ -141,8 +149,9 @@ class IRLS(WPCA):
         placement: Any = 0.0,
         **options: Unpack[WindowOptions],
     ) -> None:
-        if not isinstance(iters, (int, np.integer)) or isinstance(iters, bool) or iters < 0:
-            raise ValueError(f"IRLS: iters must be a non-negative integer, got {iters!r}")
+        bad = fields.count(0, fields.MAX_ITERS)(iters)
+        if bad:
+            raise ValueError(f"IRLS: iters {bad}, got {iters!r}")
         if not (isinstance(delta, (int, float)) and delta > 0):
             raise ValueError(f"IRLS: delta must be a positive number, got {delta!r}")
         super().__init__(window, metric=metric, placement=placement, **options)

@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array
 
 from ..checks import is_concrete
@@ -21,6 +20,7 @@ from ..engine import compiled, query, windows
 from ..engine.call import Call
 from ..engine.lift import Opts
 from ..fits import loess, prior
+from . import fields
 from .base import check_choice, check_positive, log
 from .window import (
     DEFAULT_WINDOW,
@@ -77,6 +77,16 @@ class Loess(Windowed):
 
     _static = Windowed._static + ("degree", "robust", "iters", "relative", "leave_out")
     _leaves = Windowed._leaves + ("log_robust", "L")
+    _fields = {
+        **Windowed._fields,
+        "degree": fields.tuple_of(fields.choice(0, 1, 2), 2, 2),
+        "robust": fields.choice(*ROBUST),
+        "iters": fields.count(0, fields.MAX_ITERS),
+        "relative": fields.choice(False),
+        "leave_out": fields.flag,
+        "log_robust": fields.log_leaf(((2,),)),
+        "L": fields.optional(fields.leaf(((6, 6),))),
+    }
     # its gradient's window sums (the transposes of broadcasts along the window) are
     # reductions, which XLA's YNN fusions run many times slower (dqjax.engine.compiled)
     compiler_options = compiled.PLAIN_REDUCTIONS
@@ -98,8 +108,9 @@ class Loess(Windowed):
             check_choice(d, (0, 1, 2), "degree", "Loess")
         check_choice(robust, ROBUST, "robust", "Loess")
         check_choice(leave_out, (False, True), "leave_out", "Loess")
-        if not isinstance(iters, (int, np.integer)) or isinstance(iters, bool) or iters < 0:
-            raise ValueError(f"Loess: iters must be a non-negative integer, got {iters!r}")
+        bad = fields.count(0, fields.MAX_ITERS)(iters)
+        if bad:
+            raise ValueError(f"Loess: iters {bad}, got {iters!r}")
         dtype = self._init_window(window, **options)
         if robust_c is None:
             robust_c = loess.BISQUARE_C if robust == "bisquare" else loess.HUBER_C

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..tools.io.common import atomic_write
+from . import fields
 from .aliases import METHODS
 from .auto import Auto
 from .base import Filter, Record
@@ -74,13 +75,6 @@ def to_dict(filt: Filter, note: str = "") -> dict[str, Any]:
             "note": note}  # fmt: skip
 
 
-def _array(v: Any, name: str, source: str) -> np.ndarray:
-    x = np.asarray(v["value"], dtype=np.dtype(v["dtype"]))
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{source}: leaf {name} is not finite")
-    return x
-
-
 def _build(cls: type[Record], d: dict[str, Any], source: str, classes: dict[str, Any]) -> Any:
     """The record of class ``cls`` that the ``static`` and ``leaves`` of ``d`` describe."""
     st, lv = d.get("static", {}), d.get("leaves", {})
@@ -88,6 +82,7 @@ def _build(cls: type[Record], d: dict[str, Any], source: str, classes: dict[str,
         if not isinstance(given, dict) or set(given) != set(names):
             got = sorted(given) if isinstance(given, dict) else given
             raise ValueError(f"{source}: {cls.__name__} {what} must be {sorted(names)}, got {got}")
+    where = f"{source}: {cls.__name__}"
     leaves = []
     for n in cls._leaves:
         v = lv[n]
@@ -99,8 +94,11 @@ def _build(cls: type[Record], d: dict[str, Any], source: str, classes: dict[str,
                 )
             leaves.append(_build(sub, v, source, classes))
         else:
-            leaves.append(None if v is None else _array(v, n, source))
-    return cls._unflatten(tuple(_static(st[n]) for n in cls._static), leaves)
+            leaves.append(None if v is None else fields.array(v, f"{where} {n}"))
+    static = tuple(_static(st[n]) for n in cls._static)
+    fields.check(cls._fields, {**dict(zip(cls._static, static, strict=True)),
+                               **dict(zip(cls._leaves, leaves, strict=True))}, where)  # fmt: skip
+    return cls._unflatten(static, leaves)
 
 
 _V1_WINDOW = {"static": ("max_window", "tau", "windows"), "leaves": ("h", "bandwidth")}
@@ -131,7 +129,8 @@ def _from_v1(d: dict[str, Any], cls: type[Filter], source: str) -> dict[str, Any
 
 def from_dict(d: dict[str, Any], source: str = "filter") -> Filter:
     """The filter a :func:`to_dict` dictionary describes (version 1 or 2); checks the
-    format, the class, the field names and that every leaf is finite."""
+    format, the class, the field names and every setting and leaf
+    (:mod:`dqjax.filters.fields`), each error naming ``source`` and the field."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"{source}: not a dqjax filter file (format must be {FORMAT!r})")
     if d.get("version") not in (1, VERSION):

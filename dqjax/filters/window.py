@@ -15,6 +15,7 @@ from ..checks import is_concrete
 from ..engine import sharded, stream, windows
 from ..engine.call import Call
 from ..engine.lift import Opts
+from . import fields
 from .base import Filter, check_choice, check_positive, leaf, log
 from .windowing import Window, window_of
 
@@ -119,6 +120,12 @@ class Windowed(Filter):
 
     _static = ("causal", "space")
     _leaves = ("window", "log_scale", "blend")
+    _fields = {
+        "causal": fields.flag,
+        "space": fields.choice(*SPACES),
+        "log_scale": fields.log_leaf(((),)),
+        "blend": fields.leaf(((2,),), 0, 1),
+    }
 
     def _init_window(self, window: int | tuple[int, int] | Window, **options: Any) -> Any:
         unknown = sorted(set(options) - set(WindowOptions.__annotations__))

@@ -31,6 +31,7 @@ from jaxtyping import Array
 
 from ..checks import check_window, is_concrete
 from ..engine import ragged, windows
+from . import fields
 from .base import Record, check_positive, leaf
 
 __all__ = [
@@ -142,6 +143,7 @@ class Fixed(Window):
     pair of them (:class:`~dqjax.filters.Loess` only)."""
 
     _static = ("sizes",)
+    _fields = {"sizes": fields.tuple_of(fields.odd(3), 1, 2)}
 
     def __init__(self, size: int | tuple[int, int] = 19) -> None:
         sizes = tuple(size) if isinstance(size, (tuple, list)) else (size,)
@@ -190,6 +192,11 @@ class Soft(Window):
 
     _static = ("max_window", "tau")
     _leaves = ("h",)
+    _fields = {
+        "max_window": fields.odd(3),
+        "tau": fields.number(0, open_lo=True),
+        "h": fields.leaf(((),), 0, open_lo=True),
+    }
     soft = True
 
     def __init__(
@@ -244,6 +251,10 @@ class Seconds(Window):
 
     _static = ("max_window",)
     _leaves = ("bandwidth",)
+    _fields = {
+        "max_window": fields.optional(fields.odd(3)),
+        "bandwidth": fields.leaf(((), (2,)), 0, open_lo=True),
+    }
 
     def __init__(self, bandwidth: Any, max_window: int | None = None, dtype: Any = None) -> None:
         if np.shape(bandwidth) not in ((), (2,)):

@@ -4,8 +4,10 @@ for the lag, made on the host as the poses come.
 The default chooses as :class:`~dqjax.filters.Auto` does, from the data
 alone, for the lag it is given (``Auto.choose(..., lag=)``: each candidate's risk is that of
 the one-sided or lagged fit the stream runs, a linear smoother's risk too; a block whose
-predicted gain is not sure is left as it is). It passes the first :data:`WARMUP` poses
-through unchanged, as they arrive; it then chooses from the poses so far, and again after
+predicted gain is not sure is left as it is). It passes its first poses through unchanged,
+as they arrive: :data:`WARMUP` of them, or :data:`WARMUP_SECONDS` of them where that ends
+sooner (at least :data:`WARMUP_MIN`: 128 poses are 4.3 s at 30 Hz but 91 s at 1.4 Hz); it
+then chooses from the poses so far, and again after
 each quarter of :data:`WARMUP` more up to four times it, then after each :data:`WARMUP`, from
 the last :data:`HISTORY` at most (candidates of degree 0 too:
 :data:`DEGREES`), each choice on the host in NumPy (a pause of a fraction of a second at
@@ -33,7 +35,8 @@ from .records import Out, State
 if TYPE_CHECKING:
     from .stream import Stream
 
-__all__ = ["Default", "WARMUP", "HISTORY", "DEGREES", "start", "push", "flush"]
+__all__ = ["Default", "WARMUP", "WARMUP_SECONDS", "WARMUP_MIN", "HISTORY", "DEGREES", "start",
+           "push", "flush", "warming"]  # fmt: skip
 
 
 HISTORY = 4096
@@ -41,6 +44,10 @@ HISTORY = 4096
 WARMUP = 128
 """The poses the default stream passes through unchanged before its first choice; it chooses
 again from the poses it keeps (:func:`_every`)."""
+WARMUP_SECONDS = 10.0
+"""Seconds: the warm-up ends after this long where that is sooner than :data:`WARMUP` poses."""
+WARMUP_MIN = WARMUP // 4
+"""The fewest poses the warm-up passes through (the first choice needs some evidence)."""
 DEGREES = (0, 1, 2)
 """The degrees of the default stream's candidates: the batch's, and the local mean, which a
 short lag needs (a one-sided line or quadratic extrapolates to its centre, and its slope's
@@ -49,8 +56,10 @@ noise with it; a lagged mean's error in an increment is the motion's change over
 
 class Default(NamedTuple):
     """The default stream's state, on the host: the last poses ``Q`` ``(K, 8)`` and times
-    ``t`` (up to :data:`HISTORY`), ``n`` the poses pushed, ``done`` released, and the stream
-    of the filter chosen so far with its state (``None`` during the warm-up)."""
+    ``t`` (up to :data:`HISTORY`), ``n`` the poses pushed, ``done`` released, the stream
+    of the filter chosen so far with its state (``None`` during the warm-up), ``t0`` the first
+    pose's time, ``next`` the pose count of the next choice (0: not yet known) and ``first``
+    the poses the warm-up passed through."""
 
     Q: np.ndarray
     t: np.ndarray
@@ -58,6 +67,9 @@ class Default(NamedTuple):
     done: int
     stream: Any
     state: Any
+    t0: float = 0.0
+    next: int = 0
+    first: int = 0
 
 
 def _none(dtype: Any) -> Out:
@@ -105,20 +117,24 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
     i = 0
     while i < len(t):
         n = st.n
+        if n == 0:
+            st = st._replace(t0=float(t[i]))
         causal = stream.lag == 0  # no pose after the centre: out as it came in (module doc)
-        if st.stream is None and (n < WARMUP or causal):  # the warm-up: out as it came in
-            k = len(t) - i if causal else min(len(t) - i, WARMUP - n)
+        if st.stream is None and (causal or not st.next):  # the warm-up: out as it came in
+            k = len(t) - i if causal else _warm_left(st, t[i:])
             idx = np.arange(n, n + k, dtype=np.int32)
             outs.append(Out(idx, t[i : i + k], q[i : i + k], np.ones(k, bool), idx,
                             np.zeros(k, bool)))  # fmt: skip
             st = _kept(st, t[i : i + k], q[i : i + k])._replace(done=n + k)
             i += k
+            if not causal and _over(st):
+                st = st._replace(next=st.n, first=st.n)  # the first choice is due
             continue
-        every = _every(n)
-        if n % every == 0:  # choose again from what is kept
+        if n >= st.next:  # choose again from what is kept
             new = _choose(stream, st)
-            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done))
-        k = min(len(t) - i, every - n % every)  # up to the next choice
+            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done),
+                             next=n + _every(n))  # fmt: skip
+        k = min(len(t) - i, st.next - n)  # up to the next choice
         state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
         outs.append(_out(o))
         released = int(np.sum(outs[-1].ready))
@@ -127,6 +143,26 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
     if not outs:
         return st, _none(st.Q.dtype)
     return st, Out(*(np.concatenate(parts) for parts in zip(*outs, strict=True)))
+
+
+def warming(st: Default) -> bool:
+    """Whether the default stream is still in its warm-up (passing poses through)."""
+    return st.stream is None
+
+
+def _over(st: Default) -> bool:
+    """The warm-up is over: :data:`WARMUP` poses, or :data:`WARMUP_SECONDS` since the first
+    with at least :data:`WARMUP_MIN` of them, whichever came sooner."""
+    late = st.n >= WARMUP_MIN and float(st.t[-1]) - st.t0 >= WARMUP_SECONDS
+    return st.n >= WARMUP or late
+
+
+def _warm_left(st: Default, t: np.ndarray) -> int:
+    """How many of the poses at ``t`` the warm-up still passes through (:func:`_over`)."""
+    ks = np.arange(1, len(t) + 1)
+    n = st.n + ks
+    done = (n >= WARMUP) | ((n >= WARMUP_MIN) & (t - st.t0 >= WARMUP_SECONDS))
+    return int(ks[np.argmax(done)]) if done.any() else len(t)
 
 
 def _every(n: int) -> int:

@@ -66,7 +66,8 @@ class Stream(Record):
     """A fixed-lag smoother of a live pose stream (module doc).
 
     Args:
-      filt: a windowed filter or ``Kalman`` (a pytree leaf of the stream).
+      filt: a windowed filter or ``Kalman`` (a pytree leaf of the stream); left out (or
+        None), the default online (:mod:`dqjax.online.default`): ``Stream(lag=0.2)``.
       lag: how long a pose waits for later ones before it is released: seconds (a float) or
         samples (an int), at least 0.
       rate: the highest sampling rate (Hz) the stream will see; needed where the lag or the
@@ -79,7 +80,7 @@ class Stream(Record):
     _static = ("lag", "capacity", "rate")
     _leaves = ("filt",)
 
-    def __init__(self, filt: Filter | None, *, lag: float | int, rate: float | None = None):
+    def __init__(self, filt: Filter | None = None, *, lag: float | int, rate: float | None = None):
         if isinstance(lag, bool) or not isinstance(lag, (int, float, np.integer, np.floating)):
             raise ValueError(
                 f"Stream: lag must be seconds (a float) or samples (an int), got {lag!r}"

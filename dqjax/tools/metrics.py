@@ -1,8 +1,13 @@
 """Trajectory errors: per-pose rotation/translation errors, RMSE, rigid alignment, ATE/RPE.
 
-Conventions follow the trajectory-evaluation tools people use: the absolute trajectory error
-(ATE) compares positions after a rigid (Umeyama/Horn) alignment of the estimate to the
-reference; the relative pose error (RPE) compares the motion over ``delta`` samples.
+The figures are evo's (``evo_ape`` / ``evo_rpe``, the evaluation tool people compare
+with), with evo's defaults: samples associated as :func:`dqjax.geometry.align.associate`
+(the sparser trajectory's samples, each with the nearest of the other within ``tol``), no
+alignment unless asked (``se3``, ``sim3``, ``origin``), the relative pose error (RPE) over
+evo's consecutive pairs unless ``all_pairs``, and for a travelled distance the estimate's
+path unless ``pairs_from_reference``. :func:`evaluate` is the benchmarks' fixed set (an
+aligned ATE, as ``evo_ape -a``). The learning's losses (:mod:`dqjax.tune.losses`) keep
+their own definitions (an aligned ATE, every pair).
 
 NumPy (float64 where noted): an evaluation compiles nothing. The formulas are those of the
 differentiable losses (:mod:`dqjax.tune.losses`), written once in
@@ -18,7 +23,7 @@ import array_api_compat
 import numpy as np
 
 from ..geometry import algebra, align
-from ..geometry.align import MATCH_TOL, match, pairs
+from ..geometry.align import MATCH_TOL, associate, distance_pairs, pairs
 from ..geometry.components import stack, unstack
 from .io.common import dq_from_rt, matrix_from_quat, quat_from_matrix, rt_from_dq
 
@@ -174,9 +179,10 @@ def _rpe_pairs(est: np.ndarray, ref: np.ndarray, i: np.ndarray, j: np.ndarray) -
 
 class Figures(NamedTuple):
     """The figures of an estimate against its ground truth: ``ate`` (RMSE of positions after
-    rigid alignment), ``rpe1_t``/``rpe1_r`` (RPE over one matched frame: translation,
-    rotation in radians) and ``rpe1s_t``/``rpe1s_r`` (over one second), and ``matched``
-    (how many estimate samples had a ground-truth sample within the tolerance)."""
+    rigid alignment: ``evo_ape -a``), ``rpe1_t``/``rpe1_r`` (RPE over one associated frame:
+    translation, rotation in radians; ``evo_rpe -r trans_part`` / ``-r angle_rad``) and
+    ``rpe1s_t``/``rpe1s_r`` (over one second, every pair: evo has no delta in seconds), and
+    ``matched`` (how many pairs :func:`~dqjax.geometry.align.associate` made)."""
 
     ate: float
     rpe1_t: float
@@ -198,10 +204,10 @@ def evaluate(
     tol: float = MATCH_TOL,
 ) -> Figures:
     """ATE and RPE (one frame, one second) of an estimate ``(t_est, est)`` against a ground
-    truth ``(t_ref, ref)`` with their own timestamps: each estimate sample is matched to
-    the nearest ground-truth sample within ``tol`` seconds (:func:`dqjax.tune.match`); the
-    RPE pairs are the matched samples one frame and one second (nearest) apart."""
-    ie, ir = match(t_est, t_ref, tol)
+    truth ``(t_ref, ref)`` with their own timestamps, associated as evo does within ``tol``
+    seconds (:func:`~dqjax.geometry.align.associate`); the RPE pairs are the associated
+    samples one frame and one second (nearest) apart."""
+    ie, ir = associate(t_est, t_ref, tol)
     if len(ie) < 3:
         raise ValueError(f"evaluate: only {len(ie)} estimate samples match the ground truth")
     e = np.asarray(est, np.float64)[ie]
@@ -213,8 +219,9 @@ def evaluate(
     return Figures(ate(e, r), *(float(x) for x in figs), len(ie))
 
 
-ALIGN = ("se3", "sim3", "none")
-"""The alignments :func:`report` takes."""
+ALIGN = ("none", "se3", "sim3", "origin")
+"""The alignments :func:`report` takes: none (evo's default), rigid (``evo_ape -a``), with
+scale (``-as``), or the first poses made equal (``--align_origin``)."""
 
 
 def _scale(T: np.ndarray) -> float:
@@ -223,13 +230,20 @@ def _scale(T: np.ndarray) -> float:
 
 
 def alignment(est: np.ndarray, ref: np.ndarray, align: str = "se3") -> np.ndarray:
-    """The ``(4, 4)`` transform (:func:`umeyama`) that moves the positions of ``est``
-    ``(N, 8)`` onto those of the matched ``ref`` ``(N, 8)``: ``"se3"`` rigid, ``"sim3"``
-    with scale, ``"none"`` the identity."""
+    """The ``(4, 4)`` transform that moves ``est`` ``(N, 8)`` onto the matched ``ref``
+    ``(N, 8)``: ``"se3"`` the rigid least-squares fit of the positions (:func:`umeyama`),
+    ``"sim3"`` with scale, ``"origin"`` the rigid motion that makes the first poses equal
+    (``ref_0 est_0^-1``, evo's ``--align_origin``), ``"none"`` the identity."""
     if align not in ALIGN:
         raise ValueError(f"alignment: align must be one of {', '.join(ALIGN)}, got {align!r}")
     if align == "none":
         return np.eye(4)
+    if align == "origin":
+        T = np.eye(4)
+        (re, pe), (rr, pr) = (rt_from_dq(np.asarray(x, np.float64)[:1]) for x in (est, ref))
+        R = matrix_from_quat(rr)[0] @ matrix_from_quat(re)[0].T
+        T[:3, :3], T[:3, 3] = R, pr[0] - R @ pe[0]
+        return T
     _, pe = rt_from_dq(np.asarray(est, np.float64))
     _, pr = rt_from_dq(np.asarray(ref, np.float64))
     return umeyama(pe, pr, scale=align == "sim3")
@@ -249,7 +263,8 @@ class Report(NamedTuple):
     the absolute trajectory error after alignment (``ate_t``: position, length unit;
     ``ate_r``: rotation angle, radians) and of the relative pose error over ``delta``
     (``rpe_t``, ``rpe_r``), with the ``matched`` sample count, the ``align`` used, its
-    ``scale`` (1 unless sim3) and the ``delta`` in words."""
+    ``scale`` (1 unless sim3), the ``delta`` in words and the RPE's ``pairing`` in words
+    (``"consecutive"`` or ``"all"``, and whose path for a distance)."""
 
     ate_t: Summary
     ate_r: Summary
@@ -259,28 +274,16 @@ class Report(NamedTuple):
     align: str
     scale: float
     delta: str
+    pairing: str
 
     def as_dict(self) -> dict:
         """Plain JSON-ready numbers: rotations in degrees, lengths in the file's unit."""
-        out: dict = {k: getattr(self, k) for k in ("matched", "align", "scale", "delta")}
+        keys = ("matched", "align", "scale", "delta", "pairing")
+        out: dict = {k: getattr(self, k) for k in keys}
         for k, unit in (("ate_t", 1.0), ("ate_r", 180 / np.pi), ("rpe_t", 1.0),
                         ("rpe_r", 180 / np.pi)):  # fmt: skip
             out[k] = getattr(self, k).scaled(unit)._asdict()
         return out
-
-
-def distance_pairs(p: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Consecutive index pairs ``(i, j)`` of positions ``p`` ``(N, 3)`` a travelled distance
-    ``delta`` apart: from the first pose, the next pair starts where the path since the last
-    one first reaches ``delta`` (the consecutive pairs of evo's ``--delta_unit m``)."""
-    steps = np.linalg.norm(np.diff(np.asarray(p, np.float64), axis=0), axis=1)
-    ids, path = [0], 0.0
-    for k, s in enumerate(steps, start=1):
-        path += float(s)
-        if path >= delta:
-            ids.append(k)
-            path = 0.0
-    return np.asarray(ids[:-1], np.int64), np.asarray(ids[1:], np.int64)
 
 
 def report(
@@ -289,23 +292,29 @@ def report(
     t_ref: np.ndarray,
     ref: np.ndarray,
     *,
-    align: str = "se3",
+    align: str = "none",
     delta: int | None = 1,
     delta_seconds: float | None = None,
     delta_distance: float | None = None,
+    all_pairs: bool = False,
+    pairs_from_reference: bool = False,
     tol: float = MATCH_TOL,
 ) -> Report:
     """ATE and RPE of an estimate ``(t_est (N,), est (N, 8))`` against a ground truth
-    ``(t_ref (M,), ref (M, 8))``, samples matched by the nearest timestamp within ``tol``
-    seconds. ``align``: ``"se3"`` (rigid Umeyama alignment of the matched positions),
-    ``"sim3"`` (with scale, for monocular estimates) or ``"none"``; the ATE rotation is the
-    angle of each aligned rotation against the reference's. The RPE is over ``delta``
-    matched samples, ``delta_seconds`` (pairs nearest to that time apart), or
-    ``delta_distance`` (consecutive pairs a travelled distance apart along the aligned
-    estimate, :func:`distance_pairs`, as evo's ``--delta_unit m`` by default)."""
+    ``(t_ref (M,), ref (M, 8))`` as ``evo_ape`` / ``evo_rpe`` compute them with the same
+    options (module doc). Samples associated within ``tol`` seconds
+    (:func:`~dqjax.geometry.align.associate`). ``align``: ``"none"`` (default, evo's),
+    ``"se3"`` (rigid Umeyama alignment of the associated positions, ``-a``), ``"sim3"``
+    (with scale, for monocular estimates, ``-as``) or ``"origin"`` (``--align_origin``);
+    the ATE rotation is the angle of each aligned rotation against the reference's. The RPE
+    is over ``delta`` associated samples, ``delta_seconds`` (pairs nearest to that time
+    apart), or ``delta_distance`` (a travelled distance apart along the aligned estimate's
+    path, or the reference's with ``pairs_from_reference``: a smoothed path is shorter than
+    a jittery one, so its pairs move); consecutive pairs (evo's default) unless
+    ``all_pairs``."""
     if align not in ALIGN:
         raise ValueError(f"report: align must be one of {', '.join(ALIGN)}, got {align!r}")
-    ie, ir = match(t_est, t_ref, tol)
+    ie, ir = associate(t_est, t_ref, tol)
     if len(ie) < 3:
         raise ValueError(
             f"report: only {len(ie)} estimate samples have a ground-truth sample within "
@@ -319,22 +328,29 @@ def report(
     rr, pr = rt_from_dq(r)
     # the angle of each aligned rotation against the reference's: of R_ref^T R_aligned
     ang = algebra.rotation_angle(stack(algebra.qmul_c(algebra.qconj_c(unstack(rr)), unstack(ra))))
+    pairing = "all pairs" if all_pairs else "consecutive pairs"
     if delta_distance is not None:
-        pr_ = {"d": distance_pairs(pa, float(delta_distance))}  # the aligned estimate's path
-        what = f"{float(delta_distance):g} length units travelled"
-        if not len(pr_["d"][0]):
+        D = float(delta_distance)
+        path = pr if pairs_from_reference else pa
+        i, j = distance_pairs(path, D, consecutive=not all_pairs)
+        what = f"{D:g} length units travelled"
+        pairing += " along the reference's path" if pairs_from_reference else ""
+        if not len(i):
+            whose = "reference" if pairs_from_reference else "estimate"
             raise ValueError(
-                f"report: the estimate travels less than {float(delta_distance):g} length "
-                "units: no RPE pairs that far apart"
+                f"report: no RPE pairs {D:g} length units of the {whose}'s path apart (it "
+                f"travels {float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))):g})"
             )
-    elif delta_seconds is not None:
-        pr_ = pairs(np.asarray(t_est, np.float64)[ie], len(ie), (), (float(delta_seconds),))
-        what = f"{float(delta_seconds):g} s"
     else:
-        d = 1 if delta is None else int(delta)
-        pr_ = pairs(None, len(ie), (d,), ())
-        what = f"{d} frame{'s' if d != 1 else ''}"
-    ((i, j),) = pr_.values()
+        if delta_seconds is not None:
+            t = np.asarray(t_est, np.float64)[ie]
+            pr_ = pairs(t, len(ie), (), (float(delta_seconds),), consecutive=not all_pairs)
+            what = f"{float(delta_seconds):g} s"
+        else:
+            d = 1 if delta is None else int(delta)
+            pr_ = pairs(None, len(ie), (d,), (), consecutive=not all_pairs)
+            what = f"{d} frame{'s' if d != 1 else ''}"
+        ((i, j),) = pr_.values()
     # the RPE of the aligned estimate (invariant to the rigid part; sim3 scales the motion)
     r_ang, r_dist = algebra.relative_errors(ea, r, np.asarray(i), np.asarray(j))
     return Report(
@@ -346,4 +362,5 @@ def report(
         align,
         _scale(T),
         what,
+        pairing,
     )

@@ -28,7 +28,7 @@ import numpy as np
 
 from .common import Digits, FormatError, PoseFile, atomic_write
 from .euroc import read_euroc, write_euroc
-from .kitti import read_kitti, read_times, write_kitti
+from .kitti import read_kitti, read_times, times_path, write_kitti
 from .ros import BagPoses, read_bag, topics, write_bag
 from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
@@ -46,6 +46,7 @@ __all__ = [
     "read_kitti",
     "write_kitti",
     "read_times",
+    "times_path",
     "read_euroc",
     "write_euroc",
     "read_csv",

@@ -25,7 +25,14 @@ from .common import (
     stamps_for,
 )
 
-__all__ = ["read_kitti", "write_kitti", "read_times"]
+__all__ = ["read_kitti", "write_kitti", "read_times", "times_path"]
+
+
+def times_path(path: str | os.PathLike) -> str:
+    """The times file that goes with the KITTI poses file ``path``: its name with the
+    extension replaced by ``.times.txt`` (``00.txt`` -> ``00.times.txt``); the one rule by
+    which every command writes and finds it."""
+    return os.path.splitext(os.fspath(path))[0] + ".times.txt"
 
 #: A rotation matrix farther than this from orthonormal (max |R R^T - I|), or with a
 #: negative determinant, is an error; nearer ones are projected onto the rotations.
