@@ -13,7 +13,7 @@ the raw estimate (RPE) or to one stream (poses per second) measured here too.
   (whole process, and after its first poses), and the largest difference from the Python
   stream on the same poses.
 - ``lags``: per shared run, the one-frame RPE (RMSE, translation / rotation) of the stream
-  of the default (``Stream(None, ...)``, :func:`dqjax.online.replay`) at lags of 0, 1, 2, 4
+  of the default (``Stream(lag=...)``, :func:`dqjax.online.replay`) at lags of 0, 1, 2, 4
   and 8 frames and at the batch default's half-width (and the share of the batch's gain it
   takes), and of the batch default, beside One-Euro filters on the position and the
   quaternion (their usual defaults, and the best of a grid chosen with the ground truth,

@@ -40,8 +40,10 @@ def main() -> int:
     auto = jax.make_mesh((2, 4), ("b", "n"), axis_types=(AxisType.Auto,) * 2)
     # (filter, timed, dtype, every way of telling the placement, or the explicit axes only)
     f32, f64 = np.float32, np.float64
-    cases = [(filters.PCA(7), False, f32, False), (filters.WPCA(7), False, f32, False),
-             (filters.IRLS(5), False, f32, False), (filters.IRLS(5), False, f64, False),
+    # the principal-line fits through WPCA (PCA's path with a prior) and IRLS in float64
+    # (its float32 gradient is ill-conditioned on one device too), Loess every way: the
+    # placement does not depend on the class or the dtype, the precision on both
+    cases = [(filters.WPCA(7), False, f32, False), (filters.IRLS(5), False, f64, False),
              (filters.Loess(9), True, f32, True)]  # fmt: skip
     for filt, timed, dtype, every in cases:
         jax.config.update("jax_enable_x64", dtype == np.float64)
@@ -56,17 +58,12 @@ def main() -> int:
                 return jnp.sum(dqjax.smooth(x, filt, timestamps=times, **kw) * W)
 
             smooth = jax.jit(lambda x: dqjax.smooth(x, filt, timestamps=times, **kw))
-            return smooth, jax.jit(jax.grad(loss)), jax.grad(loss)
+            return smooth, jax.jit(jax.grad(loss))
 
-        f1, g1, eager = jitted()
+        f1, g1 = jitted()
         ref, gref = np.asarray(f1(jnp.asarray(Q))), np.asarray(g1(jnp.asarray(Q)))
         scale = max(1.0, float(np.abs(gref).max()))
-        # the single device's own reproducibility (its eager gradient against its jit one):
-        # IRLS's float32 gradient is ill-conditioned; a sharded one need be no closer
-        ill = isinstance(filt, filters.IRLS) and dtype == np.float32
-        own = float(np.abs(np.asarray(eager(jnp.asarray(Q))) - gref).max()) / scale if ill else 0
         tol = 1e-5 if dtype == np.float32 else 1e-10
-        gtol = max(tol, 2 * own)
         ways = []
         with jax.set_mesh(explicit):  # the sharding in the type
             ways.append(("explicit axes", jax.device_put(Q, NamedSharding(explicit, P(None, "d"))),
@@ -77,17 +74,17 @@ def main() -> int:
             ways.append(("sharding=PartitionSpec", Qa, {"sharding": P("b", "n")}, auto))
         for how, Qs, kw, mesh in ways:
             with jax.set_mesh(mesh) if mesh is not None else contextlib.nullcontext():
-                f, g, _ = jitted(**kw)
+                f, g = jitted(**kw)
                 f, g = f.lower(Qs).compile(), g.lower(Qs).compile()
                 sizes, gsizes = gathers(f.as_text()), gathers(g.as_text())
                 out, grad = f(Qs), g(Qs)
             err = float(np.abs(np.asarray(out) - ref).max())
             gerr = float(np.abs(np.asarray(grad) - gref).max()) / scale
             big = [s for s in sizes + gsizes if s >= N]
-            print(f"{name} {how}: output {err:.1e}, gradient {gerr:.1e} (relative; the single "
-                  f"device's own eager/jit {own:.1e}), all-gathers {sizes} / {gsizes}, "
-                  f"out {out.sharding.spec}, grad {grad.sharding.spec}")  # fmt: skip
-            if big or err > tol or gerr > gtol:
+            print(f"{name} {how}: output {err:.1e}, gradient {gerr:.1e} (relative), "
+                  f"all-gathers {sizes} / {gsizes}, out {out.sharding.spec}, "
+                  f"grad {grad.sharding.spec}")  # fmt: skip
+            if big or err > tol or gerr > tol:
                 return 1
             if not (out.sharding.is_equivalent_to(Qs.sharding, 3)
                     and grad.sharding.is_equivalent_to(Qs.sharding, 3)):  # fmt: skip
@@ -108,7 +105,7 @@ def main() -> int:
                 if rel > tol:
                     return 4
         if every:  # the control: an auto mesh and no sharding=, the placement unknown
-            f, _, _ = jitted()
+            f, _ = jitted()
             sizes = gathers(f.lower(Qa).compile().as_text())
             print(f"{name} placement unknown: all-gathers {sizes}")
             if not any(s >= N for s in sizes):

@@ -5,6 +5,8 @@ batch, the rotation's stronger evidence, and bad settings."""
 
 from __future__ import annotations
 
+import re
+
 import jax
 import numpy as np
 import pytest
@@ -352,7 +354,7 @@ def test_evidence_without_a_standard_error_leaves_the_block_alone():
     ev = risk.Evidence(cands, np.array([0.3, 0.2]), np.array([0.05, np.nan]), False,
                        np.full(2, np.nan), 0.01, "", 0.0)  # fmt: skip
     b = choice.decide(ev, 0.05, 0.01)
-    assert not b.smoothed and "standard error cannot be estimated" in b.reason
+    assert not b.smoothed and "its standard error unknown" in b.reason
     ev = ev._replace(se=np.array([0.05, 0.04]))
     assert choice.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed
 
@@ -397,7 +399,7 @@ def test_predicted_rpe_of_a_fixed_lag_stream_is_what_it_does(dtype, lag):
 
 
 def test_the_default_stream_warms_up_then_smooths(dtype):
-    """``Stream(None, lag=)``: the first ``WARMUP`` poses out unchanged as they arrive, every
+    """``Stream(lag=)``: the first ``WARMUP`` poses out unchanged as they arrive, every
     pose out exactly once, and the one-frame RPE well down on white noise; an exact motion
     comes out as it went in."""
     from dqjax import online
@@ -407,7 +409,7 @@ def test_the_default_stream_warms_up_then_smooths(dtype):
     truth = curved(rng, n, noise=0.0, speed=0.01)
     noisy = _noisy(rng, truth, False).astype(dtype)
     t = (np.arange(n) * STEP).astype(dtype)
-    s = online.Stream(None, lag=4)
+    s = online.Stream(lag=4)
     state = s.init(dtype)
     seen = {}
     for j in range(0, n, 50):  # pushes of 50 and of one
@@ -437,6 +439,25 @@ def test_the_default_stream_warms_up_then_smooths(dtype):
     np.testing.assert_allclose(out.q[r], exact[out.index[r]], atol=10 * np.finfo(dtype).eps)
 
 
+def test_the_default_streams_warm_up_ends_after_ten_seconds_where_that_is_sooner():
+    """At 5 Hz the warm-up ends after 10 s (51 poses, not 128): those pass through on
+    arrival, the next waits for its lag; at 1 Hz it takes its least, 32 poses."""
+    from dqjax import online
+
+    rng = np.random.default_rng(7)
+    noisy = _noisy(rng, curved(rng, 120, noise=0.0, speed=0.05), False).astype(np.float32)
+    for step, first in ((0.2, 51), (1.0, online.default.WARMUP_MIN)):
+        t = (np.arange(120) * step).astype(np.float32)
+        s = online.Stream(lag=4)
+        state, on_arrival = s.init(np.float32), []
+        for k in range(120):
+            state, o = s.push(state, t[k], noisy[k])
+            if o.ready.any() and int(o.index[o.ready][-1]) == k:
+                on_arrival.append(k)
+        assert on_arrival == list(range(first)), (step, on_arrival[-3:])
+        assert state.first == first
+
+
 def test_the_default_stream_at_lag_zero_passes_poses_through(dtype):
     """At a lag of 0 the default's fits would extrapolate (``dqjax.online.default``): every
     pose out on arrival, as it came in, past the warm-up too."""
@@ -450,3 +471,27 @@ def test_the_default_stream_at_lag_zero_passes_poses_through(dtype):
     assert out.ready.all() and list(out.index) == list(range(300))
     np.testing.assert_array_equal(out.q, noisy)
     assert not s.flush(state).ready.any()
+
+
+def test_the_choice_says_its_units_and_when_the_evidence_is_weak():
+    """The summary's bandwidths carry their unit (seconds with timestamps, samples without);
+    a best prediction whose standard error is a quarter of the raw or more is weak evidence:
+    "not enough evidence" where the block is left alone, the bound it smoothed on where it is
+    smoothed, not a ratio of 0.00 that looks like a promise."""
+    from dqjax.filters import choice
+
+    cands = [(1, 4.0), (2, 8.0)]
+    ev = risk.Evidence(cands, np.array([0.3, 0.001]), np.array([0.05, 0.53]), False,
+                       np.full(2, np.nan), 0.01, "", 0.0)  # fmt: skip
+    b = choice.decide(ev, 0.05, 0.01)  # smoothed on its bound, 0.53
+    assert b.smoothed and b.reason.startswith("weak evidence: predicted one-frame RPE at most "
+                                              "0.53 of the raw"), b.reason  # fmt: skip
+    b = choice.decide(ev._replace(ratios=np.array([1.3, 0.7])), 0.05, 0.01)
+    assert not b.smoothed and b.reason.startswith("not enough evidence"), b.reason
+    ev = ev._replace(se=np.array([0.05, 0.1]), ratios=np.array([1.3, 0.95]))
+    assert "not below 0.99" in choice.decide(ev, 0.05, 0.01).reason  # a confident "no gain"
+    Q = curved(np.random.default_rng(5), 300, noise=0.01)
+    said = str(filters.Auto().choose(Q, np.arange(300) * 0.05))
+    assert len(re.findall(r"smoothed, degree \d, bandwidth [0-9.]+ s \(", said)) == 2, said
+    said = str(filters.Auto().choose(Q))
+    assert len(re.findall(r"bandwidth [0-9.]+ samples \(", said)) == 2, said

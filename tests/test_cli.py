@@ -790,3 +790,33 @@ def test_kitti_files_plot_and_tune_by_index(tmp_path, capsys):
     assert main(["tune", str(est), "--truth", str(gt), "-o", str(tmp_path / "t2.json"),
                  "--times", str(times), str(times)]) == 2  # fmt: skip
     assert "--times: 2 times files for 1 files" in capsys.readouterr().err
+
+
+def test_bad_input_is_refused_in_one_line_before_any_work(tmp_path, capsys):
+    """Each bad setting or input of ``dqjax smooth``: exit 2, one line that names the input
+    and the problem, nothing else printed (not the input's format first) and no output."""
+    est, *_ = _files(tmp_path)
+    one = tmp_path / "one.tum"
+    one.write_text("\n".join(est.read_text().splitlines()[:2]) + "\n")  # its header, a pose
+    short = tmp_path / "short.tum"
+    short.write_text("\n".join(est.read_text().splitlines()[:4]) + "\n")
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text('{"format": "dqjax.filter", "version": 2, "class": "Loess"}')
+    out = tmp_path / "out.tum"
+    cases = [
+        (["--params", str(tmp_path / "nope.json")], "nope.json: No such file"),
+        (["--params", str(bad_json)], "bad.json: Loess settings must be"),
+        (["--filter", "loess", "--bandwidth", "-1"], "--bandwidth must be positive"),
+    ]
+    for extra, want in cases:
+        capsys.readouterr()
+        assert main(["smooth", str(est), str(out), *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and want in err and not out.exists(), (extra, err)
+    few = "short.tum: 3 poses; the default filter chooses from at least 7"
+    for path, want in ((one, "one.tum: 1 pose; smoothing needs at least 2"), (short, few)):
+        extra = ["--filter", "loess", "--window", "3"] if path is one else []
+        capsys.readouterr()
+        assert main(["smooth", str(path), str(out), *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and want in err and not out.exists(), err

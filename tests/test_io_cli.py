@@ -52,10 +52,16 @@ def test_cli_demo(capsys, tmp_path, monkeypatch):
     out = capsys.readouterr().out
     assert "default" in out and "pca" in out and "input" in out and "irls" not in out
     assert "wrote dqjax-demo.png" in out and (tmp_path / "dqjax-demo.png").stat().st_size > 1e4
-    assert main(argv + ["--methods", "pca"]) == 0  # never replaces the earlier figure
-    assert "wrote dqjax-demo-1.png" in capsys.readouterr().out
+    assert main(argv + ["--methods", "pca"]) == 0  # one name: the demo's own figure replaced
+    assert "wrote dqjax-demo.png" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dqjax-demo.png"]
     assert main(argv + ["--methods", "nope"]) == 2
     assert "unknown ['nope']" in capsys.readouterr().err
+    (tmp_path / "dqjax-demo.png").write_bytes(b"\x89PNG a user's own figure")  # not the demo's
+    assert main(argv + ["--methods", "pca"]) == 2
+    assert "dqjax-demo.png exists and is not a figure of dqjax demo" in capsys.readouterr().err
+    assert (tmp_path / "dqjax-demo.png").read_bytes() == b"\x89PNG a user's own figure"
+    assert main(argv + ["--methods", "pca", "-o", "mine.png"]) == 0
 
 
 @needs_data

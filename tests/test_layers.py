@@ -124,3 +124,21 @@ def test_no_dispatch_on_filter_classes_outside_the_filters_and_no_context_variab
     assert not found, "\n".join(found)
     # the check itself can fail
     assert _isinstance_on(ast.parse("isinstance(f, (int, filters.Auto))"), classes) == [1]
+
+
+def test_no_module_imports_a_name_from_its_own_package():
+    """A module inside a package imports its siblings (``from . import losses``, ``from
+    .defaults import STEPS``), never a name that the package's ``__init__`` defines, which
+    imports the module in turn (a cycle that depends on import order). ``__main__`` runs
+    the package, which never imports it."""
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        if path.name in ("__init__.py", "__main__.py"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module is None:
+                for a in node.names:
+                    sibling = path.parent / a.name
+                    if not (sibling.with_suffix(".py").is_file() or sibling.is_dir()):
+                        found.append(f"{path.relative_to(ROOT.parent)}:{node.lineno} {a.name}")
+    assert not found, found

@@ -140,6 +140,11 @@ def test_stream_errors():
         Stream(filters.Auto(), lag=2)
     with pytest.raises(ValueError, match=r"q must be \(8,\)"):
         Stream(filters.Loess(9), lag=2).push(Stream(filters.Loess(9), lag=2).init(), 0.0, [1, 0])
+    # epoch seconds in float32: refused with the remedy, the default and a filter alike
+    for s in (Stream(lag=0.2), Stream(filters.Loess(9), lag=2)):
+        with pytest.raises(ValueError, match=r"1\.4e\+09 s is held in float32 to 128 s; push "
+                           "seconds since the start"):  # fmt: skip
+            s.push(s.init(np.float32), 1.4e9, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
 
 
 def test_command_line_equals_the_python_stream(tmp_path):
@@ -290,3 +295,50 @@ def test_the_command_line_says_when_its_buffer_overran(tmp_path, capsys):
     res = capsys.readouterr()
     assert len([s for s in res.out.splitlines() if not s.startswith("#")]) == 40
     assert "pass a higher --rate" in res.err and "poses were released before their lag" in res.err
+
+
+CASES_AT_A_REPEATED_TIME = [
+    (None, 0.2),
+    (None, 3),
+    (filters.Loess(9), 0),
+    (filters.Loess(9), 0.2),
+    (filters.Loess(bandwidth=0.3), 0.0),
+    (filters.Kalman(), 0),
+    (filters.Kalman(rts=True), 3),
+]
+
+
+@pytest.mark.slow
+def test_a_repeated_time_at_the_start_of_a_stream_gives_finite_poses():
+    """A stream whose first samples share one timestamp (a duplicate at the start, or the
+    first three at one time), on a regular clock and a keyframe-like one (steps of 0.1 to
+    2 s), with the default, ``Loess`` (samples and seconds) and ``Kalman``, at lags 0,
+    0.2 s and 3 samples: every pose released, each finite (the one-sided fit at lag 0 saw
+    no positive step, and its kernel's width was a NaN)."""
+    rng = np.random.default_rng(11)
+    Q = curved(rng, 40, noise=0.01).astype(np.float32)
+    clocks = [np.arange(40) * 0.05, np.cumsum(rng.uniform(0.1, 2.0, 40))]
+    for base in clocks:
+        for dup in ([1], [1, 2]):
+            t = np.asarray(base, np.float64)
+            t = t - t[0]
+            for d in dup:
+                t[d] = t[0]
+            t = t.astype(np.float32)
+            for filt, lag in CASES_AT_A_REPEATED_TIME:
+                stream = Stream(filt, lag=lag, rate=30.0)
+                state, seen = stream.init(np.float32), []
+                push = stream.push if filt is None else jax.jit(stream.push)
+                for k in range(40):
+                    state, o = push(state, t[k], Q[k])
+                    seen.append(o)
+                seen.append(stream.flush(state))
+                ready = [np.asarray(o.ready).reshape(-1) for o in seen]
+                idx = np.concatenate(
+                    [np.asarray(o.index).reshape(-1)[r] for o, r in zip(seen, ready, strict=True)]
+                )
+                q = np.concatenate(
+                    [np.asarray(o.q).reshape(-1, 8)[r] for o, r in zip(seen, ready, strict=True)]
+                )
+                assert sorted(idx.tolist()) == list(range(40)), (filt, lag)
+                assert np.all(np.isfinite(q)), (filt, lag, dup)

@@ -558,7 +558,7 @@ def test_the_default_on_the_real_recordings_runs_and_says_what_it_chose(tmp_path
     out = tmp_path / "amcl.tum"
     assert main(["smooth", f"{mcap}:/amcl_pose", str(out)]) == 0, capsys.readouterr().err
     said = capsys.readouterr().out
-    assert said.count("standard error cannot be estimated") == 2, said
+    assert said.count("its standard error unknown") == 2, said
     np.testing.assert_allclose(io.read(out).Q, ros.read_bag(mcap, "/amcl_pose").poses.Q,
                                atol=1e-8)  # fmt: skip
     out = tmp_path / "odom.tum"

@@ -22,7 +22,7 @@ def test_the_sample_is_a_real_estimate_and_its_truth():
     assert 60 < s.estimate.t[-1] - s.estimate.t[0] < 70  # 67 s at 20 Hz
     ie, ig = match(s.estimate.t, s.truth.t)
     assert len(ie) == 1347 and len(np.unique(ig)) == 1347  # every pose has its own truth
-    r = metrics.report(s.estimate.t, s.estimate.Q, s.truth.t, s.truth.Q)
+    r = metrics.report(s.estimate.t, s.estimate.Q, s.truth.t, s.truth.Q, align="se3")
     assert 0.05 < r.ate_t.rmse < 0.5 and 0.002 < r.rpe_t.rmse < 0.05  # metres: a real run
     assert samples.path("mh04", "truth") == s.truth_path
     with pytest.raises(ValueError, match="no sample named 'kitti'"):

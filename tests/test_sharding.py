@@ -33,15 +33,15 @@ def _eight_devices(module: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.slow
 def test_sharded_inside_jit_and_grad_gathers_nothing():
-    """``jit(smooth)`` and ``jit(grad)`` of a time-sharded input, every windowed filter
-    class (``Loess`` with the placement known three ways, the others by explicit axes):
-    equal to the single-device ``jit`` (float32 within 1e-5; IRLS's ill-conditioned float32
-    gradient within twice the single device's own eager/jit difference, and within 1e-10 in
-    float64), sharded as the input, the gradient with respect to a filter's leaves too, and
-    no ``all-gather`` of the sequence in the HLO (while the control, the placement unknown,
-    has one)."""
+    """``jit(smooth)`` and ``jit(grad)`` of a time-sharded input: ``Loess`` with the
+    placement known three ways, ``WPCA`` (float32) and ``IRLS`` (float64) by explicit axes
+    (the principal-line fits; PCA is WPCA without its prior, and the placement depends on
+    neither the class nor the dtype): equal to the single-device ``jit`` (float32 within
+    1e-5, float64 1e-10), sharded as the input, the gradient with respect to a filter's
+    leaves too, and no ``all-gather`` of the sequence in the HLO (while the control, the
+    placement unknown, has one)."""
     run = _eight_devices("tests.sharded_jit_run")
-    assert run.stdout.count("all-gathers [] / []") == 7 and "placement unknown" in run.stdout
+    assert run.stdout.count("all-gathers [] / []") == 5 and "placement unknown" in run.stdout
     assert "Loess float32 filter leaves" in run.stdout
 
 

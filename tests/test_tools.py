@@ -119,3 +119,63 @@ def test_metrics_give_numpy_for_numpy_and_jax_for_jax(dtype):
     np.testing.assert_allclose(np.asarray(jd), dist, atol=tol)
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 8\)"):
         metrics.pose_errors(est[:, :7], ref[:, :7])
+
+
+def test_the_top_view_takes_the_plane_of_the_motion_and_far_coordinates_from_an_origin():
+    """A car in KITTI's camera frame moves in x-z: the top view shows x-z (or the plane
+    asked for); UTM-sized coordinates are drawn from a round origin the label names, so
+    their ticks are short; the data drawn is the poses less that origin."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    n = 60
+    s = np.linspace(0, 1, n)
+    t = np.stack([200 * s, 0.3 * np.sin(9 * s), 150 * s**2], axis=1)  # ground in x-z
+    r = np.tile([1.0, 0, 0, 0], (n, 1))
+    Q = np.asarray(dualquat.from_rt(r, t))
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
+    top = fig.axes[0]
+    assert (top.get_xlabel(), top.get_ylabel()) == ("x [m]", "z [m]")
+    assert top.get_title() == "top view (x-z)"
+    plt.close(fig)
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q}, plane="xy")
+    assert fig.axes[0].get_ylabel() == "y [m]"
+    plt.close(fig)
+    far = t + np.array([465_123.4, 5_432_876.5, 0.0])
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": np.asarray(dualquat.from_rt(r, far))})
+    top = fig.axes[0]
+    assert top.get_xlabel() == "x - 465,000 [m]", top.get_xlabel()
+    x = top.lines[0].get_xdata()
+    np.testing.assert_allclose(x, far[:, 0] - 465_000, atol=1e-6)
+    assert fig.axes[2].get_ylabel() == "y - 5,432,000 [m]", fig.axes[2].get_ylabel()
+    plt.close(fig)
+    with pytest.raises(ValueError, match="plane must be one of"):
+        plot.trajectory(np.arange(n) * 0.1, {"car": Q}, plane="xx")
+
+
+def test_orientation_unwraps_about_the_axis_the_motion_turns_about():
+    """Three full turns about y (a car in KITTI's camera frame) with a small wobble about x:
+    the angle about y unwraps to the turns (1,080 degrees), the others stay within the
+    wobble (roll-pitch-yaw about x-y-z would cross the pitch's limit every quarter turn);
+    about z the panels are roll, pitch and yaw as before."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    n = 600
+    s = np.linspace(0, 1, n)
+    R = Rotation.from_rotvec(np.stack([0.05 * np.sin(40 * s), 6 * np.pi * s, 0 * s], 1))
+    xyzw = R.as_quat()
+    Q = np.asarray(dualquat.from_rt(xyzw[:, [3, 0, 1, 2]], np.zeros((n, 3))))
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
+    about = {a.get_ylabel(): a.lines[0].get_ydata() for a in fig.axes[4:7]}
+    assert set(about) == {"about x [deg]", "about y [deg]", "about z [deg]"}
+    y = about["about y [deg]"]
+    assert abs(abs(y[-1] - y[0]) - 1080) < 1 and np.all(np.abs(np.diff(y)) < 5)
+    for k in ("about x [deg]", "about z [deg]"):
+        assert np.ptp(about[k]) < 10, (k, np.ptp(about[k]))
+    plt.close(fig)
+    R = Rotation.from_rotvec(np.stack([0 * s, 0 * s, 6 * np.pi * s], 1))
+    Q = np.asarray(dualquat.from_rt(R.as_quat()[:, [3, 0, 1, 2]], np.zeros((n, 3))))
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
+    assert [a.get_ylabel() for a in fig.axes[4:7]] == ["roll [deg]", "pitch [deg]", "yaw [deg]"]
+    plt.close(fig)

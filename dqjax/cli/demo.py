@@ -37,9 +37,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     )
     d.add_argument(
         "--plot",
+        "-o",
         metavar="PNG",
-        help="where the figure of one trajectory goes (default dqjax-demo.png, or the next "
-        "free dqjax-demo-N.png; needs matplotlib)",
+        help="where the figure of one trajectory goes (default dqjax-demo.png, or "
+        "dqjax-demo-real.png with --real, each replaced by the next demo, never a file the "
+        "demo did not write; needs matplotlib)",
     )
     d.add_argument("--no-plot", action="store_true", help="no figure")
     d.add_argument(
@@ -93,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--methods: unknown {sorted(wanted - set(METHODS))}; known: {METHODS}")
     if args.plot:
         check_output(args.plot, [], False)
+    elif not args.no_plot:
+        _ours(DEFAULT_REAL if args.real else DEFAULT_PNG)
     if args.real:
         return _real(args, wanted)
     seeds = list(range(args.seed, args.seed + args.trajectories))
@@ -123,18 +127,25 @@ def run(args: argparse.Namespace) -> int:
     print(" include compiling each configuration once)")
     if not args.no_plot:  # trajectory 0: the default and the paper's dual IRLS, if computed
         shown = [k for k in ("default", "dual irls") if k in outs] or list(outs)[:2]
-        _figure(args.plot or _free("dqjax-demo.png"), data, {k: outs[k][0] for k in shown})
+        _figure(args.plot or DEFAULT_PNG, data, {k: outs[k][0] for k in shown})
     return 0
 
 
-def _free(path: str) -> str:
-    """``path``, or the first ``stem-N.ext`` that does not exist (the demo never replaces a
-    file)."""
-    stem, ext = os.path.splitext(path)
-    k = 1
-    while os.path.exists(path):
-        path, k = f"{stem}-{k}{ext}", k + 1
-    return path
+DEFAULT_PNG, DEFAULT_REAL = "dqjax-demo.png", "dqjax-demo-real.png"
+SIGNATURE = "dqjax demo"
+"""The PNG's ``Software`` text: a figure the demo wrote, which the next demo may replace."""
+
+
+def _ours(path: str) -> None:
+    """Refuse, before any work, a default figure name held by a file the demo did not
+    write (its PNG text says :data:`SIGNATURE`)."""
+    if not os.path.exists(path):
+        return
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    if not (head.startswith(b"\x89PNG") and SIGNATURE.encode() in head):
+        raise ValueError(f"{path} exists and is not a figure of dqjax demo: pass --plot PNG "
+                         "(or --no-plot)")  # fmt: skip
 
 
 def _figure(path: str, data: Any, estimates: dict) -> None:
@@ -148,11 +159,12 @@ def _draw(path: str, t: Any, estimates: dict, truth: Any, t_truth: Any, title: s
     from ..tools import plot
 
     try:
-        plot.trajectory(t, estimates, truth=truth, t_truth=t_truth, noisy=noisy, path=path,
-                        title=title)  # fmt: skip
+        fig = plot.trajectory(t, estimates, truth=truth, t_truth=t_truth, noisy=noisy,
+                              title=title)  # fmt: skip
     except ImportError as e:
         print(f"--plot: {e}", file=sys.stderr)
         return
+    fig.savefig(path, dpi=150, bbox_inches="tight", metadata={"Software": SIGNATURE})
     print(f"wrote {path}")
 
 
@@ -198,7 +210,7 @@ def _real(args: argparse.Namespace, wanted: set[str]) -> int:
         outs["default" if filt is None else f"{space} {name}"] = out
     print("(ratios to the input's figures, below 1 is better; times include compiling)")
     if not args.no_plot and outs:
-        path = args.plot or _free("dqjax-demo-real.png")
+        path = args.plot or DEFAULT_REAL
         ie, ig = match(est.t, gt.t)
         T = metrics.alignment(np.asarray(est.Q)[ie], np.asarray(gt.Q)[ig], "se3")
         keys = [k for k in ("default", "dual irls") if k in outs] or list(outs)[:2]

@@ -41,6 +41,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     add_times(q, "each FILE", many=True)
     add_times(q, "GT", "--truth-times")
     q.add_argument(
+        "--plane",
+        choices=["xy", "xz", "yz"],
+        help="the top view's axes (default: the two of the largest extent; KITTI's ground is x-z)",
+    )
+    q.add_argument(
         "--align",
         choices=["se3", "sim3", "origin", "none"],
         default="se3",
@@ -93,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     title = args.title or ", ".join(est)
     fig = plot.trajectory(
         None, est, truth=None if gt is None else gt.Q, t_truth=None if gt is None else gt.t,
-        title=title, time_unit=unit,
+        title=title, time_unit=unit, plane=args.plane,
     )  # fmt: skip
     written = [args.output]
     save_figure(fig, args.output)

@@ -227,11 +227,8 @@ def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, ba
 
 def _check_input(args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any) -> None:
     """What can be checked of the input before any work, each error naming the input."""
-    from ..filters import Auto
-    from ..filters.auto import MIN_POSES
-
     live = args.lag is not None or args.lag_frames is not None
-    need = MIN_POSES if isinstance(filt, Auto) and not live else 2
+    need = 2 if live else filt.min_poses
     if len(f.Q) < need:
         which = "the default filter chooses from" if need > 2 else "smoothing needs"
         raise ValueError(

@@ -164,8 +164,8 @@ def window_for_bandwidth(bw: Any, t: Array | None, n: int, fallback: int) -> int
             right = np.searchsorted(row, row + bw, side="left") - idx - 1
             left = idx - np.searchsorted(row, row - bw, side="right")
             side = max(side, int(right.max()), int(left.max()))
-    side = max(1, side)
-    win = 2 * side + 1
-    if win > n:
-        win = n if n % 2 == 1 else n - 1
-    return max(3, win)
+    # at most n - 1 neighbours each side: a window of up to 2 n - 1 poses, so that a short
+    # sequence's first pose sees every later one within the bandwidth (a window of n poses
+    # centred on it would see only half of them)
+    side = min(max(1, side), max(1, n - 1))
+    return 2 * side + 1

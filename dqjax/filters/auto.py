@@ -164,6 +164,7 @@ class Auto(Filter):
 
     _static = ("halfwidths", "degrees", "gain", "max_lag1")
     _leaves = ()
+    min_poses = MIN_POSES
     _fields = {
         "halfwidths": fields.increasing(fields.number(1, 1e6, open_lo=True), 1, 64),
         "degrees": fields.distinct(fields.choice(0, 1, 2), 1, 3),
@@ -294,7 +295,8 @@ class Auto(Filter):
                 )
                 for k in range(2)
             ]
-            out.append(Choice(self._loess(blocks, Q.dtype), blocks[0], blocks[1], step))
+            out.append(Choice(self._loess(blocks, Q.dtype), blocks[0], blocks[1], step,
+                              tf is not None))  # fmt: skip
         return out
 
     def _loess(self, blocks: list[BlockChoice], dtype: Any) -> Loess:

@@ -127,6 +127,8 @@ class Filter(Record):
     """Base of every filter (see the module doc). Instances are immutable: use
     :meth:`replace` for a changed copy."""
 
+    # the fewest poses the filter smooths (the default chooses from at least a few)
+    min_poses: ClassVar[int] = 2
     # XLA options for the programs that dqjax compiles for this filter
     # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
     compiler_options: ClassVar[tuple[tuple[str, str | bool], ...]] = ()

@@ -14,7 +14,12 @@ from .loess import Loess
 from .risk import Evidence
 from .windowing import Seconds
 
-__all__ = ["BlockChoice", "Choice", "decide"]
+__all__ = ["BlockChoice", "Choice", "decide", "WEAK"]
+
+WEAK = 0.25
+"""A standard error of the predicted RPE ratio at least this large is weak evidence: the
+choice's reason says "not enough evidence" where the block is left as it is, and gives the
+bound it smoothed on ("at most ...") where it is smoothed."""
 
 
 class BlockChoice(NamedTuple):
@@ -39,12 +44,14 @@ class BlockChoice(NamedTuple):
 
 class Choice(NamedTuple):
     """The choice for one trajectory: the :class:`Loess` ``filter`` that applies it, the
-    ``rotation`` and ``translation`` :class:`BlockChoice`, and the median time ``step``."""
+    ``rotation`` and ``translation`` :class:`BlockChoice`, the median time ``step`` and
+    whether it had timestamps (``timed``: bandwidths in seconds, else in samples)."""
 
     filter: Loess
     rotation: BlockChoice
     translation: BlockChoice
     step: float
+    timed: bool = True
 
     @property
     def unchanged(self) -> bool:
@@ -59,9 +66,11 @@ class Choice(NamedTuple):
         return self.filter.replace(window=Seconds.reaching(bw, self.step, reach, (4, 20)))
 
     def __str__(self) -> str:
+        per = "s" if self.timed else "samples"
+
         def one(name: str, b: BlockChoice, unit: str, k: float) -> str:
             what = (
-                f"smoothed, degree {b.degree}, bandwidth {b.bandwidth:.3g}"
+                f"smoothed, degree {b.degree}, bandwidth {b.bandwidth:.3g} {per}"
                 if b.smoothed
                 else "left as it is"
             )
@@ -105,16 +114,21 @@ def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None
     if not (np.isfinite(se) and (se > 0 or best >= 1 - gain)):
         # no part of the sequence on its own scores the best (nan), or every part alike (0:
         # degenerate statistics, as of a few uneven updates): no evidence either way
-        return record(False, b, f"predicted one-frame RPE {best:.2f} of the raw at best, "
-                                "but its standard error cannot be estimated")  # fmt: skip
+        return record(False, b, f"not enough evidence: predicted one-frame RPE {best:.2f} of "
+                                "the raw at best, its standard error unknown")  # fmt: skip
     white = ev.white and not np.isnan(ev.level).all()
     i = int(np.nanargmin(ev.level)) if white else _least_biased(ev, b)
     said = f"predicted one-frame RPE {best:.2f} +- {se:.2f} of the raw at best"
     if best + se > 1 - gain:
-        return record(False, b, f"{said}: not below {1 - gain:.2f}")
+        weak = se >= WEAK  # a standard error of that size: the prediction says little
+        return record(False, b, f"not enough evidence: {said}" if weak else
+                      f"{said}: not below {1 - gain:.2f}")  # fmt: skip
     if max_lag1 is not None and not ev.lag1 <= max_lag1:
         return record(False, b, f"{said}, but the noise is correlated from one step to the "
                                 f"next ({ev.lag1:.2f}), as true motion is")  # fmt: skip
+    if se >= WEAK:  # smoothed on its bound, not on a ratio that looks like a promise
+        said = (f"weak evidence: predicted one-frame RPE at most {best + se:.2f} of the raw "
+                f"({best:.2f} +- {se:.2f})")  # fmt: skip
     if white:
         return record(True, i, f"{said}; white noise: the least leave-one-out pose error")
     return record(True, i, said)

@@ -69,6 +69,15 @@ def unit_step(t: Array | None) -> Any:
     return ragged.row_steps(t)
 
 
+def _kernel_unit(t: Array | None, dtype: Any) -> Array:
+    """:func:`unit_step` for a kernel's half-width: where the timestamps have no positive
+    step (every sample so far simultaneous: the start of a stream with a repeated time),
+    one second, since every neighbour is then at the centre's time and any width weighs
+    them alike (the median step's NaN would make every weight NaN)."""
+    u = jnp.asarray(unit_step(t), dtype)
+    return jnp.where(jnp.isfinite(u) & (u > 0), u, jnp.ones((), dtype))
+
+
 def frames(span: float | int, rate: float | None, what: str) -> int:
     """A span in samples: an int as it is, seconds at the sampling ``rate`` (Hz) rounded up
     and one more (an error naming ``what`` without a rate)."""
@@ -172,7 +181,7 @@ class Fixed(Window):
         self.gather(n, None, owner)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        hw = jnp.asarray([s // 2 + 1 for s in self.sizes], dtype) * jnp.asarray(unit_step(t), dtype)
+        hw = jnp.asarray([s // 2 + 1 for s in self.sizes], dtype) * _kernel_unit(t, dtype)
         return hw[0] if len(self.sizes) == 1 and hw.ndim == 1 else hw
 
     def learnable(
@@ -237,7 +246,7 @@ class Soft(Window):
         return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        return jnp.asarray((self.h + 1) * jnp.asarray(unit_step(t), dtype), dtype)
+        return jnp.asarray((self.h + 1) * _kernel_unit(t, dtype), dtype)
 
     def project(self) -> Window:
         return self.replace(h=jnp.clip(self.h, 1, (self.max_window - 1) / 2))
@@ -294,8 +303,8 @@ class Seconds(Window):
         return np.shape(self.bandwidth) == (2,)
 
     def gather(self, n: int, t: Array | None, owner: str) -> int:
-        if self.max_window is not None:
-            return min(self.max_window, _largest_odd(n))
+        if self.max_window is not None:  # up to n - 1 neighbours each side (window_for_bandwidth)
+            return min(self.max_window, 2 * n - 1)
         if not is_concrete(self.bandwidth) or (t is not None and not is_concrete(t)):
             raise ValueError(
                 f"{owner}: inside a trace a bandwidth needs max_window= (the gathered window "

@@ -1,4 +1,4 @@
-"""The default online (``Stream(None, lag=...)``): the choice of :class:`~dqjax.filters.Auto`
+"""The default online (``Stream(lag=...)``): the choice of :class:`~dqjax.filters.Auto`
 for the lag, made on the host as the poses come.
 
 The default chooses as :class:`~dqjax.filters.Auto` does, from the data

@@ -127,6 +127,7 @@ class Stream(Record):
     def push(self, state: State, t: Any, q: Any) -> tuple[State, Out]:
         """Take the pose ``q`` ``(8,)`` at time ``t`` (seconds, after the last); returns the
         new state and the poses released (:class:`Out`)."""
+        _check_clock(t, _dtype(state), "Stream.push")
         if self.filt is None:
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
         if is_concrete(state.Q):  # outside a trace: one compiled program, not op by op
@@ -179,6 +180,7 @@ class Stream(Record):
         one flat axis. A windowed filter at a lag in samples fits them all in one call of
         the window engine (each window cut at its lag, as it was when its pose was due);
         else the pushes run in a ``lax.scan``."""
+        _check_clock(t, _dtype(state), "Stream.push_many")
         if self.filt is None:
             on = slice(None) if active is None else np.asarray(active, bool)
             return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
@@ -277,6 +279,30 @@ class Stream(Record):
 CLOCK = 16
 """The fewest slots of a stream whose filter carries a state beyond its buffer (``Kalman``):
 the steps whose median is its time unit."""
+
+
+CLOCK_RESOLUTION = 0.01
+"""Seconds: the coarsest spacing of the state's float type at the pushed times that
+:meth:`Stream.push` takes (float32 holds 1.4e9 epoch seconds to 128 s)."""
+
+
+def _dtype(state: Any) -> Any:
+    return np.asarray(state.Q).dtype if is_concrete(state.Q) else state.Q.dtype
+
+
+def _check_clock(t: Any, dtype: Any, func: str) -> None:
+    """Refuse concrete times that the state's float type cannot hold to
+    :data:`CLOCK_RESOLUTION` (epoch seconds in float32), naming the remedy."""
+    if not is_concrete(t) or not jnp.issubdtype(dtype, jnp.floating):
+        return
+    big = float(np.max(np.abs(np.asarray(t, np.float64)), initial=0.0))
+    gap = float(np.spacing(np.asarray(big, dtype)))
+    if gap > CLOCK_RESOLUTION:
+        raise ValueError(
+            f"{func}: a time of {big:.6g} s is held in {np.dtype(dtype).name} to {gap:g} s; "
+            "push seconds since the start (t - t0, computed in float64), or rebase the "
+            "state as the clock grows (online.rebase), or enable float64"
+        )
 
 
 def rebase(state: Any, seconds: float) -> Any:

@@ -52,15 +52,36 @@ def _poses(Q: Any, times: Any, name: str) -> np.ndarray:
     return Q
 
 
-def _rt(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Translations ``(N, 3)`` and unwrapped roll/pitch/yaw ``(N, 3)`` in degrees of poses
-    ``(N, 8)`` checked by :func:`_poses`."""
+def _rt(Q: np.ndarray) -> tuple[np.ndarray, Any]:
+    """Translations ``(N, 3)`` and rotations (scipy's ``Rotation``) of poses ``(N, 8)``
+    checked by :func:`_poses`."""
     r, t = rt_from_dq(Q)
     xyzw = np.concatenate([r[:, 1:], r[:, :1]], axis=1)
     from scipy.spatial.transform import Rotation  # here: importing dqjax.plot stays light
 
-    rpy = Rotation.from_quat(xyzw).as_euler("xyz")  # extrinsic x-y-z: roll, pitch, yaw
-    return t, np.degrees(np.unwrap(rpy, axis=0))
+    return t, Rotation.from_quat(xyzw)
+
+
+def _turning_axis(rotations: Sequence[Any]) -> int:
+    """The world axis about which the series turn most (summed over their steps): the axis
+    that is not the middle of the Euler angles, whose range is half a turn. A vehicle turns
+    about the vertical, z in most frames but y in KITTI's camera frame, where roll-pitch-yaw
+    about x-y-z crosses the pitch's limit at every quarter turn and unwraps into a wander."""
+    turn = np.zeros(3)
+    for R in rotations:
+        if len(R) > 1:
+            turn += np.abs((R[1:] * R[:-1].inv()).as_rotvec()).sum(axis=0)
+    return int(np.argmax(turn)) if turn.any() else 2
+
+
+def _angles(R: Any, about: int) -> np.ndarray:
+    """Unwrapped Euler angles ``(N, 3)`` in degrees about x, y and z (extrinsic), the axis
+    ``about`` taken last (outermost, a full turn), so that its turns unwrap cleanly."""
+    order = [i for i in range(3) if i != about] + [about]
+    a = R.as_euler("".join("xyz"[i] for i in order))
+    out = np.empty_like(a)
+    out[:, order] = a
+    return np.degrees(np.unwrap(out, axis=0))
 
 
 def _origin(times: Sequence[np.ndarray]) -> float:
@@ -69,6 +90,40 @@ def _origin(times: Sequence[np.ndarray]) -> float:
         raise ValueError("dqjax.plot: nothing to draw (every series is empty)")
     t0 = min(float(np.min(t)) for t in times if len(t))
     return t0 if abs(t0) > 1e5 else 0.0
+
+
+PLANES = ("xy", "xz", "yz")
+
+
+def _plane(positions: Sequence[np.ndarray], plane: str | None) -> tuple[int, int]:
+    """The two axes of the top view: ``plane`` where given, else the two of the largest
+    extent over every series (a car's ground plane is x-z in KITTI's camera frame)."""
+    if plane is not None:
+        if plane not in PLANES:
+            raise ValueError(f"dqjax.plot: plane must be one of {', '.join(PLANES)}, got {plane!r}")
+        return "xyz".index(plane[0]), "xyz".index(plane[1])
+    p = np.concatenate(positions)
+    extent = np.ptp(p, axis=0) if len(p) else np.ones(3)
+    a, b = sorted(np.argsort(-extent, kind="stable")[:2])
+    return int(a), int(b)
+
+
+def _offset(positions: Sequence[np.ndarray]) -> np.ndarray:
+    """A round origin ``(3,)`` for coordinates far from 0 against their extent (UTM,
+    georeferenced maps), so that tick labels stay short: on each axis whose values are
+    beyond 1e4 units and 100 times its extent (else 0), rounded down to a power of ten
+    above the largest extent."""
+    p = np.concatenate(positions)
+    if not len(p):
+        return np.zeros(3)
+    lo, ext = np.min(p, axis=0), np.ptp(p, axis=0)
+    far = (np.abs(lo) > 1e4) & (np.abs(lo) > 100 * np.maximum(ext, 1e-9))
+    scale = 10.0 ** np.floor(np.log10(max(float(ext.max()), 1.0)) + 1)  # one for every axis
+    return np.where(far, np.floor(lo / scale) * scale, 0.0)
+
+
+def _axis_label(c: str, unit: str, off: float) -> str:
+    return f"{c} - {off:,.0f} [{unit}]" if off else f"{c} [{unit}]"
 
 
 def _time_label(unit: str, t0: float) -> str:
@@ -94,10 +149,13 @@ def trajectory(
     unit: str = "m",
     time_unit: str = "s",
     title: str | None = None,
+    plane: str | None = None,
     path: str | None = None,
 ) -> Any:
     """A trajectory at a glance (the paper's Fig. 4, in two dimensions): the top view
-    (x-y), x/y/z over time and roll/pitch/yaw over time.
+    (``plane``: ``"xy"``, ``"xz"`` or ``"yz"``; default the two axes of the largest extent),
+    x/y/z over time and roll/pitch/yaw over time. Coordinates far from the origin against
+    their extent (UTM) are drawn from a round origin, which the axis label names.
 
     ``estimates`` maps names to ``(N, 8)`` poses at times ``t`` ``(N,)``, or to ``(t_k,
     Q_k)`` pairs with their own times (``t`` may then be ``None``); ``noisy`` (the input,
@@ -122,24 +180,31 @@ def trajectory(
     drawn = []  # every series checked and converted before a figure is made
     for name, times, Q, style in series:
         drawn.append((name, times, *_rt(_poses(Q, times, repr(name))), style))
+    about = _turning_axis([d[3] for d in drawn])
+    drawn = [(n, ts, p, _angles(R, about), st) for n, ts, p, R, st in drawn]
     t0 = _origin([times for _, times, _, _ in series])
+    i0, i1 = _plane([d[2] for d in drawn], plane)
+    off = _offset([d[2] for d in drawn])
     fig = plt.figure(figsize=(13, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 3, width_ratios=(1.25, 1, 1))
     top = fig.add_subplot(grid[:, 0])
     xyz = [fig.add_subplot(grid[i, 1]) for i in range(3)]
     rpy = [fig.add_subplot(grid[i, 2]) for i in range(3)]
     for name, times, p, a, style in drawn:
-        times = times - t0
-        top.plot(p[:, 0], p[:, 1], label=name, **style)
+        times, p = times - t0, p - off
+        top.plot(p[:, i0], p[:, i1], label=name, **style)
         for i in range(3):
             xyz[i].plot(times, p[:, i], **style)
             rpy[i].plot(times, a[:, i], **style)
-    top.set(xlabel=f"x [{unit}]", ylabel=f"y [{unit}]", title="top view")
+    a, b = "xyz"[i0], "xyz"[i1]
+    top.set(xlabel=_axis_label(a, unit, off[i0]), ylabel=_axis_label(b, unit, off[i1]),
+            title=f"top view ({a}-{b})")  # fmt: skip
     top.set_aspect("equal", adjustable="datalim")
     top.legend(loc="best", fontsize=8)
     for i, c in enumerate("xyz"):
-        xyz[i].set_ylabel(f"{c} [{unit}]")
-    for i, c in enumerate(("roll", "pitch", "yaw")):
+        xyz[i].set_ylabel(_axis_label(c, unit, off[i]))
+    names = ("roll", "pitch", "yaw") if about == 2 else ("about x", "about y", "about z")
+    for i, c in enumerate(names):
         rpy[i].set_ylabel(f"{c} [deg]")
     for a in (xyz[-1], rpy[-1]):
         a.set_xlabel(_time_label(time_unit, t0))

@@ -8,11 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .._lazy import attach
-
-STEPS = 100
-"""The optimisation steps of :func:`fit` and ``dqjax tune`` by default."""
-LEARNING_RATE = 0.02
-"""The adam learning rate of :func:`fit` and ``dqjax tune`` by default."""
+from .defaults import LEARNING_RATE, STEPS
 
 _NAMES = {
     "losses": ".losses",

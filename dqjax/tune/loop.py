@@ -41,7 +41,8 @@ from ..engine.data import prepare
 from ..filters import Filter
 from ..filters.base import check_filter
 from ..smoothing import smooth
-from . import LEARNING_RATE, STEPS, losses
+from . import losses
+from .defaults import LEARNING_RATE, STEPS
 from .masks import held
 from .runs import MATCH_TOL, Pack, Run, packs, pairs, runs_from
 

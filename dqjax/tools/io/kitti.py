@@ -34,6 +34,7 @@ def times_path(path: str | os.PathLike) -> str:
     which every command writes and finds it."""
     return os.path.splitext(os.fspath(path))[0] + ".times.txt"
 
+
 #: A rotation matrix farther than this from orthonormal (max |R R^T - I|), or with a
 #: negative determinant, is an error; nearer ones are projected onto the rotations.
 ORTHO_TOL = 1e-3
