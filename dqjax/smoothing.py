@@ -46,7 +46,9 @@ def smooth(
         chosen from the data, a block left as it is without evidence of noise (concrete
         data only: inside ``jit``/``grad`` pass a filter).
       timestamps: ``(..., N)`` seconds, non-decreasing (equal ones are simultaneous
-        samples). The kernel is then over time:
+        samples); concrete ones are taken in float64 (epoch seconds keep their digits),
+        traced ones arrive in their own dtype, so under ``jit`` pass seconds since the start
+        (float32 holds 1.4e9 to 128 s, before dqjax can see it). The kernel is then over time:
         neighbours farther than the kernel half-width (across a gap) get no weight; the
         Kalman filter steps by the time differences.
       at: query times ``(M,)`` or ``(..., M)`` seconds, on the timestamps' clock: the

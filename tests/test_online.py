@@ -342,3 +342,26 @@ def test_a_repeated_time_at_the_start_of_a_stream_gives_finite_poses():
                 )
                 assert sorted(idx.tolist()) == list(range(40)), (filt, lag)
                 assert np.all(np.isfinite(q)), (filt, lag, dup)
+
+
+def test_the_first_poses_of_a_stream_in_seconds_are_smooth_of_what_was_known():
+    """``Loess(bandwidth=0.3)`` at a lag of 0.25 s on a 20 Hz clock: each of the first
+    poses, released when the pose a lag later arrives, equals ``smooth`` of the poses known
+    then, to rounding (float64). The batch's window on such a short sequence was cut to its
+    length, so its first pose saw half of the later poses within the bandwidth (the
+    stream's differed from it by up to 5e-4 on the shared MH_04 run)."""
+    Q = curved(np.random.default_rng(4), 40, noise=0.01).astype(np.float64)
+    t = np.arange(40) * 0.05
+    filt = filters.Loess(bandwidth=0.3)
+    s = Stream(filt, lag=0.25, rate=30.0)
+    state, released = s.init(np.float64), {}
+    for k in range(12):
+        state, o = s.push(state, t[k], Q[k])
+        for i, q in zip(np.asarray(o.index)[np.asarray(o.ready)],
+                        np.asarray(o.q)[np.asarray(o.ready)], strict=True):  # fmt: skip
+            released[int(i)] = (k, q)
+    assert sorted(released)[:6] == list(range(6))
+    for i in range(6):
+        k, q = released[i]
+        want = np.asarray(dqjax.smooth(Q[: k + 1], filt, timestamps=t[: k + 1]))[i]
+        np.testing.assert_allclose(q * np.sign(q @ want), want, atol=1e-12)

@@ -56,7 +56,8 @@ def test_each_window_gives_its_gathered_window_weights_and_reach():
     assert float(s.replace(h=np.asarray(40.0)).project().h) == 6.0
     # a half-width in seconds gathers every pose within it (0.25 s at 0.1 s: 2 a side)
     assert Seconds(0.25).gather(30, t, "f") == 5 and Seconds(0.25, 9).gather(30, t, "f") == 9
-    assert Seconds(0.25, 99).gather(30, t, "f") == 29  # longer than the data: all of it
+    # longer than the data: up to N - 1 a side, so the first pose reaches the last
+    assert Seconds(0.25, 99).gather(30, t, "f") == 59 and Seconds(0.25, 9).gather(3, t, "f") == 5
     # the gathered window of a reach: ceil(reach * widest / step + margin) a side, bounded
     assert Seconds.reaching(0.23, 0.05, 3.0).max_window == 2 * 14 + 1
     assert Seconds.reaching((0.1, 0.23), 0.05, 3.0, (4, 10)).max_window == 21
