@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         if to_bag:  # each new message when its pose was out
             recorded = io.read_bag(path, topic).recorded[released]
     else:
-        out, t_out, what, unchanged = _smoothed(args, f, t, filt, what, bar)
+        out, t_out, what, unchanged = _smoothed(args, f, t, t_at, filt, what, bar)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
                            out_topic=args.out_topic, overwrite=args.force,
@@ -208,14 +208,17 @@ def make_filter(args: argparse.Namespace) -> tuple[Any, str]:
     return filt, f"{method}, " + ", ".join(words)
 
 
-def _smoothed(args: argparse.Namespace, f: Any, t: Any, filt: Any, what: str, bar: str | None):
+def _smoothed(
+    args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any, what: str, bar: str | None
+):
     """The smoothed poses, their times, the words for the summary line, and whether the
-    filter left every pose as it is (the default, where it smooths neither block); ``bar``:
-    the progress bar's description (``None``: none)."""
+    filter left every pose as it is (the default, where it smooths neither block); ``t_at``:
+    the times of ``--at`` (read before the work) or ``None``; ``bar``: the progress bar's
+    description (``None``: none)."""
     from .. import smooth
 
-    if args.at:
-        t_out = _query_times(args.at)
+    if t_at is not None:
+        t_out = t_at
         out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate,
                      progress=bar)  # fmt: skip
         return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False

@@ -95,8 +95,7 @@ def _batches(
         rest = lines.pop() if data else b""
         texts = [_text(x, name, no + k) for k, x in enumerate(lines)]
         try:
-            stamps, t, Q = parse_lines(texts, no, name)
-            nos = _data_lines(texts, no)
+            stamps, t, Q, nos = parse_lines(texts, no, name)
         except ValueError:
             if skip is None:
                 raise
@@ -115,11 +114,6 @@ def _text(line: bytes, name: str, no: int) -> str:
         raise ValueError(f"{name}:{no}: not text (UTF-8): is it a binary file?") from None
 
 
-def _data_lines(texts: list[str], first: int) -> list[int]:
-    """The line numbers of the data lines (neither blank nor ``#``)."""
-    return [first + k for k, x in enumerate(texts) if x.strip() and not x.strip().startswith("#")]
-
-
 def _one_by_one(texts: list[str], first: int, name: str, skip: Callable[[str], None]) -> tuple:
     """The lines parsed one at a time, each bad one reported to ``skip`` and left out."""
     from ..tools.io.tum import parse_lines
@@ -127,15 +121,14 @@ def _one_by_one(texts: list[str], first: int, name: str, skip: Callable[[str], N
     stamps, ts, Qs, nos = [], [], [], []
     for k, text in enumerate(texts):
         try:
-            s1, t1, Q1 = parse_lines([text], first + k, name)
+            s1, t1, Q1, n1 = parse_lines([text], first + k, name)
         except ValueError as e:
             skip(str(e))
             continue
-        if s1:
-            stamps += s1
-            ts.append(t1)
-            Qs.append(Q1)
-            nos.append(first + k)
+        stamps += s1
+        ts.append(t1)
+        Qs.append(Q1)
+        nos += n1
     if not stamps:
         return [], np.zeros(0), np.zeros((0, 8)), []
     return stamps, np.concatenate(ts), np.concatenate(Qs), nos

@@ -91,10 +91,6 @@ def frames(span: float | int, rate: float | None, what: str) -> int:
     return math.ceil(float(span) * rate - 1e-9) + 1
 
 
-def _largest_odd(n: int) -> int:
-    return n if n % 2 == 1 else n - 1
-
-
 class Window(Record):
     """Base of the windows (module doc)."""
 

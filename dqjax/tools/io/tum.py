@@ -30,11 +30,12 @@ _T, _XYZ, _WXYZ = 0, [1, 2, 3], [7, 4, 5, 6]  # the columns of a line
 
 def parse_lines(
     texts: list[str], first: int = 1, source: str = "<stdin>", normalize_tol: float = NORMALIZE_TOL
-) -> tuple[list[str], np.ndarray, np.ndarray]:
+) -> tuple[list[str], np.ndarray, np.ndarray, list[int]]:
     """Lines of a TUM stream, the first of them line ``first``: the stamps as written, the
     times ``(K,)`` and poses ``(K, 8)`` float64 of the data lines (blank and ``#`` lines
-    skipped); errors name ``source`` and the line as :func:`read_tum`'s do (the order of
-    timestamps is the caller's to check, across lines read apart)."""
+    skipped) and their line numbers; errors name ``source`` and the line as
+    :func:`read_tum`'s do (the order of timestamps is the caller's to check, across lines
+    read apart)."""
     fields, lines = [], []
     for no, text in enumerate(texts, start=first):
         s = text.strip()
@@ -48,7 +49,7 @@ def parse_lines(
         fields.append(parts)
         lines.append(no)
     if not fields:
-        return [], np.zeros(0), np.zeros((0, 8))
+        return [], np.zeros(0), np.zeros((0, 8)), []
     try:
         a = np.asarray(fields, np.float64)
     except ValueError:  # the line and column named
@@ -57,7 +58,7 @@ def parse_lines(
     bad = ~np.isfinite(a[:, _T])
     if bad.any():
         raise FormatError(f"{source}:{lines[int(np.argmax(bad))]}: NaN or Inf")
-    return [p[_T] for p in fields], a[:, _T], Q
+    return [p[_T] for p in fields], a[:, _T], Q, lines
 
 
 def format_line(
