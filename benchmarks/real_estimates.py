@@ -20,8 +20,15 @@ translation and rotation (RMSE), and the median and the mean of the one-frame RP
   median steps, degree 1 or 2, split space, or the block left alone when nothing helps.
 
 ``captured`` is ``(1 - default) / (1 - best)`` of the one-frame RPE of each block. At the
-end, the floors of issue 27, each with its figure, and the default's time against the time
-of the ``Loess`` it chose.
+end, the floors of issues 27, 34 and 48, each with its figure, and the default's time
+against the time of the ``Loess`` it chose.
+
+**10 Hz rows.** Every run sampled faster than 15 Hz is also taken every ``k``-th pose,
+``k`` its rate over 10 Hz rounded (EuRoC's 20 Hz every second pose, a 30 Hz camera every
+third): the motion is then fast for the sampling, where one bandwidth per trajectory is
+least right. Each such row gives the default's one-frame translation RPE (RMSE, mean and
+median, ratios to the decimated raw estimate's) beside the truth-chosen best's RMSE
+(``--no-decimated`` leaves them out).
 """
 
 from __future__ import annotations
@@ -159,6 +166,7 @@ def main() -> int:
     ap.add_argument("--data", default=default_data)
     ap.add_argument("--steps", type=int, default=100, help="dqjax tune's steps")
     ap.add_argument("--runs", nargs="*", help="only runs whose name contains one of these")
+    ap.add_argument("--no-decimated", action="store_true", help="leave out the 10 Hz rows")
     args = ap.parse_args()
     runs = runs_in(args.data)
     if args.runs:
@@ -169,9 +177,7 @@ def main() -> int:
     tuned = tune_groups(runs, args.steps, tempfile.mkdtemp(prefix="dqjax-real-"))
     results = {}
     for r in runs:
-        e, g = io.read_tum(r["est"]), io.read_tum(r["gt"])
-        if "_vio_" in f"_{r['estimator']}_":
-            e = e.select(np.arange(1, len(e.Q)))
+        e, g = _read(r)
         raw = figures(e, g, e.Q)
         t0 = time.perf_counter()
         S, choice = filters.Auto().choose_and_smooth(e.Q, e.t)
@@ -193,8 +199,43 @@ def main() -> int:
                                   times=(t_default, t_chosen), pm=pm)  # fmt: skip
         _print_run(r, e, raw, rows, best, what, choice, (t_first, t_default, t_chosen))
     _predictions(results)
-    _floors(results)
+    tenhz = {} if args.no_decimated else _decimated(runs)
+    _floors(results, tenhz)
     return 0
+
+
+def _read(r: dict):
+    """A run's estimate (a VIO's start-up identity dropped) and its ground truth."""
+    e, g = io.read_tum(r["est"]), io.read_tum(r["gt"])
+    if "_vio_" in f"_{r['estimator']}_":
+        e = e.select(np.arange(1, len(e.Q)))
+    return e, g
+
+
+def _decimated(runs: list[dict]) -> dict[str, dict]:
+    """The 10 Hz rows (module doc): per run faster than 15 Hz, the decimation, the
+    default's one-frame translation ratios (RMSE, mean, median) and the best's RMSE."""
+    print("\nAt 10 Hz (every k-th pose), one-frame translation RPE, ratios to the raw:")
+    print("| run | k | default RMSE | mean | median | best RMSE (truth-chosen) | captured |")
+    print("|---|---|---|---|---|---|---|")
+    out = {}
+    for r in runs:
+        e, g = _read(r)
+        rate = 1.0 / float(np.median(np.diff(np.asarray(e.t, np.float64))))
+        if rate < 15:
+            continue
+        k = int(round(rate / 10))
+        e = e.select(np.arange(0, len(e.Q), k))
+        raw = figures(e, g, e.Q)
+        S = np.asarray(dqjax.smooth(e.Q, timestamps=e.t))
+        d = figures(e, g, S) / raw
+        best = best_of_grid(e, g)[0][1]
+        row = dict(k=k, rmse=float(d[1]), mean=float(d[6]), median=float(d[5]), best=best,
+                   worst=float(np.max(d)))  # fmt: skip
+        out[r["name"]] = row
+        print(f"| {r['name']} | {k} | {row['rmse']:.3f} | {row['mean']:.3f} | "
+              f"{row['median']:.3f} | {best:.3f} | {_captured(row['rmse'], best)} |")  # fmt: skip
+    return out
 
 
 def _predictions(results: dict) -> None:
@@ -227,15 +268,15 @@ def _print_run(r, e, raw, rows, best, what, choice, times) -> None:
     print(f"default chose: {choice}")
 
 
-def _floors(results: dict) -> None:
-    print("\nFloors (issues 27 and 34; every ratio, RMSE, median and mean alike):")
+def _floors(results: dict, tenhz: dict) -> None:
+    print("\nFloors (issues 27, 34 and 48; every ratio, RMSE, median and mean alike):")
     worst = max((float(np.max(v["rows"]["default"])), n) for n, v in results.items())
     print(
         f"- no harm: the default's largest ratio {worst[0]:.3f} ({worst[1]}); floor 1.01: "
         f"{'met' if worst[0] <= 1.01 else 'NOT met'}"
     )
     for label, key, col, floor, b in (
-        ("translation, runs at 10 Hz or faster", lambda g: "keyframes" not in g, 1, 0.75, 1),
+        ("translation, runs at 10 Hz or faster", lambda g: "keyframes" not in g, 1, 0.90, 1),
         ("rotation, real-time runs (not a floor)", lambda g: "realtime" in g, 2, 0.50, 0),
     ):
         fr = []
@@ -246,6 +287,15 @@ def _floors(results: dict) -> None:
             lo = min(fr)
             print(f"- {label}: least captured {100 * lo[0]:.0f} % ({lo[1]}); floor "
                   f"{100 * floor:.0f} %: {'met' if lo[0] >= floor else 'NOT met'}")  # fmt: skip
+    if tenhz:
+        worst = max((max(v["mean"], v["median"], v["worst"]), n) for n, v in tenhz.items())
+        fr = [((1 - v["rmse"]) / (1 - v["best"]), n) for n, v in tenhz.items() if v["best"] < 1]
+        print(f"- 10 Hz: the default's largest ratio (RMSE, median, mean, every figure) "
+              f"{worst[0]:.3f} ({worst[1]}); floor 1.01: {'met' if worst[0] <= 1.01 else 'NOT met'}")  # fmt: skip
+        if fr:
+            lo = min(fr)
+            print(f"- 10 Hz: least of the best's RMSE gain captured {100 * lo[0]:.0f} % ({lo[1]}); "
+                  f"floor 75 %: {'met' if lo[0] >= 0.75 else 'NOT met'}")  # fmt: skip
     left = [(float(v["rows"]["default"][2]), n) for n, v in results.items() if v["best"][0] >= 1.0]
     if left:
         w = max(left)
