@@ -47,6 +47,7 @@ nav:
   - Guide:
       - The user's guide (README): guide.md
       - How the default chooses: default.md
+      - How sure each pose is: covariance.md
       - The command line: cli.md
   - Notebooks:
       - Quickstart: notebooks/01_quickstart.ipynb

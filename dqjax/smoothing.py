@@ -14,6 +14,7 @@ from .engine import compiled, frame, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare
 from .filters import Auto, Filter, make
+from .filters import covariance as covariances
 from .filters.base import check_filter
 
 __all__ = ["smooth", "prepare"]  # prepare: the data checks, from dqjax.engine.data
@@ -34,8 +35,9 @@ def smooth(
     report: bool = False,
     lengths: Int[ArrayLike, "*batch"] | None = None,
     method: str | None = None,
+    covariance: bool | ArrayLike = False,
     **options: Any,
-) -> Float[Array, "*batch N 8"] | tuple[Any, Any]:
+) -> Float[Array, "*batch N 8"] | tuple[Any, ...]:
     """Smooth pose sequences ``Q`` ``(..., N, 8)`` (unit dual quaternions, one trajectory per
     leading index) with the filter ``filt``; returns the smoothed poses, same shape and dtype.
 
@@ -82,6 +84,17 @@ def smooth(
       report: return ``(poses, report)``, the filter's account of what it did (the
         default's :class:`~dqjax.filters.Choice`, one for ``(N, 8)`` and a list for a
         batch; ``None`` for a filter that has nothing to report).
+      covariance: also return how sure each smoothed pose is, ``(poses, cov)`` (with
+        ``report``: ``(poses, report, cov)``), a :class:`dqjax.filters.covariance.Covariance`
+        of float64 NumPy arrays: ``cov.poses`` ``(..., N, 6, 6)``, the covariance of each
+        pose's error in se(3) coordinates (twice :func:`dqjax.dualquat.log`'s vector:
+        rotation in radians, then translation in the poses' unit) as a perturbation on the
+        right (``Q_true = Q_est * exp(e / 2)``, the body frame), and ``cov.increments``
+        ``(..., N - 1, 6, 6)``, the same for each one-frame increment ``conj(S_i) *
+        S_(i+1)``. ``True``: the noise is the default's fitted model of the increments
+        (for an explicit filter, the same model fitted to the data); an array ``(6, 6)`` or
+        ``(..., N, 6, 6)``: the poses' own noise covariance (white). For the default and a
+        split-space ``Loess``, on concrete data (:mod:`dqjax.filters.covariance`).
       method, **options: the string form, instead of ``filt``:
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`); options need ``method=``.
@@ -108,6 +121,10 @@ def smooth(
     """
     bar = (progress, None) if isinstance(progress, str) else progress
     filt = _filter(filt, method, options)
+    if covariance is not False and covariance is not None:
+        return _with_covariance(Q, filt, timestamps, covariance, report, lengths, at,
+                                dict(normalize=normalize, unit_tol=unit_tol, sharding=sharding,
+                                     progress=progress))  # fmt: skip
     if report and at is not None:
         raise ValueError("smooth: report= goes with the poses at the samples, not with at=")
     Q0 = Q
@@ -143,6 +160,25 @@ def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
     if is_concrete(Q):
         frame.check_precision(Q, "smooth")
     return _smooth(Q, *args)
+
+
+def _with_covariance(Q: Any, filt: Filter, timestamps: Any, covariance: Any, report: bool,
+                     lengths: Any, at: Any, kw: dict) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`smooth` with ``covariance=``: the poses, the report where asked for, the
+    covariances (:func:`dqjax.filters.covariance.of`)."""
+    if lengths is not None or at is not None:
+        raise ValueError("smooth: covariance= goes with the poses at the samples of unpadded "
+                         "sequences (not with at= or lengths=)")  # fmt: skip
+    if not (
+        filt.is_concrete() and is_concrete(Q) and (timestamps is None or is_concrete(timestamps))
+    ):
+        raise ValueError("smooth: covariance= needs concrete poses, timestamps and filter "
+                         "(not inside jit/grad/vmap)")  # fmt: skip
+    given = None if covariance is True else covariance
+    poses, rep = smooth(Q, filt, timestamps=timestamps, report=True, **kw)
+    t = None if timestamps is None else np.asarray(timestamps, np.float64)
+    cov = covariances.of(filt, np.asarray(Q), t, rep, given)
+    return (poses, rep, cov) if report else (poses, cov)
 
 
 def _filter(filt: Filter | None, method: str | None, options: dict[str, Any]) -> Filter:

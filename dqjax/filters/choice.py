@@ -29,7 +29,9 @@ class BlockChoice(NamedTuple):
     step), ``reason`` (in words), and the evidence: each candidate's ``degrees``,
     ``bandwidths``, ``scores`` (the predicted one-frame RPE ratio to the raw, over the noise
     models weighted by their Akaike criterion; ``nan`` where the sampling cannot score it)
-    and their standard errors ``se``."""
+    and their standard errors ``se``; ``gamma`` the increments' noise autocovariance at lags
+    ``0 .. 4`` (:class:`~dqjax.filters.risk.Evidence`), the noise behind the covariance of
+    the smoothed poses (:mod:`dqjax.filters.covariance`)."""
 
     smoothed: bool
     degree: int
@@ -40,6 +42,7 @@ class BlockChoice(NamedTuple):
     bandwidths: np.ndarray
     scores: np.ndarray
     se: np.ndarray
+    gamma: np.ndarray | None = None
 
 
 class Choice(NamedTuple):
@@ -105,8 +108,11 @@ def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None
     correlation of the increments' noise at most ``max_lag1`` (``None``: any)."""
     degs = np.asarray([d for d, _ in ev.candidates])
     bws = np.asarray([h * step for _, h in ev.candidates])
-    record = lambda on, i, why: BlockChoice(on, int(degs[i]), float(bws[i]), ev.noise, why, degs,
-                                            bws, ev.ratios, ev.se)  # fmt: skip
+
+    def record(on: bool, i: int, why: str) -> BlockChoice:
+        return BlockChoice(on, int(degs[i]), float(bws[i]), ev.noise, why, degs, bws, ev.ratios,
+                           ev.se, ev.gamma)  # fmt: skip
+
     if ev.reason:
         return record(False, 0, ev.reason)
     b = int(np.nanargmin(ev.ratios))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NOISE_ORDERS", "MOTION_DEGREES", "MODELS", "design", "fit", "weights"]
+__all__ = ["NOISE_ORDERS", "MOTION_DEGREES", "MODELS", "design", "fit", "weights", "mixture"]
 
 NOISE_ORDERS = (1, 2, 3, 4)
 """The moving-average orders of the noise models (lags of correlated noise)."""
@@ -56,3 +56,12 @@ def weights(
     aic = rss + 2 * np.asarray([L + 2 + m // 2 for L, m in models])
     e = np.exp(-0.5 * (aic - aic.min()))
     return e / e.sum(), float(rss.min())
+
+
+def mixture(gams: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
+    """The models' noise autocovariances ``gamma(0 .. L)`` (of different orders ``L``)
+    weighted by ``weights``, at lags ``0 .. max(NOISE_ORDERS)``."""
+    out = np.zeros(max(NOISE_ORDERS) + 1)
+    for w, g in zip(weights, gams, strict=True):
+        out[: len(g)] += w * g
+    return out

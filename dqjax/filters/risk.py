@@ -82,7 +82,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..fits.loess import BISQUARE_C
-from .noise import MODELS, MOTION_DEGREES, NOISE_ORDERS
+from .noise import MODELS, MOTION_DEGREES, NOISE_ORDERS, mixture
 from .noise import fit as fit_noise
 from .noise import weights as model_weights
 
@@ -233,7 +233,10 @@ class Evidence(NamedTuple):
     for white pose noise, ``0`` for noise that neighbouring poses share or a random walk,
     above ``0`` for what moves smoothly from one step to the next, as true motion does;
     ``nan`` where nothing could be scored); ``reason`` where nothing could be scored
-    (else ``""``)."""
+    (else ``""``); ``gamma`` ``(max(NOISE_ORDERS) + 1,)`` the increments' noise
+    autocovariance at lags ``0 ..`` (summed over the three components; the models' mean
+    weighted by their Akaike criterion; squared radians or length units a step; ``nan``
+    where no model was fitted), what :mod:`dqjax.filters.covariance` propagates."""
 
     candidates: list[tuple[int, float]]
     ratios: np.ndarray
@@ -243,6 +246,7 @@ class Evidence(NamedTuple):
     noise: float
     reason: str
     lag1: float = float("nan")
+    gamma: np.ndarray = np.full(max(NOISE_ORDERS) + 1, np.nan)
 
 
 def _local_fit(
@@ -349,7 +353,11 @@ def evidence(
     MU = M[1:] * M[:-1]
     Su, Cu = _acov(U * MU[:, None], MU, max(NOISE_ORDERS) + 1 + _EXTRA, PARTS)
     nan = np.full(len(cands), np.nan)
-    none = lambda noise, why: Evidence(cands, nan, nan, False, nan, noise, why)
+
+    def none(noise: float, why: str, gam: np.ndarray | None = None) -> Evidence:
+        gamma = np.full(max(NOISE_ORDERS) + 1, np.nan) if gam is None else gam
+        return Evidence(cands, nan, nan, False, nan, noise, why, gamma=gamma)
+
     enough = lambda c: c >= max(MIN_PAIRS, 0.1 * g.ok.sum())
     cd, cu = Cd.sum(0), Cu.sum(0)
     few = "too few evenly spaced samples to tell noise from motion"
@@ -366,24 +374,26 @@ def evidence(
     terms = tuple(np.stack(x) for x in zip(*(_terms(k, lags) for k in ks), strict=True))
     ratios, g0 = _ratios(mean(Sd.sum(0), cd), Gu, terms, ok, wts)
     noise = math.sqrt(max(g0, 0.0))
+    gm = [fit_noise(Gu, L, motion=m)[0] for L, m in MODELS]
+    gamma = mixture(gm, wts)
     if not g0 > (1e3 * eps) ** 2 * max(Sd[:, 0].sum() / max(cd[0], 1.0), 0.0):
-        return none(noise, "no noise in the increments")
+        return none(noise, "no noise in the increments", np.zeros_like(gamma))
     if np.isnan(ratios).all():
-        return none(noise, few)
+        return none(noise, few, gamma)
     if misfit > MISFIT[0] and misfit > MISFIT[1] * cu[0]:
         return none(
             noise,
             f"the increments fit no noise beside a smooth motion (misfit "
             f"{misfit:.0f}): motion at the kernels' scale, as a vibration's",
+            gamma,
         )
     jack = np.stack([_ratios(out(Sd, Cd, p), Gu_j[p], terms, ok, wts)[0] for p in range(PARTS)])
     se = np.sqrt(jvar(jack))
     # white pose noise: the increments' noise has the lag-one correlation -1/2 (0 where
     # the poses' noise is shared with neighbours, or a random walk) and no power at
     # frequency zero (all of it for a random walk); nearer the first on both counts
-    gm = [fit_noise(Gu, L, motion=m)[0] for L, m in MODELS]
     lag1 = float(wts @ np.asarray([x[1] / x[0] for x in gm]))
     zero = float(wts @ np.asarray([(x[0] + 2 * x[1:].sum()) / x[0] for x in gm]))
     white = lag1 < -0.25 and zero < 0.5 and lag is None
     level = _level_cv(*_levels(d * rate, g), cands) if white else nan
-    return Evidence(cands, ratios, se, white, level, noise, "", lag1)
+    return Evidence(cands, ratios, se, white, level, noise, "", lag1, gamma)

@@ -1,0 +1,418 @@
+"""How sure each smoothed pose is: the covariance of a local polynomial smoother's output
+(:class:`~dqjax.filters.Loess`, so the default), for every pose and every one-frame increment.
+NumPy, float64.
+
+**Linear in the data.** With its weights fixed, a windowed fit's value at a centre is a
+weighted sum of its neighbours' tangent coordinates: ``x_hat_i = sum_a l_ia x_(i + o_a)``, the
+fit's equivalent kernel ``l`` (:func:`equivalent_kernel`: a weighted least-squares polynomial
+in the neighbours' time offsets, evaluated at the centre's; the tricube weight of the
+kernel half-width, the neighbours outside the sequence given none, the same fallback to a
+lower degree on a degenerate design as the fit). A filter's blend ``b`` mixes it with the
+input, ``b l + (1 - b) delta``. The robust fit's weights are taken as those of the kernel:
+where the robust steps give an outlying neighbour less weight, its true weight is less.
+
+**The noise it propagates.** The default's noise model (:mod:`dqjax.filters.risk`) is of the
+*increments*' noise ``n``: moving averages of order ``L``, autocovariance ``gamma(0 .. L)``.
+The smoothed one-frame increment is a weighted sum of increments (its weights on the poses
+sum to zero; :func:`variances`), so its variance is ``c' Gamma c`` from ``gamma`` directly.
+A pose's error needs the poses' own noise ``e`` (``n_i = e_(i+1) - e_i``): its stationary
+part, whose autocovariance ``c`` satisfies ``gamma(j) = 2 c(j) - c(j - 1) - c(j + 1)`` with
+``gamma``'s power at frequency zero (``q = gamma(0) + 2 sum gamma(j)``, a random walk's: the
+estimator's drift, which no window averages and which has no stationary variance) taken out
+(:func:`pose_noise`). White pose noise of variance ``s^2`` reads ``gamma = (2 s^2, -s^2)``,
+``q = 0`` and ``c = (s^2,)``. A covariance the user gives is taken as white pose noise.
+
+**Frames.** The error is a perturbation on the right, ``Q_true = Q_est exp(e / 2)`` (twice
+:func:`dqjax.dualquat.log`'s vector: rotation in radians, then translation in the poses'
+unit, in the body frame); an increment's error is that of ``conj(S_i) S_(i+1)``. The model's
+noise is isotropic (its variance summed over the three components, a third each), so the
+world frame it is read in and the body frame agree. To first order in the window's motion
+the tangent coordinates of the neighbours are those at the centre (the fit is local).
+
+**The bias.** A kernel that cuts a turn has an error that no noise model holds. Each block's
+local squared bias is read from the data: the fit against one of half its kernel width
+(whose bias is the smaller), the mean square of that difference over the window less the
+noise's share of it (:func:`variances` of the kernels' difference), at least 0, added to
+the poses' and the increments' variances; a kernel already within three steps is not
+compared.
+
+What the covariance leaves out: the drift ``q`` in the poses (it is in the increments), the
+robust steps' weights (an outlying pose that the fit gives no weight passes no noise
+through: where such poses are many, the covariance is too large), and the correlation
+between the rotation and the translation blocks (fitted apart).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "Covariance",
+    "equivalent_kernel",
+    "pose_noise",
+    "variances",
+    "white",
+    "assemble",
+    "kernels",
+    "from_model",
+]
+
+RTOL = 1e-9
+"""The degenerate-design threshold of the fit (:func:`dqjax.fits.loess._wls`'s rule)."""
+
+
+class Covariance(NamedTuple):
+    """The covariance of each smoothed pose's error ``poses`` ``(..., N, 6, 6)`` and of each
+    one-frame increment's ``increments`` ``(..., N - 1, 6, 6)`` (module doc: se(3)
+    coordinates, rotation in radians then translation, a perturbation on the right)."""
+
+    poses: np.ndarray
+    increments: np.ndarray
+
+
+def equivalent_kernel(tau: np.ndarray, valid: np.ndarray, degree: int) -> np.ndarray:
+    """The equivalent kernel ``(n, W)`` of a local polynomial of ``degree`` at each of ``n``
+    centres from its neighbours' time offsets ``tau`` ``(n, W)`` in kernel half-widths
+    (tricube weight ``(1 - |tau|^3)^3`` inside 1) and whether each neighbour exists
+    ``valid`` ``(n, W)``: the weights of the fit's value at ``tau = 0``. A centre whose design
+    is degenerate for the degree takes the next lower degree (the fit's rule)."""
+    w = np.where(valid, np.clip(1 - np.abs(tau) ** 3, 0, None) ** 3, 0.0)
+    powers = [np.ones_like(tau)]
+    for _ in range(2 * degree):
+        powers.append(powers[-1] * tau)
+    S = [np.sum(w * x, -1) for x in powers]  # the moments sum w tau^p, (n,) each
+    out = np.zeros_like(w)
+    todo = S[0] > 0
+    for d in range(degree, -1, -1):
+        A = np.stack([np.stack([S[p + q] for q in range(d + 1)], -1) for p in range(d + 1)], -2)
+        det = np.linalg.det(A)
+        scale = np.prod(np.diagonal(A, axis1=1, axis2=2), -1)
+        ok = todo & ((np.abs(det) > RTOL * np.maximum(scale, 1e-300)) | (d == 0))
+        if ok.any():
+            e0 = np.zeros((int(ok.sum()), d + 1, 1))
+            e0[:, 0] = 1.0
+            a = np.linalg.solve(A[ok], e0)[..., 0]  # (m, d + 1)
+            out[ok] = w[ok] * sum(a[:, p, None] * powers[p][ok] for p in range(d + 1))
+        todo &= ~ok
+    return out
+
+
+def pose_noise(gamma: np.ndarray) -> tuple[np.ndarray, float]:
+    """The stationary part of the poses' noise from the increments' noise autocovariance
+    ``gamma`` ``(L + 1,)`` (module doc): its autocovariance ``c`` ``(L,)`` at lags ``0 ..
+    L - 1`` and the random walk's power ``q`` (the drift's): ``gamma(j) = 2 c(j) - c(j - 1)
+    - c(j + 1) + q [j = 0]``, solved from the top lag down (``q`` at least 0), its
+    correlations shrunk where needed to make it an autocovariance (a spectral density
+    nowhere negative). Where ``c(0)`` is not positive, every increment's noise is read as
+    white pose noise: ``c = (gamma(0) / 2,)``, ``q = 0`` (the larger pose variance of the two
+    readings)."""
+    g = np.asarray(gamma, np.float64)
+    L = len(g) - 1
+    c = np.zeros(L + 2)  # c(L) = c(L + 1) = 0
+    for j in range(L, 0, -1):
+        c[j - 1] = 2 * c[j] - c[j + 1] - g[j]
+    q = g[0] - 2 * c[0] + 2 * c[1]
+    c = c[:L]
+    if not c[0] > 0:
+        return np.asarray([max(g[0], 0.0) / 2]), 0.0
+    w = np.linspace(0, np.pi, 257)
+    off = 2 * np.cos(np.outer(w, np.arange(1, L))) @ c[1:]  # the density less c(0)
+    worst = float(-off.min()) if L > 1 else 0.0
+    if worst > c[0]:
+        c[1:] *= c[0] / worst
+    return c, float(max(q, 0.0))
+
+
+def _lagged(c: np.ndarray, acov: np.ndarray) -> np.ndarray:
+    """``sum_(k, k') c_k c_k' acov(|k - k'|)`` per row of ``c`` ``(n, K)`` (``acov`` zero
+    beyond its length)."""
+    out = acov[0] * np.sum(c * c, -1)
+    for lag in range(1, min(len(acov), c.shape[1])):
+        out += 2 * acov[lag] * np.sum(c[:, lag:] * c[:, :-lag], -1)
+    return out
+
+
+def variances(
+    l: np.ndarray, offs: np.ndarray, blend: float, pose_acov: np.ndarray, drift: float,
+    inc_acov: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The error variances of the smoothed poses ``(n,)`` and one-frame increments
+    ``(n - 1,)`` of a block with equivalent kernel ``l`` ``(n, W)`` over the consecutive
+    offsets ``offs`` ``(W,)`` and ``blend``, under stationary pose noise of autocovariance
+    ``pose_acov`` (lags ``0 ..``, in samples) beside a random walk whose steps have the
+    variance ``drift`` (:func:`pose_noise`; the walk enters the increments only).
+    ``inc_acov``: the increments' noise autocovariance itself, whose quadratic form is the
+    increments' variance where it is the larger (the two readings agree where the pose noise
+    solved from it needed no repair; a fitted autocovariance need not be one, and its form
+    can then fall below what the pose noise gives, even below 0)."""
+    w = _blended(l, offs, blend)
+    g = _step(w)
+    c = -np.cumsum(g, -1)[:, :-1]  # the increment's weights on the increments (sum g = 0)
+    vi = _lagged(g, pose_acov) + drift * np.sum(c * c, -1)
+    if inc_acov is not None:
+        vi = np.maximum(vi, _lagged(c, np.asarray(inc_acov, np.float64)))
+    return _lagged(w, pose_acov), vi
+
+
+def _blended(l: np.ndarray, offs: np.ndarray, blend: float) -> np.ndarray:
+    """The weights ``(n, W)`` of ``blend`` times the fit plus the rest of the input."""
+    w = blend * l
+    w[:, int(np.flatnonzero(offs == 0)[0])] += 1.0 - blend
+    return w
+
+
+def _step(w: np.ndarray) -> np.ndarray:
+    """The one-frame increment ``i`` as weights ``(n - 1, W + 1)`` on the poses ``i + o_0 ..
+    i + 1 + o_(W-1)``: the weights of pose ``i + 1`` shifted, minus those of pose ``i``
+    (they sum to zero)."""
+    g = np.zeros((len(w) - 1, w.shape[1] + 1))
+    g[:, 1:] += w[1:]
+    g[:, :-1] -= w[:-1]
+    return g
+
+
+def white(
+    ls: tuple[np.ndarray, np.ndarray], offs: np.ndarray, blends: tuple[float, float], C: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The covariances ``(n, 6, 6)`` and ``(n - 1, 6, 6)`` under white pose noise of
+    covariance ``C`` ``(n, 6, 6)`` (one per pose) with the blocks' equivalent kernels ``ls``
+    ``(n, W)`` over the offsets ``offs`` and their blends: ``sum_a w_a^(p) w_a^(q) C_(i +
+    o_a)[p, q]``."""
+    n = ls[0].shape[0]
+    blk = np.repeat(np.arange(2), 3)
+    ws = [_blended(l, offs, b) for l, b in zip(ls, blends, strict=True)]
+    idx = np.clip(np.arange(n)[:, None] + offs[None], 0, n - 1)  # a missing one has no weight
+    Wp = np.stack([ws[k] for k in blk], -1)  # (n, W, 6)
+    poses = np.einsum("nwp,nwq,nwpq->npq", Wp, Wp, C[idx])
+    pos = np.concatenate([offs, [offs[-1] + 1]])
+    idx2 = np.clip(np.arange(n - 1)[:, None] + pos[None], 0, n - 1)
+    Gp = np.stack([_step(ws[k]) for k in blk], -1)  # (n - 1, W + 1, 6)
+    return poses, np.einsum("nwp,nwq,nwpq->npq", Gp, Gp, C[idx2])
+
+
+def assemble(var_rot: np.ndarray, var_trans: np.ndarray) -> np.ndarray:
+    """Block-diagonal covariances ``(n, 6, 6)`` from each block's total variance ``(n,)``
+    (isotropic: a third on each axis)."""
+    out = np.zeros(var_rot.shape + (6, 6))
+    for k in range(3):
+        out[..., k, k] = var_rot / 3
+        out[..., 3 + k, 3 + k] = var_trans / 3
+    return out
+
+
+def kernels(
+    t: np.ndarray | None, n: int, offs: np.ndarray, bws: np.ndarray, degrees: tuple[int, int],
+    centre: float = 1.0, blends: tuple[float, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Each block's equivalent kernel ``(n, W)`` over the offsets ``offs`` of a sequence of
+    ``n`` poses at times ``t`` (seconds; samples where ``None``) with kernel half-widths
+    ``bws`` ``(2,)`` in the same unit and ``degrees``; ``centre``: the centre's own weight
+    (0: the leave-one-out fit); ``blends``: a block of blend 0 gets zeros (its fit unused)."""
+    idx = np.arange(n)[:, None] + offs[None]
+    valid = (idx >= 0) & (idx < n)
+    ic = np.clip(idx, 0, n - 1)
+    if t is None:
+        dt = (ic - np.arange(n)[:, None]).astype(np.float64)
+    else:
+        tt = np.asarray(t, np.float64)
+        dt = tt[ic] - tt[:, None]
+    if centre != 1.0:
+        valid = valid & ~((offs == 0)[None] & (centre == 0.0))
+    skip = () if blends is None else tuple(k for k in range(2) if blends[k] == 0)
+    return tuple(
+        np.zeros(valid.shape) if k in skip  # a block left as it is: no fit to weigh
+        else equivalent_kernel(np.where(valid, dt / float(bws[k]), 0.0), valid, int(degrees[k]))
+        for k in range(2)
+    )  # fmt: skip
+
+
+def from_model(
+    ls: tuple[np.ndarray, np.ndarray], offs: np.ndarray, blends: tuple[float, float],
+    gammas: tuple[np.ndarray, np.ndarray],
+) -> Covariance:  # fmt: skip
+    """The covariances of one sequence under the increments' noise models ``gammas`` (per
+    block, :class:`~dqjax.filters.risk.Evidence`'s ``gamma``) with the blocks' equivalent
+    kernels ``ls`` and blends (module doc)."""
+    pv, iv = [], []
+    for l, b, g in zip(ls, blends, gammas, strict=True):
+        p, i = variances(l, offs, float(b), *pose_noise(g), g)
+        pv.append(p)
+        iv.append(i)
+    return Covariance(assemble(*pv), assemble(*iv))
+
+
+def tangents(Q: np.ndarray, offs: np.ndarray, blocks: Any = (0, 1)) -> dict[int, np.ndarray]:
+    """Each centre's neighbours in its tangent coordinates ``(n, W, 3)`` for each of the
+    ``blocks``: the rotation vector of ``r_c^-1 r_j`` (0, radians) and the position ``p_j -
+    p_c`` (1)."""
+    from ..geometry import algebra
+    from ..geometry.components import stack, unstack
+
+    n = len(Q)
+    idx = np.clip(np.arange(n)[:, None] + offs[None], 0, n - 1)
+    c = unstack(Q)
+    out = {}
+    if 0 in blocks:
+        rc = tuple(np.broadcast_to(x[:, None], idx.shape) for x in c[:4])
+        rj = tuple(x[idx] for x in c[:4])
+        out[0] = np.asarray(algebra.rotation_vector(stack(algebra.qmul_c(algebra.qconj_c(rc), rj))))
+    if 1 in blocks:
+        p = stack(algebra.translation_c(c))
+        out[1] = p[idx] - p[:, None]
+    return out
+
+
+def _movavg(x: np.ndarray, half: int) -> np.ndarray:
+    k = np.ones(2 * half + 1)
+    return np.convolve(x, k, "same") / np.convolve(np.ones(len(x)), k, "same")
+
+
+def _bias2(
+    X: np.ndarray, l: np.ndarray, l2: np.ndarray, offs: np.ndarray, blend: float,
+    noise: tuple[np.ndarray, float], half: int,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The local squared bias of a block's poses ``(n,)`` and increments ``(n - 1,)`` (module
+    doc) from its poses' tangent coordinates ``X`` ``(n, W, 3)``: the fit of kernel ``l``
+    against the one of half its width ``l2``, whose bias is the smaller, ``D``; its mean square
+    over ``half`` poses each side beyond what the noise gives it (``noise``: the pose noise's
+    autocovariance and the drift, :func:`pose_noise`) by two of that mean's standard
+    deviations (a chi-square's, of ``3 (2 half + 1)`` terms), else 0."""
+    D = np.einsum("nw,nwc->nc", blend * (l - l2), X)
+    vd, vi = variances(l - l2, offs, blend, *noise)
+    margin = 1 + 2 * math.sqrt(2 / (3 * (2 * half + 1)))
+    bp = np.maximum(_movavg(np.sum(D**2, -1), half) - margin * _movavg(vd, half), 0.0)
+    di = np.sum(np.diff(D, axis=0) ** 2, -1)
+    bi = np.maximum(_movavg(di, half) - margin * _movavg(vi, half), 0.0)
+    return bp, bi
+
+
+def of(
+    filt: Any, Q: np.ndarray, t: np.ndarray | None, choices: Any, given: Any = None
+) -> Covariance:
+    """The covariances of :func:`dqjax.smooth`'s output (``covariance=``): poses ``Q``
+    ``(..., N, 8)`` (concrete), timestamps ``t`` ``(..., N)`` or ``None``, smoothed by
+    ``filt`` (a :class:`~dqjax.filters.Loess`, or the default with its ``choices``: one
+    :class:`~dqjax.filters.Choice` per trajectory); the noise: the default's fitted model,
+    the same model fitted to the increments for an explicit ``Loess``, or ``given``: the
+    poses' own noise covariance ``(6, 6)`` or ``(..., N, 6, 6)`` (white). Each block's local
+    squared bias is added (module doc)."""
+    lead, n = Q.shape[:-2], Q.shape[-2]
+    Qf = np.asarray(Q, np.float64).reshape(-1, n, 8)
+    tf = (
+        None
+        if t is None
+        else np.broadcast_to(np.asarray(t, np.float64), lead + (n,)).reshape(-1, n)
+    )
+    C = None if given is None else _given(given, lead, n)
+    from .auto import Auto
+
+    if not isinstance(filt, Auto):
+        choices = None  # an explicit filter: the noise model fitted to the data
+    cs = [choices] if choices is not None and not isinstance(choices, list) else choices
+    out_p, out_i = [], []
+    for b in range(Qf.shape[0]):
+        tb = None if tf is None else tf[b]
+        f = _checked(filt if cs is None else cs[b].filter)
+        bws = np.broadcast_to(np.asarray(f.kernel_halfwidth(tb, jnp.result_type(float)),
+                                         np.float64), (2,))  # fmt: skip
+        centre = 0.0 if f.leave_out else 1.0
+        blends = tuple(float(x) for x in np.asarray(f.blend, np.float64))
+        offs = _reach(np.asarray(f._gather(n, tb), np.int64), tb, bws, blends)
+        ls = kernels(tb, n, offs, bws, f.degree, centre, blends)
+        if C is not None:
+            p, i = white(ls, offs, blends, C[b])
+            acovs = [_white_acovs(np.trace(C[b][:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
+                                           axis2=2).mean()) for k in range(2)]  # fmt: skip
+        else:
+            gammas = _gammas(cs[b] if cs is not None else None, Qf[b], tb, b)
+            p, i = from_model(ls, offs, blends, gammas)
+            acovs = [pose_noise(g) for g in gammas]
+        unit = 1.0 if tb is None else float(np.median(np.diff(tb)))
+        compared = [k for k in range(2) if blends[k] > 0 and bws[k] / 2 >= 1.5 * unit]
+        if compared:  # a narrower fit to compare with
+            nb = tuple(b if k in compared else 0.0 for k, b in enumerate(blends))
+            narrow = kernels(tb, n, offs, bws / 2, f.degree, centre, nb)
+            X = tangents(Qf[b], offs, compared)
+        for k in compared:
+            bp, bi = _bias2(X[k], ls[k], narrow[k], offs, blends[k], acovs[k], int(offs.max()))
+            for a in range(3 * k, 3 * k + 3):
+                p[:, a, a] += bp / 3
+                i[:, a, a] += bi / 3
+        out_p.append(p)
+        out_i.append(i)
+    return Covariance(np.stack(out_p).reshape(lead + (n, 6, 6)),
+                      np.stack(out_i).reshape(lead + (n - 1, 6, 6)))  # fmt: skip
+
+
+def _reach(offs: np.ndarray, t: np.ndarray | None, bws: np.ndarray, blends: tuple) -> np.ndarray:
+    """The gathered window's offsets ``offs`` cut to those inside a fitted block's kernel
+    half-width of some centre (the others have no weight): the work is then the chosen
+    kernel's, not the widest candidate's window."""
+    on = [float(b) for b, x in zip(bws, blends, strict=True) if x > 0]
+    if not on:
+        return offs[np.abs(offs) <= 1]
+    h = max(on)
+    n = len(t) if t is not None else None
+    if t is None:
+        J = int(np.ceil(h)) - 1
+    else:
+        i = np.arange(n)
+        hi = np.searchsorted(t, t + h, side="left") - 1 - i  # the last neighbour within h
+        lo = i - np.searchsorted(t, t - h, side="right")  # and the first, before
+        J = int(max(hi.max(), lo.max(), 1))
+    return offs[np.abs(offs) <= max(J, 1)]
+
+
+def _given(given: Any, lead: tuple, n: int) -> np.ndarray:
+    """The poses' noise covariance a user gives, checked, ``(B, N, 6, 6)``."""
+    C = np.asarray(given, np.float64)
+    ok = C.shape[-2:] == (6, 6) and C.ndim in (2, len(lead) + 3) and np.isfinite(C).all()
+    if ok and C.ndim > 2:
+        ok = C.shape[:-2] == lead + (n,)
+    if ok:
+        ok = bool(np.all(np.linalg.eigvalsh(0.5 * (C + np.swapaxes(C, -1, -2))) >= 0))
+    if not ok:
+        raise ValueError(
+            "smooth: covariance= must be True or the poses' noise covariance: finite, "
+            f"symmetric positive semi-definite, of shape (6, 6) or {lead + (n, 6, 6)}; got "
+            f"shape {C.shape}"
+        )
+    return np.broadcast_to(C, lead + (n, 6, 6)).reshape(-1, n, 6, 6)
+
+
+def _white_acovs(s2: float) -> tuple[np.ndarray, float]:
+    """White pose noise of variance ``s2`` as :func:`pose_noise` gives it (no drift)."""
+    return np.asarray([s2]), 0.0
+
+
+def _checked(f: Any) -> Any:
+    """The filter, where its covariance is written (a :class:`~dqjax.filters.Loess` without
+    a metric prior or a learnable window), else an error naming it."""
+    from .loess import Loess
+
+    if not isinstance(f, Loess) or f.L is not None or f.window.soft:
+        raise ValueError(
+            "smooth: covariance= is for the default and Loess (no metric prior L=, no "
+            f"learnable soft window) for now, got {type(f).__name__}"
+        )
+    return f
+
+
+def _gammas(choice: Any, Q: np.ndarray, t: np.ndarray | None, b: int) -> tuple[np.ndarray, ...]:
+    """Each block's noise model of the increments: the default's ``choice``, or the same
+    model fitted to ``Q``'s (an explicit filter); an error where none could be fitted."""
+    from .auto import Auto
+
+    ch = choice if choice is not None else Auto().choose(Q, t)
+    for name, blk in (("rotation", ch.rotation), ("translation", ch.translation)):
+        if blk.gamma is None or not np.isfinite(blk.gamma).all():
+            raise ValueError(
+                f"smooth: covariance=True: no noise model of the {name} could be fitted to "
+                f"trajectory {b}'s increments ({blk.reason}); pass the poses' noise covariance "
+                "instead (covariance=<a (6, 6) array>)"
+            )
+    return ch.rotation.gamma, ch.translation.gamma

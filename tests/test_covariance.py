@@ -1,0 +1,224 @@
+"""The covariance of the smoothed poses (``smooth(..., covariance=)``,
+:mod:`dqjax.filters.covariance`) against independent oracles: the weighted least-squares
+weights written plainly, the engine's own linear response by autodiff, Toeplitz covariances
+built entry by entry, and a Monte Carlo of the smoother."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dqjax
+from dqjax import dualquat, filters
+from dqjax.filters import covariance as C
+from dqjax.filters.windowing import Seconds
+
+
+def _trajectory(n: int, seed: int = 0, rate: float = 20.0):
+    """A slow smooth motion (truth) and its timestamps, slightly jittered."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate + rng.uniform(-0.002, 0.002, n)
+    ang = 0.2 * np.sin(0.4 * t)
+    r = np.stack([np.cos(ang / 2), 0 * ang, np.sin(ang / 2) * 0.6, np.sin(ang / 2) * 0.8], -1)
+    p = np.stack([np.sin(0.3 * t), np.cos(0.2 * t), 0.1 * t], -1)
+    return np.asarray(dualquat.from_rt(r, p), np.float64), t
+
+
+def _perturbed(G: np.ndarray, e: np.ndarray) -> np.ndarray:
+    return np.asarray(dualquat.mul(G, dualquat.exp(jnp.asarray(e) / 2)), np.float64)
+
+
+def _errors(S, G):
+    return 2 * np.asarray(dualquat.log(dualquat.mul(dualquat.conj(S), G)), np.float64)
+
+
+@pytest.mark.parametrize("degree", [0, 1, 2])
+def test_equivalent_kernel_is_the_weighted_least_squares_weights(degree):
+    rng = np.random.default_rng(degree)
+    n, W = 6, 9
+    tau = rng.uniform(-1.2, 1.2, (n, W))
+    valid = rng.uniform(size=(n, W)) > 0.2
+    valid[:, W // 2] = True
+    tau[:, W // 2] = 0.0
+    l = C.equivalent_kernel(tau, valid, degree)
+    for i in range(n):
+        w = np.where(valid[i], np.clip(1 - np.abs(tau[i]) ** 3, 0, None) ** 3, 0.0)
+        keep = w > 0
+        d = min(degree, keep.sum() - 1)
+        X = np.stack([tau[i, keep] ** p for p in range(d + 1)], 1)
+        # the fit's value at 0 for data y: e0' (X' W X)^-1 X' W y; its weights, plainly
+        sw = np.sqrt(w[keep])
+        pinv = np.linalg.pinv(X * sw[:, None]) * sw[None, :]
+        want = np.zeros(W)
+        want[keep] = pinv[0]
+        np.testing.assert_allclose(l[i], want, atol=1e-10)
+        assert abs(l[i].sum() - 1) < 1e-10
+
+
+def test_equivalent_kernel_falls_back_on_a_degenerate_design():
+    tau = np.array([[-0.5, 0.0, 0.5, 0.9, 2.0]])
+    valid = np.array([[False, True, True, False, False]])  # two points: a line, not a parabola
+    l = C.equivalent_kernel(tau, valid, 2)
+    np.testing.assert_allclose(l, [[0, 1, 0, 0, 0]], atol=1e-12)  # the line's value at 0
+
+
+def test_kernels_are_the_engines_linear_response():
+    """The translation block of an unrobust split-space Loess is linear in the positions:
+    its Jacobian (autodiff through the engine) is the equivalent kernel."""
+    G, t = _trajectory(40)
+    f = filters.Loess(Seconds((0.3, 0.25), 15), degree=(1, 2), space="split", iters=0)
+    r = G[:, :4]
+    pos = np.asarray(dualquat.translation(G))
+
+    def out(p):
+        S = dqjax.smooth(dualquat.from_rt(jnp.asarray(r), p), f, timestamps=jnp.asarray(t))
+        return dualquat.translation(S)[:, 0]
+
+    J = np.asarray(jax.jacobian(out)(jnp.asarray(pos))[:, :, 0])  # d out_x[i] / d p_x[j]
+    offs = np.asarray(f._gather(40, t))
+    ls = C.kernels(t, 40, offs, np.asarray([0.3, 0.25]), (1, 2))
+    for i in (0, 3, 20, 39):
+        want = np.zeros(40)
+        for a, o in enumerate(offs):
+            if 0 <= i + o < 40:
+                want[i + o] += ls[1][i, a]
+        np.testing.assert_allclose(J[i], want, atol=1e-9)
+
+
+def _toeplitz(acov: np.ndarray, m: int) -> np.ndarray:
+    S = np.zeros((m, m))
+    for a in range(m):
+        for b in range(m):
+            if abs(a - b) < len(acov):
+                S[a, b] = acov[abs(a - b)]
+    return S
+
+
+def test_variances_are_the_quadratic_forms_of_the_noise():
+    rng = np.random.default_rng(3)
+    n, offs = 12, np.arange(-3, 4)
+    l = rng.normal(size=(n, 7))
+    l /= l.sum(1, keepdims=True)  # a fit's weights sum to one
+    c, q = np.array([1.0, 0.5, 0.2]), 0.3  # a stationary pose noise (MA(2)) and a walk
+    vp, vi = C.variances(l, offs, 0.7, c, q)
+    w = 0.7 * l
+    w[:, 3] += 0.3
+    # the poses i - 3 .. i + 4 around pose i, then increment i = pose i + 1 minus pose i;
+    # the walk: every increment's step of variance q, white, on the increments i - 3 .. i + 3
+    S = _toeplitz(c, 8)
+    for i in range(n - 1):
+        np.testing.assert_allclose(vp[i], w[i] @ _toeplitz(c, 7) @ w[i], rtol=1e-12)
+        g = np.zeros(8)
+        g[1:] += w[i + 1]
+        g[:-1] -= w[i]
+        on_steps = np.array([-g[: k + 1].sum() for k in range(7)])
+        np.testing.assert_allclose(vi[i], g @ S @ g + q * on_steps @ on_steps, rtol=1e-12)
+
+
+@pytest.mark.parametrize("c, q", [([1.0], 0.0), ([1.0, 0.5, 0.2], 0.0), ([0.6, -0.2], 0.3)])
+def test_pose_noise_inverts_the_increments_autocovariance(c, q):
+    c = np.asarray(c)
+    L = len(c)
+    ce = np.concatenate([c, [0.0, 0.0]])
+    at = lambda j: ce[abs(j)]
+    gamma = np.asarray(
+        [2 * at(j) - at(j - 1) - at(j + 1) + (q if j == 0 else 0) for j in range(L + 1)]
+    )
+    got, gq = C.pose_noise(np.concatenate([gamma, np.zeros(4 - L)]))
+    np.testing.assert_allclose(got[:L], c, atol=1e-12)
+    np.testing.assert_allclose(got[L:], 0, atol=1e-12)
+    assert abs(gq - q) < 1e-12
+
+
+def test_a_given_covariance_is_the_smoothers_linearisation():
+    """Under white pose noise of a given covariance, the poses' and increments' covariances
+    equal those of the smoother's own linearisation (the Jacobian of its output in the
+    right-perturbation coordinates, by autodiff), to first order in the window's motion."""
+    n = 30
+    G, t = _trajectory(n)
+    f = filters.Loess(Seconds((0.3, 0.25), 13), degree=(2, 1), space="split", iters=0,
+                      blend=(0.8, 1.0))  # fmt: skip
+    sig = np.array([0.01, 0.012, 0.008, 0.02, 0.015, 0.025])
+    Cin = np.diag(sig**2)
+
+    def out(e):
+        S = dqjax.smooth(dualquat.mul(jnp.asarray(G), dualquat.exp(e / 2)), f, timestamps=t)
+        S0 = dqjax.smooth(jnp.asarray(G), f, timestamps=t)
+        inc = lambda X: dualquat.mul(dualquat.conj(X[:-1]), X[1:])
+        return (2 * dualquat.log(dualquat.mul(dualquat.conj(S0), S)),
+                2 * dualquat.log(dualquat.mul(dualquat.conj(inc(S0)), inc(S))))  # fmt: skip
+
+    Jp, Ji = (
+        np.asarray(x).reshape(x.shape[0], 6, n * 6) for x in jax.jacobian(out)(jnp.zeros((n, 6)))
+    )
+    big = np.kron(np.eye(n), Cin)
+    _, cov = dqjax.smooth(G, f, timestamps=t, covariance=Cin)
+    for i in (0, 10, 29):
+        want = Jp[i] @ big @ Jp[i].T
+        np.testing.assert_allclose(np.diag(cov.poses[i]), np.diag(want), rtol=0.03)
+    for i in (0, 14, 28):
+        want = Ji[i] @ big @ Ji[i].T
+        np.testing.assert_allclose(np.diag(cov.increments[i]), np.diag(want), rtol=0.03)
+
+
+def test_the_default_holds_white_noise_errors():
+    """Monte Carlo: the default's covariance (its own noise model and bias term) gives the
+    smoothed poses of a noisy smooth motion a mean NEES near 6; the increments' errs large
+    (a drift read where there is none enters them most), within a factor of 4."""
+    n = 400
+    G, t = _trajectory(n, rate=30.0)
+    sig = np.array([0.004] * 3 + [0.006] * 3)
+    rng = np.random.default_rng(7)
+    nees_p, nees_i = [], []
+    inc = lambda X: np.asarray(dualquat.mul(dualquat.conj(X[:-1]), X[1:]), np.float64)
+    for _ in range(6):
+        Q = _perturbed(G, rng.normal(size=(n, 6)) * sig)
+        S, cov = dqjax.smooth(Q, timestamps=t, covariance=True)
+        S = np.asarray(S, np.float64)
+        e = _errors(S, G)[30:-30]
+        nees_p.append(
+            np.einsum("ni,ni->n", e, np.linalg.solve(cov.poses[30:-30], e[..., None])[..., 0])
+        )
+        ei = _errors(inc(S), inc(G))[30:-30]
+        ci = cov.increments[30:-30]
+        nees_i.append(np.einsum("ni,ni->n", ei, np.linalg.solve(ci, ei[..., None])[..., 0]))
+    assert 4.0 < np.mean(nees_p) < 8.0, np.mean(nees_p)
+    assert 1.5 < np.mean(nees_i) < 8.0, np.mean(nees_i)
+
+
+def test_covariance_shapes_batches_and_report(dtype):
+    G, t = _trajectory(60)
+    rng = np.random.default_rng(1)
+    Q = np.stack([_perturbed(G, rng.normal(size=(60, 6)) * 0.005) for _ in range(2)]).astype(dtype)
+    S, rep, cov = dqjax.smooth(Q, timestamps=np.stack([t, t]), covariance=True, report=True)
+    assert S.shape == (2, 60, 8) and len(rep) == 2
+    assert cov.poses.shape == (2, 60, 6, 6) and cov.increments.shape == (2, 59, 6, 6)
+    assert cov.poses.dtype == np.float64
+    for M in (cov.poses, cov.increments):
+        np.testing.assert_allclose(M, np.swapaxes(M, -1, -2))
+        assert np.all(np.linalg.eigvalsh(M) > 0)
+    one = dqjax.smooth(Q[1], timestamps=t, covariance=True)[1]
+    np.testing.assert_allclose(one.poses, cov.poses[1], rtol=1e-6)
+
+
+def test_covariance_errors_name_the_problem():
+    G, t = _trajectory(60)
+    Q = _perturbed(G, np.random.default_rng(0).normal(size=(60, 6)) * 0.005)
+    with pytest.raises(ValueError, match="covariance= is for the default and Loess"):
+        dqjax.smooth(Q, filters.PCA(9), covariance=True)
+    with pytest.raises(ValueError, match="not with at= or lengths="):
+        dqjax.smooth(Q, timestamps=t, at=t[5:10], covariance=True)
+    with pytest.raises(ValueError, match=r"shape \(6, 6\) or \(60, 6, 6\)"):
+        dqjax.smooth(Q, filters.Loess(), timestamps=t, covariance=np.eye(3))
+    with pytest.raises(ValueError, match="positive semi-definite"):
+        dqjax.smooth(Q, filters.Loess(), timestamps=t, covariance=-np.eye(6))
+    with pytest.raises(ValueError, match="needs concrete"):
+        jax.jit(lambda q: dqjax.smooth(q, filters.Loess(), covariance=True)[0])(Q)
+    # keyframes 0.1-2 s apart: no noise model, the remedy named
+    tk = np.cumsum(np.random.default_rng(2).uniform(0.1, 2.0, 60))
+    with pytest.raises(ValueError, match=r"pass the poses' noise covariance instead"):
+        dqjax.smooth(Q, timestamps=tk, covariance=True)
+    _, cov = dqjax.smooth(Q, timestamps=tk, covariance=np.eye(6) * 1e-4)
+    assert np.all(np.isfinite(cov.poses))
