@@ -13,6 +13,7 @@ import pytest
 import dqjax
 from dqjax import dualquat, filters
 from dqjax.filters import covariance as C
+from dqjax.filters import equivalent as E
 from dqjax.filters.windowing import Seconds
 
 
@@ -42,7 +43,7 @@ def test_equivalent_kernel_is_the_weighted_least_squares_weights(degree):
     valid = rng.uniform(size=(n, W)) > 0.2
     valid[:, W // 2] = True
     tau[:, W // 2] = 0.0
-    l = C.equivalent_kernel(tau, valid, degree)
+    l = E.equivalent_kernel(tau, valid, degree)
     for i in range(n):
         w = np.where(valid[i], np.clip(1 - np.abs(tau[i]) ** 3, 0, None) ** 3, 0.0)
         keep = w > 0
@@ -60,7 +61,7 @@ def test_equivalent_kernel_is_the_weighted_least_squares_weights(degree):
 def test_equivalent_kernel_falls_back_on_a_degenerate_design():
     tau = np.array([[-0.5, 0.0, 0.5, 0.9, 2.0]])
     valid = np.array([[False, True, True, False, False]])  # two points: a line, not a parabola
-    l = C.equivalent_kernel(tau, valid, 2)
+    l = E.equivalent_kernel(tau, valid, 2)
     np.testing.assert_allclose(l, [[0, 1, 0, 0, 0]], atol=1e-12)  # the line's value at 0
 
 
@@ -78,7 +79,7 @@ def test_kernels_are_the_engines_linear_response():
 
     J = np.asarray(jax.jacobian(out)(jnp.asarray(pos))[:, :, 0])  # d out_x[i] / d p_x[j]
     offs = np.asarray(f._gather(40, t))
-    ls = C.kernels(t, 40, offs, np.asarray([0.3, 0.25]), (1, 2))
+    ls = E.kernels(t, 40, offs, np.asarray([0.3, 0.25]), (1, 2))
     for i in (0, 3, 20, 39):
         want = np.zeros(40)
         for a, o in enumerate(offs):
@@ -222,3 +223,47 @@ def test_covariance_errors_name_the_problem():
         dqjax.smooth(Q, timestamps=tk, covariance=True)
     _, cov = dqjax.smooth(Q, timestamps=tk, covariance=np.eye(6) * 1e-4)
     assert np.all(np.isfinite(cov.poses))
+
+
+def test_the_covariance_file_round_trips_and_names_bad_lines(tmp_path):
+    from dqjax import io
+
+    G, t = _trajectory(120)
+    Q = _perturbed(G, np.random.default_rng(4).normal(size=(120, 6)) * 0.005)
+    S, cov = dqjax.smooth(Q, timestamps=t, covariance=True)
+    traj = tmp_path / "out.tum"
+    io.write(traj, t, np.asarray(S, np.float64))
+    io.write_covariance(io.covariance_path(traj), t, cov.poses)
+    assert io.covariance_path(traj) == str(tmp_path / "out.cov.txt")
+    back = io.read(traj)
+    np.testing.assert_allclose(back.cov, cov.poses, rtol=1e-8, atol=1e-20)
+    assert back.select(slice(3, 7)).cov.shape == (4, 6, 6)
+    with pytest.raises(FileExistsError):
+        io.write_covariance(io.covariance_path(traj), t, cov.poses)
+    lines = (tmp_path / "out.cov.txt").read_text().splitlines()
+    f = lines[3].split()
+    cases = (("1.0 2.0", "expected a time and 21"), (" ".join([f[0], "nan"] + f[2:]), "NaN"),
+             (" ".join([f[0], "-1"] + f[2:]), "not a covariance"))  # fmt: skip
+    for bad, why in cases:
+        (tmp_path / "b.tum").write_text((tmp_path / "out.tum").read_text())
+        (tmp_path / "b.cov.txt").write_text("\n".join(lines[:3] + [bad] + lines[4:]) + "\n")
+        with pytest.raises(ValueError, match=rf"b.cov.txt:4: .*{why}"):
+            io.read(tmp_path / "b.tum")
+    (tmp_path / "b.cov.txt").write_text("\n".join(lines[:-1]) + "\n")
+    with pytest.raises(ValueError, match="119 covariances for 120 poses"):
+        io.read(tmp_path / "b.tum")
+
+
+def test_dqjax_smooth_writes_the_covariance_beside_its_output(tmp_path):
+    from dqjax import io
+    from dqjax.cli import main as cli
+
+    G, t = _trajectory(80)
+    Q = _perturbed(G, np.random.default_rng(5).normal(size=(80, 6)) * 0.005)
+    io.write(tmp_path / "in.tum", t, Q)
+    assert cli(["smooth", str(tmp_path / "in.tum"), str(tmp_path / "out.tum"), "--covariance"]) == 0
+    back = io.read(tmp_path / "out.tum")
+    want = dqjax.smooth(io.read(tmp_path / "in.tum").Q, timestamps=back.t, covariance=True)[1]
+    np.testing.assert_allclose(back.cov, want.poses, rtol=1e-6, atol=1e-18)
+    # refused before the work: a recording's output, an existing covariance file
+    assert cli(["smooth", str(tmp_path / "in.tum"), str(tmp_path / "out.tum"), "--covariance"]) == 2

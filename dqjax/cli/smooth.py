@@ -65,6 +65,11 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s.add_argument("--no-timestamps", action="store_true", help="ignore the file's timestamps")
     s.add_argument("--quiet", action="store_true", help="no progress bar (shown on a terminal)")
     s.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    s.add_argument(
+        "--covariance", action="store_true",
+        help="also write each pose's covariance beside OUT (OUT's name, .cov.txt; the default "
+             "and loess)",
+    )  # fmt: skip
     s.set_defaults(run=run)
 
 
@@ -87,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
     if to_bag:
         io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
+    if args.covariance:
+        if to_bag or args.at or args.lag is not None or args.lag_frames is not None:
+            raise ValueError("--covariance is written beside a trajectory file of the poses at "
+                             "their samples (not a recording, --at or a stream's lag)")  # fmt: skip
+        check_output(io.covariance_path(out_path), [args.input], args.force)
     if args.out_format == "kitti" or (args.out_format is None and not to_bag
                                       and _kitti_in(args, path, topic)):  # fmt: skip
         check_output(io.times_path(out_path), [args.input], args.force)  # before the work too
@@ -107,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         if to_bag:  # each new message when its pose was out
             recorded = io.read_bag(path, topic).recorded[released]
     else:
-        out, t_out, what, unchanged = _smoothed(args, f, t, t_at, filt, what, bar)
+        out, t_out, what, unchanged, cov = _smoothed(args, f, t, t_at, filt, what, bar)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
                            out_topic=args.out_topic, overwrite=args.force,
@@ -115,6 +125,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}")
         return 0
     fmt = args.out_format or _format_for(out_path, None if topic is not None else f.format)
+    cov_path = None
+    if args.covariance:
+        cov_path = io.covariance_path(out_path)
+        io.write_covariance(cov_path, f.t if f.t is not None else np.arange(len(f.Q), dtype=float),
+                            cov.poses, overwrite=args.force)  # fmt: skip
     if unchanged and topic is None and fmt in (None, f.format):  # the input, byte for byte
         with open(path, encoding="utf-8", newline="") as fh:
             io.common.atomic_write(out_path, fh.read(), overwrite=args.force)
@@ -124,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
     times = io.times_path(out_path) if kitti and t_out is not None else None
     fmt = io.write(out_path, t_out, np.asarray(out), fmt, like=f, times=times,
                    overwrite=args.force)  # fmt: skip
-    also = f", its times in {times}" if times else ""
+    also = (f", its times in {times}" if times else "") + (f", covariances in {cov_path}"
+                                                           if cov_path else "")  # fmt: skip
     print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt}{also})")
     return 0
 
@@ -211,8 +227,9 @@ def make_filter(args: argparse.Namespace) -> tuple[Any, str]:
 def _smoothed(
     args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any, what: str, bar: str | None
 ):
-    """The smoothed poses, their times, the words for the summary line, and whether the
-    filter left every pose as it is (the default, where it smooths neither block); ``t_at``:
+    """The smoothed poses, their times, the words for the summary line, whether the filter
+    left every pose as it is (the default, where it smooths neither block), and the
+    covariances (``--covariance``, else ``None``); ``t_at``:
     the times of ``--at`` (read before the work) or ``None``; ``bar``: the progress bar's
     description (``None``: none)."""
     from .. import smooth
@@ -221,11 +238,15 @@ def _smoothed(
         t_out = t_at
         out = smooth(f.Q, filt, timestamps=t, at=t_out, extrapolate=args.extrapolate,
                      progress=bar)  # fmt: skip
-        return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False
-    out, report = smooth(f.Q, filt, timestamps=t, progress=bar, report=True)
+        return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False, None
+    if args.covariance:
+        out, report, cov = smooth(f.Q, filt, timestamps=t, progress=bar, report=True,
+                                  covariance=True)  # fmt: skip
+    else:
+        (out, report), cov = smooth(f.Q, filt, timestamps=t, progress=bar, report=True), None
     if report is None:
-        return out, f.t, what, False
-    return out, f.t, f"{what}: {report}", report.unchanged  # what the filter chose
+        return out, f.t, what, False, cov
+    return out, f.t, f"{what}: {report}", report.unchanged, cov  # what the filter chose
 
 
 def _check_input(args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any) -> None:

@@ -8,6 +8,9 @@ that pick the format (given, or guessed from the file and reported in ``PoseFile
 | ``euroc`` | :mod:`.euroc` | ``t_ns, px, py, pz, qw, qx, qy, qz[, ...]`` | integer nanoseconds |
 | ``csv`` | :mod:`.table` | columns named by the header | a ``t``/``time`` column, optional |
 
+Beside any of them, a covariance file (:mod:`.cov`: each pose's 6x6 covariance, 21 entries a
+line) is read into ``PoseFile.cov`` and written by :func:`write_covariance`.
+
 Robot recordings (ROS 1 bags, ROS 2 bags, MCAP files; the ``ros`` extra): :func:`read_bag`
 reads one topic's poses (``format="bag"``, the stamps in integer nanoseconds) with their
 frames and covariance, :func:`write_bag` writes a copy with new poses as a new topic, and
@@ -27,6 +30,7 @@ import os
 import numpy as np
 
 from .common import Digits, FormatError, PoseFile, atomic_write
+from .cov import covariance_path, read_covariance, write_covariance
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, times_path, write_kitti
 from .ros import BagPoses, read_bag, topics, write_bag
@@ -34,6 +38,9 @@ from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
 
 __all__ = [
+    "covariance_path",
+    "read_covariance",
+    "write_covariance",
     "FORMATS",
     "PoseFile",
     "FormatError",
@@ -117,19 +124,30 @@ def read(
     times: str | os.PathLike | None = None,
 ) -> PoseFile:
     """Read a trajectory file in ``format`` (one of :data:`FORMATS`; default: :func:`guess`).
-    ``times``: KITTI's times file."""
+    ``times``: KITTI's times file. A covariance file beside it (:func:`covariance_path`) is
+    read too, into the result's ``cov``: it must hold a covariance for every pose, at the
+    poses' times."""
     fmt = guess(path) if format is None else format
     if fmt not in FORMATS:
         raise ValueError(f"io.read: unknown format {format!r}; known: {', '.join(FORMATS)}")
     if times is not None and fmt != "kitti":
         raise ValueError(f"io.read: a times file is for KITTI poses, not {fmt}")
     if fmt == "tum":
-        return read_tum(path)
-    if fmt == "kitti":
-        return read_kitti(path, times)
-    if fmt == "euroc":
-        return read_euroc(path)
-    return read_csv(path)
+        f = read_tum(path)
+    elif fmt == "kitti":
+        f = read_kitti(path, times)
+    elif fmt == "euroc":
+        f = read_euroc(path)
+    else:
+        f = read_csv(path)
+    beside = covariance_path(path)
+    if os.path.abspath(beside) == os.path.abspath(path) or not os.path.isfile(beside):
+        return f
+    tc, C = read_covariance(beside, len(f.Q))
+    if f.t is not None and not np.allclose(tc, f.t, rtol=0, atol=1e-6):
+        k = int(np.argmax(~np.isclose(tc, f.t, rtol=0, atol=1e-6)))
+        raise FormatError(f"{beside}: covariance {k + 1} is at {tc[k]!r} s, its pose at {f.t[k]!r}")
+    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C)  # (_replace: len is N)
 
 
 def write(

@@ -51,7 +51,9 @@ class PoseFile(NamedTuple):
     times file); ``Q`` ``(N, 8)`` unit dual quaternions (float64), signs made continuous;
     ``format``: the format's name; ``stamps``: the timestamps as written in the file (strings,
     so that nanosecond stamps survive a round trip exactly), or ``None``; ``digits``: the
-    decimal places of the input (:class:`Digits`), which the writers keep.
+    decimal places of the input (:class:`Digits`), which the writers keep; ``cov``: each
+    pose's covariance ``(N, 6, 6)`` where a covariance file is beside it
+    (:mod:`dqjax.tools.io.cov`), else ``None``.
     """
 
     t: np.ndarray | None
@@ -59,6 +61,7 @@ class PoseFile(NamedTuple):
     format: str = "tum"
     stamps: tuple[str, ...] | None = None
     digits: Digits = Digits()
+    cov: np.ndarray | None = None
 
     def __len__(self) -> int:  # type: ignore[override]
         return len(self.Q)
@@ -72,6 +75,7 @@ class PoseFile(NamedTuple):
             self.format,
             None if self.stamps is None else tuple(self.stamps[i] for i in idx),
             self.digits,
+            None if self.cov is None else self.cov[idx],
         )
 
 
