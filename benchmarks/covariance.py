@@ -31,6 +31,9 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.dirname(__file__))
+
+import real_estimates as R  # noqa: E402 (the runs, their reading and the data folder)
 
 import dqjax  # noqa: E402
 from dqjax import dualquat, filters, synthetic  # noqa: E402
@@ -75,9 +78,6 @@ def synthetic_rows(seeds: int) -> list[tuple[str, str, float, float]]:
 
 
 def real_rows(data: str) -> list[tuple[str, float, float, str]]:
-    sys.path.insert(0, os.path.dirname(__file__))
-    import real_estimates as R
-
     rows = []
     for r in R.runs_in(data):
         e, g = R._read(r)
@@ -118,10 +118,8 @@ def cost_rows() -> list[tuple[int, float, float]]:
 
 
 def main() -> int:
-    here = os.path.dirname(os.path.abspath(__file__))
-    default_data = os.environ.get("DQJAX_DATA", os.path.join(here, "..", "..", "shared", "data"))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=default_data)
+    ap.add_argument("--data", default=R.DATA)
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--quick", action="store_true", help="3 seeds, no 100,000-pose timing")
     args = ap.parse_args()

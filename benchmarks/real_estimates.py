@@ -53,6 +53,11 @@ from dqjax.geometry import algebra  # noqa: E402
 from dqjax.geometry.align import MATCH_TOL, match  # noqa: E402
 from dqjax.tune import start  # noqa: E402
 
+#: The data folder: ``$DQJAX_DATA``, else ``../shared/data`` beside the repository.
+DATA = os.environ.get(
+    "DQJAX_DATA",
+    os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data"),
+)
 NAMES = ("ATE", "RPE1 t", "RPE1 rot", "RPE1s t", "RPE1s rot", "t med", "t mean", "rot med",
          "rot mean")  # fmt: skip
 
@@ -160,10 +165,8 @@ def predicted_and_measured(e, g, raw: np.ndarray, choice) -> list[tuple[str, boo
 
 
 def main() -> int:
-    here = os.path.dirname(os.path.abspath(__file__))
-    default_data = os.environ.get("DQJAX_DATA", os.path.join(here, "..", "..", "shared", "data"))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=default_data)
+    ap.add_argument("--data", default=DATA)
     ap.add_argument("--steps", type=int, default=100, help="dqjax tune's steps")
     ap.add_argument("--runs", nargs="*", help="only runs whose name contains one of these")
     ap.add_argument("--no-decimated", action="store_true", help="leave out the 10 Hz rows")

@@ -50,7 +50,9 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from .equivalent import kernels, reach, tangents
+from .auto import Auto
+from .equivalent import kernels, neighbours, reach, tangents
+from .loess import Loess
 
 __all__ = ["Covariance", "pose_noise", "variances", "white", "assemble", "from_model", "of"]
 
@@ -148,11 +150,11 @@ def white(
     n = ls[0].shape[0]
     blk = np.repeat(np.arange(2), 3)
     ws = [_blended(l, offs, b) for l, b in zip(ls, blends, strict=True)]
-    idx = np.clip(np.arange(n)[:, None] + offs[None], 0, n - 1)  # a missing one has no weight
+    idx = neighbours(n, offs)[0]  # a missing one has no weight
     Wp = np.stack([ws[k] for k in blk], -1)  # (n, W, 6)
     poses = np.einsum("nwp,nwq,nwpq->npq", Wp, Wp, C[idx])
     pos = np.concatenate([offs, [offs[-1] + 1]])
-    idx2 = np.clip(np.arange(n - 1)[:, None] + pos[None], 0, n - 1)
+    idx2 = neighbours(n, pos)[0][:-1]
     Gp = np.stack([_step(ws[k]) for k in blk], -1)  # (n - 1, W + 1, 6)
     return poses, np.einsum("nwp,nwq,nwpq->npq", Gp, Gp, C[idx2])
 
@@ -224,8 +226,6 @@ def of(
         else np.broadcast_to(np.asarray(t, np.float64), lead + (n,)).reshape(-1, n)
     )
     C = None if given is None else _given(given, lead, n)
-    from .auto import Auto
-
     if not isinstance(filt, Auto):
         choices = None  # an explicit filter: the noise model fitted to the data
     cs = [choices] if choices is not None and not isinstance(choices, list) else choices
@@ -235,10 +235,9 @@ def of(
         f = _checked(filt if cs is None else cs[b].filter)
         bws = np.broadcast_to(np.asarray(f.kernel_halfwidth(tb, jnp.result_type(float)),
                                          np.float64), (2,))  # fmt: skip
-        centre = 0.0 if f.leave_out else 1.0
         blends = tuple(float(x) for x in np.asarray(f.blend, np.float64))
         offs = reach(np.asarray(f._gather(n, tb), np.int64), tb, bws, blends)
-        ls = kernels(tb, n, offs, bws, f.degree, centre, blends)
+        ls = kernels(tb, n, offs, bws, f.degree, f.leave_out, blends)
         if C is not None:
             p, i = white(ls, offs, blends, C[b])
             acovs = [_white_acovs(np.trace(C[b][:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
@@ -251,7 +250,7 @@ def of(
         compared = [k for k in range(2) if blends[k] > 0 and bws[k] / 2 >= 1.5 * unit]
         if compared:  # a narrower fit to compare with
             nb = tuple(b if k in compared else 0.0 for k, b in enumerate(blends))
-            narrow = kernels(tb, n, offs, bws / 2, f.degree, centre, nb)
+            narrow = kernels(tb, n, offs, bws / 2, f.degree, f.leave_out, nb)
             X = tangents(Qf[b], offs, compared)
         for k in compared:
             bp, bi = _bias2(X[k], ls[k], narrow[k], offs, blends[k], acovs[k], int(offs.max()))
@@ -289,8 +288,6 @@ def _white_acovs(s2: float) -> tuple[np.ndarray, float]:
 def _checked(f: Any) -> Any:
     """The filter, where its covariance is written (a :class:`~dqjax.filters.Loess` without
     a metric prior or a learnable window), else an error naming it."""
-    from .loess import Loess
-
     if not isinstance(f, Loess) or f.L is not None or f.window.soft:
         raise ValueError(
             "smooth: covariance= is for the default and Loess (no metric prior L=, no "
@@ -302,8 +299,6 @@ def _checked(f: Any) -> Any:
 def _gammas(choice: Any, Q: np.ndarray, t: np.ndarray | None, b: int) -> tuple[np.ndarray, ...]:
     """Each block's noise model of the increments: the default's ``choice``, or the same
     model fitted to ``Q``'s (an explicit filter); an error where none could be fitted."""
-    from .auto import Auto
-
     ch = choice if choice is not None else Auto().choose(Q, t)
     for name, blk in (("rotation", ch.rotation), ("translation", ch.translation)):
         if blk.gamma is None or not np.isfinite(blk.gamma).all():

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RTOL", "equivalent_kernel", "kernels", "tangents", "reach"]
+__all__ = ["RTOL", "equivalent_kernel", "neighbours", "kernels", "tangents", "reach"]
 
 RTOL = 1e-9
 """The degenerate-design threshold of the fit (:func:`dqjax.fits.loess._wls`'s rule)."""
@@ -41,24 +41,29 @@ def equivalent_kernel(tau: np.ndarray, valid: np.ndarray, degree: int) -> np.nda
     return out
 
 
+def neighbours(n: int, offs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each of ``n`` centres' neighbours at the offsets ``offs``: their indices ``(n, W)``
+    (clipped into the sequence) and whether each exists."""
+    idx = np.arange(n)[:, None] + offs[None]
+    return np.clip(idx, 0, n - 1), (idx >= 0) & (idx < n)
+
+
 def kernels(
     t: np.ndarray | None, n: int, offs: np.ndarray, bws: np.ndarray, degrees: tuple[int, int],
-    centre: float = 1.0, blends: tuple[float, float] | None = None,
+    leave_out: bool = False, blends: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Each block's equivalent kernel ``(n, W)`` over the offsets ``offs`` of a sequence of
     ``n`` poses at times ``t`` (seconds; samples where ``None``) with kernel half-widths
-    ``bws`` ``(2,)`` in the same unit and ``degrees``; ``centre``: the centre's own weight
-    (0: the leave-one-out fit); ``blends``: a block of blend 0 gets zeros (its fit unused)."""
-    idx = np.arange(n)[:, None] + offs[None]
-    valid = (idx >= 0) & (idx < n)
-    ic = np.clip(idx, 0, n - 1)
+    ``bws`` ``(2,)`` in the same unit and ``degrees``; ``leave_out``: the centre left out of
+    its own fit; ``blends``: a block of blend 0 gets zeros (its fit unused)."""
+    ic, valid = neighbours(n, offs)
     if t is None:
         dt = (ic - np.arange(n)[:, None]).astype(np.float64)
     else:
         tt = np.asarray(t, np.float64)
         dt = tt[ic] - tt[:, None]
-    if centre != 1.0:
-        valid = valid & ~((offs == 0)[None] & (centre == 0.0))
+    if leave_out:
+        valid = valid & (offs != 0)[None]
     skip = () if blends is None else tuple(k for k in range(2) if blends[k] == 0)
     return tuple(
         np.zeros(valid.shape) if k in skip  # a block left as it is: no fit to weigh
@@ -75,7 +80,7 @@ def tangents(Q: np.ndarray, offs: np.ndarray, blocks: Any = (0, 1)) -> dict[int,
     from ..geometry.components import stack, unstack
 
     n = len(Q)
-    idx = np.clip(np.arange(n)[:, None] + offs[None], 0, n - 1)
+    idx = neighbours(n, offs)[0]
     c = unstack(Q)
     out = {}
     if 0 in blocks:
@@ -96,11 +101,10 @@ def reach(offs: np.ndarray, t: np.ndarray | None, bws: np.ndarray, blends: tuple
     if not on:
         return offs[np.abs(offs) <= 1]
     h = max(on)
-    n = len(t) if t is not None else None
     if t is None:
         J = int(np.ceil(h)) - 1
     else:
-        i = np.arange(n)
+        i = np.arange(len(t))
         hi = np.searchsorted(t, t + h, side="left") - 1 - i  # the last neighbour within h
         lo = i - np.searchsorted(t, t - h, side="right")  # and the first, before
         J = int(max(hi.max(), lo.max(), 1))
