@@ -54,6 +54,7 @@ nav:
       - Reproducing the paper: notebooks/02_reproduce_paper.ipynb
       - Learning hyperparameters: notebooks/03_learn_hyperparameters.ipynb
       - Batches and real data: notebooks/04_batch_and_real_data.ipynb
+      - How sure each pose is: notebooks/05_covariance.ipynb
   - API reference:
       - smooth: api/smooth.md
       - online: api/online.md

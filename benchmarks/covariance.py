@@ -7,14 +7,15 @@ the errors: their normalised estimation error squared (NEES) against a truth.
   Hz, noise and 5 % outliers) and a correlated-noise variant (the same trajectories, each
   pose's error a Gaussian perturbation on the right shared by three neighbouring poses: a
   moving average), ``--seeds`` each; the truth is the noise-free trajectory. Per filter (the
-  default and ``Loess()``): the mean NEES of the smoothed poses (6 degrees of freedom: 6 is
+  default, ``Loess()`` and the line fits ``PCA()``, ``WPCA()``, ``IRLS()``, window 19,
+  linearised): the mean NEES of the smoothed poses (6 degrees of freedom: 6 is
   calibrated) and the share of poses inside the 95 % ellipsoid (chi-square, 6 degrees).
 - **Real.** Every estimate with its ground truth in the data folder (as
   ``real_estimates.py``): the one-frame increments of the smoothed estimate against the
   truth's (samples matched within 10 ms), the mean NEES of the increment's rotation and
   translation apart (3 degrees of freedom each).
 - **Cost.** ``smooth`` with and without ``covariance=True`` (the default, second calls), at
-  3,600 and 100,000 poses.
+  3,600 and 100,000 poses; and ``PCA()`` (linearised) at 3,600.
 
 Floors (issue 49): synthetic mean NEES within [5, 7.5] and the ellipsoid holding 92-97 %;
 real increments' NEES within [2, 4.5] on at least 12 of 15 runs and below 10 on every run;
@@ -36,20 +37,11 @@ sys.path.insert(0, os.path.dirname(__file__))
 import real_estimates as R  # noqa: E402 (the runs, their reading and the data folder)
 
 import dqjax  # noqa: E402
-from dqjax import dualquat, filters, synthetic  # noqa: E402
-from dqjax.geometry.align import MATCH_TOL, match  # noqa: E402
+from dqjax import consistency, dualquat, filters, synthetic  # noqa: E402
 
 CHI2_95 = {3: 7.8147, 6: 12.5916}
-
-
-def errors(S: np.ndarray, G: np.ndarray) -> np.ndarray:
-    """The right-perturbation errors ``(N, 6)`` with ``G = S exp(e / 2)``."""
-    return 2 * np.asarray(dualquat.log(dualquat.mul(dualquat.conj(S), G)), np.float64)
-
-
-def nees(e: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """``e' C^-1 e`` per row."""
-    return np.einsum("ni,ni->n", e, np.linalg.solve(C, e[..., None])[..., 0])
+FILTERS = (("default", None), ("Loess()", filters.Loess()), ("PCA()", filters.PCA()),
+           ("WPCA()", filters.WPCA()), ("IRLS()", filters.IRLS()))  # fmt: skip
 
 
 def correlated(truth: np.ndarray, seed: int, sig: tuple[float, float] = (0.01, 0.01)) -> np.ndarray:
@@ -65,13 +57,17 @@ def correlated(truth: np.ndarray, seed: int, sig: tuple[float, float] = (0.01, 0
 def synthetic_rows(seeds: int) -> list[tuple[str, str, float, float]]:
     rows = []
     for variant in ("paper's protocol", "correlated noise"):
-        for name, f in (("default", None), ("Loess()", filters.Loess())):
+        for name, f in FILTERS:
             vals = []
             for s in range(seeds):
                 tr = synthetic.paper_trajectory(s)
                 noisy = tr.noisy if variant == "paper's protocol" else correlated(tr.truth, s)
                 S, cov = dqjax.smooth(noisy, f, timestamps=tr.t, covariance=True)
-                vals.append(nees(errors(np.asarray(S, np.float64), tr.truth), cov.poses))
+                vals.append(
+                    consistency.nees(
+                        consistency.errors(np.asarray(S, np.float64), tr.truth), cov.poses
+                    )
+                )
             v = np.concatenate(vals)
             rows.append((variant, name, float(v.mean()), float(np.mean(v <= CHI2_95[6]))))
     return rows
@@ -86,34 +82,30 @@ def real_rows(data: str) -> list[tuple[str, float, float, str]]:
         except ValueError as err:
             rows.append((r["name"], float("nan"), float("nan"), str(err).split(": ", 2)[-1][:60]))
             continue
-        S = np.asarray(S, np.float64)
-        ie, ir = match(e.t, g.t, MATCH_TOL)
-        k = np.flatnonzero(np.diff(ie) == 1)  # consecutive estimate samples, both matched
-        a, b = ie[k], ie[k] + 1
-        inc = lambda X, i, j: dualquat.mul(dualquat.conj(X[i]), X[j])
-        G = np.asarray(g.Q, np.float64)
-        err = errors(np.asarray(inc(S, a, b)), np.asarray(inc(G, ir[k], ir[k + 1])))
-        C = cov.increments[a]
-        nr = nees(err[:, :3], C[:, :3, :3])
-        nt = nees(err[:, 3:], C[:, 3:, 3:])
-        rows.append((r["name"], float(nr.mean()), float(nt.mean()), ""))
+        c = consistency.consistency(
+            e.t, np.asarray(S, np.float64), cov.poses, g.t, g.Q, increments=cov.increments
+        )  # as dqjax eval --nees
+        nr, nt = c.increments["rotation"], c.increments["translation"]
+        rows.append((r["name"], nr.mean, nt.mean, ""))
     return rows
 
 
-def cost_rows() -> list[tuple[int, float, float]]:
+def cost_rows(quick: bool = False) -> list[tuple[str, int, float, float]]:
     out = []
-    for n in (3600, 100_000):
+    cases = [("default", None, 3600), ("PCA()", filters.PCA(), 3600)]
+    cases += [] if quick else [("default", None, 100_000)]
+    for name, f, n in cases:
         tr = synthetic.paper_trajectory(0, n=n, knots=max(5, n // 100))
         Q, t = tr.noisy, tr.t
         for _ in range(2):  # the second calls
             t0 = time.perf_counter()
-            np.asarray(dqjax.smooth(Q, timestamps=t))
+            np.asarray(dqjax.smooth(Q, f, timestamps=t))
             plain = time.perf_counter() - t0
             t0 = time.perf_counter()
-            S, cov = dqjax.smooth(Q, timestamps=t, covariance=True)
+            S, cov = dqjax.smooth(Q, f, timestamps=t, covariance=True)
             np.asarray(S)
             both = time.perf_counter() - t0
-        out.append((n, plain, both))
+        out.append((name, n, plain, both))
     return out
 
 
@@ -136,12 +128,11 @@ def main() -> int:
         print("| run | rotation | translation | note |\n|---|---|---|---|")
         for n, r, t, why in rows:
             print(f"| {n} | {r:.2f} | {t:.2f} | {why} |")
-    costs = cost_rows()[:1] if args.quick else cost_rows()
-    print("\nCost (the default, second calls):")
-    for n, plain, both in costs:
-        print(
-            f"  {n:,} poses: smooth {plain:.3f} s, with covariance {both:.3f} s ({both / plain:.2f}x)"
-        )
+    costs = cost_rows(args.quick)
+    print("\nCost (second calls):")
+    for name, n, plain, both in costs:
+        print(f"  {name}, {n:,} poses: smooth {plain:.3f} s, with covariance {both:.3f} s "
+              f"({both / plain:.2f}x)")  # fmt: skip
     print("\nFloors (issue 49):")
     ok = all(5 <= m <= 7.5 and 0.92 <= c <= 0.97 for *_, m, c in syn)
     print(f"- synthetic: mean NEES {min(m for *_, m, _ in syn):.2f}-{max(m for *_, m, _ in syn):.2f}"
@@ -153,9 +144,10 @@ def main() -> int:
         below = all(r < 10 and t < 10 for r, t in vals)
         print(f"- real: both blocks within [2, 4.5] on {inside} of {len(vals)} runs (floor 12 of "
               f"15), every run below 10: {below}: {'met' if inside >= 12 and below else 'NOT met'}")  # fmt: skip
-    worst = max(b / p for _, p, b in costs)
-    print(f"- cost: at most {worst:.2f}x the smoothing alone (floor 2x): "
-          f"{'met' if worst <= 2 else 'NOT met'}")  # fmt: skip
+    worst = max(b / p for name, _, p, b in costs if name == "default")
+    lines = max(b / p for name, _, p, b in costs if name != "default")
+    print(f"- cost: the default at most {worst:.2f}x the smoothing alone, the line fits "
+          f"{lines:.0f}x (floor 2x): {'met' if max(worst, lines) <= 2 else 'NOT met'}")  # fmt: skip
     return 0
 
 

@@ -4,8 +4,8 @@ Layers, each importing only the ones before it (``tests/test_layers.py`` keeps i
 
 - ``dqjax.geometry`` (``quat``, ``dualquat``, ``series``, ``manifold``, ``align``): the
   algebra, and matching and aligning two trajectories;
-- ``dqjax.tools`` (``io``, ``metrics``, ``samples``, ``synthetic``, ``plot``): files, errors
-  and figures, in NumPy;
+- ``dqjax.tools`` (``io``, ``metrics``, ``consistency``, ``samples``, ``synthetic``,
+  ``plot``): files, errors, how well a covariance holds, and figures, in NumPy;
 - ``dqjax.engine``: windows, the tangent-space lift, streaming;
 - ``dqjax.fits``: principal lines, loess, the Kalman baseline;
 - ``dqjax.filters`` and :func:`dqjax.smooth`: the filters as objects, and the entry point;
@@ -40,6 +40,7 @@ _NAMES = {
     "tune": ".tune",
     "io": ".tools.io",
     "metrics": ".tools.metrics",
+    "consistency": ".tools.consistency",
     "plot": ".tools.plot",
     "samples": ".tools.samples",
     "synthetic": ".tools.synthetic",
@@ -51,6 +52,7 @@ _NAMES = {
 __getattr__, __dir__ = attach(__name__, _NAMES)
 __all__ = [
     "components",
+    "consistency",
     "dualquat",
     "engine",
     "filters",
@@ -78,5 +80,5 @@ if TYPE_CHECKING:
     from .fleet import smooth_many
     from .geometry import components, dualquat, manifold, quat, series
     from .smoothing import smooth
-    from .tools import io, metrics, plot, samples, synthetic
+    from .tools import consistency, io, metrics, plot, samples, synthetic
     from .tools.compilation import use_cache

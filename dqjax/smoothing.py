@@ -93,8 +93,9 @@ def smooth(
         ``(..., N - 1, 6, 6)``, the same for each one-frame increment ``conj(S_i) *
         S_(i+1)``. ``True``: the noise is the default's fitted model of the increments
         (for an explicit filter, the same model fitted to the data); an array ``(6, 6)`` or
-        ``(..., N, 6, 6)``: the poses' own noise covariance (white). For the default and a
-        split-space ``Loess``, on concrete data (:mod:`dqjax.filters.covariance`).
+        ``(..., N, 6, 6)``: the poses' own noise covariance (white). For the default and
+        the windowed filters, on concrete data (:mod:`dqjax.filters.covariance`); with
+        ``lengths=``, NaN at the padding.
       method, **options: the string form, instead of ``filt``:
         ``smooth(Q, method="irls", window=11)`` is ``smooth(Q, dqjax.filters.IRLS(11))``
         (see :func:`dqjax.filters.make`); options need ``method=``.
@@ -166,18 +167,19 @@ def _with_covariance(Q: Any, filt: Filter, timestamps: Any, covariance: Any, rep
                      lengths: Any, at: Any, kw: dict) -> tuple[Any, ...]:  # fmt: skip
     """:func:`smooth` with ``covariance=``: the poses, the report where asked for, the
     covariances (:func:`dqjax.filters.covariance.of`)."""
-    if lengths is not None or at is not None:
-        raise ValueError("smooth: covariance= goes with the poses at the samples of unpadded "
-                         "sequences (not with at= or lengths=)")  # fmt: skip
+    if at is not None:
+        raise ValueError("smooth: covariance= goes with the poses at the samples (not with "
+                         "at=)")  # fmt: skip
     if not (
         filt.is_concrete() and is_concrete(Q) and (timestamps is None or is_concrete(timestamps))
     ):
         raise ValueError("smooth: covariance= needs concrete poses, timestamps and filter "
                          "(not inside jit/grad/vmap)")  # fmt: skip
     given = None if covariance is True else covariance
-    poses, rep = smooth(Q, filt, timestamps=timestamps, report=True, **kw)
+    poses, rep = smooth(Q, filt, timestamps=timestamps, report=True, lengths=lengths, **kw)
     t = None if timestamps is None else np.asarray(timestamps, np.float64)
-    cov = covariances.of(filt, np.asarray(Q), t, rep, given)
+    cov = covariances.of(filt, np.asarray(Q), t, rep, given,
+                         None if lengths is None else np.asarray(lengths))  # fmt: skip
     return (poses, rep, cov) if report else (poses, cov)
 
 

@@ -207,9 +207,9 @@ def test_covariance_shapes_batches_and_report(dtype):
 def test_covariance_errors_name_the_problem():
     G, t = _trajectory(60)
     Q = _perturbed(G, np.random.default_rng(0).normal(size=(60, 6)) * 0.005)
-    with pytest.raises(ValueError, match="covariance= is for the default and Loess"):
-        dqjax.smooth(Q, filters.PCA(9), covariance=True)
-    with pytest.raises(ValueError, match="not with at= or lengths="):
+    with pytest.raises(ValueError, match="covariance= is for the default and the windowed"):
+        dqjax.smooth(Q, filters.Kalman(), covariance=True)
+    with pytest.raises(ValueError, match=r"\(not with at=\)"):
         dqjax.smooth(Q, timestamps=t, at=t[5:10], covariance=True)
     with pytest.raises(ValueError, match=r"shape \(6, 6\) or \(60, 6, 6\)"):
         dqjax.smooth(Q, filters.Loess(), timestamps=t, covariance=np.eye(3))
@@ -267,3 +267,105 @@ def test_dqjax_smooth_writes_the_covariance_beside_its_output(tmp_path):
     np.testing.assert_allclose(back.cov, want.poses, rtol=1e-6, atol=1e-18)
     # refused before the work: a recording's output, an existing covariance file
     assert cli(["smooth", str(tmp_path / "in.tum"), str(tmp_path / "out.tum"), "--covariance"]) == 2
+
+
+def test_padded_batches_are_each_trajectory_alone():
+    """``lengths=``: each trajectory's covariance is the one of its own poses smoothed
+    alone (whose figures the tests above check), NaN at the padding; a given covariance
+    too."""
+    G, t = _trajectory(90, 8)
+    rng = np.random.default_rng(8)
+    Q = np.stack([_perturbed(G, rng.normal(size=(90, 6)) * 0.005) for _ in range(2)])
+    T = np.stack([t, t])
+    lengths = np.array([90, 61])
+    for given in (True, np.diag([1e-5] * 3 + [1e-4] * 3)):
+        S, cov = dqjax.smooth(Q, timestamps=T, lengths=lengths, covariance=given)
+        for b, m in enumerate(lengths):
+            Sb, cb = dqjax.smooth(Q[b, :m], timestamps=t[:m], covariance=given)
+            np.testing.assert_allclose(np.asarray(S)[b, :m], np.asarray(Sb), atol=1e-12)
+            np.testing.assert_allclose(cov.poses[b, :m], cb.poses, rtol=1e-9, atol=1e-24)
+            np.testing.assert_allclose(cov.increments[b, : m - 1], cb.increments, rtol=1e-9,
+                                       atol=1e-24)  # fmt: skip
+        assert np.isnan(cov.poses[1, 61:]).all() and np.isnan(cov.increments[1, 60:]).all()
+        assert np.isfinite(cov.poses[0]).all()
+
+
+@pytest.mark.parametrize("make", [lambda: filters.PCA(9), lambda: filters.IRLS(7, iters=2),
+                                  lambda: filters.WPCA(Seconds(0.25, 11))])  # fmt: skip
+def test_every_windowed_filter_is_its_dense_linearisation(make):
+    """PCA, WPCA and IRLS (robust steps included): the covariance under a given white
+    noise and under a correlated noise model is the dense Jacobian of the whole smoother
+    (``jax.jacobian``, every input on every output) times the noise covariance of all the
+    poses built entry by entry, before the bias term (a motion without curvature here has
+    none to find: it is checked to stay below a tenth)."""
+    from dqjax.filters import linearised as LIN
+
+    f = make()
+    n = 30
+    rng = np.random.default_rng(11)
+    t = np.arange(n) / 20.0
+    r = np.stack([np.ones(n), 0 * t, 0 * t, 0 * t], -1)
+    G = np.asarray(dualquat.from_rt(r, np.stack([0.3 * t, 0.1 * t, 0 * t], -1)), np.float64)
+    Q = _perturbed(G, rng.normal(size=(n, 6)) * 0.004)
+
+    def out(e):
+        S0 = dqjax.smooth(jnp.asarray(Q), f, timestamps=t)
+        S = dqjax.smooth(dualquat.mul(jnp.asarray(Q), dualquat.exp(e / 2)), f, timestamps=t)
+        inc = lambda X: dualquat.mul(dualquat.conj(X[:-1]), X[1:])
+        return (2 * dualquat.log(dualquat.mul(dualquat.conj(S0), S)),
+                2 * dualquat.log(dualquat.mul(dualquat.conj(inc(S0)), inc(S))))  # fmt: skip
+
+    dense = jax.jacobian(out)(jnp.zeros((n, 6)))
+    Jp, Ji = (np.asarray(x).reshape(x.shape[0], 6, n * 6) for x in dense)
+    h = int(np.max(np.abs(f._gather(n, t))))
+    jp, ji, *_ = LIN.jacobians(f, Q, t, h)
+    for i in (0, 5, 20, 29):
+        for a, o in enumerate(range(-h, h + 1)):
+            if 0 <= i + o < n:
+                np.testing.assert_allclose(jp[i, a], Jp[i][:, 6 * (i + o) : 6 * (i + o) + 6],
+                                           atol=1e-9)  # fmt: skip
+    Cin = np.diag([1e-5, 2e-5, 1.5e-5, 4e-5, 3e-5, 5e-5])
+    big = np.kron(np.eye(n), Cin)
+    p, inc = LIN.propagate_white(jp, ji, np.broadcast_to(Cin, (n, 6, 6)), h)
+    for i in (0, 15, 28):
+        np.testing.assert_allclose(p[i], Jp[i] @ big @ Jp[i].T, rtol=1e-6, atol=1e-14)
+        np.testing.assert_allclose(inc[i], Ji[i] @ big @ Ji[i].T, rtol=1e-6, atol=1e-14)
+    c_r, c_t = np.array([3e-5, 1e-5, -4e-6]), np.array([6e-5, 2e-5])
+    lag = np.abs(np.arange(n)[:, None] - np.arange(n)[None, :])
+    big = np.zeros((6 * n, 6 * n))
+    for k, c in enumerate((c_r, c_t)):
+        T = np.where(lag < len(c), c[np.minimum(lag, len(c) - 1)], 0.0) / 3  # entry by entry
+        for ax in range(3):
+            big[3 * k + ax :: 6, 3 * k + ax :: 6] = T
+    g_r, g_t = (np.array([2 * c[0] - 2 * c[1]] + [2 * c[j] - c[j - 1] - (c[j + 1] if j + 1 < len(c)
+                else 0.0) for j in range(1, len(c))] + [-c[-1]]) for c in (c_r, c_t))  # fmt: skip
+    p, inc = LIN.propagate(jp, ji, (c_r, c_t), (g_r, g_t))
+    for i in (0, 15, 28):
+        np.testing.assert_allclose(p[i], Jp[i] @ big @ Jp[i].T, rtol=1e-6, atol=1e-14)
+        want = Ji[i] @ big @ Ji[i].T  # (the increments' weights sum to zero to first order)
+        np.testing.assert_allclose(inc[i], want, rtol=0, atol=0.03 * np.abs(want).max())
+    _, cov = dqjax.smooth(Q, f, timestamps=t, covariance=Cin)
+    p, _ = LIN.propagate_white(jp, ji, np.broadcast_to(Cin, (n, 6, 6)), h)
+    assert np.all(np.abs(cov.poses - p).max((1, 2)) <= 0.1 * np.abs(p).max((1, 2)))
+
+
+def test_the_linearisation_of_a_loess_is_its_closed_form():
+    """Two ways to one covariance: ``Loess`` by its equivalent kernel (closed form) and by
+    the linearisation of the smoother (:mod:`dqjax.filters.linearised`, as for the line
+    fits), under a given white noise, agree to first order in the window's motion."""
+    from dqjax.filters import covariance as COV
+    from dqjax.filters import linearised as LIN
+
+    G, t = _trajectory(60, 3)
+    Q = _perturbed(G, np.random.default_rng(3).normal(size=(60, 6)) * 0.004)
+    f = filters.Loess(Seconds(0.3, 15), degree=2, iters=0)
+    Cin = np.diag([1e-5, 2e-5, 1.5e-5, 4e-5, 3e-5, 5e-5])
+    h = int(np.max(np.abs(f._gather(60, t))))
+    jp, ji, *_ = LIN.jacobians(f, Q, t, h)
+    p, i = LIN.propagate_white(jp, ji, np.broadcast_to(Cin, (60, 6, 6)), h)
+    ls = E.kernels(t, 60, np.arange(-h, h + 1), np.full(2, 0.3), (2, 2))
+    pc, ic = COV.white(ls, np.arange(-h, h + 1), (1.0, 1.0), np.broadcast_to(Cin, (60, 6, 6)))
+    np.testing.assert_allclose(np.diagonal(p, axis1=1, axis2=2), np.diagonal(pc, axis1=1, axis2=2),
+                               rtol=0.03)  # fmt: skip
+    np.testing.assert_allclose(np.diagonal(i, axis1=1, axis2=2), np.diagonal(ic, axis1=1, axis2=2),
+                               rtol=0.03)  # fmt: skip

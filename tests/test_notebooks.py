@@ -15,6 +15,7 @@ EXPECTED = {
     "02_reproduce_paper",
     "03_learn_hyperparameters",
     "04_batch_and_real_data",
+    "05_covariance",
 }
 
 

@@ -73,6 +73,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
         "GT's span are left out",
     )
     e.add_argument("--drop-first", action="store_true", help="drop EST's first pose")
+    e.add_argument(
+        "--nees", action="store_true",
+        help="also how well EST's covariances hold (the covariance file beside it, or a topic "
+             "that carries them): the NEES of the poses (after --align) and of the one-frame "
+             "increments, with their chi-square bounds",
+    )  # fmt: skip
     e.add_argument("--json", action="store_true", help="print the figures as JSON")
     e.set_defaults(run=run)
 
@@ -99,8 +105,10 @@ def run(args: argparse.Namespace) -> int:
         delta_seconds=args.delta_seconds, delta_distance=args.delta_distance,
         all_pairs=args.all_pairs, pairs_from_reference=args.pairs_from_reference, tol=tol,
     )  # fmt: skip
+    nees = _nees(args, est, gt) if args.nees else None
     if args.json:
-        print(json.dumps({**r.as_dict(), "association": how}, indent=2))
+        extra = {} if nees is None else {"nees": _nees_dict(nees)}
+        print(json.dumps({**r.as_dict(), "association": how, **extra}, indent=2))
         return 0
     print(f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
           f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}")  # fmt: skip
@@ -117,7 +125,52 @@ def run(args: argparse.Namespace) -> int:
         s = s.scaled(k)
         print(f"{name:<14}" + "".join(f"{v:>12.6g}" for v in (s.rmse, s.mean, s.median, s.max)))
     print("(translation in the files' length unit)")
+    if nees is not None:
+        _print_nees(nees)
     return 0
+
+
+def _nees(args: argparse.Namespace, est: Any, gt: Any) -> Any:
+    """The NEES of ``--nees`` (:func:`dqjax.consistency.consistency`); an estimate without
+    covariances, or without timestamps, is an error that says where they come from."""
+    if est.cov is None:
+        raise ValueError(f"--nees: {args.estimate} has no covariances: write them with dqjax "
+                         "smooth --covariance (a .cov.txt beside it, or a recording's topic), "
+                         "or read a topic that carries them")  # fmt: skip
+    if est.t is None or gt.t is None:
+        raise ValueError("--nees matches the poses by their times: both files need them")
+    start_jax(args)
+    from ..tools import consistency
+
+    return consistency.consistency(est.t, est.Q, est.cov, gt.t, gt.Q, align=args.align,
+                                   increments=est.cov_increments, tol=args.tol)  # fmt: skip
+
+
+def _nees_dict(c: Any) -> dict:
+    out: dict = {"matched": c.matched, "align": c.align}
+    for what in ("poses", "increments"):
+        blocks = getattr(c, what)
+        out[what] = None if blocks is None else {k: b._asdict() for k, b in blocks.items()}
+    return out
+
+
+def _print_nees(c: Any) -> None:
+    print(f"\nNEES ({c.matched} poses; calibrated: the mean within its bounds, 95 % inside)")
+    print(f"{'':<24}{'dof':>5}{'mean':>10}{'bounds of the mean':>22}{'inside 95 %':>13}")
+    for what, blocks in (("pose", c.poses), ("increment", c.increments)):
+        if blocks is None:
+            print(f"{what}s: no covariances of them (the .cov.txt of dqjax smooth --covariance "
+                  "has them; a ROS message carries a pose's only)")  # fmt: skip
+            continue
+        for name, b in blocks.items():
+            label = f"{what} {name}" if name != "pose" else f"{what} (both)"
+            lo, hi = b.bounds
+            print(f"{label:<24}{b.dof:>5}{b.mean:>10.3f}{f'{lo:.3f}-{hi:.3f}':>22}"
+                  f"{100 * b.inside:>12.1f}%")  # fmt: skip
+    print(f"(the poses aligned: {c.align}; the increments need no alignment. A smoothed "
+          "pose's covariance is its error about the estimate's own path, not the estimator's "
+          "drift, so against a truth a drifting estimate's poses read a large NEES; its "
+          "increments' is the figure to trust)")  # fmt: skip
 
 
 def _by_index(args: argparse.Namespace, est: Any, gt: Any) -> tuple:

@@ -1,6 +1,7 @@
 """``dqjax plot FILE... -o fig.png``: trajectories at a glance (top view, position and
 orientation over time), aligned onto a ground truth when one is given (``--truth``), with a
-second figure of their errors over time."""
+second figure of their errors over time (with the 2-sigma band of a file's covariances,
+where it has them: ``dqjax smooth --covariance``)."""
 
 from __future__ import annotations
 
@@ -106,8 +107,9 @@ def run(args: argparse.Namespace) -> int:
         base, ext = os.path.splitext(args.output)
         epath = f"{base}_errors{ext or '.png'}"
         check_output(epath, inputs, args.force)
+        covs = {name: f.cov for name, f in zip(est, files, strict=True)}
         fig = plot.errors_over_time(
-            None, _matched(args, est, gt), None, title=f"{title} (aligned {args.align})"
+            None, _matched(args, est, gt, covs), None, title=f"{title} (aligned {args.align})"
         )
         save_figure(fig, epath)
         written.append(epath)
@@ -142,8 +144,10 @@ def _aligned(args: argparse.Namespace, files: list, gt: Any) -> dict[str, tuple]
     return est
 
 
-def _matched(args: argparse.Namespace, est: dict, gt: Any) -> dict[str, tuple]:
-    """Each estimate's ``(t, Q, truth)`` at its samples matched to the ground truth."""
+def _matched(args: argparse.Namespace, est: dict, gt: Any, covs: dict) -> dict[str, tuple]:
+    """Each estimate's ``(t, Q, truth)`` at its samples matched to the ground truth, and
+    its poses' covariances there where it has them (``covs``: each estimate's, or
+    ``None``)."""
     from ..geometry.align import match
 
     err = {}
@@ -151,5 +155,6 @@ def _matched(args: argparse.Namespace, est: dict, gt: Any) -> dict[str, tuple]:
         ie, ig = match(t, gt.t, args.tol)
         if len(ie) == 0:
             raise ValueError(f"{name}: no sample within {args.tol} s of the ground truth")
-        err[name] = (t[ie], Q[ie], np.asarray(gt.Q)[ig])
+        cov = () if covs.get(name) is None else (covs[name][ie],)
+        err[name] = (t[ie], Q[ie], np.asarray(gt.Q)[ig], *cov)
     return err

@@ -67,8 +67,10 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     s.add_argument("--force", action="store_true", help="replace OUT if it exists")
     s.add_argument(
         "--covariance", action="store_true",
-        help="also write each pose's covariance beside OUT (OUT's name, .cov.txt; the default "
-             "and loess)",
+        help="also write each pose's covariance (the default and the windowed filters): "
+             "beside OUT (OUT's name, .cov.txt, with the one-frame increments'), or in a "
+             "recording's new topic (PoseWithCovarianceStamped, or Odometry for one, in ROS's "
+             "convention)",
     )  # fmt: skip
     s.set_defaults(run=run)
 
@@ -93,10 +95,11 @@ def run(args: argparse.Namespace) -> int:
     if to_bag:
         io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
     if args.covariance:
-        if to_bag or args.at or args.lag is not None or args.lag_frames is not None:
-            raise ValueError("--covariance is written beside a trajectory file of the poses at "
-                             "their samples (not a recording, --at or a stream's lag)")  # fmt: skip
-        check_output(io.covariance_path(out_path), [args.input], args.force)
+        if args.at or args.lag is not None or args.lag_frames is not None:
+            raise ValueError("--covariance is of the poses at their samples (not with --at or "
+                             "a stream's lag)")  # fmt: skip
+        if not to_bag:
+            check_output(io.covariance_path(out_path), [args.input], args.force)
     if args.out_format == "kitti" or (args.out_format is None and not to_bag
                                       and _kitti_in(args, path, topic)):  # fmt: skip
         check_output(io.times_path(out_path), [args.input], args.force)  # before the work too
@@ -109,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     if args.format is None:  # the guess, reported once the input is known to be usable
         print(f"{args.input}: {f.format} ({len(f.Q)} poses)", file=sys.stderr)
     bar = None if args.quiet else f"smoothing {os.path.basename(args.input)}"
-    recorded = None
+    recorded = cov = None
     if args.lag is not None or args.lag_frames is not None:
         out, released = _live(args, f, t)
         t_out, unchanged = f.t, False
@@ -120,16 +123,18 @@ def run(args: argparse.Namespace) -> int:
         out, t_out, what, unchanged, cov = _smoothed(args, f, t, t_at, filt, what, bar)
     if to_bag:
         new = io.write_bag(path, out_path, topic, np.asarray(out, np.float64),  # type: ignore[arg-type]
-                           out_topic=args.out_topic, overwrite=args.force,
-                           recorded=recorded)  # fmt: skip
-        print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}")
+                           out_topic=args.out_topic, overwrite=args.force, recorded=recorded,
+                           covariance=None if cov is None else cov.poses)  # fmt: skip
+        also = ", with each pose's covariance" if cov is not None else ""
+        print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path}, topic {new}{also}")
         return 0
     fmt = args.out_format or _format_for(out_path, None if topic is not None else f.format)
     cov_path = None
     if args.covariance:
         cov_path = io.covariance_path(out_path)
         io.write_covariance(cov_path, f.t if f.t is not None else np.arange(len(f.Q), dtype=float),
-                            cov.poses, overwrite=args.force)  # fmt: skip
+                            cov.poses, overwrite=args.force,
+                            increments=cov.increments)  # fmt: skip
     if unchanged and topic is None and fmt in (None, f.format):  # the input, byte for byte
         with open(path, encoding="utf-8", newline="") as fh:
             io.common.atomic_write(out_path, fh.read(), overwrite=args.force)

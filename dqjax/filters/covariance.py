@@ -1,6 +1,9 @@
-"""How sure each smoothed pose is: the covariance of a local polynomial smoother's output
-(:class:`~dqjax.filters.Loess`, so the default), for every pose and every one-frame increment.
-NumPy, float64.
+"""How sure each smoothed pose is: the covariance of a windowed filter's output, for every
+pose and every one-frame increment. NumPy, float64. A local polynomial smoother
+(:class:`~dqjax.filters.Loess`, so the default) has the closed form below; the other
+windowed filters (the line fits, and ``Loess`` with a metric prior or a learnable window)
+are linearised by autodiff (:mod:`dqjax.filters.linearised`) under the same noise and bias
+terms.
 
 **Linear in the data.** With its weights fixed, a windowed fit's value at a centre is a
 weighted sum of its neighbours' tangent coordinates: ``x_hat_i = sum_a l_ia x_(i + o_a)``, the
@@ -50,9 +53,11 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from . import linearised
 from .auto import Auto
-from .equivalent import kernels, neighbours, reach, tangents
+from .equivalent import kernels, movavg, neighbours, reach, tangents
 from .loess import Loess
+from .window import Windowed
 
 __all__ = ["Covariance", "pose_noise", "variances", "white", "assemble", "from_model", "of"]
 
@@ -184,11 +189,6 @@ def from_model(
     return Covariance(assemble(*pv), assemble(*iv))
 
 
-def _movavg(x: np.ndarray, half: int) -> np.ndarray:
-    k = np.ones(2 * half + 1)
-    return np.convolve(x, k, "same") / np.convolve(np.ones(len(x)), k, "same")
-
-
 def _bias2(
     X: np.ndarray, l: np.ndarray, l2: np.ndarray, offs: np.ndarray, blend: float,
     noise: tuple[np.ndarray, float], half: int,
@@ -202,22 +202,28 @@ def _bias2(
     D = np.einsum("nw,nwc->nc", blend * (l - l2), X)
     vd, vi = variances(l - l2, offs, blend, *noise)
     margin = 1 + 2 * math.sqrt(2 / (3 * (2 * half + 1)))
-    bp = np.maximum(_movavg(np.sum(D**2, -1), half) - margin * _movavg(vd, half), 0.0)
+    bp = np.maximum(movavg(np.sum(D**2, -1), half) - margin * movavg(vd, half), 0.0)
     di = np.sum(np.diff(D, axis=0) ** 2, -1)
-    bi = np.maximum(_movavg(di, half) - margin * _movavg(vi, half), 0.0)
+    bi = np.maximum(movavg(di, half) - margin * movavg(vi, half), 0.0)
     return bp, bi
 
 
 def of(
-    filt: Any, Q: np.ndarray, t: np.ndarray | None, choices: Any, given: Any = None
+    filt: Any,
+    Q: np.ndarray,
+    t: np.ndarray | None,
+    choices: Any,
+    given: Any = None,
+    lengths: np.ndarray | None = None,
 ) -> Covariance:
     """The covariances of :func:`dqjax.smooth`'s output (``covariance=``): poses ``Q``
     ``(..., N, 8)`` (concrete), timestamps ``t`` ``(..., N)`` or ``None``, smoothed by
-    ``filt`` (a :class:`~dqjax.filters.Loess`, or the default with its ``choices``: one
+    ``filt`` (a windowed filter, or the default with its ``choices``: one
     :class:`~dqjax.filters.Choice` per trajectory); the noise: the default's fitted model,
-    the same model fitted to the increments for an explicit ``Loess``, or ``given``: the
+    the same model fitted to the increments for an explicit filter, or ``given``: the
     poses' own noise covariance ``(6, 6)`` or ``(..., N, 6, 6)`` (white). Each block's local
-    squared bias is added (module doc)."""
+    squared bias is added (module doc). ``lengths`` ``(...)``: each trajectory's count of
+    poses, the rest padding, whose covariances are NaN (no pose there)."""
     lead, n = Q.shape[:-2], Q.shape[-2]
     Qf = np.asarray(Q, np.float64).reshape(-1, n, 8)
     tf = (
@@ -229,38 +235,54 @@ def of(
     if not isinstance(filt, Auto):
         choices = None  # an explicit filter: the noise model fitted to the data
     cs = [choices] if choices is not None and not isinstance(choices, list) else choices
-    out_p, out_i = [], []
-    for b in range(Qf.shape[0]):
-        tb = None if tf is None else tf[b]
-        f = _checked(filt if cs is None else cs[b].filter)
-        bws = np.broadcast_to(np.asarray(f.kernel_halfwidth(tb, jnp.result_type(float)),
-                                         np.float64), (2,))  # fmt: skip
-        blends = tuple(float(x) for x in np.asarray(f.blend, np.float64))
-        offs = reach(np.asarray(f._gather(n, tb), np.int64), tb, bws, blends)
-        ls = kernels(tb, n, offs, bws, f.degree, f.leave_out, blends)
-        if C is not None:
-            p, i = white(ls, offs, blends, C[b])
-            acovs = [_white_acovs(np.trace(C[b][:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
-                                           axis2=2).mean()) for k in range(2)]  # fmt: skip
-        else:
-            gammas = _gammas(cs[b] if cs is not None else None, Qf[b], tb, b)
-            p, i = from_model(ls, offs, blends, gammas)
-            acovs = [pose_noise(g) for g in gammas]
-        unit = 1.0 if tb is None else float(np.median(np.diff(tb)))
-        compared = [k for k in range(2) if blends[k] > 0 and bws[k] / 2 >= 1.5 * unit]
-        if compared:  # a narrower fit to compare with
-            nb = tuple(b if k in compared else 0.0 for k, b in enumerate(blends))
-            narrow = kernels(tb, n, offs, bws / 2, f.degree, f.leave_out, nb)
-            X = tangents(Qf[b], offs, compared)
-        for k in compared:
-            bp, bi = _bias2(X[k], ls[k], narrow[k], offs, blends[k], acovs[k], int(offs.max()))
-            for a in range(3 * k, 3 * k + 3):
-                p[:, a, a] += bp / 3
-                i[:, a, a] += bi / 3
-        out_p.append(p)
-        out_i.append(i)
-    return Covariance(np.stack(out_p).reshape(lead + (n, 6, 6)),
-                      np.stack(out_i).reshape(lead + (n - 1, 6, 6)))  # fmt: skip
+    lens = np.broadcast_to(n if lengths is None else np.asarray(lengths), lead).reshape(-1)
+    out_p, out_i = np.full((len(Qf), n, 6, 6), np.nan), np.full((len(Qf), n - 1, 6, 6), np.nan)
+    for b, m in enumerate(lens):
+        p, i = _one(filt if cs is None else cs[b].filter, Qf[b, :m],
+                    None if tf is None else tf[b, :m], None if cs is None else cs[b], b,
+                    None if C is None else C[b, :m])  # fmt: skip
+        out_p[b, :m], out_i[b, : m - 1] = p, i
+    return Covariance(out_p.reshape(lead + (n, 6, 6)), out_i.reshape(lead + (n - 1, 6, 6)))
+
+
+def _one(filt: Any, Q: np.ndarray, tb: np.ndarray | None, choice: Any, b: int,
+         C: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """:func:`of` of one trajectory ``b``: poses ``Q`` ``(N, 8)``, times ``tb``, smoothed by
+    ``filt`` (the default's ``choice``, or ``None``), the noise given ``C`` ``(N, 6, 6)``
+    or ``None``: the poses' and the increments' covariances."""
+    n = len(Q)
+    if _linearised(filt):
+        return _by_jacobian(filt, Q, tb, choice, b, C)
+    f = _checked(filt)
+    bws = np.broadcast_to(np.asarray(f.kernel_halfwidth(tb, jnp.result_type(float)),
+                                     np.float64), (2,))  # fmt: skip
+    blends = tuple(float(x) for x in np.asarray(f.blend, np.float64))
+    offs = reach(np.asarray(f._gather(n, tb), np.int64), tb, bws, blends)
+    ls = kernels(tb, n, offs, bws, f.degree, f.leave_out, blends)
+    if C is not None:
+        p, i = white(ls, offs, blends, C)
+        acovs = [_white_acovs(np.trace(C[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
+                                       axis2=2).mean()) for k in range(2)]  # fmt: skip
+    else:
+        gammas = _gammas(choice, Q, tb, b)
+        p, i = from_model(ls, offs, blends, gammas)
+        acovs = [pose_noise(g) for g in gammas]
+    unit = 1.0 if tb is None else float(np.median(np.diff(tb)))
+    compared = [k for k in range(2) if blends[k] > 0 and bws[k] / 2 >= 1.5 * unit]
+    if compared:  # a narrower fit to compare with
+        nb = tuple(x if k in compared else 0.0 for k, x in enumerate(blends))
+        near = reach(offs, tb, bws / 2, nb)  # (its own reach: half the work)
+        at = np.searchsorted(offs, near)
+        narrow = [np.zeros((n, len(offs))) for _ in range(2)]
+        for k, l2 in enumerate(kernels(tb, n, near, bws / 2, f.degree, f.leave_out, nb)):
+            narrow[k][:, at] = l2
+        X = tangents(Q, offs, compared)
+    for k in compared:
+        bp, bi = _bias2(X[k], ls[k], narrow[k], offs, blends[k], acovs[k], int(offs.max()))
+        for a in range(3 * k, 3 * k + 3):
+            p[:, a, a] += bp / 3
+            i[:, a, a] += bi / 3
+    return p, i
 
 
 def _given(given: Any, lead: tuple, n: int) -> np.ndarray:
@@ -285,13 +307,47 @@ def _white_acovs(s2: float) -> tuple[np.ndarray, float]:
     return np.asarray([s2]), 0.0
 
 
+def _linearised(f: Any) -> bool:
+    """Whether ``f``'s covariance is its linearisation's (:mod:`.linearised`): a windowed
+    filter other than a closed-form :class:`~dqjax.filters.Loess` (one without a metric
+    prior or a learnable window)."""
+    closed = isinstance(f, Loess) and f.L is None and not f.window.soft
+    return isinstance(f, Windowed) and not closed
+
+
+def _by_jacobian(filt: Any, Q: np.ndarray, tb: np.ndarray | None, choice: Any, b: int,
+                 C: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """:func:`_one` by the filter's Jacobian (:mod:`.linearised`)."""
+    n = len(Q)
+    h = int(np.max(np.abs(np.asarray(filt._gather(n, tb)))))
+    Jp, Ji, Ql, Sl = linearised.jacobians(filt, Q, tb, h)
+    if C is not None:
+        p, i = linearised.propagate_white(Jp, Ji, C, h)
+        acovs = [_white_acovs(np.trace(C[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
+                                       axis2=2).mean())[0] for k in range(2)]  # fmt: skip
+    else:
+        gammas = _gammas(choice, Q, tb, b)
+        acovs = [pose_noise(g)[0] for g in gammas]
+        p, i = linearised.propagate(Jp, Ji, tuple(acovs), gammas)
+    if h >= 3:  # a narrower fit to compare with
+        unit = 1.0 if tb is None else float(np.median(np.diff(tb)))
+        degree = filt.degree if isinstance(filt, Loess) else (1, 1)
+        offs = np.arange(-h, h + 1)
+        narrow = kernels(tb, n, offs, np.full(2, h / 2 * unit), degree)
+        bp, bi = linearised.bias2(Ql, Sl, Jp, Ji, narrow, h, tuple(acovs))
+        for a in range(6):
+            p[:, a, a] += bp[:, a // 3] / 3
+            i[:, a, a] += bi[:, a // 3] / 3
+    return p, i
+
+
 def _checked(f: Any) -> Any:
-    """The filter, where its covariance is written (a :class:`~dqjax.filters.Loess` without
-    a metric prior or a learnable window), else an error naming it."""
+    """The filter, where its covariance is written (a windowed filter, module doc), else an
+    error naming it."""
     if not isinstance(f, Loess) or f.L is not None or f.window.soft:
         raise ValueError(
-            "smooth: covariance= is for the default and Loess (no metric prior L=, no "
-            f"learnable soft window) for now, got {type(f).__name__}"
+            "smooth: covariance= is for the default and the windowed filters (Loess, PCA, "
+            f"WPCA, IRLS), not {type(f).__name__}"
         )
     return f
 

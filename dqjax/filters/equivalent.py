@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RTOL", "equivalent_kernel", "neighbours", "kernels", "tangents", "reach"]
+__all__ = ["RTOL", "equivalent_kernel", "neighbours", "kernels", "tangents", "reach", "movavg"]
 
 RTOL = 1e-9
 """The degenerate-design threshold of the fit (:func:`dqjax.fits.loess._wls`'s rule)."""
@@ -20,11 +20,13 @@ def equivalent_kernel(tau: np.ndarray, valid: np.ndarray, degree: int) -> np.nda
     (tricube weight ``(1 - |tau|^3)^3`` inside 1) and whether each neighbour exists
     ``valid`` ``(n, W)``: the weights of the fit's value at ``tau = 0``. A centre whose design
     is degenerate for the degree takes the next lower degree (the fit's rule)."""
-    w = np.where(valid, np.clip(1 - np.abs(tau) ** 3, 0, None) ** 3, 0.0)
-    powers = [np.ones_like(tau)]
+    a = np.abs(tau)
+    u = np.clip(1 - a * a * a, 0, None)
+    w = np.where(valid, u * u * u, 0.0)
+    wp = [w]  # w tau^p
     for _ in range(2 * degree):
-        powers.append(powers[-1] * tau)
-    S = [np.sum(w * x, -1) for x in powers]  # the moments sum w tau^p, (n,) each
+        wp.append(wp[-1] * tau)
+    S = [np.sum(x, -1) for x in wp]  # the moments sum w tau^p, (n,) each
     out = np.zeros_like(w)
     todo = S[0] > 0
     for d in range(degree, -1, -1):
@@ -35,8 +37,11 @@ def equivalent_kernel(tau: np.ndarray, valid: np.ndarray, degree: int) -> np.nda
         if ok.any():
             e0 = np.zeros((int(ok.sum()), d + 1, 1))
             e0[:, 0] = 1.0
-            a = np.linalg.solve(A[ok], e0)[..., 0]  # (m, d + 1)
-            out[ok] = w[ok] * sum(a[:, p, None] * powers[p][ok] for p in range(d + 1))
+            c = np.linalg.solve(A[ok], e0)[..., 0]  # (m, d + 1)
+            if ok.all():  # (no copies of the rows)
+                out = sum(c[:, p, None] * wp[p] for p in range(d + 1))
+            else:
+                out[ok] = sum(c[:, p, None] * wp[p][ok] for p in range(d + 1))
         todo &= ~ok
     return out
 
@@ -65,11 +70,16 @@ def kernels(
     if leave_out:
         valid = valid & (offs != 0)[None]
     skip = () if blends is None else tuple(k for k in range(2) if blends[k] == 0)
-    return tuple(
-        np.zeros(valid.shape) if k in skip  # a block left as it is: no fit to weigh
-        else equivalent_kernel(np.where(valid, dt / float(bws[k]), 0.0), valid, int(degrees[k]))
-        for k in range(2)
-    )  # fmt: skip
+    out: list[np.ndarray] = []
+    for k in range(2):
+        if k in skip:  # a block left as it is: no fit to weigh
+            out.append(np.zeros(valid.shape))
+        elif k == 1 and 0 not in skip and (bws[1], degrees[1]) == (bws[0], degrees[0]):
+            out.append(out[0])  # the same fit
+        else:
+            tau = np.where(valid, dt / float(bws[k]), 0.0)
+            out.append(equivalent_kernel(tau, valid, int(degrees[k])))
+    return out[0], out[1]
 
 
 def tangents(Q: np.ndarray, offs: np.ndarray, blocks: Any = (0, 1)) -> dict[int, np.ndarray]:
@@ -109,3 +119,13 @@ def reach(offs: np.ndarray, t: np.ndarray | None, bws: np.ndarray, blends: tuple
         lo = i - np.searchsorted(t, t - h, side="right")  # and the first, before
         J = int(max(hi.max(), lo.max(), 1))
     return offs[np.abs(offs) <= max(J, 1)]
+
+
+def movavg(x: np.ndarray, half: int) -> np.ndarray:
+    """The moving average of ``x`` ``(n, ...)`` over ``half`` samples each side (fewer at
+    the ends)."""
+    k = np.ones(2 * half + 1)
+    x = np.asarray(x, np.float64)
+    norm = np.convolve(np.ones(len(x)), k, "same")
+    out = np.apply_along_axis(lambda v: np.convolve(v, k, "same"), 0, x)
+    return out / norm.reshape((-1,) + (1,) * (x.ndim - 1))

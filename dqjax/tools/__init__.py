@@ -1,5 +1,6 @@
 """Tools around the filters: trajectory files (:mod:`~dqjax.tools.io`), errors
-(:mod:`~dqjax.tools.metrics`, NumPy), the paper's synthetic protocol
+(:mod:`~dqjax.tools.metrics`, NumPy), how well a covariance holds
+(:mod:`~dqjax.tools.consistency`, the NEES), the paper's synthetic protocol
 (:mod:`~dqjax.tools.synthetic`), a real sample shipped with the package
 (:mod:`~dqjax.tools.samples`) and figures (:mod:`~dqjax.tools.plot`, matplotlib imported
 only when a figure is drawn). Re-exported at the top level (``dqjax.io``, ...) and imported
@@ -13,9 +14,12 @@ from typing import TYPE_CHECKING
 
 from .._lazy import attach
 
-_NAMES = {m: f".{m}" for m in ("io", "metrics", "plot", "samples", "synthetic", "compilation")}
+_NAMES = {
+    m: f".{m}"
+    for m in ("consistency", "io", "metrics", "plot", "samples", "synthetic", "compilation")
+}
 __getattr__, __dir__ = attach(__name__, _NAMES)
-__all__ = ["compilation", "io", "metrics", "plot", "samples", "synthetic"]
+__all__ = ["compilation", "consistency", "io", "metrics", "plot", "samples", "synthetic"]
 
 if TYPE_CHECKING:
-    from . import compilation, io, metrics, plot, samples, synthetic
+    from . import compilation, consistency, io, metrics, plot, samples, synthetic

@@ -272,20 +272,26 @@ def errors_over_time(
 ) -> Any:
     """Translation error and rotation angle error of each estimate against ``truth`` (the
     same times ``t``), over time; or, with ``t`` and ``truth`` ``None``, of each estimate
-    given as a ``(t_k, Q_k, truth_k)`` triple (matched samples)."""
+    given as a ``(t_k, Q_k, truth_k)`` triple (matched samples), or a ``(t_k, Q_k, truth_k,
+    cov_k)`` quadruple with each pose's covariance ``(N, 6, 6)`` (:func:`dqjax.smooth`'s
+    ``covariance=``): then a band from 0 to twice the root of each block's trace (twice the
+    error's RMS length the covariance gives) is shaded beside the error."""
     plt = _pyplot()
     if not estimates:
         raise ValueError("dqjax.plot.errors_over_time: no estimates to draw")
     rows = []
     for name, Q in estimates.items():
         if isinstance(Q, tuple):
-            rows.append((name, np.asarray(Q[0], np.float64), Q[1], Q[2]))
+            rows.append((name, np.asarray(Q[0], np.float64), Q[1], Q[2], *Q[3:4]))
         elif t is None or truth is None:
             raise ValueError(f"dqjax.plot.errors_over_time: {name!r} needs t and truth")
         else:
             rows.append((name, np.asarray(t, np.float64), Q, truth))
-    for name, tk, Q, ref in rows:
+    for name, tk, Q, ref, *cov in rows:
         _poses(Q, tk, repr(name))
+        if cov and np.shape(cov[0]) != (len(tk), 6, 6):
+            raise ValueError(f"dqjax.plot.errors_over_time: {name!r} has {len(tk)} poses but "
+                             f"covariances of shape {np.shape(cov[0])}")  # fmt: skip
         if np.shape(ref) != np.shape(Q):
             raise ValueError(
                 f"dqjax.plot.errors_over_time: {name!r} has poses {np.shape(Q)} but a truth "
@@ -293,10 +299,15 @@ def errors_over_time(
             )
     t0 = _origin([r[1] for r in rows])
     fig, (at, ar) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, layout="constrained")
-    for k, (name, tk, Q, ref) in enumerate(rows):
+    for k, (name, tk, Q, ref, *cov) in enumerate(rows):
         tk = tk - t0
         ang, dist = (np.asarray(e) for e in metrics.pose_errors(np.asarray(Q), np.asarray(ref)))
         c = COLOURS[k % len(COLOURS)]
+        if cov:  # twice the RMS length of each block's error
+            two = 2 * np.sqrt(np.trace(np.reshape(cov[0], (-1, 2, 3, 2, 3)), axis1=2, axis2=4))
+            two = np.diagonal(two, axis1=1, axis2=2)
+            at.fill_between(tk, 0, two[:, 1], color=c, alpha=0.2, lw=0, label=f"{name}: 2 sigma")
+            ar.fill_between(tk, 0, np.degrees(two[:, 0]), color=c, alpha=0.2, lw=0)
         at.plot(tk, dist, color=c, lw=0.8, label=name)
         ar.plot(tk, np.degrees(ang), color=c, lw=0.8, label=name)
     at.set_ylabel(f"translation error [{unit}]")

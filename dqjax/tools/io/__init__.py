@@ -9,7 +9,9 @@ that pick the format (given, or guessed from the file and reported in ``PoseFile
 | ``csv`` | :mod:`.table` | columns named by the header | a ``t``/``time`` column, optional |
 
 Beside any of them, a covariance file (:mod:`.cov`: each pose's 6x6 covariance, 21 entries a
-line) is read into ``PoseFile.cov`` and written by :func:`write_covariance`.
+line, and optionally its increment's) is read into ``PoseFile.cov`` (``cov_increments``) and
+written by :func:`write_covariance`; :func:`to_ros` and :func:`from_ros` convert to and from
+ROS's convention.
 
 Robot recordings (ROS 1 bags, ROS 2 bags, MCAP files; the ``ros`` extra): :func:`read_bag`
 reads one topic's poses (``format="bag"``, the stamps in integer nanoseconds) with their
@@ -30,7 +32,7 @@ import os
 import numpy as np
 
 from .common import Digits, FormatError, PoseFile, atomic_write
-from .cov import covariance_path, read_covariance, write_covariance
+from .cov import Covariances, covariance_path, from_ros, read_covariance, to_ros, write_covariance
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, times_path, write_kitti
 from .ros import BagPoses, read_bag, topics, write_bag
@@ -38,9 +40,12 @@ from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
 
 __all__ = [
+    "Covariances",
     "covariance_path",
     "read_covariance",
     "write_covariance",
+    "to_ros",
+    "from_ros",
     "FORMATS",
     "PoseFile",
     "FormatError",
@@ -143,11 +148,11 @@ def read(
     beside = covariance_path(path)
     if os.path.abspath(beside) == os.path.abspath(path) or not os.path.isfile(beside):
         return f
-    tc, C = read_covariance(beside, len(f.Q))
+    tc, C, inc = read_covariance(beside, len(f.Q))
     if f.t is not None and not np.allclose(tc, f.t, rtol=0, atol=1e-6):
         k = int(np.argmax(~np.isclose(tc, f.t, rtol=0, atol=1e-6)))
         raise FormatError(f"{beside}: covariance {k + 1} is at {tc[k]!r} s, its pose at {f.t[k]!r}")
-    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C)  # (_replace: len is N)
+    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C, inc)  # (_replace: len is N)
 
 
 def write(

@@ -53,7 +53,9 @@ class PoseFile(NamedTuple):
     so that nanosecond stamps survive a round trip exactly), or ``None``; ``digits``: the
     decimal places of the input (:class:`Digits`), which the writers keep; ``cov``: each
     pose's covariance ``(N, 6, 6)`` where a covariance file is beside it
-    (:mod:`dqjax.tools.io.cov`), else ``None``.
+    (:mod:`dqjax.tools.io.cov`) or the recording's messages carry one, else ``None``;
+    ``cov_increments``: each one-frame increment's ``(N - 1, 6, 6)`` where the covariance
+    file holds them, else ``None``.
     """
 
     t: np.ndarray | None
@@ -62,13 +64,19 @@ class PoseFile(NamedTuple):
     stamps: tuple[str, ...] | None = None
     digits: Digits = Digits()
     cov: np.ndarray | None = None
+    cov_increments: np.ndarray | None = None
 
     def __len__(self) -> int:  # type: ignore[override]
         return len(self.Q)
 
     def select(self, index: slice | np.ndarray) -> PoseFile:
-        """The poses ``index`` (a slice or indices), their stamps with them."""
+        """The poses ``index`` (a slice or indices), their stamps and covariances with
+        them (the increments' where the poses kept are consecutive)."""
         idx = np.arange(len(self.Q))[index]
+        inc = self.cov_increments
+        if inc is not None:
+            run = len(idx) > 0 and bool(np.all(np.diff(idx) == 1))
+            inc = inc[idx[0] : idx[-1]] if run else None
         return PoseFile(
             None if self.t is None else self.t[idx],
             self.Q[idx],
@@ -76,6 +84,7 @@ class PoseFile(NamedTuple):
             None if self.stamps is None else tuple(self.stamps[i] for i in idx),
             self.digits,
             None if self.cov is None else self.cov[idx],
+            inc,
         )
 
 

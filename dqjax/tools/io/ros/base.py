@@ -64,9 +64,12 @@ class Topic(NamedTuple):
 
 class BagPoses(NamedTuple):
     """A topic's poses: ``poses`` (:class:`~dqjax.io.PoseFile`), the ``msgtype``, the
-    ``frame_id`` and ``child_frame_id`` (``""`` where the type has none), and the 6x6
-    ``covariance`` ``(N, 6, 6)`` of each pose (``None`` where the type has none), and the
-    ``recorded`` time ``(N,)`` (integer ns) of the message that carried each pose."""
+    ``frame_id`` and ``child_frame_id`` (``""`` where the type has none), the 6x6
+    ``covariance`` ``(N, 6, 6)`` of each pose as the messages hold it (ROS's convention;
+    ``None`` where the type has none), and the
+    ``recorded`` time ``(N,)`` (integer ns) of the message that carried each pose. Where
+    every message carries a covariance, ``poses.cov`` holds them in dqjax's convention
+    (:func:`~dqjax.tools.io.from_ros`)."""
 
     poses: PoseFile
     msgtype: str

@@ -16,6 +16,7 @@ from ..common import (
     poses_from,
     quat_from_matrix,
 )
+from ..cov import from_ros
 from .base import BagPoses, Topic, _links, _norm, _open, _rt, _topic
 from .layout import _decoded, _fits, _layout, _values
 
@@ -80,8 +81,22 @@ def read_bag(
     v = np.asarray([x[2] for x in rows], np.float64)  # x y z qx qy qz qw
     cov = np.asarray([x[3] for x in rows], np.float64).reshape(-1, 6, 6) if with_cov else None
     child = getattr(first, "child_frame_id", "")
-    return BagPoses(_file(path, topic, ns, v[:, [6, 3, 4, 5]], v[:, :3]), msgtype,
-                    first.header.frame_id, child, cov, rec)  # fmt: skip
+    poses = _file(path, topic, ns, v[:, [6, 3, 4, 5]], v[:, :3])
+    if cov is not None and _given(cov):  # in dqjax's convention too
+        poses = PoseFile(poses.t, poses.Q, poses.format, poses.stamps, poses.digits,
+                         from_ros(poses.Q, cov))  # fmt: skip
+    return BagPoses(poses, msgtype, first.header.frame_id, child, cov, rec)
+
+
+def _given(cov: np.ndarray) -> bool:
+    """Whether every message's covariance ``(N, 6, 6)`` is one: finite, symmetric, positive
+    semi-definite and not zero (ROS's "unknown"; a first entry of -1 is "none")."""
+    if not np.isfinite(cov).all():
+        return False
+    scale = np.max(np.abs(cov), (1, 2))
+    sym = np.max(np.abs(cov - np.swapaxes(cov, 1, 2)), (1, 2)) <= 1e-9 * scale
+    return bool(np.all(scale > 0) and sym.all()
+                and np.all(np.linalg.eigvalsh(cov)[:, 0] >= -1e-9 * scale))  # fmt: skip
 
 
 def _path(path: Any, r: Any, conns: list, topic: str, stamps: str, message: int) -> BagPoses:

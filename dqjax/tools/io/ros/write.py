@@ -17,6 +17,7 @@ import numpy as np
 from ..common import (
     rt_from_dq,
 )
+from ..cov import to_ros
 from .base import BagPoses, _norm, _open, _rosbags, _slots, _topic
 from .layout import _fits, _layout
 from .read import read_bag
@@ -34,6 +35,7 @@ def write_bag(
     message: int = -1,
     overwrite: bool = False,
     recorded: np.ndarray | None = None,
+    covariance: np.ndarray | None = None,
 ) -> str:
     """A copy of the recording ``src`` at ``dst`` with the poses ``Q`` ``(N, 8)`` (those of
     :func:`read_bag` of ``topic``, in its order, e.g. smoothed) as the new topic
@@ -44,7 +46,11 @@ def write_bag(
     and an existing ``dst`` is replaced only with ``overwrite``. ``recorded`` ``(N,)``
     integer ns: the recording time of each new message (default: its input message's; a
     replay's: when its pose became available, :func:`dqjax.online.replay`), for a topic of
-    one pose a message. Returns the new topic."""
+    one pose a message. ``covariance`` ``(N, 6, 6)``: each pose's, in dqjax's convention
+    (:mod:`dqjax.tools.io.cov`), written in ROS's (:func:`~dqjax.tools.io.to_ros`): the new
+    topic is then ``nav_msgs/Odometry`` where the input is one, else
+    ``geometry_msgs/PoseWithCovarianceStamped`` (frame: the input's header frame, the chain's
+    parent). Returns the new topic."""
     src, dst = Path(src), Path(dst)
     if dst.exists() and not overwrite:
         raise FileExistsError(f"{dst} exists; pass overwrite=True (CLI: --force) to replace it")
@@ -55,7 +61,11 @@ def write_bag(
     if Q.ndim != 2 or Q.shape[1] != 8 or not np.isfinite(Q).all():
         raise ValueError(f"write_bag: Q must be finite poses (N, 8), got shape {Q.shape}")
     r, t = rt_from_dq(Q)
+    ros_cov = None if covariance is None else to_ros(Q, covariance)
     chain = topic.startswith("/tf:")
+    if ros_cov is not None and recorded is not None:
+        raise ValueError("write_bag: covariance= is written at the input's recording times "
+                         "(not with recorded=)")  # fmt: skip
     if recorded is not None:
         recorded = np.asarray(recorded, np.int64)
         if chain or recorded.shape != (len(Q),):
@@ -83,7 +93,10 @@ def write_bag(
             else:
                 w = rb.rosbag1.Writer(product)
             with w:
-                _copy(rd, w, b, topic, new, r, t, message, recorded)
+                if ros_cov is None:
+                    _copy(rd, w, b, topic, new, r, t, message, recorded)
+                else:
+                    _copy_with_cov(rd, w, b, topic, new, r, t, ros_cov)
         if target == "file":  # the MCAP storage file, on its own
             (product,) = product.glob("*.mcap")
         if dst.exists():  # overwrite: the old one out of the way first (a folder too)
@@ -183,6 +196,77 @@ def _copy(rd: Any, w: Any, b: BagPoses, topic: str, new: str, r: Any, t: Any, wh
     if k != len(r):
         raise ValueError(f"write_bag: Q must be ({k}, 8) like {topic!r}'s poses, got "
                          f"shape {(len(r), 8)}")  # fmt: skip
+
+
+_PWCS = "geometry_msgs/msg/PoseWithCovarianceStamped"
+
+
+def _copy_with_cov(rd: Any, w: Any, b: BagPoses | None, topic: str, new: str, r: Any, t: Any,
+                   cov: np.ndarray) -> None:  # fmt: skip
+    """:func:`_copy` with each new pose's covariance ``cov`` ``(N, 36)`` (ROS's): the new
+    topic an ``Odometry`` where the input is one (its twist kept), else a
+    ``PoseWithCovarianceStamped`` of the input's header (a chain's: its parent and stamps),
+    each at its input message's recording time."""
+    src = [c for c in rd.connections if c.topic == topic]
+    mt = _norm(src[0].msgtype) if b is None else "tf2_msgs/msg/TFMessage"
+    if mt == "nav_msgs/msg/Path":
+        raise ValueError("write_bag: a nav_msgs/Path has no covariance; write the poses to a "
+                         "trajectory file (its covariance file beside it) instead")  # fmt: skip
+    keep = mt in (_PWCS, "nav_msgs/msg/Odometry")
+    ts = rd.typestore if keep else _store(rd.is2)
+    out_type = src[0].msgtype if keep else _PWCS
+    ser = ts.serialize_cdr if rd.is2 else ts.serialize_ros1
+    conns = {c.id: _connection(w, rd.typestore, c, c.topic, c.msgtype, rd.is2)
+             for c in rd.connections}  # fmt: skip
+    out = _connection(w, ts, src[0] if keep else None, new, out_type, rd.is2)
+    k = 0
+    if b is not None:  # a chain: one new message at each of its link's recording times
+        pending = [(int(rec), k) for k, rec in enumerate(b.recorded)][::-1]
+    for c, rec, raw in rd.messages():
+        w.write(conns[c.id], rec, raw)
+        while b is not None and pending and pending[-1][0] <= rec:
+            at, j = pending.pop()
+            head = (int(b.poses.stamps[j]), b.frame_id, j)
+            w.write(out, at, ser(_pwcs(ts, head, r[j], t[j], cov[j], rd.is2), out_type))
+        if b is not None or c.topic != topic:
+            continue
+        if k < len(r):
+            m = rd.deserialize(raw, c.msgtype)
+            if keep:
+                _put(m, mt, r[k], t[k])
+                m.pose.covariance = np.array(cov[k], np.float64)
+            else:
+                st = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                m = _pwcs(ts, (st, m.header.frame_id, getattr(m.header, "seq", 0)), r[k], t[k],
+                          cov[k], rd.is2)  # fmt: skip
+            w.write(out, rec, ser(m, out_type))
+        k += 1
+    if b is None and k != len(r):
+        raise ValueError(f"write_bag: Q must be ({k}, 8) like {topic!r}'s poses, got "
+                         f"shape {(len(r), 8)}")  # fmt: skip
+
+
+def _store(ros2: bool) -> Any:
+    """A type store with the standard messages (ROS 2 Humble's or ROS 1 Noetic's), for a
+    message type the input recording does not define."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE if ros2 else Stores.ROS1_NOETIC)
+
+
+def _pwcs(ts: Any, head: tuple[int, str, int], r: Any, t: Any, cov: Any, ros2: bool) -> Any:
+    """A ``PoseWithCovarianceStamped`` of the type store ``ts``: header ``(stamp ns, frame,
+    seq)``, rotation ``r`` (wxyz), translation ``t``, covariance ``cov`` ``(36,)``."""
+    T, (ns, frame, seq) = ts.types, head
+    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    h = T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **({} if ros2 else {"seq": seq}))
+    pose = T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
+        orientation=T["geometry_msgs/msg/Quaternion"](w=float(r[0]), x=float(r[1]),
+                                                      y=float(r[2]), z=float(r[3])),
+    )  # fmt: skip
+    pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.asarray(cov, float))
+    return T[_PWCS](header=h, pose=pc)
 
 
 def _put(m: Any, msgtype: str, r: Any, t: Any) -> None:

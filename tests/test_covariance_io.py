@@ -1,0 +1,215 @@
+"""The covariance where tools read and check it: the covariance file with the increments,
+ROS's convention against a Monte Carlo of its own definition and a conversion written by
+hand, recordings written with covariance and read back by ``rosbags`` itself, ``dqjax eval
+--nees`` against a NEES computed plainly (the matrix logarithm of 4x4 poses), and the
+2-sigma band of ``dqjax plot``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.spatial.transform import Rotation
+
+import dqjax
+from dqjax import dualquat, io
+from dqjax.cli import main as cli
+from tests.test_covariance import _perturbed, _trajectory
+
+
+def _smoothed(n=120, seed=4):
+    G, t = _trajectory(n, seed)
+    Q = _perturbed(G, np.random.default_rng(seed).normal(size=(n, 6)) * 0.005)
+    S, cov = dqjax.smooth(Q, timestamps=t, covariance=True)
+    return G, t, Q, np.asarray(S, np.float64), cov
+
+
+def _matrix(q):
+    """The rotation matrix of a unit quaternion (w, x, y, z), written out."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def test_the_covariance_file_holds_the_increments_too(tmp_path):
+    _, t, _, S, cov = _smoothed()
+    traj = tmp_path / "out.tum"
+    io.write(traj, t, S)
+    io.write_covariance(io.covariance_path(traj), t, cov.poses, increments=cov.increments)
+    back = io.read(traj)
+    np.testing.assert_allclose(back.cov, cov.poses, rtol=1e-8, atol=1e-20)
+    np.testing.assert_allclose(back.cov_increments, cov.increments, rtol=1e-8, atol=1e-20)
+    assert back.select(slice(3, 7)).cov_increments.shape == (3, 6, 6)
+    assert back.select(np.array([1, 5, 6])).cov_increments is None  # not consecutive
+    lines = (tmp_path / "out.cov.txt").read_text().splitlines()
+    assert len(lines[1].split()) == 43 and lines[-1].split()[22:] == ["nan"] * 21
+    f = lines[-1].split()
+    cases = ((lines[:-1] + [" ".join(f[:22] + ["0"] * 21)], ":121: the last pose has no inc"),
+             (lines[:5] + [" ".join(lines[5].split()[:22])] + lines[6:], ":6: 22 numbers where"),
+             (lines[:5] + [" ".join(lines[5].split()[:30] + ["nan"] + lines[5].split()[31:])]
+              + lines[6:], ":6: NaN"))  # fmt: skip
+    for rows, why in cases:
+        (tmp_path / "b.cov.txt").write_text("\n".join(rows) + "\n")
+        with pytest.raises(ValueError, match=why):
+            io.read_covariance(tmp_path / "b.cov.txt")
+    with pytest.raises(ValueError, match=r"increments must be \(119, 6, 6\)"):
+        io.write_covariance(tmp_path / "c.cov.txt", t, cov.poses, increments=cov.increments[1:])
+
+
+def test_ros_convention_is_its_definition_by_monte_carlo():
+    """A perturbation drawn with dqjax's covariance ``C`` (``Q_true = Q exp(e / 2)``, body
+    frame), measured as ROS defines it (the position's difference in the parent's frame, the
+    rotation about the fixed axes: the rotation vector of ``R_true R'``), has the
+    covariance :func:`io.to_ros` gives; and that is ``A C A'`` built by hand."""
+    rng = np.random.default_rng(0)
+    Q = np.asarray(dualquat.from_rt(Rotation.random(random_state=1).as_quat()[[3, 0, 1, 2]],
+                                    np.array([3.0, -2.0, 0.5])), np.float64)  # fmt: skip
+    L = rng.normal(size=(6, 6)) * np.repeat([2e-3, 5e-3], 3)[:, None]
+    C = L @ L.T
+    R = _matrix(Q[:4])
+    A = np.zeros((6, 6))
+    A[:3, 3:], A[3:, :3] = R, R
+    ros = io.to_ros(Q[None], C[None])
+    np.testing.assert_allclose(ros[0], (A @ C @ A.T).reshape(36), rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(io.from_ros(Q[None], ros)[0], C, rtol=1e-10, atol=1e-20)
+    e = rng.multivariate_normal(np.zeros(6), C, size=40_000)
+    T = _perturbed(np.broadcast_to(Q, (len(e), 8)), e)
+    r, p = (np.asarray(x) for x in dualquat.to_rt(T))
+    p0 = np.asarray(dualquat.translation(Q))
+    dth = Rotation.from_quat(r[:, [1, 2, 3, 0]]) * Rotation.from_matrix(R).inv()
+    x = np.concatenate([p - p0, dth.as_rotvec()], 1)
+    emp = np.cov(x.T)
+    scale = np.sqrt(np.outer(np.diag(emp), np.diag(emp)))
+    assert np.max(np.abs(emp - ros[0].reshape(6, 6)) / scale) < 0.03
+
+
+STORES = ["ros1", "sqlite3", "mcap"]
+
+
+@pytest.mark.parametrize("store", STORES)
+def test_a_recording_written_with_covariance_reads_back_in_rosbags(tmp_path, store):
+    """``write_bag(..., covariance=)``: an ``Odometry`` topic stays one (its twist kept),
+    a ``PoseStamped`` topic and a ``/tf`` chain become ``PoseWithCovarianceStamped``; read
+    with ``rosbags``' own reader, every message's covariance is ROS's matrix of the
+    smoothed pose, and ``read_bag`` gives dqjax's back in ``poses.cov``."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    from tests.test_ros import KINDS, _Msgs, _odom_bag, _poses, _write
+
+    src = _odom_bag(tmp_path, store)
+    rng = np.random.default_rng(3)
+    ns, r, t, _ = _poses(rng, 30)
+    m = _Msgs(store)
+    extra = _write(tmp_path / ("ps.bag" if store == "ros1" else "ps"), store, {
+        "/pose": (KINDS["PoseStamped"], [(s, m.make("PoseStamped", s, rr, tt, None))
+                                         for s, rr, tt in zip(ns, r, np.cumsum(t * 0.01, 0),
+                                                              strict=True)])})  # fmt: skip
+    ext = ".bag" if store == "ros1" else ".mcap"
+    cases = ((src, "/odom", "nav_msgs/msg/Odometry", "map"),
+             (src, "/tf:odom.base", "geometry_msgs/msg/PoseWithCovarianceStamped", "odom"),
+             (extra, "/pose", "geometry_msgs/msg/PoseWithCovarianceStamped", "map"))  # fmt: skip
+    for k, (path, topic, want_type, frame) in enumerate(cases):
+        b = io.read_bag(path, topic)
+        C = np.diag([1e-4] * 3 + [1e-2] * 3)
+        S, cov = dqjax.smooth(b.poses.Q, timestamps=b.poses.t, covariance=C)
+        S = np.asarray(S, np.float64)
+        dst = tmp_path / f"out{k}{ext}"
+        new = io.write_bag(path, dst, topic, S, covariance=cov.poses)
+        with AnyReader([Path(dst)]) as rd:
+            (c,) = [c for c in rd.connections if c.topic == new]
+            msgs = [rd.deserialize(raw, c.msgtype) for c, _, raw in rd.messages(connections=[c])]
+        assert c.msgtype == want_type and len(msgs) == len(S)
+        got = np.stack([np.asarray(x.pose.covariance) for x in msgs])
+        np.testing.assert_allclose(got, io.to_ros(S, cov.poses), rtol=1e-12, atol=1e-30)
+        assert {x.header.frame_id for x in msgs} == {frame}
+        if want_type == "nav_msgs/msg/Odometry":
+            assert {x.child_frame_id for x in msgs} == {"base"}
+        back = io.read_bag(dst, new)
+        assert back.poses.stamps == b.poses.stamps
+        np.testing.assert_allclose(back.poses.cov, cov.poses, rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match="a nav_msgs/Path has no covariance"):
+        P = np.asarray(io.read_bag(src, "/path").poses.Q)
+        io.write_bag(src, tmp_path / f"p{ext}", "/path", P, covariance=np.broadcast_to(
+            np.eye(6), (len(P), 6, 6)))  # fmt: skip
+    assert not (tmp_path / f"p{ext}").exists()
+
+
+def test_ros_placeholder_covariances_are_none(tmp_path):
+    """Messages whose covariance is no covariance (ROS's zeros for "unknown", or not
+    positive semi-definite) give ``poses.cov`` ``None`` and their matrices as they are."""
+    pytest.importorskip("rosbags")
+    from tests.test_ros import _odom_bag
+
+    b = io.read_bag(_odom_bag(tmp_path, "mcap"), "/odom")  # random, not semi-definite
+    assert b.covariance is not None and b.poses.cov is None
+
+
+def _nees_oracle(S, G, P):
+    """The mean NEES of each block, plainly: the error of ``G = S exp(e / 2)`` from the
+    matrix logarithm of the 4x4 ``S^-1 G`` (se(3): rotation vector, then V^-1 R' dp)."""
+    out = []
+    for s, g, c in zip(S, G, P, strict=True):
+        X = np.real(scipy.linalg.logm(np.linalg.inv(np.asarray(dualquat.to_matrix(s)))
+                                      @ np.asarray(dualquat.to_matrix(g))))  # fmt: skip
+        e = np.array([X[2, 1], X[0, 2], X[1, 0], *X[:3, 3]])
+        out.append([e[:3] @ np.linalg.inv(c[:3, :3]) @ e[:3], e[3:] @ np.linalg.inv(c[3:, 3:])
+                    @ e[3:], e @ np.linalg.inv(c) @ e])  # fmt: skip
+    return np.mean(out, 0)
+
+
+def test_dqjax_eval_nees_is_the_plain_nees(tmp_path, capsys):
+    G, t, _, S, cov = _smoothed(80, 6)
+    io.write(tmp_path / "gt.tum", t, G)
+    io.write(tmp_path / "est.tum", t, S)
+    io.write_covariance(tmp_path / "est.cov.txt", t, cov.poses, increments=cov.increments)
+    capsys.readouterr()
+    assert cli(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--nees",
+                "--json"]) == 0  # fmt: skip
+    got = json.loads(capsys.readouterr().out)["nees"]
+    back = io.read(tmp_path / "est.tum")  # the poses as written (9 decimals)
+    want = _nees_oracle(back.Q, G, back.cov)
+    for k, name in enumerate(("rotation", "translation", "pose")):
+        assert got["poses"][name]["mean"] == pytest.approx(want[k], rel=1e-5)
+    dS = dualquat.mul(dualquat.conj(back.Q[:-1]), back.Q[1:])
+    dG = dualquat.mul(dualquat.conj(G[:-1]), G[1:])
+    want = _nees_oracle(np.asarray(dS), np.asarray(dG), back.cov_increments)
+    for k, name in enumerate(("rotation", "translation", "pose")):
+        assert got["increments"][name]["mean"] == pytest.approx(want[k], rel=1e-5)
+    assert got["poses"]["pose"]["dof"] == 6 and got["increments"]["rotation"]["count"] == 79
+    lo, hi = got["poses"]["pose"]["bounds"]
+    assert lo < 6 < hi
+    assert cli(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--nees"]) == 0
+    assert "increment translation" in capsys.readouterr().out
+    io.write(tmp_path / "bare.tum", t, S)
+    assert cli(["eval", str(tmp_path / "bare.tum"), str(tmp_path / "gt.tum"), "--nees"]) == 2
+    assert "has no covariances" in capsys.readouterr().err
+
+
+def test_the_error_figure_draws_twice_the_covariances_rms(tmp_path):
+    pytest.importorskip("matplotlib")
+    from dqjax import plot
+
+    G, t, _, S, cov = _smoothed(60, 7)
+    fig = plot.errors_over_time(None, {"s": (t, S, G, cov.poses)}, None)
+    (band_t,) = fig.axes[0].collections
+    (band_r,) = fig.axes[1].collections
+    top_t = band_t.get_paths()[0].vertices[:, 1].max()
+    top_r = band_r.get_paths()[0].vertices[:, 1].max()
+    two = 2 * np.sqrt(np.array([[np.trace(c[:3, :3]), np.trace(c[3:, 3:])] for c in cov.poses]))
+    assert top_t == pytest.approx(two[:, 1].max(), rel=1e-9)
+    assert top_r == pytest.approx(np.degrees(two[:, 0].max()), rel=1e-9)
+    with pytest.raises(ValueError, match="covariances of shape"):
+        plot.errors_over_time(None, {"s": (t, S, G, cov.poses[1:])}, None)
+    io.write(tmp_path / "s.tum", t, S)
+    io.write_covariance(tmp_path / "s.cov.txt", t, cov.poses)
+    io.write(tmp_path / "g.tum", t, G)
+    assert cli(["plot", str(tmp_path / "s.tum"), "--truth", str(tmp_path / "g.tum"), "-o",
+                str(tmp_path / "f.png")]) == 0  # fmt: skip
+    assert (tmp_path / "f_errors.png").stat().st_size > 0
