@@ -134,6 +134,9 @@ def test_a_recording_written_with_covariance_reads_back_in_rosbags(tmp_path, sto
         back = io.read_bag(dst, new)
         assert back.poses.stamps == b.poses.stamps
         np.testing.assert_allclose(back.poses.cov, cov.poses, rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match=r"covariance must be finite, \(30, 6, 6\)"):
+        io.write_bag(extra, tmp_path / f"bad{ext}", "/pose", S, covariance=cov.poses[1:])
+    assert not (tmp_path / f"bad{ext}").exists()
     with pytest.raises(ValueError, match="a nav_msgs/Path has no covariance"):
         P = np.asarray(io.read_bag(src, "/path").poses.Q)
         io.write_bag(src, tmp_path / f"p{ext}", "/path", P, covariance=np.broadcast_to(
@@ -213,3 +216,24 @@ def test_the_error_figure_draws_twice_the_covariances_rms(tmp_path):
     assert cli(["plot", str(tmp_path / "s.tum"), "--truth", str(tmp_path / "g.tum"), "-o",
                 str(tmp_path / "f.png")]) == 0  # fmt: skip
     assert (tmp_path / "f_errors.png").stat().st_size > 0
+
+
+def test_dqjax_smooth_writes_the_covariance_into_a_recording(tmp_path, capsys):
+    """``dqjax smooth IN:TOPIC OUT.mcap --covariance``: the new topic holds the covariance
+    ``smooth(..., covariance=C)`` gives, here for a window filter with its noise fitted."""
+    pytest.importorskip("rosbags")
+    from tests.test_ros import _odom_bag
+
+    src = _odom_bag(tmp_path, "mcap", n=120)
+    out = tmp_path / "out.mcap"
+    assert cli(["smooth", f"{src}:/odom", str(out), "--covariance", "--filter", "loess",
+                "--window", "9", "--quiet"]) == 0  # fmt: skip
+    assert "with each pose's covariance" in capsys.readouterr().out
+    b = io.read_bag(src, "/odom")
+    S, cov = dqjax.smooth(b.poses.Q, dqjax.filters.Loess(9), timestamps=b.poses.t,
+                          covariance=True)  # fmt: skip
+    back = io.read_bag(out, "/odom/smoothed")
+    assert back.msgtype == "nav_msgs/msg/Odometry"
+    np.testing.assert_allclose(back.poses.cov, cov.poses, rtol=1e-6, atol=1e-15)
+    assert cli(["smooth", f"{src}:/path", str(tmp_path / "p.mcap"), "--covariance"]) == 2
+    assert "has no covariance" in capsys.readouterr().err

@@ -47,7 +47,6 @@ between the rotation and the translation blocks (fitted apart).
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
@@ -196,15 +195,13 @@ def _bias2(
     """The local squared bias of a block's poses ``(n,)`` and increments ``(n - 1,)`` (module
     doc) from its poses' tangent coordinates ``X`` ``(n, W, 3)``: the fit of kernel ``l``
     against the one of half its width ``l2``, whose bias is the smaller, ``D``; its mean square
-    over ``half`` poses each side beyond what the noise gives it (``noise``: the pose noise's
-    autocovariance and the drift, :func:`pose_noise`) by two of that mean's standard
-    deviations (a chi-square's, of ``3 (2 half + 1)`` terms), else 0."""
+    over ``half`` poses each side less what the noise gives it (``noise``: the pose noise's
+    autocovariance and the drift, :func:`pose_noise`; the unbiased estimate), at least 0."""
     D = np.einsum("nw,nwc->nc", blend * (l - l2), X)
     vd, vi = variances(l - l2, offs, blend, *noise)
-    margin = 1 + 2 * math.sqrt(2 / (3 * (2 * half + 1)))
-    bp = np.maximum(movavg(np.sum(D**2, -1), half) - margin * movavg(vd, half), 0.0)
+    bp = np.maximum(movavg(np.sum(D**2, -1), half) - movavg(vd, half), 0.0)
     di = np.sum(np.diff(D, axis=0) ** 2, -1)
-    bi = np.maximum(movavg(di, half) - margin * movavg(vi, half), 0.0)
+    bi = np.maximum(movavg(di, half) - movavg(vi, half), 0.0)
     return bp, bi
 
 

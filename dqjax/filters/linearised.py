@@ -152,9 +152,8 @@ def bias2(
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Each block's local squared bias of the poses ``(n, 2)`` and increments ``(n - 1, 2)``:
     the smoothed poses ``S`` against the fit of the kernels ``narrow`` (each block's ``(n, 2h
-    + 1)``) on the poses ``Q``, ``D``; its mean square over ``h`` poses each side beyond
-    what the noise gives it (the Jacobians' difference under the poses' noise) by two of
-    that mean's standard deviations, else 0."""
+    + 1)``) on the poses ``Q``, ``D``; its mean square over ``h`` poses each side less what
+    the noise gives it (the Jacobians' difference under the poses' noise), at least 0."""
     offs = np.arange(-h, h + 1)
     X = tangents(Q, offs)
     own = tangents(np.concatenate([Q, S]), np.array([0, len(Q)]))  # (each pose, its fit)
@@ -168,8 +167,7 @@ def bias2(
     vd, vi = _lags(Jp - Ln, S_pose), _lags(Ji - Li, S_pose)
     tr = lambda V: np.stack([np.trace(V[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
                                       axis2=2) for k in range(2)], 1)  # fmt: skip
-    margin = 1 + 2 * np.sqrt(2 / (3 * (2 * h + 1)))
-    bp = np.maximum(movavg(np.sum(D**2, -1), h) - margin * movavg(tr(vd), h), 0.0)
+    bp = np.maximum(movavg(np.sum(D**2, -1), h) - movavg(tr(vd), h), 0.0)
     di = np.sum(np.diff(D, axis=0) ** 2, -1)
-    bi = np.maximum(movavg(di, h) - margin * movavg(tr(vi), h), 0.0)
+    bi = np.maximum(movavg(di, h) - movavg(tr(vi), h), 0.0)
     return bp, bi

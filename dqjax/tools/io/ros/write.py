@@ -61,6 +61,10 @@ def write_bag(
     if Q.ndim != 2 or Q.shape[1] != 8 or not np.isfinite(Q).all():
         raise ValueError(f"write_bag: Q must be finite poses (N, 8), got shape {Q.shape}")
     r, t = rt_from_dq(Q)
+    if covariance is not None and (np.shape(covariance) != (len(Q), 6, 6)
+                                   or not np.isfinite(covariance).all()):  # fmt: skip
+        raise ValueError(f"write_bag: covariance must be finite, ({len(Q)}, 6, 6) like the "
+                         f"poses, got shape {np.shape(covariance)}")  # fmt: skip
     ros_cov = None if covariance is None else to_ros(Q, covariance)
     chain = topic.startswith("/tf:")
     if ros_cov is not None and recorded is not None:
@@ -241,6 +245,9 @@ def _copy_with_cov(rd: Any, w: Any, b: BagPoses | None, topic: str, new: str, r:
                           cov[k], rd.is2)  # fmt: skip
             w.write(out, rec, ser(m, out_type))
         k += 1
+    for at, j in reversed(pending if b is not None else []):  # (none: each at a message's time)
+        head = (int(b.poses.stamps[j]), b.frame_id, j)
+        w.write(out, at, ser(_pwcs(ts, head, r[j], t[j], cov[j], rd.is2), out_type))
     if b is None and k != len(r):
         raise ValueError(f"write_bag: Q must be ({k}, 8) like {topic!r}'s poses, got "
                          f"shape {(len(r), 8)}")  # fmt: skip
