@@ -258,8 +258,7 @@ def _one(filt: Any, Q: np.ndarray, tb: np.ndarray | None, choice: Any, b: int,
     ls = kernels(tb, n, offs, bws, f.degree, f.leave_out, blends)
     if C is not None:
         p, i = white(ls, offs, blends, C)
-        acovs = [_white_acovs(np.trace(C[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
-                                       axis2=2).mean()) for k in range(2)]  # fmt: skip
+        acovs = _white_acovs(C)
     else:
         gammas = _gammas(choice, Q, tb, b)
         p, i = from_model(ls, offs, blends, gammas)
@@ -299,9 +298,11 @@ def _given(given: Any, lead: tuple, n: int) -> np.ndarray:
     return np.broadcast_to(C, lead + (n, 6, 6)).reshape(-1, n, 6, 6)
 
 
-def _white_acovs(s2: float) -> tuple[np.ndarray, float]:
-    """White pose noise of variance ``s2`` as :func:`pose_noise` gives it (no drift)."""
-    return np.asarray([s2]), 0.0
+def _white_acovs(C: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Each block's white pose noise of a given covariance ``C`` ``(n, 6, 6)`` (its mean
+    variance, summed over the block's axes) as :func:`pose_noise` gives it (no drift)."""
+    return [(np.asarray([np.trace(C[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
+                                  axis2=2).mean()]), 0.0) for k in range(2)]  # fmt: skip
 
 
 def _linearised(f: Any) -> bool:
@@ -320,8 +321,7 @@ def _by_jacobian(filt: Any, Q: np.ndarray, tb: np.ndarray | None, choice: Any, b
     Jp, Ji, Ql, Sl = linearised.jacobians(filt, Q, tb, h)
     if C is not None:
         p, i = linearised.propagate_white(Jp, Ji, C, h)
-        acovs = [_white_acovs(np.trace(C[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3], axis1=1,
-                                       axis2=2).mean())[0] for k in range(2)]  # fmt: skip
+        acovs = [c for c, _ in _white_acovs(C)]
     else:
         gammas = _gammas(choice, Q, tb, b)
         acovs = [pose_noise(g)[0] for g in gammas]

@@ -131,8 +131,8 @@ def propagate_white(
     """The covariances under white pose noise of covariance ``C`` ``(n, 6, 6)``."""
     n = len(C)
     out = []
-    for J, lo in ((Jp, -h), (Ji, -h)):
-        j = np.arange(len(J))[:, None] + lo + np.arange(J.shape[1])[None, :]
+    for J in (Jp, Ji):  # (both from offset -h)
+        j = np.arange(len(J))[:, None] - h + np.arange(J.shape[1])[None, :]
         Cj = np.where(((j >= 0) & (j < n))[..., None, None], C[np.clip(j, 0, n - 1)], 0.0)
         out.append(np.einsum("nwpq,nwqr,nwsr->nps", J, Cj, J))
     return out[0], out[1]

@@ -224,14 +224,18 @@ def _copy_with_cov(rd: Any, w: Any, b: BagPoses | None, topic: str, new: str, r:
              for c in rd.connections}  # fmt: skip
     out = _connection(w, ts, src[0] if keep else None, new, out_type, rd.is2)
     k = 0
-    if b is not None:  # a chain: one new message at each of its link's recording times
-        pending = [(int(rec), k) for k, rec in enumerate(b.recorded)][::-1]
-    for c, rec, raw in rd.messages():
-        w.write(conns[c.id], rec, raw)
-        while b is not None and pending and pending[-1][0] <= rec:
+    # a chain: one new message at each of its link's recording times
+    pending = [] if b is None else [(int(rec), j) for j, rec in enumerate(b.recorded)][::-1]
+
+    def chained(until: float) -> None:  # the chain's messages due by ``until``
+        while pending and pending[-1][0] <= until:
             at, j = pending.pop()
             head = (int(b.poses.stamps[j]), b.frame_id, j)
             w.write(out, at, ser(_pwcs(ts, head, r[j], t[j], cov[j], rd.is2), out_type))
+
+    for c, rec, raw in rd.messages():
+        w.write(conns[c.id], rec, raw)
+        chained(rec)
         if b is not None or c.topic != topic:
             continue
         if k < len(r):
@@ -245,9 +249,7 @@ def _copy_with_cov(rd: Any, w: Any, b: BagPoses | None, topic: str, new: str, r:
                           cov[k], rd.is2)  # fmt: skip
             w.write(out, rec, ser(m, out_type))
         k += 1
-    for at, j in reversed(pending if b is not None else []):  # (none: each at a message's time)
-        head = (int(b.poses.stamps[j]), b.frame_id, j)
-        w.write(out, at, ser(_pwcs(ts, head, r[j], t[j], cov[j], rd.is2), out_type))
+    chained(float("inf"))  # (none left: each is due at a message's time)
     if b is None and k != len(r):
         raise ValueError(f"write_bag: Q must be ({k}, 8) like {topic!r}'s poses, got "
                          f"shape {(len(r), 8)}")  # fmt: skip
@@ -261,19 +263,26 @@ def _store(ros2: bool) -> Any:
     return get_typestore(Stores.ROS2_HUMBLE if ros2 else Stores.ROS1_NOETIC)
 
 
+def _header(ts: Any, head: tuple[int, str, int], ros2: bool) -> Any:
+    """A ``std_msgs/Header`` of the type store ``ts``: ``(stamp ns, frame, seq)`` (ROS 1's
+    sequence number only there)."""
+    T, (ns, frame, seq) = ts.types, head
+    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **({} if ros2 else {"seq": seq}))
+
+
 def _pwcs(ts: Any, head: tuple[int, str, int], r: Any, t: Any, cov: Any, ros2: bool) -> Any:
     """A ``PoseWithCovarianceStamped`` of the type store ``ts``: header ``(stamp ns, frame,
     seq)``, rotation ``r`` (wxyz), translation ``t``, covariance ``cov`` ``(36,)``."""
-    T, (ns, frame, seq) = ts.types, head
-    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-    h = T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **({} if ros2 else {"seq": seq}))
+    T = ts.types
     pose = T["geometry_msgs/msg/Pose"](
-        position=T["geometry_msgs/msg/Point"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
-        orientation=T["geometry_msgs/msg/Quaternion"](w=float(r[0]), x=float(r[1]),
-                                                      y=float(r[2]), z=float(r[3])),
-    )  # fmt: skip
+        position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+        orientation=T["geometry_msgs/msg/Quaternion"](w=1.0, x=0.0, y=0.0, z=0.0),
+    )
     pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.asarray(cov, float))
-    return T[_PWCS](header=h, pose=pc)
+    m = T[_PWCS](header=_header(ts, head, ros2), pose=pc)
+    _put(m, _PWCS, r, t)
+    return m
 
 
 def _put(m: Any, msgtype: str, r: Any, t: Any) -> None:
@@ -286,9 +295,8 @@ def _put(m: Any, msgtype: str, r: Any, t: Any) -> None:
 
 def _transform(ts: Any, b: BagPoses, k: int, r: Any, t: Any, ros2: bool) -> Any:
     """The ``TransformStamped`` of pose ``k`` of a chain ``b``."""
-    T, ns = ts.types, int(b.poses.stamps[k])
-    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-    h = T["std_msgs/msg/Header"](stamp=stamp, frame_id=b.frame_id, **({} if ros2 else {"seq": k}))
+    T = ts.types
+    h = _header(ts, (int(b.poses.stamps[k]), b.frame_id, k), ros2)
     zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
     one = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
     tf = T["geometry_msgs/msg/Transform"](translation=zero, rotation=one)
