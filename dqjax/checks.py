@@ -16,6 +16,7 @@ import numpy as np
 from jaxtyping import Array
 
 __all__ = [
+    "device_array",
     "last_axis",
     "float_array",
     "is_concrete",
@@ -35,10 +36,18 @@ def last_axis(x: Any, size: int, name: str, func: str) -> None:
         )
 
 
+def device_array(x: Any) -> Array:
+    """``jnp.asarray(x)``; a NumPy array of a dtype JAX keeps is transferred as it is
+    (``jnp.asarray`` of a NumPy array compiles a small program for each shape and dtype)."""
+    if isinstance(x, np.ndarray) and x.dtype == jax.dtypes.canonicalize_dtype(x.dtype):
+        return jax.device_put(x)
+    return jnp.asarray(x)
+
+
 def float_array(x: Any, size: int, name: str, func: str) -> Array:
     """``x`` as a floating JAX array (integers become the default float) with a trailing
     axis of length ``size``."""
-    x = jnp.asarray(x)
+    x = device_array(x)
     if not jnp.issubdtype(x.dtype, jnp.floating):
         x = x.astype(jnp.result_type(float))
     last_axis(x, size, name, func)

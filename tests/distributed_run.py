@@ -54,4 +54,7 @@ def main(pid: int, port: int) -> int:
 
 
 if __name__ == "__main__":
+    from tests.compile_counts import count_this_process
+
+    count_this_process()
     sys.exit(main(int(sys.argv[1]), int(sys.argv[2])))

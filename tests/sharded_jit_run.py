@@ -114,4 +114,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    from tests.compile_counts import count_this_process
+
+    count_this_process()
     sys.exit(main())

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters, io, quat
 from tests.data import data_file, needs_data
+from tests.jitted import jdq
 from tests.oracles import pose_mats, slow_loess
 from tests.trajectories import curved
 
@@ -35,7 +35,7 @@ def test_at_equals_a_plain_loop(dtype, space, degree, window):
     rng = np.random.default_rng(3)
     t = _irregular(rng)
     Q = np.array(curved(rng, len(t), noise=0.01, speed=0.05))
-    Q[17] = np.asarray(dq.mul(Q[17], dq.exp(np.full(6, 0.2))))  # an outlier
+    Q[17] = np.asarray(jdq.mul(Q[17], jdq.exp(np.full(6, 0.2))))  # an outlier
     tq = np.concatenate([rng.uniform(0, 9, 25), [0.0, 9.0, t[40]]])
     f = filters.Loess(window, degree=degree, space=space)
     got = dqjax.smooth(Q.astype(dtype), f, timestamps=t, at=tq)
@@ -58,11 +58,11 @@ def test_a_screw_motion_and_its_twist(dtype):
     rng = np.random.default_rng(7)
     xi = np.array([0.3, -0.2, 0.4, 0.5, 1.0, -0.3])  # half the body twist
     t = _irregular(rng, 120, 10.0)
-    Q = np.asarray(dq.exp(t[:, None] * xi)).astype(dtype)
+    Q = np.asarray(jdq.exp(t[:, None] * xi)).astype(dtype)
     tq = rng.uniform(0, 10, 40)
     for degree in (1, 2):
         S, tw = dqjax.smooth(Q, filters.Loess(9, degree=degree), timestamps=t, at=tq, twist=True)
-        ref = np.asarray(dq.exp(tq[:, None] * xi))
+        ref = np.asarray(jdq.exp(tq[:, None] * xi))
         sign = np.sign(np.sum(np.asarray(S, np.float64) * ref, axis=-1, keepdims=True))
         np.testing.assert_allclose(np.asarray(S) * sign, ref, atol=TOL[dtype] * 3)
         np.testing.assert_allclose(
@@ -76,10 +76,10 @@ def test_split_twist_is_the_body_velocity(dtype):
     v = np.array([1.0, -0.5, 0.25])  # a straight line at constant speed (world frame)
     t = _irregular(rng, 100, 8.0)
     r = np.asarray(quat.exp(t[:, None] * a))
-    Q = np.asarray(dq.from_rt(r, t[:, None] * v + 1.0)).astype(dtype)
+    Q = np.asarray(jdq.from_rt(r, t[:, None] * v + 1.0)).astype(dtype)
     tq = rng.uniform(0, 8, 30)
     S, tw = dqjax.smooth(Q, filters.Loess(9, space="split"), timestamps=t, at=tq, twist=True)
-    R = np.asarray(dq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))[:, :3, :3]
+    R = np.asarray(jdq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))[:, :3, :3]
     np.testing.assert_allclose(np.asarray(tw)[:, :3], np.broadcast_to(2 * a, (30, 3)),
                                atol=TOL[dtype] * 300)  # fmt: skip
     body_v = np.einsum("mji,j->mi", R, v)  # R^T v
@@ -138,12 +138,12 @@ def test_a_20_hz_ground_truth_resampled_at_200_hz():
     f = filters.Loess(7, degree=2, space="split")
     inner = (t > t[sub][1]) & (t < t[sub][-2])
     S = dqjax.smooth(Q[sub], f, timestamps=t[sub], at=t[inner])
-    ang, dist = (np.asarray(x) for x in dq.distance(S, jnp.asarray(Q[inner])))
+    ang, dist = (np.asarray(x) for x in jdq.distance(S, jnp.asarray(Q[inner])))
     # the 200 Hz truth between the 20 Hz samples, to a millimetre and a tenth of a degree
     assert np.sqrt(np.mean(dist**2)) < 1e-3 and np.degrees(np.sqrt(np.mean(ang**2))) < 0.1
     # the nearest 20 Hz sample, what association by timestamp gives, is far worse
     near = np.abs(t[inner][:, None] - t[sub][None]).argmin(axis=1)
-    d_near = np.asarray(dq.distance(jnp.asarray(Q[sub][near]), jnp.asarray(Q[inner]))[1])
+    d_near = np.asarray(jdq.distance(jnp.asarray(Q[sub][near]), jnp.asarray(Q[inner]))[1])
     assert np.sqrt(np.mean(d_near**2)) > 5 * np.sqrt(np.mean(dist**2))
 
 
@@ -181,7 +181,7 @@ def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, fil
     rng = np.random.default_rng(11)
     xi = np.array([0.2, -0.1, 0.15, 0.3, 0.1, -0.2])
     t = np.sort(rng.uniform(0, 10, 400))
-    Q = np.asarray(dq.exp(t[:, None] * xi)).astype(dtype)
+    Q = np.asarray(jdq.exp(t[:, None] * xi)).astype(dtype)
     tq = (0.5 * (t[1:] + t[:-1]))[5:-5]
     if filt is None:  # the default chooses its own blend
         c = filters.Auto().choose(Q, t)
@@ -191,7 +191,7 @@ def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, fil
         left = tuple(np.broadcast_to(np.asarray(blend), (2,)) == 0)
 
     def errors(S, times):  # rotation matrix and translation, each block's largest error
-        M = np.asarray(dq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))
+        M = np.asarray(jdq.to_matrix(jnp.asarray(np.asarray(S, np.float64))))
         ref = _screw_oracle(xi, times)
         return np.max(np.abs(M[:, :3, :3] - ref[:, :3, :3])), np.max(
             np.abs(M[:, :3, 3] - ref[:, :3, 3])

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters, metrics
 from dqjax.filters import risk
+from tests.jitted import jdq
 from tests.oracles import rpe_oracle
 from tests.trajectories import curved, geodesic
 
@@ -29,7 +29,7 @@ def _noisy(rng, truth, shared: bool):
     n = len(truth)
     w = rng.normal(size=(n + 2, 6)) * SIGMA
     e = (w[2:] + w[1:-1] + w[:-2]) / np.sqrt(3) if shared else w[2:]
-    return np.asarray(dq.mul(truth, dq.exp(e)))
+    return np.asarray(jdq.mul(truth, jdq.exp(e)))
 
 
 def _measured(noisy, truth, t, degree, bandwidth, dtype):
@@ -81,7 +81,7 @@ def test_exact_motion_is_left_alone_and_noise_is_smoothed(dtype):
     output is the input). Strong white noise on a slow motion: both are smoothed, the error
     drops, and the choice is a Loess that reproduces the output."""
     n = 120
-    Q = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
+    Q = np.asarray(jdq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
     Q = Q.astype(dtype)
     t = np.arange(n) * STEP
     c = filters.Auto().choose(Q, t)
@@ -89,7 +89,7 @@ def test_exact_motion_is_left_alone_and_noise_is_smoothed(dtype):
     np.testing.assert_array_equal(np.asarray(dqjax.smooth(Q, timestamps=t)), Q)
     rng = np.random.default_rng(7)
     truth = curved(rng, n, noise=0.0, speed=0.01)
-    noisy = np.asarray(dq.mul(truth, dq.exp(0.03 * rng.normal(size=(n, 6))))).astype(dtype)
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(0.03 * rng.normal(size=(n, 6))))).astype(dtype)
     c = filters.Auto().choose(noisy, t)
     assert c.rotation.smoothed and c.translation.smoothed, str(c)
     assert "smoothed, degree" in str(c) and "predicted one-frame RPE" in str(c)
@@ -147,9 +147,9 @@ def test_a_camera_clock_that_jitters_is_read_as_even(dtype):
     dt = (1 / 30) * rng.uniform(0.8, 1.25, n - 1)
     dt[rng.choice(n - 1, 20, replace=False)] *= 2  # dropped frames
     t = np.concatenate([[0.0], np.cumsum(dt)])
-    truth = np.asarray(dq.exp(np.stack([0.3 * np.sin(t), 0.2 * t, 0.1 * np.cos(t),
+    truth = np.asarray(jdq.exp(np.stack([0.3 * np.sin(t), 0.2 * t, 0.1 * np.cos(t),
                                         np.sin(t), 0.5 * t, 0.2 * np.cos(2 * t)], 1)))  # fmt: skip
-    noisy = np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * SIGMA))).astype(dtype)
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(rng.normal(size=(n, 6)) * SIGMA))).astype(dtype)
     c = filters.Auto().choose(noisy, t)
     assert c.translation.smoothed, str(c)
     out = np.asarray(dqjax.smooth(noisy, timestamps=t), np.float64)
@@ -175,9 +175,9 @@ def test_rotation_that_vibrates_is_left_alone(dtype, monkeypatch):
     vib = np.zeros((n, 6))
     vib[:, 0] = amp * np.sin(2 * np.pi * i / 6 + 1.0)
     vib[:, 1] = amp * np.cos(2 * np.pi * i / 7.8)
-    truth = np.asarray(dq.mul(curved(rng, n, noise=0.0, speed=0.01), dq.exp(vib)))
+    truth = np.asarray(jdq.mul(curved(rng, n, noise=0.0, speed=0.01), jdq.exp(vib)))
     e = rng.normal(size=(n, 6)) * np.array([0.0005] * 3 + [0.01] * 3)
-    noisy = np.asarray(dq.mul(truth, dq.exp(e)))
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(e)))
     c = filters.Auto().choose(noisy.astype(dtype), t)
     assert not c.rotation.smoothed and "fit no noise" in c.rotation.reason, str(c)
     assert c.translation.smoothed, str(c)
@@ -204,10 +204,10 @@ def test_motion_that_oscillates_at_the_kernels_scale_is_left_alone(dtype, monkey
     f = rng.uniform(0.05, 1.0, (12, 3))
     ph = rng.uniform(0, 2 * np.pi, (12, 3))
     p = np.sum(0.3 / (1 + 5 * f) * np.sin(2 * np.pi * f * t[:, None, None] + ph), 1)
-    r = np.asarray(dq.exp(np.concatenate([0.2 * np.sin(0.3 * t)[:, None] * np.array([1, 0.5, 0.2]),
+    r = np.asarray(jdq.exp(np.concatenate([0.2 * np.sin(0.3 * t)[:, None] * np.array([1, 0.5, 0.2]),
                                           np.zeros((n, 3))], 1)))[:, :4]  # fmt: skip
-    truth = np.asarray(dq.from_rt(r, p))
-    noisy = np.asarray(dq.from_rt(r, p + 0.004 * rng.normal(size=(n, 3)))).astype(dtype)
+    truth = np.asarray(jdq.from_rt(r, p))
+    noisy = np.asarray(jdq.from_rt(r, p + 0.004 * rng.normal(size=(n, 3)))).astype(dtype)
     c = filters.Auto().choose(noisy, t)
     assert not c.translation.smoothed and "fit no noise" in c.translation.reason, str(c)
     np.testing.assert_array_equal(np.asarray(dqjax.smooth(noisy, timestamps=t)), noisy)
@@ -226,7 +226,7 @@ def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
     rng = np.random.default_rng(11)
     n = 150
     t = np.arange(n) * STEP
-    exact = np.asarray(dq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
+    exact = np.asarray(jdq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
     Qs = [_noisy(rng, curved(rng, n, noise=0.0, speed=0.01), k == 1) for k in range(3)] + [exact]
     Qs = [q.astype(dtype) for q in Qs]
     ts = [t, 2 * t, 0.5 * t, t]
@@ -246,7 +246,7 @@ def test_rotation_needs_the_stronger_evidence(dtype):
     n = 1500
     truth = curved(rng, n, noise=0.0, speed=0.2)
     e = rng.normal(size=(n, 6)) * np.array([0.002] * 3 + [0.01] * 3)
-    noisy = np.asarray(dq.mul(truth, dq.exp(e))).astype(dtype)
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(e))).astype(dtype)
     t = np.arange(n) * STEP
     c = filters.Auto().choose(noisy, t)
     best = float(np.nanmin(c.rotation.scores))
@@ -273,7 +273,7 @@ def test_bad_settings_are_refused(kw, msg):
 
 
 def test_too_few_poses_are_refused():
-    Q = np.asarray(dq.exp(np.zeros((6, 6))))
+    Q = np.asarray(jdq.exp(np.zeros((6, 6))))
     with pytest.raises(ValueError, match="too few to choose"):
         filters.Auto().choose(Q, np.arange(6) * STEP)
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
+from tests.jitted import jdq
 from tests.oracles import same_pose
 from tests.trajectories import curved
 
@@ -24,7 +24,7 @@ def test_blend_moves_along_the_geodesic_and_zero_leaves_the_block(dtype):
         np.testing.assert_allclose(
             np.abs(np.sum(rot[:, :4] * full[:, :4], -1)), 1, atol=tol_of(dtype)
         )
-        np.testing.assert_allclose(dq.translation(rot), dq.translation(Q), atol=tol_of(dtype))
+        np.testing.assert_allclose(jdq.translation(rot), jdq.translation(Q), atol=tol_of(dtype))
     with pytest.raises(ValueError, match=r"blend must be within \[0, 1\]"):
         filters.Loess(blend=1.5)
     with pytest.raises(ValueError, match="pair"):

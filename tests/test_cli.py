@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dqjax import dualquat as dq
 from dqjax import io
 from dqjax.cli import main
 from dqjax.tools import compilation
 from tests import data
 from tests.data import needs_data
+from tests.jitted import jdq
 from tests.oracles import rpe_oracle
 from tests.trajectories import truth_and_noisy
 
@@ -100,10 +100,10 @@ def test_eval_resamples_the_truth_at_the_estimates_times(tmp_path, capsys):
     t0 = 1403636579.0
     tg = np.arange(400) * 0.005  # 2 s
     te = np.arange(-0.2, 2.3, 0.05) + 0.0025
-    pose = lambda t: np.asarray(dq.exp(t[:, None] * xi))
+    pose = lambda t: np.asarray(jdq.exp(t[:, None] * xi))
     shift = np.array([1.0, 0, 0, 0, 0, 0.005, 0, 0])  # 1 cm along x, in the world
     io.write_tum(tmp_path / "gt.tum", t0 + tg, pose(tg))
-    io.write_tum(tmp_path / "est.tum", t0 + te, np.asarray(dq.mul(shift, pose(te))))
+    io.write_tum(tmp_path / "est.tum", t0 + te, np.asarray(jdq.mul(shift, pose(te))))
     argv = ["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--align", "none"]
     near = _json(capsys, argv + ["--json"])
     res = _json(capsys, argv + ["--json", "--resample-truth"])
@@ -465,7 +465,7 @@ def test_a_trajectory_the_default_leaves_alone_is_copied(tmp_path, capsys):
     """An exact screw motion, written with a comment and signs as given: the default smooths
     neither block, so the output is the input byte for byte, and the command says so."""
     n = 120
-    Q = np.array(dq.exp(np.arange(n)[:, None] * np.array([0.01, 0.0, 0.02, 0.05, 0.0, 0.01])))
+    Q = np.array(jdq.exp(np.arange(n)[:, None] * np.array([0.01, 0.0, 0.02, 0.05, 0.0, 0.01])))
     Q[::3] *= -1  # the double cover: signs a writer would change
     src = tmp_path / "exact.tum"
     io.write_tum(src, 100.0 + 0.05 * np.arange(n), Q)

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat, filters
+from dqjax import filters
 from dqjax.filters import covariance as C
 from dqjax.filters import equivalent as E
 from dqjax.filters.windowing import Seconds
+from tests.jitted import jdq
 
 
 def _trajectory(n: int, seed: int = 0, rate: float = 20.0):
@@ -24,15 +25,15 @@ def _trajectory(n: int, seed: int = 0, rate: float = 20.0):
     ang = 0.2 * np.sin(0.4 * t)
     r = np.stack([np.cos(ang / 2), 0 * ang, np.sin(ang / 2) * 0.6, np.sin(ang / 2) * 0.8], -1)
     p = np.stack([np.sin(0.3 * t), np.cos(0.2 * t), 0.1 * t], -1)
-    return np.asarray(dualquat.from_rt(r, p), np.float64), t
+    return np.asarray(jdq.from_rt(r, p), np.float64), t
 
 
 def _perturbed(G: np.ndarray, e: np.ndarray) -> np.ndarray:
-    return np.asarray(dualquat.mul(G, dualquat.exp(jnp.asarray(e) / 2)), np.float64)
+    return np.asarray(jdq.mul(G, jdq.exp(jnp.asarray(e) / 2)), np.float64)
 
 
 def _errors(S, G):
-    return 2 * np.asarray(dualquat.log(dualquat.mul(dualquat.conj(S), G)), np.float64)
+    return 2 * np.asarray(jdq.log(jdq.mul(jdq.conj(S), G)), np.float64)
 
 
 @pytest.mark.parametrize("degree", [0, 1, 2])
@@ -71,13 +72,13 @@ def test_kernels_are_the_engines_linear_response():
     G, t = _trajectory(40)
     f = filters.Loess(Seconds((0.3, 0.25), 15), degree=(1, 2), space="split", iters=0)
     r = G[:, :4]
-    pos = np.asarray(dualquat.translation(G))
+    pos = np.asarray(jdq.translation(G))
 
     def out(p):
-        S = dqjax.smooth(dualquat.from_rt(jnp.asarray(r), p), f, timestamps=jnp.asarray(t))
-        return dualquat.translation(S)[:, 0]
+        S = dqjax.smooth(jdq.from_rt(jnp.asarray(r), p), f, timestamps=jnp.asarray(t))
+        return jdq.translation(S)[:, 0]
 
-    J = np.asarray(jax.jacobian(out)(jnp.asarray(pos))[:, :, 0])  # d out_x[i] / d p_x[j]
+    J = np.asarray(jax.jit(jax.jacobian(out))(jnp.asarray(pos))[:, :, 0])  # d out_x / d p_x
     offs = np.asarray(f._gather(40, t))
     ls = E.kernels(t, 40, offs, np.asarray([0.3, 0.25]), (1, 2))
     for i in (0, 3, 20, 39):
@@ -145,14 +146,15 @@ def test_a_given_covariance_is_the_smoothers_linearisation():
     Cin = np.diag(sig**2)
 
     def out(e):
-        S = dqjax.smooth(dualquat.mul(jnp.asarray(G), dualquat.exp(e / 2)), f, timestamps=t)
+        S = dqjax.smooth(jdq.mul(jnp.asarray(G), jdq.exp(e / 2)), f, timestamps=t)
         S0 = dqjax.smooth(jnp.asarray(G), f, timestamps=t)
-        inc = lambda X: dualquat.mul(dualquat.conj(X[:-1]), X[1:])
-        return (2 * dualquat.log(dualquat.mul(dualquat.conj(S0), S)),
-                2 * dualquat.log(dualquat.mul(dualquat.conj(inc(S0)), inc(S))))  # fmt: skip
+        inc = lambda X: jdq.mul(jdq.conj(X[:-1]), X[1:])
+        return (2 * jdq.log(jdq.mul(jdq.conj(S0), S)),
+                2 * jdq.log(jdq.mul(jdq.conj(inc(S0)), inc(S))))  # fmt: skip
 
     Jp, Ji = (
-        np.asarray(x).reshape(x.shape[0], 6, n * 6) for x in jax.jacobian(out)(jnp.zeros((n, 6)))
+        np.asarray(x).reshape(x.shape[0], 6, n * 6)
+        for x in jax.jit(jax.jacobian(out))(jnp.zeros((n, 6)))  # one program
     )
     big = np.kron(np.eye(n), Cin)
     _, cov = dqjax.smooth(G, f, timestamps=t, covariance=Cin)
@@ -173,7 +175,7 @@ def test_the_default_holds_white_noise_errors():
     sig = np.array([0.004] * 3 + [0.006] * 3)
     rng = np.random.default_rng(7)
     nees_p, nees_i = [], []
-    inc = lambda X: np.asarray(dualquat.mul(dualquat.conj(X[:-1]), X[1:]), np.float64)
+    inc = lambda X: np.asarray(jdq.mul(jdq.conj(X[:-1]), X[1:]), np.float64)
     for _ in range(6):
         Q = _perturbed(G, rng.normal(size=(n, 6)) * sig)
         S, cov = dqjax.smooth(Q, timestamps=t, covariance=True)
@@ -305,17 +307,17 @@ def test_every_windowed_filter_is_its_dense_linearisation(make):
     rng = np.random.default_rng(11)
     t = np.arange(n) / 20.0
     r = np.stack([np.ones(n), 0 * t, 0 * t, 0 * t], -1)
-    G = np.asarray(dualquat.from_rt(r, np.stack([0.3 * t, 0.1 * t, 0 * t], -1)), np.float64)
+    G = np.asarray(jdq.from_rt(r, np.stack([0.3 * t, 0.1 * t, 0 * t], -1)), np.float64)
     Q = _perturbed(G, rng.normal(size=(n, 6)) * 0.004)
 
     def out(e):
         S0 = dqjax.smooth(jnp.asarray(Q), f, timestamps=t)
-        S = dqjax.smooth(dualquat.mul(jnp.asarray(Q), dualquat.exp(e / 2)), f, timestamps=t)
-        inc = lambda X: dualquat.mul(dualquat.conj(X[:-1]), X[1:])
-        return (2 * dualquat.log(dualquat.mul(dualquat.conj(S0), S)),
-                2 * dualquat.log(dualquat.mul(dualquat.conj(inc(S0)), inc(S))))  # fmt: skip
+        S = dqjax.smooth(jdq.mul(jnp.asarray(Q), jdq.exp(e / 2)), f, timestamps=t)
+        inc = lambda X: jdq.mul(jdq.conj(X[:-1]), X[1:])
+        return (2 * jdq.log(jdq.mul(jdq.conj(S0), S)),
+                2 * jdq.log(jdq.mul(jdq.conj(inc(S0)), inc(S))))  # fmt: skip
 
-    dense = jax.jacobian(out)(jnp.zeros((n, 6)))
+    dense = jax.jit(jax.jacobian(out))(jnp.zeros((n, 6)))  # one program
     Jp, Ji = (np.asarray(x).reshape(x.shape[0], 6, n * 6) for x in dense)
     h = int(np.max(np.abs(f._gather(n, t))))
     jp, ji, *_ = LIN.jacobians(f, Q, t, h)

@@ -15,8 +15,9 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation
 
 import dqjax
-from dqjax import dualquat, io
+from dqjax import io
 from dqjax.cli import main as cli
+from tests.jitted import jdq
 from tests.test_covariance import _perturbed, _trajectory
 
 
@@ -68,7 +69,7 @@ def test_ros_convention_is_its_definition_by_monte_carlo():
     rotation about the fixed axes: the rotation vector of ``R_true R'``), has the
     covariance :func:`io.to_ros` gives; and that is ``A C A'`` built by hand."""
     rng = np.random.default_rng(0)
-    Q = np.asarray(dualquat.from_rt(Rotation.random(random_state=1).as_quat()[[3, 0, 1, 2]],
+    Q = np.asarray(jdq.from_rt(Rotation.random(random_state=1).as_quat()[[3, 0, 1, 2]],
                                     np.array([3.0, -2.0, 0.5])), np.float64)  # fmt: skip
     L = rng.normal(size=(6, 6)) * np.repeat([2e-3, 5e-3], 3)[:, None]
     C = L @ L.T
@@ -80,8 +81,8 @@ def test_ros_convention_is_its_definition_by_monte_carlo():
     np.testing.assert_allclose(io.from_ros(Q[None], ros)[0], C, rtol=1e-10, atol=1e-20)
     e = rng.multivariate_normal(np.zeros(6), C, size=40_000)
     T = _perturbed(np.broadcast_to(Q, (len(e), 8)), e)
-    r, p = (np.asarray(x) for x in dualquat.to_rt(T))
-    p0 = np.asarray(dualquat.translation(Q))
+    r, p = (np.asarray(x) for x in jdq.to_rt(T))
+    p0 = np.asarray(jdq.translation(Q))
     dth = Rotation.from_quat(r[:, [1, 2, 3, 0]]) * Rotation.from_matrix(R).inv()
     x = np.concatenate([p - p0, dth.as_rotvec()], 1)
     emp = np.cov(x.T)
@@ -159,8 +160,8 @@ def _nees_oracle(S, G, P):
     matrix logarithm of the 4x4 ``S^-1 G`` (se(3): rotation vector, then V^-1 R' dp)."""
     out = []
     for s, g, c in zip(S, G, P, strict=True):
-        X = np.real(scipy.linalg.logm(np.linalg.inv(np.asarray(dualquat.to_matrix(s)))
-                                      @ np.asarray(dualquat.to_matrix(g))))  # fmt: skip
+        X = np.real(scipy.linalg.logm(np.linalg.inv(np.asarray(jdq.to_matrix(s)))
+                                      @ np.asarray(jdq.to_matrix(g))))  # fmt: skip
         e = np.array([X[2, 1], X[0, 2], X[1, 0], *X[:3, 3]])
         out.append([e[:3] @ np.linalg.inv(c[:3, :3]) @ e[:3], e[3:] @ np.linalg.inv(c[3:, 3:])
                     @ e[3:], e @ np.linalg.inv(c) @ e])  # fmt: skip
@@ -180,8 +181,8 @@ def test_dqjax_eval_nees_is_the_plain_nees(tmp_path, capsys):
     want = _nees_oracle(back.Q, G, back.cov)
     for k, name in enumerate(("rotation", "translation", "pose")):
         assert got["poses"][name]["mean"] == pytest.approx(want[k], rel=1e-5)
-    dS = dualquat.mul(dualquat.conj(back.Q[:-1]), back.Q[1:])
-    dG = dualquat.mul(dualquat.conj(G[:-1]), G[1:])
+    dS = jdq.mul(jdq.conj(back.Q[:-1]), back.Q[1:])
+    dG = jdq.mul(jdq.conj(G[:-1]), G[1:])
     want = _nees_oracle(np.asarray(dS), np.asarray(dG), back.cov_increments)
     for k, name in enumerate(("rotation", "translation", "pose")):
         assert got["increments"][name]["mean"] == pytest.approx(want[k], rel=1e-5)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests import compile_counts
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,11 +33,15 @@ def test_two_processes_smooth_one_trajectory_as_one_device():
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     port = str(_free_port())
+    files = []
+    for _ in range(2):
+        env, path = compile_counts.child_env(env)
+        files.append(path)
     procs = [
         subprocess.Popen(
             [sys.executable, "-m", "tests.distributed_run", str(k), port],
             cwd=ROOT,
-            env=env,
+            env={**env, compile_counts.CHILD: str(files[k])},
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
@@ -49,6 +55,8 @@ def test_two_processes_smooth_one_trajectory_as_one_device():
     finally:
         for p in procs:
             p.kill()
+        for path in files:  # their programs count for this file
+            compile_counts.take_child(path)
     print("\n".join(outs))
     for k, (p, out) in enumerate(zip(procs, outs, strict=True)):
         assert p.returncode == 0, f"process {k}:\n{out[-3000:]}"

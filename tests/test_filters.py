@@ -14,10 +14,10 @@ import optax
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.engine import compiled, stream
 from tests.conftest import tol
+from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose
 from tests.registry import ENTRIES, WINDOWED
 from tests.trajectories import curved, geodesic, truth_and_noisy
@@ -41,7 +41,7 @@ def test_matches_the_oracle(entry, opts):
 def _screw(N, start=True):
     """A screw motion about an axis through the origin: a geodesic of DH1 and of H1 x R3."""
     xi = np.array([0.01, -0.02, 0.015, 0.01, -0.02, 0.015]) * 2
-    G = np.asarray(dq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5]))) if start else None
+    G = np.asarray(jdq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5]))) if start else None
     return geodesic(N, xi, G)
 
 
@@ -56,10 +56,10 @@ def test_geodesic_is_a_fixed_point(dtype, entry):
 @pytest.mark.parametrize("entry", WINDOWED, ids=repr)
 def test_left_invariance(dtype, entry):
     Q = curved(np.random.default_rng(2), 30, noise=0.01)
-    G = np.asarray(dq.exp(np.array([0.9, -0.4, 0.3, 5.0, -3.0, 2.0])))
+    G = np.asarray(jdq.exp(np.array([0.9, -0.4, 0.3, 5.0, -3.0, 2.0])))
     f = entry.build(7)
-    a = np.asarray(dqjax.smooth(np.asarray(dq.mul(G, Q)).astype(dtype), f))
-    b = np.asarray(dq.mul(G.astype(dtype), dqjax.smooth(Q.astype(dtype), f)))
+    a = np.asarray(dqjax.smooth(np.asarray(jdq.mul(G, Q)).astype(dtype), f))
+    b = np.asarray(jdq.mul(G.astype(dtype), dqjax.smooth(Q.astype(dtype), f)))
     tol = 2e-4 if dtype == np.float32 else 1e-9
     assert max(same_pose(x, y) for x, y in zip(a, b, strict=True)) <= tol
 
@@ -228,12 +228,12 @@ def _learnable(entry, dtype=None):
 
 
 def _loss(out, truth):
-    ang, dist = dq.distance(out, truth)
+    ang, dist = jdq.distance(out, truth)
     return jnp.mean(ang**2) + jnp.mean(dist**2)
 
 
 TRAJ = {
-    "constant": lambda: np.tile(np.asarray(dq.exp(np.array([0.2, 0.1, 0, 1, 2, 3]))), (12, 1)),
+    "constant": lambda: np.tile(np.asarray(jdq.exp(np.array([0.2, 0.1, 0, 1, 2, 3]))), (12, 1)),
     "geodesic": lambda: geodesic(12, np.array([0.02, 0.01, -0.03, 0.1, 0.0, 0.05])),
     "noisy": lambda: curved(np.random.default_rng(5), 12, noise=0.02),
     "identity": lambda: np.tile(np.eye(8)[0], (12, 1)),
@@ -243,7 +243,7 @@ TRAJ = {
 
 def _perturbed_loss(delta, Q, truth, f):
     """The loss of the filter's output on the poses ``Q exp(delta)``, against ``truth``."""
-    return _loss(dqjax.smooth(dq.mul(Q, dq.exp(delta)), f), truth)
+    return _loss(dqjax.smooth(jdq.mul(Q, jdq.exp(delta)), f), truth)
 
 
 # one jitted gradient for the degenerate-input test and the finite-difference test (12 poses,
@@ -364,7 +364,7 @@ def test_causal_output_does_not_depend_on_the_future(entry):
     rng = np.random.default_rng(9)
     Q = curved(rng, 30, noise=0.01)  # the oracle test's causal kernels serve
     Q2 = Q.copy()
-    Q2[20:] = np.asarray(dq.mul(Q2[20:], dq.exp(np.full(6, 0.3))))
+    Q2[20:] = np.asarray(jdq.mul(Q2[20:], jdq.exp(np.full(6, 0.3))))
     f = entry.build(7, causal=True) if entry.windowed else entry.build(7)
     a, b = np.asarray(dqjax.smooth(Q, f)), np.asarray(dqjax.smooth(Q2, f))
     np.testing.assert_allclose(a[:20], b[:20], atol=1e-12)
@@ -375,8 +375,8 @@ def test_causal_output_does_not_depend_on_the_future(entry):
 def test_smoothing_reduces_the_error_on_noisy_motion(dtype, entry):
     # 30 poses and window 7, the shapes of the tests above: their compiled kernels serve
     truth, noisy = truth_and_noisy(np.random.default_rng(10), 30, noise=0.02, speed=0.02)
-    ang0, d0 = dq.distance(noisy, truth)
+    ang0, d0 = jdq.distance(noisy, truth)
     out = dqjax.smooth(noisy.astype(dtype), entry.build(7))
-    ang, d = dq.distance(jnp.asarray(out, np.float64), truth)
+    ang, d = jdq.distance(jnp.asarray(out, np.float64), truth)
     assert float(jnp.mean(ang**2)) < 0.7 * float(jnp.mean(ang0**2))
     assert float(jnp.mean(d**2)) < 0.7 * float(jnp.mean(d0**2))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters, io, metrics, tune
 from dqjax.cli import main
+from tests.jitted import jdq
 from tests.oracles import same_pose
 from tests.trajectories import curved, timed_runs
 
@@ -111,7 +111,7 @@ def test_tuning_starts_from_each_block_chosen_with_the_truth():
         truth = curved(rng, n, noise=0.0)
         noise = np.zeros((n, 6))
         noise[:, 3:] = 0.01 * rng.normal(size=(n, 3))  # translation noise only
-        est.append(io.PoseFile(te, np.asarray(dq.mul(truth, dq.exp(noise)))))
+        est.append(io.PoseFile(te, np.asarray(jdq.mul(truth, jdq.exp(noise)))))
         gt.append(io.PoseFile(te, truth))
     hw = (1.5, 3.0, 6.0)
     filt, (rot, tr) = start.from_truth(est, gt, halfwidths=hw, degrees=(1, 2))

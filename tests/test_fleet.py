@@ -57,11 +57,13 @@ SLOW = [pytest.param(e, marks=pytest.mark.slow) for e in ENTRIES if e not in QUI
 
 
 @pytest.mark.parametrize("entry", QUICK + SLOW, ids=repr)
-def test_each_trajectory_of_a_padded_batch_is_its_own_smooth(entry, dtype):
+def test_each_trajectory_of_a_padded_batch_is_its_own_smooth(entry):
     """Every filter of the registry (window 7; for the quick three also the options of
     their first oracle-checked configuration: the dual scale, a causal window, the Kalman
-    smoother): each trajectory of the padded batch equals its own ``smooth`` within 1e-5
-    (float32) / 1e-10 (float64), its padding (NaN) as it went in."""
+    smoother): each trajectory of the padded batch equals its own ``smooth`` within 1e-10,
+    its padding (NaN) as it went in. In float64 only: the padding is a matter of shapes and
+    masks, the same in either dtype (``test_jit_and_vmap_of_a_padded_batch`` runs both)."""
+    dtype = np.float64
     singles, Q, t = _fleet(dtype)
     for opts in ({},) + (entry.options[:1] if entry in QUICK else ()):
         f = entry.build(7, **opts)
@@ -130,7 +132,8 @@ GRADS = [
 def test_the_gradient_of_a_padded_batch_is_the_sum_of_the_single_gradients(build, dtype):
     """``grad`` with respect to a filter's leaves (a learnable bandwidth pair and the blend,
     a soft window, the Kalman noise) of a loss over the valid poses: the sum of each
-    trajectory's own gradient within 1e-4 relative, finite with NaN padding."""
+    trajectory's own gradient within 1e-4 relative, finite with NaN padding (both dtypes:
+    NaN padding under ``grad`` is where a float32 gradient would first turn NaN)."""
     lengths = LENGTHS[:2]  # two single programs to compile, beside the batch's
     singles, Q, t = _fleet(dtype, lengths=lengths)
     t = t - np.nan_to_num(t[:, :1])

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import io, metrics
 from dqjax.cli import main
 from tests.data import data_file, needs_data
+from tests.jitted import jdq
 from tests.trajectories import curved
 
 
@@ -83,14 +83,14 @@ def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
     gap = int(np.flatnonzero(np.diff(f.t) > 0.2)[0]) + 1  # the first sample after it
     t, Q = f.t[gap - 1500 : gap + 1500], f.Q[gap - 1500 : gap + 1500]
     rng = np.random.default_rng(1)
-    noisy = np.asarray(dq.mul(Q, dq.exp(0.003 * rng.normal(size=(len(Q), 6)))))
+    noisy = np.asarray(jdq.mul(Q, jdq.exp(0.003 * rng.normal(size=(len(Q), 6)))))
     est = dqjax.smooth(noisy, timestamps=t)
     e0, e1 = metrics.rmse(noisy, Q), metrics.rmse(est, Q)
     assert float(e1.rotation) < 0.7 * float(e0.rotation)
     assert float(e1.translation) < 0.7 * float(e0.translation)
     # ATE after alignment of a rigidly moved copy is ~0
-    G = np.asarray(dq.exp(np.array([0.1, 0.2, -0.3, 1.0, 2.0, 3.0])))
-    assert metrics.ate(np.asarray(dq.mul(G, Q)), Q) < 1e-4
+    G = np.asarray(jdq.exp(np.array([0.1, 0.2, -0.3, 1.0, 2.0, 3.0])))
+    assert metrics.ate(np.asarray(jdq.mul(G, Q)), Q) < 1e-4
     r = metrics.rpe(jnp.asarray(est), jnp.asarray(Q))
     assert float(r.translation) < float(metrics.rpe(noisy, Q).translation)
     filt = dqjax.filters.Loess(bandwidth=0.1, max_window=41)

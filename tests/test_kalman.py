@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.engine import ragged
+from tests.jitted import jdq
 from tests.oracles import pose_mats, slow_kalman
 from tests.trajectories import curved, geodesic
 
 
 def _loss(out, truth):
-    ang, dist = dq.distance(out, truth)
+    ang, dist = jdq.distance(out, truth)
     return jnp.mean(ang**2) + jnp.mean(dist**2)
 
 
@@ -29,10 +29,10 @@ def test_kalman_reduces_error_and_rts_reduces_it_further(dtype):
     N = 300
     step = np.array([0.01, 0.005, -0.008, 0.02, 0.01, 0.0])
     truth = geodesic(N, step)  # constant velocity
-    noisy = np.asarray(dq.mul(truth, dq.exp(0.03 * rng.normal(size=(N, 6)))))
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(0.03 * rng.normal(size=(N, 6)))))
 
     def err(Q):
-        ang, dist = dq.distance(jnp.asarray(Q, np.float64), truth)
+        ang, dist = jdq.distance(jnp.asarray(Q, np.float64), truth)
         return float(jnp.sqrt(jnp.mean(ang**2))), float(jnp.sqrt(jnp.mean(dist**2)))
 
     e0 = err(noisy)

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.engine.call import Call
 from dqjax.filters import Loess
 from dqjax.tune import make_loss
 from tests.conftest import tol
+from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose, slow_loess
 from tests.trajectories import curved
 
@@ -34,7 +34,7 @@ def test_geodesic_at_irregular_times_is_a_fixed_point(dtype, space):
     xi = np.array([0.01, -0.02, 0.015, 0.05, 0.02, -0.01])
     if space == "split":  # a geodesic of H1 x R3 too: a screw along its axis through 0
         xi = np.array([0.01, -0.02, 0.015, 0.01, -0.02, 0.015]) * 2
-    Q = np.asarray(dq.exp(t[:, None] * xi[None])).astype(dtype)
+    Q = np.asarray(jdq.exp(t[:, None] * xi[None])).astype(dtype)
     out = np.asarray(dqjax.smooth(Q, Loess(9, space=space), timestamps=t))
     tol = 5e-5 if dtype == np.float32 else 1e-10
     for a, b in zip(out, Q, strict=True):
@@ -45,7 +45,7 @@ def test_quadratic_motion_is_recovered_exactly_with_degree_2(dtype):
     t = np.linspace(0, 4, 41)
     f = 0.3 * t + 0.05 * t**2
     xi = np.array([0.05, 0.1, -0.05, 0.3, -0.2, 0.4])
-    Q = np.asarray(dq.exp(f[:, None] * xi[None])).astype(dtype)
+    Q = np.asarray(jdq.exp(f[:, None] * xi[None])).astype(dtype)
     tol = 5e-5 if dtype == np.float32 else 1e-10
     out2 = np.asarray(dqjax.smooth(Q, Loess(9, degree=2), timestamps=t))
     err2 = max(same_pose(a, b) for a, b in zip(out2, Q, strict=True))
@@ -58,13 +58,13 @@ def test_quadratic_motion_is_recovered_exactly_with_degree_2(dtype):
 def test_outlier_at_the_centre_is_removed_where_irls_keeps_part_of_it():
     rng = np.random.default_rng(2)
     truth = curved(rng, 41, noise=0.0, speed=0.02)
-    noisy = np.array(dq.mul(truth, dq.exp(0.002 * rng.normal(size=(41, 6)))))
-    noisy[20] = np.asarray(dq.mul(noisy[20], dq.exp(np.array([0.15, -0.1, 0.1, 0.3, 0.2, -0.3]))))
+    noisy = np.array(jdq.mul(truth, jdq.exp(0.002 * rng.normal(size=(41, 6)))))
+    noisy[20] = np.asarray(jdq.mul(noisy[20], jdq.exp(np.array([0.15, -0.1, 0.1, 0.3, 0.2, -0.3]))))
     lo = dqjax.smooth(noisy, Loess(19))
     ir = dqjax.smooth(noisy, filters.IRLS(19))
-    a_lo, d_lo = (float(x[20]) for x in dq.distance(lo, truth))
-    a_ir, d_ir = (float(x[20]) for x in dq.distance(ir, truth))
-    a_in, d_in = (float(x[20]) for x in dq.distance(noisy, truth))
+    a_lo, d_lo = (float(x[20]) for x in jdq.distance(lo, truth))
+    a_ir, d_ir = (float(x[20]) for x in jdq.distance(ir, truth))
+    a_in, d_in = (float(x[20]) for x in jdq.distance(noisy, truth))
     assert a_lo < 0.05 * a_in and d_lo < 0.05 * d_in, (a_lo, d_lo, a_in, d_in)
     assert a_ir > 5 * a_lo or d_ir > 5 * d_lo, (a_ir, d_ir, a_lo, d_lo)
 
@@ -74,18 +74,18 @@ def test_dropping_samples_changes_little_and_gaps_do_not_bleed():
     N = 200
     t = np.arange(N) * 0.05
     truth = curved(rng, N, noise=0.0, speed=0.02)
-    noisy = np.array(dq.mul(truth, dq.exp(0.005 * rng.normal(size=(N, 6)))))
+    noisy = np.array(jdq.mul(truth, jdq.exp(0.005 * rng.normal(size=(N, 6)))))
     full = np.asarray(dqjax.smooth(noisy, Loess(11), timestamps=t))
     keep = np.sort(rng.choice(N, int(0.7 * N), replace=False))
     part = np.asarray(dqjax.smooth(noisy[keep], Loess(11), timestamps=t[keep]))
-    ang, dist = dq.distance(part, full[keep])
-    a0, d0 = dq.distance(noisy[keep], truth[keep])
+    ang, dist = jdq.distance(part, full[keep])
+    a0, d0 = jdq.distance(noisy[keep], truth[keep])
     assert float(jnp.sqrt(jnp.mean(ang**2))) < 0.5 * float(jnp.sqrt(jnp.mean(a0**2)))
     assert float(jnp.sqrt(jnp.mean(dist**2))) < 0.5 * float(jnp.sqrt(jnp.mean(d0**2)))
     # a long gap: the two halves are different motions; nothing crosses the gap
     t2 = np.concatenate([t[:100], t[100:] + 100.0])
     jump = noisy.copy()
-    jump[100:] = np.asarray(dq.mul(dq.exp(np.array([0.5, 0, 0, 3.0, 0, 0])), jump[100:]))
+    jump[100:] = np.asarray(jdq.mul(jdq.exp(np.array([0.5, 0, 0, 3.0, 0, 0])), jump[100:]))
     for f in (Loess(11), filters.PCA(11), filters.IRLS(11)):  # the paper's filters too
         a = np.asarray(dqjax.smooth(jump, f, timestamps=t2))
         b = np.asarray(dqjax.smooth(jump[:100], f, timestamps=t2[:100]))
@@ -139,7 +139,7 @@ def test_gradients_finite_and_learnable(dtype, space):
     g = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
     assert float(jnp.abs(g.window.h)) > 0 and float(jnp.abs(g.log_robust).max()) > 0
     assert float(jnp.abs(jnp.tril(g.L)).max()) > 0  # metric
-    gb = jax.grad(loss)(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
+    gb = grad(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
     assert np.isfinite(float(gb.window.bandwidth)) and float(jnp.abs(gb.window.bandwidth)) > 0
 
 
@@ -221,12 +221,12 @@ def test_masked_median_is_numpys_median_of_the_valid_entries(dtype):
     valid = rng.uniform(size=(W, n)) < 0.7
     valid[:, 0] = False
     valid[:, 1] = np.arange(W) == 4
-    out = np.asarray(loess.masked_median(jnp.asarray(x, dtype), jnp.asarray(valid)))
+    out = np.asarray(jax.jit(loess.masked_median)(jnp.asarray(x, dtype), jnp.asarray(valid)))
     ref = [np.median(x[valid[:, j], j]) if valid[:, j].any() else 0.0 for j in range(n)]
     np.testing.assert_allclose(out, ref, rtol=0, atol=tol(dtype, 1e-3))
     # derivative: d/dx of the median is 1/2 at each middle entry (1 at an odd count's)
     xs = jnp.asarray(rng.permutation(W * n).reshape(W, n), dtype)  # no ties
-    g = np.asarray(jax.grad(lambda v: loess.masked_median(v, jnp.asarray(valid)).sum())(xs))
+    g = np.asarray(jax.jit(jax.grad(lambda v: loess.masked_median(v, valid).sum()))(xs))
     for j in range(2, n):
         vals = np.asarray(xs)[valid[:, j], j]
         mids = np.sort(vals)[[(len(vals) - 1) // 2, len(vals) // 2]]

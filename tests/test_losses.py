@@ -8,12 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dqjax import dualquat as dq
 from dqjax import filters, metrics, tune
 from dqjax.filters import Loess, Seconds
 from dqjax.tune import fit, losses
 from tests.oracles import rpe_oracle
-from tests.trajectories import timed_runs, truth_and_noisy
+from tests.trajectories import exp, mul, timed_runs, truth_and_noisy
 
 
 def test_match_pairs_nearest_samples_within_the_tolerance():
@@ -35,7 +34,8 @@ def test_rpe_and_ate_terms_match_plain_loops(dtype):
     rng = np.random.default_rng(1)
     ref, est = truth_and_noisy(rng, 30, noise=0.02)
     pr = tune.runs.pairs(np.arange(30) * 0.1, 30, (1, 3), (1.0,))
-    got = tune.losses.rpe_terms(jnp.asarray(est[None], dtype), jnp.asarray(ref[None], dtype), pr)
+    rpe_terms = jax.jit(tune.losses.rpe_terms)  # one program, not one an op
+    got = rpe_terms(jnp.asarray(est[None], dtype), jnp.asarray(ref[None], dtype), pr)
     tol = 1e-4 if dtype == np.float32 else 1e-10
     for name, (i, j) in pr.items():
         a2, t2 = rpe_oracle(est, ref, i, j)
@@ -44,10 +44,11 @@ def test_rpe_and_ate_terms_match_plain_loops(dtype):
             float(got[f"{name} translation"]), t2, rtol=tol * 10, atol=tol**2
         )
     # ATE is invariant to a rigid motion of the estimate (its own world frame)
-    G = np.asarray(dq.exp(np.array([0.3, -0.2, 0.5, 1.0, -2.0, 0.5])))
-    moved = np.asarray(dq.mul(G, est))
-    a = float(tune.losses.ate_term(jnp.asarray(est[None], dtype), jnp.asarray(ref[None], dtype)))
-    b = float(tune.losses.ate_term(jnp.asarray(moved[None], dtype), jnp.asarray(ref[None], dtype)))
+    G = exp(np.array([0.3, -0.2, 0.5, 1.0, -2.0, 0.5]))
+    moved = mul(G, est)
+    ate_term = jax.jit(tune.losses.ate_term)
+    a = float(ate_term(jnp.asarray(est[None], dtype), jnp.asarray(ref[None], dtype)))
+    b = float(ate_term(jnp.asarray(moved[None], dtype), jnp.asarray(ref[None], dtype)))
     np.testing.assert_allclose(a, b, rtol=1e-3 if dtype == np.float32 else 1e-9)
     assert a == pytest.approx(metrics.ate(est, ref) ** 2, rel=1e-3 if dtype == np.float32 else 1e-9)
 

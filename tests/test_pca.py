@@ -58,7 +58,7 @@ def test_jvp_matches_eigh_perturbation_and_finite_differences(d):
     dC = _spd(rng, d, n, gap=False) - _spd(rng, d, n, gap=False)  # symmetric direction
     v0 = jnp.ones((d, n))
     f = lambda C: pca.top_eigvec(C, v0, 2, 40)
-    v, dv = jax.jvp(f, (jnp.asarray(C),), (jnp.asarray(dC),))
+    v, dv = jax.jit(lambda C, dC: jax.jvp(f, (C,), (dC,)))(jnp.asarray(C), jnp.asarray(dC))
     v, dv = np.asarray(v), np.asarray(dv)
     lam, U = np.linalg.eigh(np.moveaxis(C, -1, 0))  # (n, d), (n, d, d)
     ref = np.empty((d, n))
@@ -92,9 +92,14 @@ def test_gradients_finite_where_eigenvalues_repeat(dtype, case):
         C = np.diag([2.0, 2.0, 1.0, 0.0, 0.0, 0.0])
     C = jnp.asarray(np.repeat(C[:, :, None], n, axis=-1), dtype)
     v0 = jnp.ones((d, n), dtype)
-    g = jax.grad(lambda C: jnp.sum(pca.top_eigvec(C, v0, 4, 4) * jnp.arange(d)[:, None]))(C)
+    g = _repeat_grad(C, v0)  # one program per dtype for the four cases
     assert g.dtype == dtype
     assert np.all(np.isfinite(np.asarray(g)))
+
+
+_repeat_grad = jax.jit(
+    jax.grad(lambda C, v0: jnp.sum(pca.top_eigvec(C, v0, 4, 4) * jnp.arange(C.shape[0])[:, None]))
+)
 
 
 @pytest.mark.parametrize("d", [3, 6])
@@ -108,8 +113,8 @@ def test_cholesky_solve_matches_numpy(dtype, d):
     ref = np.linalg.solve(M, b[..., None])[..., 0]
     Mj = jnp.asarray(np.moveaxis(M, 0, -1), dtype)
     floor = jnp.full((n,), 1e-3, dtype)  # below the smallest eigenvalue (0.1)
-    L, ok = pca._cholesky(Mj, floor)
-    x = np.asarray(pca._cholesky_solve(L, jnp.asarray(b.T, dtype))).T  # (n, d)
+    L, ok = jax.jit(pca._cholesky)(Mj, floor)
+    x = np.asarray(jax.jit(pca._cholesky_solve)(L, jnp.asarray(b.T, dtype))).T  # (n, d)
     assert x.dtype == dtype
     np.testing.assert_array_equal(np.asarray(ok), np.arange(n) < n - 1)
     assert np.all(np.isfinite(x[:-1]))
@@ -131,7 +136,7 @@ def test_gradients_bounded_when_power_iteration_has_not_converged(dtype):
     C = jnp.asarray(np.einsum("nij,j,nkj->ikn", U, lam, U), dtype)
     v0 = jnp.asarray(rng.normal(size=(d, n)), dtype)
     weights = jnp.arange(1.0, d + 1, dtype=dtype)[:, None]
-    g = jax.grad(lambda C: jnp.sum(pca.top_eigvec(C, v0, *pca.WARM) * weights))(C)
+    g = jax.jit(jax.grad(lambda C: jnp.sum(pca.top_eigvec(C, v0, *pca.WARM) * weights)))(C)
     g = np.asarray(g)
     assert np.all(np.isfinite(g))
     assert np.abs(g).max() < 6 * 10 / (1e-6 * lam.sum())

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
+from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose, slow_smooth
 from tests.trajectories import curved
 
@@ -39,8 +39,8 @@ def test_geodesic_at_irregular_times_stays_fixed(dtype, method):
     rng = np.random.default_rng(1)
     t = np.cumsum(rng.uniform(0.3, 1.7, 30))
     step = np.array([0.03, -0.02, 0.05, 0.1, 0.02, -0.04])
-    start = np.asarray(dq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5])))
-    Q = np.asarray(dq.mul(start, dq.exp(t[:, None] * step[None])))
+    start = np.asarray(jdq.exp(np.array([0.3, 1.0, -0.2, 2.0, -1.0, 0.5])))
+    Q = np.asarray(jdq.mul(start, jdq.exp(t[:, None] * step[None])))
     tol = 5e-5 if dtype == np.float32 else 1e-10
     for causal in (False, True):
         f = CLS[method](9, placement=1.0, causal=causal)
@@ -56,15 +56,15 @@ def test_centre_outlier_along_the_motion_is_averaged_away(method):
     distance from the outlying centre itself)."""
     rng = np.random.default_rng(2)
     truth = curved(rng, 41, noise=0.0, speed=0.02)
-    noisy = np.array(dq.mul(truth, dq.exp(0.001 * rng.normal(size=(41, 6)))))
+    noisy = np.array(jdq.mul(truth, jdq.exp(0.001 * rng.normal(size=(41, 6)))))
     # push pose 20 forward along its own motion: the error lies along the fitted line
-    ahead = np.asarray(dq.log(dq.mul(dq.inv(truth[20]), truth[26])))
-    noisy[20] = np.asarray(dq.mul(truth[20], dq.exp(ahead)))
+    ahead = np.asarray(jdq.log(jdq.mul(jdq.inv(truth[20]), truth[26])))
+    noisy[20] = np.asarray(jdq.mul(truth[20], jdq.exp(ahead)))
     err = {}
     for pl in (0.0, 1.0):
         out = dqjax.smooth(noisy, CLS[method](15, placement=pl))
-        err[pl] = [float(x[20]) for x in dq.distance(out, truth)]
-    raw = [float(x[20]) for x in dq.distance(noisy, truth)]
+        err[pl] = [float(x[20]) for x in jdq.distance(out, truth)]
+    raw = [float(x[20]) for x in jdq.distance(noisy, truth)]
     assert err[0.0][0] > 0.5 * raw[0]  # the paper's projection keeps most of it
     assert err[1.0][0] < 0.3 * raw[0] and err[1.0][1] < 0.3 * raw[1], (err, raw)
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests import compile_counts
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -22,10 +24,12 @@ def _eight_devices(module: str) -> subprocess.CompletedProcess:
         env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
     ).strip()
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env, counts = compile_counts.child_env(env)
     run = subprocess.run(
         [sys.executable, "-m", module],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=900,
     )  # fmt: skip
+    compile_counts.take_child(counts)  # its programs count for this file
     print(run.stdout)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     return run

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
+from tests.jitted import jdq
 from tests.trajectories import curved
 
 
@@ -51,7 +51,7 @@ class TestBadInput:
         with pytest.raises(ValueError, match=r"not a unit dual quaternion at pose index \(5,\)"):
             dqjax.smooth(Q)
         out = dqjax.smooth(Q, filters.Loess(5), normalize=True)
-        ref = dqjax.smooth(np.asarray(dq.normalize(Q)), filters.Loess(5))
+        ref = dqjax.smooth(np.asarray(jdq.normalize(Q)), filters.Loess(5))
         np.testing.assert_allclose(out, ref, atol=1e-12)
 
     def test_options(self):

@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dqjax import dualquat, metrics, plot, synthetic
+from dqjax import metrics, plot, synthetic
+from tests.jitted import jdq
 from tests.trajectories import curved
 
 
 def dq_from_rotvec(rv, t):
     xyzw = Rotation.from_rotvec(rv).as_quat()
-    return np.asarray(dualquat.from_rt(np.asarray(xyzw[:, [3, 0, 1, 2]], np.float64), t))
+    return np.asarray(jdq.from_rt(np.asarray(xyzw[:, [3, 0, 1, 2]], np.float64), t))
 
 
 def test_axis_errors_is_the_angle_between_the_rotation_axes():
@@ -46,8 +47,8 @@ def test_summary_against_numpy():
 def test_perturb_follows_the_papers_noise_model():
     Q = np.asarray(curved(np.random.default_rng(2), 2000, noise=0.0), np.float64)
     d = synthetic.perturb(Q, factor=3.0, outlier_rate=0.1, outlier_factor=10.0, seed=1)
-    ang_step, dist_step = (np.median(np.asarray(e)) for e in dualquat.distance(Q[1:], Q[:-1]))
-    ang, dist = (np.asarray(e) for e in dualquat.distance(d.noisy, Q))
+    ang_step, dist_step = (np.median(np.asarray(e)) for e in jdq.distance(Q[1:], Q[:-1]))
+    ang, dist = (np.asarray(e) for e in jdq.distance(d.noisy, Q))
     inl = ~d.outliers
     assert 0.05 < d.outliers.mean() < 0.15
     assert ang[inl].max() <= 3 * ang_step * (1 + 1e-4)
@@ -132,7 +133,7 @@ def test_the_top_view_takes_the_plane_of_the_motion_and_far_coordinates_from_an_
     s = np.linspace(0, 1, n)
     t = np.stack([200 * s, 0.3 * np.sin(9 * s), 150 * s**2], axis=1)  # ground in x-z
     r = np.tile([1.0, 0, 0, 0], (n, 1))
-    Q = np.asarray(dualquat.from_rt(r, t))
+    Q = np.asarray(jdq.from_rt(r, t))
     fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
     top = fig.axes[0]
     assert (top.get_xlabel(), top.get_ylabel()) == ("x [m]", "z [m]")
@@ -142,7 +143,7 @@ def test_the_top_view_takes_the_plane_of_the_motion_and_far_coordinates_from_an_
     assert fig.axes[0].get_ylabel() == "y [m]"
     plt.close(fig)
     far = t + np.array([465_123.4, 5_432_876.5, 0.0])
-    fig = plot.trajectory(np.arange(n) * 0.1, {"car": np.asarray(dualquat.from_rt(r, far))})
+    fig = plot.trajectory(np.arange(n) * 0.1, {"car": np.asarray(jdq.from_rt(r, far))})
     top = fig.axes[0]
     assert top.get_xlabel() == "x - 465,000 [m]", top.get_xlabel()
     x = top.lines[0].get_xdata()
@@ -165,7 +166,7 @@ def test_orientation_unwraps_about_the_axis_the_motion_turns_about():
     s = np.linspace(0, 1, n)
     R = Rotation.from_rotvec(np.stack([0.05 * np.sin(40 * s), 6 * np.pi * s, 0 * s], 1))
     xyzw = R.as_quat()
-    Q = np.asarray(dualquat.from_rt(xyzw[:, [3, 0, 1, 2]], np.zeros((n, 3))))
+    Q = np.asarray(jdq.from_rt(xyzw[:, [3, 0, 1, 2]], np.zeros((n, 3))))
     fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
     about = {a.get_ylabel(): a.lines[0].get_ydata() for a in fig.axes[4:7]}
     assert set(about) == {"about x [deg]", "about y [deg]", "about z [deg]"}
@@ -175,7 +176,7 @@ def test_orientation_unwraps_about_the_axis_the_motion_turns_about():
         assert np.ptp(about[k]) < 10, (k, np.ptp(about[k]))
     plt.close(fig)
     R = Rotation.from_rotvec(np.stack([0 * s, 0 * s, 6 * np.pi * s], 1))
-    Q = np.asarray(dualquat.from_rt(R.as_quat()[:, [3, 0, 1, 2]], np.zeros((n, 3))))
+    Q = np.asarray(jdq.from_rt(R.as_quat()[:, [3, 0, 1, 2]], np.zeros((n, 3))))
     fig = plot.trajectory(np.arange(n) * 0.1, {"car": Q})
     assert [a.get_ylabel() for a in fig.axes[4:7]] == ["roll [deg]", "pitch [deg]", "yaw [deg]"]
     plt.close(fig)

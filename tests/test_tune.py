@@ -7,9 +7,9 @@ import optax
 import pytest
 
 import dqjax
-from dqjax import dualquat as dq
 from dqjax import filters
 from dqjax.tune import fit, make_loss
+from tests.jitted import jdq
 from tests.oracles import rpe_oracle
 from tests.trajectories import geodesic, truth_and_noisy
 
@@ -58,7 +58,7 @@ def test_fit_decreases_the_loss_and_reproduces_it(filt):
     assert res.history[-1] < res.history[0]
     assert type(res.filter) is type(filt)
     out = dqjax.smooth(noisy, res.filter)
-    ang, dist = dq.distance(out, truth)
+    ang, dist = jdq.distance(out, truth)
     reported = float(jnp.mean(ang**2) + jnp.mean(dist**2))
     np.testing.assert_allclose(reported, res.history[-1], rtol=1e-10)
     if hasattr(res.filter, "L") and res.filter.L is not None:  # D stays PSD
@@ -72,7 +72,7 @@ def test_wider_window_is_learned_on_a_noisy_geodesic():
     """A geodesic plus white noise: every window is on the true line, so wider is better."""
     rng = np.random.default_rng(4)
     truth = np.stack([geodesic(80, s) for s in rng.normal(size=(3, 6)) * 0.02])
-    noisy = np.asarray(dq.mul(truth, dq.exp(0.02 * rng.normal(size=truth.shape[:-1] + (6,)))))
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(0.02 * rng.normal(size=truth.shape[:-1] + (6,)))))
     loss = make_loss()
     l5 = float(loss(filters.PCA(5, max_window=21, tau=1e-3), noisy, truth))
     l15 = float(loss(filters.PCA(15, max_window=21, tau=1e-3), noisy, truth))
@@ -162,7 +162,7 @@ def test_tuning_against_another_run_needs_no_truth():
     n = 600
     t = np.arange(n) * 0.05
     truth, _ = truth_and_noisy(rng, n, noise=0.0, speed=0.02)
-    runs = [np.asarray(dq.mul(truth, dq.exp(rng.normal(size=(n, 6)) * np.array([0.002] * 3
+    runs = [np.asarray(jdq.mul(truth, jdq.exp(rng.normal(size=(n, 6)) * np.array([0.002] * 3
                                                                                + [0.01] * 3))))
             for _ in range(3)]  # fmt: skip
     # a start that smooths: at 0.1 s (two steps) the tricube leaves three poses, which a

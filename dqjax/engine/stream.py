@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..checks import device_array
 from . import compiled, ragged, windows
 from .lift import LocalFit, Opts, smooth_block
 
@@ -234,7 +235,7 @@ def run(
     finally:
         if pb is not None:
             pb.close()
-    return jnp.asarray(res.reshape(shape))
+    return device_array(res.reshape(shape))
 
 
 def _traced(

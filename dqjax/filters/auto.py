@@ -96,11 +96,17 @@ def _sampled(n: int) -> np.ndarray | None:
 
 
 def _host(Q: Array, idx: np.ndarray | None) -> np.ndarray:
-    """The poses ``Q[:, idx]`` ``(B, M, 8)`` (all where ``idx`` is ``None``) on the host, in
-    float64. An array on devices of several processes is first gathered, these poses only,
-    as a replicated array (every process then holds them)."""
-    if not isinstance(Q, jax.Array):
-        return np.asarray(Q if idx is None else Q[:, idx], np.float64)
+    """The poses ``Q[..., idx, :]`` of ``Q`` ``(..., N, 8)`` as ``(B, M, 8)`` (all where
+    ``idx`` is ``None``) on the host, in float64. An array on devices of several processes
+    is first gathered, these poses only, as a replicated array (every process then holds
+    them)."""
+    n = Q.shape[-2]
+    if not isinstance(Q, jax.Array) or (idx is None and Q.is_fully_addressable):
+        # reshaped on the host: an eager reshape would compile a program for each shape
+        Qh = np.asarray(Q if isinstance(Q, np.ndarray) else jax.device_get(Q), np.float64)
+        Qh = Qh.reshape(-1, n, 8)
+        return Qh if idx is None else Qh[:, idx]
+    Q = Q.reshape(-1, n, 8)
     i = np.arange(Q.shape[1]) if idx is None else idx
     if not Q.is_fully_addressable:
         rep = NamedSharding(Q.sharding.mesh, PartitionSpec())
@@ -141,6 +147,18 @@ def _increments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _assemble(rot: Array, trans: Array) -> Array:
     """Poses ``(N, 8)`` with the rotation of ``rot`` and the translation of ``trans``."""
     return dualquat.from_rt(rot[..., :4], dualquat.translation(trans))
+
+
+def _fitted(c: Choice, Q: Array, t: Array | None, call: Call) -> Array:
+    """Poses ``Q`` ``(..., N, 8)`` smoothed by the choice ``c``; a block left alone is
+    exactly the input's."""
+    if c.unchanged:
+        return Q
+    fit = c.filter.run(Q, t, call)
+    if c.rotation.smoothed and c.translation.smoothed:
+        return fit
+    rot = fit if c.rotation.smoothed else Q
+    return compiled.jit(_assemble)(rot, fit if c.translation.smoothed else Q)
 
 
 class Auto(Filter):
@@ -256,9 +274,9 @@ class Auto(Filter):
         self, Q: Array, t: Array | None, lengths: Any = None, lag: int | None = None
     ) -> list[Choice]:
         n = Q.shape[-2]
-        Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else np.broadcast_to(np.asarray(t), Q.shape[:-1]).reshape(-1, n)
         if lengths is not None:  # a padded batch: each trajectory's own poses
+            Qf = Q.reshape(-1, n, 8)
             rows = [int(k) for k in np.asarray(lengths).reshape(-1)]
             cut = lambda x, b, k: None if x is None else x[b : b + 1, :k]
             return [self._choose_all(cut(Qf, b, k), cut(tf, b, k))[0] for b, k in enumerate(rows)]
@@ -267,10 +285,10 @@ class Auto(Filter):
                 f"Auto: N = {n} poses are too few to choose a filter (need {MIN_POSES})"
             )
         idx = _sampled(n)
-        incs = _increments(_host(Qf, idx))
+        incs = _increments(_host(Q, idx))
         eps = float(jnp.finfo(Q.dtype).eps)
         out = []
-        for b in range(Qf.shape[0]):
+        for b in range(incs[0].shape[0]):
             tb = None if tf is None else np.asarray(tf[b], np.float64)
             step = 1.0 if tb is None else float(median_step(tb if idx is None else tb[idx]))
             if idx is not None:
@@ -314,24 +332,14 @@ class Auto(Filter):
     def _apply_all(self, Q: Array, t: Array | None, cs: list[Choice], call: Call) -> Array:
         """Each trajectory smoothed by its choice (a block left alone is the input's)."""
         n = Q.shape[-2]
+        if len(cs) == 1 and call.lengths is None:  # as Q lies: no slices, no stack
+            return _fitted(cs[0], Q, t, call)  # (a sharded one's fit stays sharded)
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else jnp.broadcast_to(t, Q.shape[:-1]).reshape(-1, n)
         if call.lengths is not None:
             return self._apply_padded(Qf, tf, cs, call).reshape(Q.shape)
-        outs = []
-        for b, c in enumerate(cs):
-            if not (c.rotation.smoothed or c.translation.smoothed):
-                outs.append(Qf[b])
-                continue
-            if len(cs) == 1:  # the input as it lies (a sharded one's fit stays sharded)
-                fit = c.filter.run(Q, t, call).reshape(n, 8)
-            else:
-                tb = None if tf is None else tf[b : b + 1]
-                fit = c.filter.run(Qf[b : b + 1], tb, call)[0]
-            if not (c.rotation.smoothed and c.translation.smoothed):  # exactly the input's
-                rot = fit if c.rotation.smoothed else Qf[b]
-                fit = compiled.jit(_assemble)(rot, fit if c.translation.smoothed else Qf[b])
-            outs.append(fit)
+        cut = lambda x, b: None if x is None else x[b : b + 1]
+        outs = [_fitted(c, Qf[b : b + 1], cut(tf, b), call)[0] for b, c in enumerate(cs)]
         return jnp.stack(outs).reshape(Q.shape)
 
     def _apply_padded(self, Qf: Array, tf: Array | None, cs: list[Choice], call: Call) -> Array:
@@ -346,16 +354,10 @@ class Auto(Filter):
             groups.setdefault(key, []).append(b)
         out = jnp.asarray(Qf)
         for idx in groups.values():
-            c = cs[idx[0]]
-            if c.unchanged:
-                continue
-            i = np.asarray(idx)
-            q = Qf[i]
-            fit = c.filter.run(q, None if tf is None else tf[i], call._replace(lengths=rows[i]))
-            if not (c.rotation.smoothed and c.translation.smoothed):  # exactly the input's
-                rot = fit if c.rotation.smoothed else q
-                fit = compiled.jit(_assemble)(rot, fit if c.translation.smoothed else q)
-            out = out.at[i].set(fit)
+            c, i = cs[idx[0]], np.asarray(idx)
+            if not c.unchanged:
+                tb = None if tf is None else tf[i]
+                out = out.at[i].set(_fitted(c, Qf[i], tb, call._replace(lengths=rows[i])))
         return out
 
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:

@@ -123,8 +123,9 @@ class Window(Record):
         return self, self.size
 
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
-        """Weights ``(W,)`` per offset of the gathered window (ones but for :class:`Soft`)."""
-        return jnp.ones(len(offs), dtype)
+        """Weights ``(W,)`` per offset of the gathered window (ones but for :class:`Soft`;
+        NumPy: a constant, no program of its own to compile)."""
+        return np.ones(len(offs), dtype)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width ``()`` or per block ``(2,)``: seconds with timestamps ``t``,

@@ -186,7 +186,9 @@ def _default_optimizer(rate: float = LEARNING_RATE) -> optax.GradientTransformat
 def _raw_terms(run: Run, kind: str, dtype: Any) -> dict[str, Any]:
     """The loss terms of the raw estimate (the normalisers), floored away from zero."""
     est = jnp.asarray(run.Q[..., run.idx, :], dtype)
-    tm = losses.terms(est, jnp.asarray(run.ref, dtype), kind, run.pairs)
+    # one compiled program (an eager call compiles each of its operations apart)
+    terms = compiled.jit(losses.terms, static_argnames=("kind",))
+    tm = terms(est, jnp.asarray(run.ref, dtype), kind=kind, pairs=run.pairs)
     return {k: np.maximum(float(v), float(jnp.finfo(dtype).tiny) * 1e6) for k, v in tm.items()}
 
 
