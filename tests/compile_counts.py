@@ -44,6 +44,8 @@ _merged: dict[str, list[float]] = collections.defaultdict(lambda: [0, 0.0, 0.0])
 _merged_tests: dict[str, list[float]] = collections.defaultdict(lambda: [0, 0.0, 0.0])
 _names: collections.Counter = collections.Counter()  # programs by function name
 _over: list[str] = []
+_budget: dict[str, int] = {}
+REPORT = os.environ.get("DQJAX_COMPILE_REPORT")  # also where each program came from
 
 
 def _add(row: list[float], programs: float, seconds: float, loaded: float) -> None:
@@ -57,11 +59,8 @@ def _timed(event: str, seconds: float, fun_name: str = "?", **_: Any) -> None:
         _add(_files[_current[0]], 1, seconds, 0)
         _add(_tests[_current[1]], 1, seconds, 0)
         _names[str(fun_name)] += 1
-        if _WHERE:
+        if REPORT:
             _names[f"{fun_name} at {_caller()}"] += 1
-
-
-_WHERE = bool(os.environ.get("DQJAX_COMPILE_REPORT"))
 
 
 def _caller() -> str:
@@ -182,13 +181,13 @@ def pytest_sessionfinish(session: pytest.Session) -> None:
         out["dqjax_compile_counts"] = json.dumps([dict(_files), dict(_tests), dict(_names)])
         return
     rows, tests = (_merged, _merged_tests) if _merged else (_files, _tests)
-    report = os.environ.get("DQJAX_COMPILE_REPORT")
-    if report:
+    if REPORT:
         names = dict(_names.most_common())
-        pathlib.Path(report).write_text(
+        pathlib.Path(REPORT).write_text(
             json.dumps({"files": rows, "tests": tests, "names": names}, indent=1)
         )
-    _over[:] = over_budget(rows, read_budget())
+    _budget.update(read_budget())
+    _over[:] = over_budget(rows, _budget)
     if _over and session.exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
@@ -209,7 +208,7 @@ def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> Non
     rows = _merged if _merged else _files
     if not rows:
         return
-    budget = read_budget()
+    budget = _budget or read_budget()
     total = [sum(r[k] for r in rows.values()) for k in range(3)]
     tr = terminalreporter
     tr.section("XLA programs per test file (compiled or loaded)")

@@ -33,10 +33,7 @@ def test_two_processes_smooth_one_trajectory_as_one_device():
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     port = str(_free_port())
-    files = []
-    for _ in range(2):
-        env, path = compile_counts.child_env(env)
-        files.append(path)
+    files = [compile_counts.child_env(env)[1] for _ in range(2)]  # each process's counts
     procs = [
         subprocess.Popen(
             [sys.executable, "-m", "tests.distributed_run", str(k), port],
