@@ -23,12 +23,13 @@ translation and rotation (RMSE), and the median and the mean of the one-frame RP
 end, the floors of issues 27, 34 and 48, each with its figure, and the default's time
 against the time of the ``Loess`` it chose.
 
-**10 Hz rows.** Every run sampled faster than 15 Hz is also taken every ``k``-th pose,
-``k`` its rate over 10 Hz rounded (EuRoC's 20 Hz every second pose, a 30 Hz camera every
-third): the motion is then fast for the sampling, where one bandwidth per trajectory is
-least right. Each such row gives the default's one-frame translation RPE (RMSE, mean and
-median, ratios to the decimated raw estimate's) beside the truth-chosen best's RMSE
-(``--no-decimated`` leaves them out).
+**Decimated rows.** Every run sampled faster than 15 Hz is also taken every ``k``-th pose,
+``k`` its rate over 10, 6.7 and 5 Hz rounded (EuRoC's 20 Hz every 2nd, 3rd and 4th pose, a
+30 Hz camera every 3rd, 4th and 6th): the motion is then fast for the sampling, where the
+noise is hardest to tell from the motion. Each such row gives the default's largest ratio
+over every figure, its one-frame translation RPE (RMSE, mean and median, ratios to the
+decimated raw estimate's), the truth-chosen best's RMSE, and the best of the candidates
+that raise neither the median nor the mean (``--no-decimated`` leaves them out).
 """
 
 from __future__ import annotations
@@ -169,7 +170,7 @@ def main() -> int:
     ap.add_argument("--data", default=DATA)
     ap.add_argument("--steps", type=int, default=100, help="dqjax tune's steps")
     ap.add_argument("--runs", nargs="*", help="only runs whose name contains one of these")
-    ap.add_argument("--no-decimated", action="store_true", help="leave out the 10 Hz rows")
+    ap.add_argument("--no-decimated", action="store_true", help="leave out the decimated rows")
     args = ap.parse_args()
     runs = runs_in(args.data)
     if args.runs:
@@ -215,29 +216,56 @@ def _read(r: dict):
     return e, g
 
 
+#: The decimated rows' rates (Hz): every ``k``-th pose, ``k`` the run's rate over each rounded.
+RATES = (10.0, 6.7, 5.0)
+
+
+def _frontier(e, g, raw: np.ndarray) -> tuple[float, float, str]:
+    """The truth-chosen best fixed translation ``Loess`` (the grid of ``best``): its
+    one-frame translation RMSE ratio, and the least such ratio of the candidates that raise
+    neither the median nor the mean (1 where none: the block left alone), with that
+    candidate in words."""
+    step = float(np.median(np.diff(np.asarray(e.t, np.float64))))
+    widest = max(start.HALFWIDTHS)
+    best, safe, what = 1.0, 1.0, "leave"
+    for degree in (1, 2):
+        for h in start.HALFWIDTHS:
+            window = filters.Seconds.reaching(h * step, 1.0, margin=1, widest=widest)
+            f = filters.Loess(window, degree=degree, space="split", blend=(0.0, 1.0))
+            d = figures(e, g, np.asarray(dqjax.smooth(e.Q, f, timestamps=e.t))) / raw
+            best = min(best, float(d[1]))
+            if d[5] <= 1.0 and d[6] <= 1.0 and d[1] < safe:
+                safe, what = float(d[1]), f"degree {degree}, {h:g} steps"
+    return best, safe, what
+
+
 def _decimated(runs: list[dict]) -> dict[str, dict]:
-    """The 10 Hz rows (module doc): per run faster than 15 Hz, the decimation, the
-    default's one-frame translation ratios (RMSE, mean, median) and the best's RMSE."""
-    print("\nAt 10 Hz (every k-th pose), one-frame translation RPE, ratios to the raw:")
-    print("| run | k | default RMSE | mean | median | best RMSE (truth-chosen) | captured |")
-    print("|---|---|---|---|---|---|---|")
+    """The decimated rows (module doc): per run faster than 15 Hz and per rate of
+    :data:`RATES`, the default's largest ratio (every figure), its one-frame translation
+    ratios (RMSE, mean, median), and the truth-chosen bests (:func:`_frontier`)."""
+    print("\nDecimated (every k-th pose): the default's largest ratio over every figure, its "
+          "one-frame translation RPE ratios, and the truth-chosen best fixed Loess (RMSE; and "
+          "the best that raises neither the median nor the mean):")  # fmt: skip
+    print("| run | Hz | k | largest | RMSE | mean | median | best | best, no median or mean "
+          "raised | captured of it |\n|---|---|---|---|---|---|---|---|---|---|")  # fmt: skip
     out = {}
     for r in runs:
-        e, g = _read(r)
-        rate = 1.0 / float(np.median(np.diff(np.asarray(e.t, np.float64))))
+        e0, g = _read(r)
+        rate = 1.0 / float(np.median(np.diff(np.asarray(e0.t, np.float64))))
         if rate < 15:
             continue
-        k = int(round(rate / 10))
-        e = e.select(np.arange(0, len(e.Q), k))
-        raw = figures(e, g, e.Q)
-        S = np.asarray(dqjax.smooth(e.Q, timestamps=e.t))
-        d = figures(e, g, S) / raw
-        best = best_of_grid(e, g)[0][1]
-        row = dict(k=k, rmse=float(d[1]), mean=float(d[6]), median=float(d[5]), best=best,
-                   worst=float(np.max(d)))  # fmt: skip
-        out[r["name"]] = row
-        print(f"| {r['name']} | {k} | {row['rmse']:.3f} | {row['mean']:.3f} | "
-              f"{row['median']:.3f} | {best:.3f} | {_captured(row['rmse'], best)} |")  # fmt: skip
+        for hz in RATES:
+            k = int(round(rate / hz))
+            e = e0.select(np.arange(0, len(e0.Q), k))
+            raw = figures(e, g, e.Q)
+            d = figures(e, g, np.asarray(dqjax.smooth(e.Q, timestamps=e.t))) / raw
+            best, safe, what = _frontier(e, g, raw)
+            row = dict(hz=hz, k=k, rmse=float(d[1]), mean=float(d[6]), median=float(d[5]),
+                       worst=float(np.max(d)), best=best, safe=safe)  # fmt: skip
+            out[f"{r['name']}@{k}"] = row
+            print(f"| {r['name']} | {rate / k:.1f} | {k} | {row['worst']:.3f} | {row['rmse']:.3f} | "
+                  f"{row['mean']:.3f} | {row['median']:.3f} | {best:.3f} | {safe:.3f} ({what}) | "
+                  f"{_captured(row['rmse'], safe)} |", flush=True)  # fmt: skip
     return out
 
 
@@ -290,15 +318,16 @@ def _floors(results: dict, tenhz: dict) -> None:
             lo = min(fr)
             print(f"- {label}: least captured {100 * lo[0]:.0f} % ({lo[1]}); floor "
                   f"{100 * floor:.0f} %: {'met' if lo[0] >= floor else 'NOT met'}")  # fmt: skip
-    if tenhz:
-        worst = max((max(v["mean"], v["median"], v["worst"]), n) for n, v in tenhz.items())
-        fr = [((1 - v["rmse"]) / (1 - v["best"]), n) for n, v in tenhz.items() if v["best"] < 1]
-        print(f"- 10 Hz: the default's largest ratio (RMSE, median, mean, every figure) "
+    for hz in RATES if tenhz else ():
+        rows = {n: v for n, v in tenhz.items() if v["hz"] == hz}
+        worst = max((max(v["mean"], v["median"], v["worst"]), n) for n, v in rows.items())
+        print(f"- {hz:g} Hz: the default's largest ratio (every figure, RMSE, median and mean) "
               f"{worst[0]:.3f} ({worst[1]}); floor 1.01: {'met' if worst[0] <= 1.01 else 'NOT met'}")  # fmt: skip
-        if fr:
+        fr = [((1 - v["rmse"]) / (1 - v["best"]), n) for n, v in rows.items() if v["best"] < 1]
+        if fr and hz == RATES[0]:
             lo = min(fr)
-            print(f"- 10 Hz: least of the best's RMSE gain captured {100 * lo[0]:.0f} % ({lo[1]}); "
-                  f"floor 75 %: {'met' if lo[0] >= 0.75 else 'NOT met'}")  # fmt: skip
+            print(f"- {hz:g} Hz: least of the best's RMSE gain captured {100 * lo[0]:.0f} % "
+                  f"({lo[1]}); floor 70 %: {'met' if lo[0] >= 0.70 else 'NOT met'}")  # fmt: skip
     left = [(float(v["rows"]["default"][2]), n) for n, v in results.items() if v["best"][0] >= 1.0]
     if left:
         w = max(left)

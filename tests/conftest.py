@@ -51,8 +51,11 @@ jax.config.update("jax_enable_x64", True)
 TOL = {np.float32: 5e-5, np.float64: 1e-10}
 
 
-@pytest.fixture(params=[np.float32, np.float64], ids=["f32", "f64"])
+@pytest.fixture(params=[np.float32, pytest.param(np.float64, marks=pytest.mark.slow)],
+                ids=["f32", "f64"])  # fmt: skip
 def dtype(request):
+    """Each dtype: float32 (dqjax's default) in the quick tier, float64 too in the full
+    suite."""
     return request.param
 
 

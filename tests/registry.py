@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pytest
 
 from dqjax import filters
 from tests.oracles import slow_kalman, slow_loess, slow_smooth
@@ -84,3 +85,19 @@ ENTRIES = [
     ),
 ]
 WINDOWED = [e for e in ENTRIES if e.windowed]
+
+QUICK = ("pca-split", "irls-split", "loess-split", "kalman")
+"""The entries the quick tier (``-m "not slow"``) checks the shared properties on: each kind
+of fit (principal line, its robust refit, local polynomial, Kalman), in the split space, the
+cheaper to compile (the quick tier checks the dual space through every entry's oracle test
+and the fleet's tests); the full suite checks every entry."""
+
+
+def tier(*values: Any, quick: bool, id: str) -> Any:
+    """One ``parametrize`` case, marked slow unless ``quick`` (in the quick tier)."""
+    return pytest.param(*values, id=id, marks=[] if quick else [pytest.mark.slow])
+
+
+def each(entries: list[Entry]) -> list[Any]:
+    """``entries`` as ``parametrize`` values, those outside :data:`QUICK` marked slow."""
+    return [tier(e, quick=e.name in QUICK, id=e.name) for e in entries]

@@ -15,6 +15,7 @@ from dqjax import filters, io, quat
 from tests.data import data_file, needs_data
 from tests.jitted import jdq
 from tests.oracles import pose_mats, slow_loess
+from tests.registry import tier
 from tests.trajectories import curved
 
 TOL = {np.float32: 3e-4, np.float64: 1e-9}
@@ -54,6 +55,7 @@ def test_at_the_samples_is_the_smoothed_trajectory(dtype):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=TOL[dtype])
 
 
+@pytest.mark.slow
 def test_a_screw_motion_and_its_twist(dtype):
     rng = np.random.default_rng(7)
     xi = np.array([0.3, -0.2, 0.4, 0.5, 1.0, -0.3])  # half the body twist
@@ -86,6 +88,7 @@ def test_split_twist_is_the_body_velocity(dtype):
     np.testing.assert_allclose(np.asarray(tw)[:, 3:], body_v, atol=TOL[dtype] * 300)
 
 
+@pytest.mark.slow
 def test_batch_default_filter_and_gradients():
     rng = np.random.default_rng(9)
     t = _irregular(rng, 80, 8.0)
@@ -168,8 +171,12 @@ LOESS_AT = {
 CASES = [("default", None, 1.0)] + [(k, f, b) for k, f in LOESS_AT.items() for b in BLENDS]
 
 
+# the default and the first Loess in the quick tier, every blend
+QUICK_AT = ("default", "dual-1")
+
+
 @pytest.mark.parametrize(
-    "filt,blend", [c[1:] for c in CASES], ids=[f"{c[0]}-{c[2]}" for c in CASES]
+    "filt,blend", [tier(*c[1:], quick=c[0] in QUICK_AT, id=f"{c[0]}-{c[2]}") for c in CASES]
 )
 def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, filt, blend):
     """An exact screw motion at 400 uniformly random times in 10 s, queried half-way between

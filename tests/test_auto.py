@@ -359,7 +359,7 @@ def test_evidence_without_a_standard_error_leaves_the_block_alone():
     assert choice.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed
 
 
-@pytest.mark.parametrize("lag", [0, 2])
+@pytest.mark.parametrize("lag", [0, pytest.param(2, marks=pytest.mark.slow)])
 def test_predicted_rpe_of_a_fixed_lag_stream_is_what_it_does(dtype, lag):
     """``choose(lag=)``: each candidate scored as a fixed-lag stream runs it (the fit sees
     ``lag`` samples after its centre) against the ratio that stream gives, measured with

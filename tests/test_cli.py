@@ -183,6 +183,7 @@ def test_smooth_formats_and_bandwidth(tmp_path, capsys):
     assert not (tmp_path / "a.tum").exists()
 
 
+@pytest.mark.slow
 def test_smooth_at_the_times_of_another_file(tmp_path, capsys):
     est, gt, e, g = _files(tmp_path, n=60, moved=False)
     times = tmp_path / "times.txt"
@@ -655,7 +656,7 @@ def evo_pairs(tmp_path_factory):
 
 
 @pytest.mark.skipif(shutil.which("evo_ape") is None, reason="evo is not installed (the dev extra)")
-@pytest.mark.parametrize("pair", ["synthetic", "tum_rgbd"])
+@pytest.mark.parametrize("pair", ["synthetic", pytest.param("tum_rgbd", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("case", list(EVO_CASES))
 def test_eval_gives_evos_numbers(evo_pairs, capsys, pair, case):
     """``dqjax eval EST GT`` and ``evo_ape`` / ``evo_rpe`` 1.38 with the same options (each
@@ -754,6 +755,7 @@ def test_kitti_files_by_index_and_the_rpe_over_a_distance_as_evo(tmp_path, capsy
     assert "EST has 500 poses and GT 600" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_kitti_files_plot_and_tune_by_index(tmp_path, capsys):
     """``plot`` and ``tune`` take KITTI files without times as ``eval`` does: pose ``k``
     with pose ``k`` (the tuned bandwidths then in samples, as ``smooth`` reads such a file),

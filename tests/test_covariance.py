@@ -271,6 +271,7 @@ def test_dqjax_smooth_writes_the_covariance_beside_its_output(tmp_path):
     assert cli(["smooth", str(tmp_path / "in.tum"), str(tmp_path / "out.tum"), "--covariance"]) == 2
 
 
+@pytest.mark.slow
 def test_padded_batches_are_each_trajectory_alone():
     """``lengths=``: each trajectory's covariance is the one of its own poses smoothed
     alone (whose figures the tests above check), NaN at the padding; a given covariance
@@ -292,6 +293,7 @@ def test_padded_batches_are_each_trajectory_alone():
         assert np.isfinite(cov.poses[0]).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("make", [lambda: filters.PCA(9), lambda: filters.IRLS(7, iters=2),
                                   lambda: filters.WPCA(Seconds(0.25, 11))])  # fmt: skip
 def test_every_windowed_filter_is_its_dense_linearisation(make):

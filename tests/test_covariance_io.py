@@ -196,6 +196,7 @@ def test_dqjax_eval_nees_is_the_plain_nees(tmp_path, capsys):
     assert "has no covariances" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_error_figure_draws_twice_the_covariances_rms(tmp_path):
     pytest.importorskip("matplotlib")
     from dqjax import plot

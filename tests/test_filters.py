@@ -19,18 +19,20 @@ from dqjax.engine import compiled, stream
 from tests.conftest import tol
 from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose
-from tests.registry import ENTRIES, WINDOWED
+from tests.registry import ENTRIES, WINDOWED, each
 from tests.trajectories import curved, geodesic, truth_and_noisy
 
-CONFIGS = [(e, opts) for e in ENTRIES for opts in ({},) + e.options]
 
-
-def _ids(c):
-    e, opts = c
+def _ids(e, opts):
     return e.name + ("" if not opts else "-" + "-".join(sorted(opts)))
 
 
-@pytest.mark.parametrize("entry,opts", CONFIGS, ids=[_ids(c) for c in CONFIGS])
+# every entry's own configuration in the quick tier, its other options in the full suite
+CONFIGS = [pytest.param(e, opts, id=_ids(e, opts), marks=[pytest.mark.slow] if opts else [])
+           for e in ENTRIES for opts in ({},) + e.options]  # fmt: skip
+
+
+@pytest.mark.parametrize("entry,opts", CONFIGS)
 def test_matches_the_oracle(entry, opts):
     """float64, <= 1e-8, truncated windows at both ends included."""
     Q = curved(np.random.default_rng(0), 30, noise=0.004)  # the shape of the tests below
@@ -45,7 +47,7 @@ def _screw(N, start=True):
     return geodesic(N, xi, G)
 
 
-@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+@pytest.mark.parametrize("entry", each(WINDOWED), ids=repr)
 def test_geodesic_is_a_fixed_point(dtype, entry):
     Q = _screw(30).astype(dtype)
     out = np.asarray(dqjax.smooth(Q, entry.build(7)))
@@ -53,7 +55,7 @@ def test_geodesic_is_a_fixed_point(dtype, entry):
     assert max(same_pose(a, b) for a, b in zip(out, Q, strict=True)) <= tol
 
 
-@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+@pytest.mark.parametrize("entry", each(WINDOWED), ids=repr)
 def test_left_invariance(dtype, entry):
     Q = curved(np.random.default_rng(2), 30, noise=0.01)
     G = np.asarray(jdq.exp(np.array([0.9, -0.4, 0.3, 5.0, -3.0, 2.0])))
@@ -64,7 +66,7 @@ def test_left_invariance(dtype, entry):
     assert max(same_pose(x, y) for x, y in zip(a, b, strict=True)) <= tol
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_sign_flips_do_not_change_the_result(dtype, entry):
     rng = np.random.default_rng(3)
     Q = curved(rng, 30, noise=0.01).astype(dtype)
@@ -76,7 +78,7 @@ def test_sign_flips_do_not_change_the_result(dtype, entry):
     assert dqjax.smooth(Q, f).dtype == dtype
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     rng = np.random.default_rng(4)
     # 30 poses: the one-trajectory kernels are those of the tests above
@@ -97,12 +99,13 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     np.testing.assert_allclose(np.asarray(traced), batched, atol=1e-10)
 
 
-@pytest.mark.parametrize("name", ["pca-dual", "loess-split"])
+@pytest.mark.parametrize("name", [pytest.param("pca-dual", marks=pytest.mark.slow), "loess-split"])
 def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype, name, monkeypatch):
     """Inside ``grad`` a sequence longer than a block goes through the blocks one at a time
     (lax.map, each checkpointed); value and gradient equal those of the sequence in one
-    piece (CHUNK above its length). Loess in the split space: the default's fit."""
-    entry = next(e for e in ENTRIES if e.name == "loess-split")
+    piece (CHUNK above its length): a principal line in the dual space, and Loess in the
+    split space (the default's fit)."""
+    entry = next(e for e in ENTRIES if e.name == name)
     f = entry.build(5).astype(dtype)
     Q = curved(np.random.default_rng(13), 70, noise=0.01).astype(dtype)
     loss = lambda q: jnp.sum(dqjax.smooth(q, f)[..., 4:] ** 2)
@@ -155,6 +158,7 @@ def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
         np.testing.assert_allclose(pose_mats(out), entry.oracle(Q[:n], 5), atol=1e-8)
 
 
+@pytest.mark.slow
 def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
     """Loess's kernels are compiled with its XLA options (no YNN reduction fusions), the
     line filters' with none; an option XLA does not know, or one that XLA_FLAGS sets, is
@@ -251,7 +255,7 @@ def _perturbed_loss(delta, Q, truth, f):
 _grads = jax.jit(jax.grad(_perturbed_loss, argnums=(0, 3)))
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_gradients_finite_at_degenerate_inputs(dtype, entry):
     """Constant poses, a geodesic, the identity, a turn up to 180 degrees and noise: the
     gradient with respect to the poses and to every leaf is finite (one compilation)."""
@@ -266,7 +270,7 @@ def test_gradients_finite_at_degenerate_inputs(dtype, entry):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_gradients_match_finite_differences(entry):
     """float64: the gradient with respect to the poses (tangent perturbations) and to each
     leaf, against central differences in random directions."""
@@ -309,7 +313,7 @@ def test_gradients_match_finite_differences(entry):
         assert abs(fd) > 1e-9, name  # the leaf does move the loss
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_pytree_contract_and_optax(entry):
     f = _learnable(entry)
     leaves, tree = jax.tree_util.tree_flatten(f)
@@ -334,7 +338,7 @@ def test_pytree_contract_and_optax(entry):
         f.replace(nonsense=1)
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_default_filter_equals_the_string_form(entry):
     """A filter built with no arguments is the method's default, and the string form builds
     the same pytree (settings and leaves): the same computation."""
@@ -359,7 +363,7 @@ def test_smooth_without_a_filter_is_the_data_only_choice():
         dqjax.smooth(Q, window=9)
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
 def test_causal_output_does_not_depend_on_the_future(entry):
     rng = np.random.default_rng(9)
     Q = curved(rng, 30, noise=0.01)  # the oracle test's causal kernels serve
@@ -371,7 +375,7 @@ def test_causal_output_does_not_depend_on_the_future(entry):
     assert np.abs(a[20:] - b[20:]).max() > 1e-3  # the change does reach the output
 
 
-@pytest.mark.parametrize("entry", WINDOWED, ids=repr)
+@pytest.mark.parametrize("entry", each(WINDOWED), ids=repr)
 def test_smoothing_reduces_the_error_on_noisy_motion(dtype, entry):
     # 30 poses and window 7, the shapes of the tests above: their compiled kernels serve
     truth, noisy = truth_and_noisy(np.random.default_rng(10), 30, noise=0.02, speed=0.02)

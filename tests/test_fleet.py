@@ -52,7 +52,7 @@ def _singles(filt, singles):
     return [np.asarray(dqjax.smooth(q, filt, timestamps=tt)) for q, tt in singles]
 
 
-QUICK = [e for e in ENTRIES if e.name in ("loess-dual", "pca-split", "kalman")]
+QUICK = [e for e in ENTRIES if e.name in ("loess-dual", "kalman")]
 SLOW = [pytest.param(e, marks=pytest.mark.slow) for e in ENTRIES if e not in QUICK]
 
 
@@ -73,6 +73,7 @@ def test_each_trajectory_of_a_padded_batch_is_its_own_smooth(entry):
             assert err <= TOL[dtype], (entry, opts, b, err)
 
 
+@pytest.mark.slow
 def test_a_window_in_samples_keeps_each_trajectorys_own_clock(dtype):
     """A batch of equal lengths at 20 and 30 Hz: a window in samples (``Loess(9)``,
     ``Kalman``) takes each trajectory's own median step, so each equals its own call (the
@@ -128,6 +129,7 @@ GRADS = [
 ]  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("build", GRADS)
 def test_the_gradient_of_a_padded_batch_is_the_sum_of_the_single_gradients(build, dtype):
     """``grad`` with respect to a filter's leaves (a learnable bandwidth pair and the blend,

@@ -74,6 +74,7 @@ def test_cli_smooth_a_real_file(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @needs_data
 def test_real_ground_truth_with_noise_is_cleaned_and_gaps_are_respected():
     """TUM-VI room1 around its first motion-capture dropout (0.3 s) with noise: the default

@@ -69,6 +69,7 @@ def test_outlier_at_the_centre_is_removed_where_irls_keeps_part_of_it():
     assert a_ir > 5 * a_lo or d_ir > 5 * d_lo, (a_ir, d_ir, a_lo, d_lo)
 
 
+@pytest.mark.slow
 def test_dropping_samples_changes_little_and_gaps_do_not_bleed():
     rng = np.random.default_rng(3)
     N = 200
@@ -122,7 +123,7 @@ def test_timestamps_are_checked():
         Loess(robust="cauchy")
 
 
-@pytest.mark.parametrize("space", ["dual", "split"])
+@pytest.mark.parametrize("space", [pytest.param("dual", marks=pytest.mark.slow), "split"])
 def test_gradients_finite_and_learnable(dtype, space):
     rng = np.random.default_rng(7)
     truth = curved(rng, 16, noise=0.0)[None].repeat(2, 0)

@@ -53,6 +53,7 @@ def test_rpe_and_ate_terms_match_plain_loops(dtype):
     assert a == pytest.approx(metrics.ate(est, ref) ** 2, rel=1e-3 if dtype == np.float32 else 1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["rpe", "ate"])
 def test_real_data_loss_gradients_are_finite_and_match_finite_differences(dtype, kind):
     """Trajectories of their own lengths and timestamps, matched by time: the gradient of the

@@ -17,6 +17,7 @@ import pytest
 import dqjax
 from dqjax import filters, io
 from dqjax.online import Stream
+from tests.registry import tier
 from tests.trajectories import curved
 
 TOL = {np.float32: 2e-5, np.float64: 1e-10}
@@ -59,7 +60,15 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", range(len(CASES)), ids=lambda k: type(CASES[k][0]).__name__)
+_NAMES = [type(c[0]).__name__ for c in CASES]
+_IDS = [n + (str(_NAMES[:k].count(n)) if _NAMES.count(n) > 1 else "") for k, n in enumerate(_NAMES)]
+QUICK_STREAMS = ("Loess0", "PCA", "Kalman0")  # the quick tier's; the full suite runs all
+
+
+STREAMS = [tier(k, quick=i in QUICK_STREAMS, id=i) for k, i in enumerate(_IDS)]
+
+
+@pytest.mark.parametrize("case", STREAMS)
 def test_stream_is_the_prefix_smooth(case, dtype):
     filt, lag = CASES[case]
     Q, t = _data(dtype)
@@ -147,6 +156,7 @@ def test_stream_errors():
             s.push(s.init(np.float32), 1.4e9, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
 
 
+@pytest.mark.slow
 def test_command_line_equals_the_python_stream(tmp_path):
     Q, t = _data(np.float64, n=60)
     t = t + 1.4e9  # epoch seconds: the command line streams them relative to the first
@@ -281,6 +291,7 @@ def test_a_buffer_overrun_is_flagged_and_loses_no_pose():
         assert (flagged > 0) == overrun, (rate, flagged)
 
 
+@pytest.mark.slow
 def test_the_command_line_says_when_its_buffer_overran(tmp_path, capsys):
     """``dqjax stream --rate 10`` on poses at 40 Hz: every pose is written, and standard
     error says that some were released before their lag and to pass a higher ``--rate``."""

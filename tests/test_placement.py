@@ -11,15 +11,19 @@ import dqjax
 from dqjax import filters
 from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose, slow_smooth
+from tests.registry import tier
 from tests.trajectories import curved
 
 PAPER = ["pca", "wpca", "irls"]
 CLS = {"pca": filters.PCA, "wpca": filters.WPCA, "irls": filters.IRLS}
 
 
-@pytest.mark.parametrize("method", PAPER)
-@pytest.mark.parametrize("space", ["dual", "split"])
-@pytest.mark.parametrize("placement", [1.0, 0.6])
+# the quick tier: PCA in the dual space and IRLS in the split space (each placement)
+LOOPS = [tier(p, s, m, quick=(s, m) in (("dual", "pca"), ("split", "irls")), id=f"{p}-{s}-{m}")
+         for p in (1.0, 0.6) for s in ("dual", "split") for m in PAPER]  # fmt: skip
+
+
+@pytest.mark.parametrize("placement,space,method", LOOPS)
 def test_matches_slow_loop(method, space, placement):
     """float64, <= 1e-8: the intercept of a weighted lstsq line through the along-line
     coordinates, truncated windows at both ends included; causal for one case."""
@@ -34,7 +38,10 @@ def test_matches_slow_loop(method, space, placement):
         np.testing.assert_allclose(pose_mats(np.asarray(out)), ref, atol=1e-8)
 
 
-@pytest.mark.parametrize("method", PAPER)
+QUICK_PAPER = [pytest.param("pca", marks=pytest.mark.slow), "wpca", "irls"]  # fmt: skip
+
+
+@pytest.mark.parametrize("method", QUICK_PAPER)
 def test_geodesic_at_irregular_times_stays_fixed(dtype, method):
     rng = np.random.default_rng(1)
     t = np.cumsum(rng.uniform(0.3, 1.7, 30))
@@ -49,7 +56,7 @@ def test_geodesic_at_irregular_times_stays_fixed(dtype, method):
             assert same_pose(a, b) <= tol
 
 
-@pytest.mark.parametrize("method", ["wpca", "irls"])
+@pytest.mark.parametrize("method", [pytest.param("wpca", marks=pytest.mark.slow), "irls"])
 def test_centre_outlier_along_the_motion_is_averaged_away(method):
     """The paper's projection keeps a centre's error along the line in full; placement 1
     removes most of it (wPCA keeps more than IRLS: its prior weighs neighbours by their

@@ -13,6 +13,7 @@ import pytest
 import dqjax
 from dqjax import filters
 from dqjax.filters import store
+from tests.registry import tier
 from tests.trajectories import curved
 
 
@@ -50,7 +51,11 @@ def test_filters_round_trip_through_json(tmp_path):
 V1 = Path(__file__).parent / "data" / "filters_v1"
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in V1.glob("*.json")))
+QUICK_V1 = ("auto", "kalman", "pca", "loess_tuned")  # the quick tier's files; the suite: all
+
+
+@pytest.mark.parametrize("name", [tier(p.stem, quick=p.stem in QUICK_V1, id=p.stem)
+                                  for p in sorted(V1.glob("*.json"))])  # fmt: skip
 def test_version_1_files_load_and_smooth_to_the_same_poses(name):
     """Files that filter format version 1 wrote (``tests/data/filters_v1``: one per class and
     window kind, saved with the poses they smoothed then, before the window became an

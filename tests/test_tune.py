@@ -11,6 +11,7 @@ from dqjax import filters
 from dqjax.tune import fit, make_loss
 from tests.jitted import jdq
 from tests.oracles import rpe_oracle
+from tests.registry import tier
 from tests.trajectories import geodesic, truth_and_noisy
 
 
@@ -22,8 +23,14 @@ def _problem(seed=0, B=2, N=40, noise=0.02, speed=0.03):
     return noisy, truth
 
 
-@pytest.mark.parametrize("cls", [filters.PCA, filters.WPCA, filters.IRLS, filters.Loess])
-@pytest.mark.parametrize("space", ["dual", "split"])
+QUICK_SOFT = ((filters.PCA, "dual"), (filters.Loess, "split"))
+# a principal line in the dual space and Loess in the split space in the quick tier
+LINES = (filters.PCA, filters.WPCA, filters.IRLS, filters.Loess)
+SOFT = [tier(c, s, quick=(c, s) in QUICK_SOFT, id=f"{s}-{c.__name__}")
+        for s in ("dual", "split") for c in LINES]  # fmt: skip
+
+
+@pytest.mark.parametrize("cls,space", SOFT)
 def test_sharp_soft_window_equals_the_hard_window(cls, space):
     noisy, _ = _problem(1, B=1)
     kw = {"iters": 3} if cls in (filters.IRLS, filters.Loess) else {}
@@ -83,6 +90,7 @@ def test_wider_window_is_learned_on_a_noisy_geodesic():
     assert res.window >= 7
 
 
+@pytest.mark.slow
 def test_freeze_holds_named_leaves():
     noisy, truth = _problem(5, B=2, N=20, noise=0.02)
     init = filters.WPCA(5, max_window=7, blend=(0.5, 0.5))
@@ -100,6 +108,7 @@ def test_freeze_holds_named_leaves():
         fit(init, noisy, truth, steps=1, freeze=("blend[2]",))
 
 
+@pytest.mark.slow
 def test_freeze_takes_a_mask_pytree_as_the_names_do():
     """A filter-shaped mask (optax's form) holds what the names hold: the same filter after
     the same steps, bit for bit; the window's leaf by the window's path."""

@@ -50,7 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete
+from ..checks import device_array, is_concrete
 from ..engine.call import Call
 from ..filters import Filter
 from ..filters.base import Record, check_filter
@@ -120,9 +120,12 @@ class Stream(Record):
         if self.filt is None:
             return default.start(dtype)
         M = self.capacity
-        Q = jnp.zeros((M, 8), dtype).at[:, 0].set(1)
-        zero = jnp.zeros((), jnp.int32)
-        return State(Q, jnp.zeros(M, dtype), zero, zero, self.filt.carry(M, dtype))
+        # built on the host and transferred: eager jnp ops compile a program each
+        Q = np.zeros((M, 8), dtype)
+        Q[:, 0] = 1
+        zero = device_array(np.zeros((), np.int32))
+        times = device_array(np.zeros(M, dtype))
+        return State(device_array(Q), times, zero, zero, self.filt.carry(M, dtype))
 
     def push(self, state: State, t: Any, q: Any) -> tuple[State, Out]:
         """Take the pose ``q`` ``(8,)`` at time ``t`` (seconds, after the last); returns the

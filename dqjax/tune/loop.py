@@ -36,6 +36,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from ..checks import device_array
 from ..engine import compiled
 from ..engine.data import prepare
 from ..filters import Filter
@@ -122,15 +123,15 @@ def _data(runs: list[Run], pk: list[Pack] | None, raws: list, dtype: Any) -> dic
         if t is None:
             return None
         t = np.asarray(t, np.float64)
-        return jnp.asarray(t - t[..., :1], dtype)
+        return device_array(np.asarray(t - t[..., :1], dtype))
 
-    rs = [dict(Q=jnp.asarray(r.Q), t=offsets(r.t), idx=jnp.asarray(r.idx),
-               ref=jnp.asarray(r.ref), pairs=jax.tree_util.tree_map(jnp.asarray, r.pairs))
+    dev = lambda x: jax.tree_util.tree_map(device_array, x)  # no program per shape
+    rs = [dict(Q=dev(r.Q), t=offsets(r.t), idx=dev(r.idx), ref=dev(r.ref), pairs=dev(r.pairs))
           for r in runs]  # fmt: skip
     packed = None
     if pk is not None:
-        packed = [dict(Q=jnp.asarray(p.Q), t=None if p.t is None else jnp.asarray(p.t, dtype),
-                       lengths=jnp.asarray(p.lengths)) for p in pk]  # fmt: skip
+        packed = [dict(Q=dev(p.Q), t=None if p.t is None else device_array(np.asarray(p.t, dtype)),
+                       lengths=dev(p.lengths)) for p in pk]  # fmt: skip
     return dict(runs=rs, packs=packed, raws=jax.tree_util.tree_map(jnp.asarray, raws))
 
 
