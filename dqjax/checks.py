@@ -20,6 +20,7 @@ __all__ = [
     "last_axis",
     "float_array",
     "is_concrete",
+    "on_host",
     "check_finite",
     "check_unit",
     "check_window",
@@ -37,10 +38,12 @@ def last_axis(x: Any, size: int, name: str, func: str) -> None:
 
 
 def device_array(x: Any) -> Array:
-    """``jnp.asarray(x)``; a NumPy array of a dtype JAX keeps is transferred as it is
-    (``jnp.asarray`` of a NumPy array compiles a small program for each shape and dtype)."""
-    if isinstance(x, np.ndarray) and x.dtype == jax.dtypes.canonicalize_dtype(x.dtype):
-        return jax.device_put(x)
+    """``jnp.asarray(x)``; a NumPy array is transferred, in the dtype JAX keeps (float64 is
+    rounded to float32 on the host where ``jax_enable_x64`` is off, as ``jnp.asarray``
+    rounds it): ``jnp.asarray`` of a NumPy array compiles a small program for each shape and
+    dtype."""
+    if isinstance(x, np.ndarray) and x.dtype.kind in "biuf":
+        return jax.device_put(x.astype(jax.dtypes.canonicalize_dtype(x.dtype), copy=False))
     return jnp.asarray(x)
 
 
@@ -64,6 +67,22 @@ def is_concrete(x: Any) -> bool:
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         return False
     return True
+
+
+def on_host(*xs: Any) -> Any:
+    """``xs`` as NumPy arrays where every one is a NumPy array, a number, ``None`` or a
+    concrete JAX array whose values this process holds (copied: a few numbers, a
+    window's settings or its time unit), else ``None`` (some are traced): small settings
+    computed on the host compile no eager program of their own."""
+    out = []
+    for x in xs:
+        if x is None or isinstance(x, (np.ndarray, np.generic, int, float)):
+            out.append(x if x is None else np.asarray(x))
+        elif isinstance(x, jax.Array) and is_concrete(x) and x.is_fully_addressable:
+            out.append(np.asarray(x))
+        else:
+            return None
+    return out
 
 
 def _first_index(bad: np.ndarray) -> tuple[int, ...]:

@@ -237,7 +237,8 @@ def _smooth(
     tq = _queries(at, timestamps, Q, extrapolate)
     n = Q.shape[-2]
     Qf = Q.reshape(-1, n, 8)
-    tf = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
+    xp = np if isinstance(t, np.ndarray) else jnp  # NumPy: no eager program
+    tf = xp.broadcast_to(xp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
     out = filt.at(Qf, tf, tqf, twist)
     shape = tq.shape
@@ -300,7 +301,7 @@ def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) 
                 f"span [{float(lo.min())!r}, {float(hi.max())!r}] s; pass extrapolate=True to "
                 "continue the end fits"
             )
-    return jnp.asarray((tq - lo).astype(Q.dtype))
+    return (tq - lo).astype(Q.dtype)  # NumPy: the fit's program takes it as an argument
 
 
 def _in_precision(local: frame.Local, out: Any, twist: bool) -> Any:

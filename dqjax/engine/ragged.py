@@ -100,21 +100,22 @@ def fill(
     lengths: Int[ArrayLike, "*batch"],
 ) -> tuple[Any, Any]:
     """The padded batch with its padding replaced (module doc): poses ``(..., N, 8)`` and
-    timestamps ``(..., N)`` (or ``None``). NumPy in (concrete lengths too), NumPy out."""
-    host = all(isinstance(x, np.ndarray) for x in (Q, lengths)) and (
-        t is None or isinstance(t, np.ndarray)
-    )
-    xp = np if host else jnp
+    timestamps ``(..., N)`` (or ``None``). NumPy in (concrete lengths too), NumPy out; the
+    timestamps are filled in NumPy wherever they and the lengths are NumPy."""
+    host = isinstance(lengths, np.ndarray)
+    xp = np if host and isinstance(Q, np.ndarray) else jnp
     Q = xp.asarray(Q)
     n = Q.shape[-2]
-    ok = valid(xp.asarray(lengths), n)
+    ok = valid(lengths if host else xp.asarray(lengths), n)
     last = xp.clip(xp.asarray(lengths) - 1, 0, n - 1)[..., None]
     end = xp.take_along_axis(Q, last[..., None], axis=-2)  # (..., 1, 8)
     Qf = xp.where(ok[..., None], Q, end)
     if t is None:
         return Qf, None
-    t = xp.asarray(t)
-    t = xp.broadcast_to(t, Q.shape[:-1])
+    xp = np if host and isinstance(t, np.ndarray) else jnp
+    ok = valid(lengths if xp is np else jnp.asarray(lengths), n)
+    last = xp.clip(xp.asarray(lengths) - 1, 0, n - 1)[..., None]
+    t = xp.broadcast_to(xp.asarray(t), Q.shape[:-1])
     tl = xp.take_along_axis(t, last, axis=-1)  # (..., 1)
     beyond = xp.arange(n) - last  # whole steps past the end
     tf = xp.where(ok, t, tl + beyond * row_steps(xp.where(ok, t, tl), ok))
@@ -124,5 +125,6 @@ def fill(
 def restore(out: Any, Q: Any, lengths: Any) -> Any:
     """The smoothed batch ``out`` ``(..., N, 8)`` with its padding as it came in (``Q``)."""
     xp = np if isinstance(out, np.ndarray) else jnp
-    ok = valid(lengths if xp is np else jnp.asarray(lengths), out.shape[-2])
+    ok = valid(lengths if isinstance(lengths, np.ndarray) else jnp.asarray(lengths),
+               out.shape[-2])  # fmt: skip
     return xp.where(ok[..., None], out, xp.asarray(Q).astype(out.dtype))

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete
+from ..checks import is_concrete, on_host
 from ..engine import compiled, ragged, sharded
 from ..engine.call import Call
 from ..fits import kalman
@@ -56,7 +56,8 @@ class Kalman(Filter):
     # Accessors.
     @property
     def noise(self) -> kalman.KalmanNoise:
-        return kalman.KalmanNoise(*jnp.exp(self.log_noise))
+        host = on_host(self.log_noise)  # concrete: NumPy, no eager program
+        return kalman.KalmanNoise(*(jnp.exp(self.log_noise) if host is None else np.exp(host[0])))
 
     @property
     def causal(self) -> bool:
@@ -93,7 +94,7 @@ class Kalman(Filter):
         if t is not None:  # the differences in the times' own precision, then Q's dtype
             xp = np if isinstance(t, np.ndarray) else jnp
             dt = xp.diff(t, axis=-1) / unit_step(t)  # each trajectory's own median step
-            dt = jnp.asarray(xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1), Q.dtype)
+            dt = xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1).astype(Q.dtype)
         noise = self.noise
         Qw, dt, back = sharded.whole_in_time(Q, dt, call.sharding)
         if call.concrete and self.is_concrete() and (t is None or is_concrete(t)):

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from ..checks import is_concrete
@@ -160,7 +161,7 @@ class Loess(Windowed):
         n = Q.shape[-2]
         half = windows.reach(self._gather(n, t))[1] + 1  # a query lies up to a step off
         offs = windows.offsets(min(half, (n - 1) // 2))
-        weights = jnp.ones(len(offs), Q.dtype)
+        weights = np.ones(len(offs), Q.dtype)
         bw = self.kernel_halfwidth(t, Q.dtype)
         opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
         concrete = self.is_concrete() and all(is_concrete(x) for x in (Q, t, tq))
@@ -172,7 +173,8 @@ class Loess(Windowed):
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
         bw = super().kernel_halfwidth(t, dtype)
-        return jnp.broadcast_to(bw, bw.shape[:-1] + (2,) if bw.ndim >= 2 else (2,))
+        xp = np if isinstance(bw, np.ndarray) else jnp
+        return xp.broadcast_to(bw, bw.shape[:-1] + (2,) if bw.ndim >= 2 else (2,))
 
     def kernel(self, tau: Array, m: Array, bw: Array | None, opts: Opts) -> tuple[Array, Array]:
         tau = tau / bw

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window, is_concrete
+from ..checks import check_window, is_concrete, on_host
 from ..engine import ragged, windows
 from . import fields
 from .base import Record, check_positive, leaf
@@ -74,7 +74,11 @@ def _kernel_unit(t: Array | None, dtype: Any) -> Array:
     step (every sample so far simultaneous: the start of a stream with a repeated time),
     one second, since every neighbour is then at the centre's time and any width weighs
     them alike (the median step's NaN would make every weight NaN)."""
-    u = jnp.asarray(unit_step(t), dtype)
+    u = unit_step(t)
+    if on_host(u) is not None:  # NumPy: no eager program
+        u = np.asarray(u, np.float64)
+        return np.where(np.isfinite(u) & (u > 0), u, 1.0).astype(dtype)
+    u = jnp.asarray(u, dtype)
     return jnp.where(jnp.isfinite(u) & (u > 0), u, jnp.ones((), dtype))
 
 
@@ -178,7 +182,9 @@ class Fixed(Window):
         self.gather(n, None, owner)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        hw = jnp.asarray([s // 2 + 1 for s in self.sizes], dtype) * _kernel_unit(t, dtype)
+        unit = _kernel_unit(t, dtype)
+        xp = np if isinstance(unit, np.ndarray) else jnp
+        hw = xp.asarray([s // 2 + 1 for s in self.sizes], dtype) * unit
         return hw[0] if len(self.sizes) == 1 and hw.ndim == 1 else hw
 
     def learnable(
@@ -239,11 +245,20 @@ class Soft(Window):
         return self, self.max_window
 
     def weights(self, offs: tuple[int, ...], dtype: Any) -> Array:
+        host = on_host(self.h)
+        if host is not None:  # a constant: NumPy, no eager program
+            k = np.abs(np.asarray(offs, np.float64))
+            z = (host[0].astype(np.float64) + 0.5 - k) / self.tau
+            return (1.0 / (1.0 + np.exp(-z))).astype(dtype)
         k = jnp.abs(jnp.asarray(offs, dtype))
         return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        return jnp.asarray((self.h + 1) * _kernel_unit(t, dtype), dtype)
+        unit = _kernel_unit(t, dtype)
+        host = on_host(self.h, unit)
+        if host is not None:
+            return np.asarray((host[0] + 1) * host[1], dtype)
+        return jnp.asarray((self.h + 1) * unit, dtype)
 
     def project(self) -> Window:
         return self.replace(h=jnp.clip(self.h, 1, (self.max_window - 1) / 2))
@@ -316,7 +331,8 @@ class Seconds(Window):
         return self.replace(max_window=2 * half + 1), 2 * half + 1
 
     def halfwidth(self, t: Array | None, dtype: Any) -> Array:
-        return jnp.asarray(self.bandwidth, dtype)
+        host = on_host(self.bandwidth)
+        return jnp.asarray(self.bandwidth, dtype) if host is None else host[0].astype(dtype)
 
     def project(self) -> Window:
         return self.replace(bandwidth=jnp.maximum(self.bandwidth, 1e-6))

@@ -17,6 +17,7 @@ differentiable losses (:mod:`dqjax.tune.losses`), written once in
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import array_api_compat
@@ -81,8 +82,20 @@ def pose_errors(
     est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]
 ) -> tuple[Float[Array, "*b N"], Float[Array, "*b N"]]:
     """Per-pose geodesic rotation angle (radians) and translation distance: NumPy arrays
-    for NumPy input, JAX arrays for JAX input."""
-    return algebra.distance(*_poses(est, ref, "pose_errors"))
+    for NumPy input, JAX arrays for JAX input (one compiled program per shape, not one per
+    operation)."""
+    est, ref = _poses(est, ref, "pose_errors")
+    if isinstance(est, np.ndarray):
+        return algebra.distance(est, ref)
+    return _jitted_distance()(est, ref)
+
+
+@functools.cache
+def _jitted_distance() -> Any:
+    """:func:`~dqjax.geometry.algebra.distance` jitted, made on the first JAX call."""
+    import jax
+
+    return jax.jit(algebra.distance)
 
 
 def axis_errors(est: Float[Array, "*b N 8"], ref: Float[Array, "*b N 8"]) -> np.ndarray:

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
-from ..geometry import dualquat, quat
+from ..geometry import algebra
+from ..geometry.components import stack, unstack
 
 __all__ = ["Trajectory", "paper_trajectory", "paper_batch", "perturb", "axis_angle_to_dq"]
 
@@ -32,9 +34,28 @@ class Trajectory(NamedTuple):
 
 def axis_angle_to_dq(axis: np.ndarray, angle: np.ndarray, trans: np.ndarray) -> np.ndarray:
     """Poses ``(N, 8)`` from axes ``(N, 3)`` (normalised here), angles ``(N,)`` and
-    translations ``(N, 3)``."""
-    r = quat.from_axis_angle(axis, angle)
-    return np.asarray(dualquat.from_rt(r, trans))
+    translations ``(N, 3)``; in JAX's default float type, as :mod:`dqjax.geometry` would
+    return them (computed in NumPy: no eager program per shape)."""
+    return _from_rt(_axis_angle(axis, angle), trans).astype(_FLOAT())
+
+
+def _FLOAT() -> np.dtype:
+    """JAX's default float type (float32, or float64 with ``jax_enable_x64``)."""
+    return np.dtype(jax.dtypes.canonicalize_dtype(np.float64))
+
+
+def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(N, 4)`` of ``angle`` about ``axis`` (normalised here), NumPy."""
+    axis = np.asarray(axis, np.float64)
+    half = np.asarray(angle, np.float64)[..., None] / 2
+    u = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    return np.concatenate([np.cos(half), np.sin(half) * u], axis=-1)
+
+
+def _from_rt(r: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Poses ``(N, 8)`` from unit quaternions and translations (:mod:`~dqjax.geometry.algebra`
+    on NumPy components)."""
+    return stack(algebra.from_rt_c(unstack(np.asarray(r)), unstack(np.asarray(t, np.float64))))
 
 
 def paper_trajectory(
@@ -77,7 +98,8 @@ def paper_trajectory(
     outliers = rng.uniform(size=n) < outlier_rate
     oa, ox, ot = jitter(outlier_noise, outliers)
     noisy = axis_angle_to_dq(ax + dx + ox, an + da + oa, tr + dt + ot)
-    noisy = np.asarray(dualquat.align(noisy, truth))
+    flip = np.sum(noisy[..., :4] * truth[..., :4], axis=-1, keepdims=True) < 0
+    noisy = np.where(flip, -noisy, noisy)  # dualquat.align, in NumPy
     return Trajectory(truth, noisy, s / rate_hz, outliers)
 
 
@@ -106,15 +128,15 @@ def perturb(
         raise ValueError(f"synthetic.perturb: Q must be (N >= 2, 8), got {Q.shape}")
     rng = np.random.default_rng(seed)
     n = len(Q)
-    ang_step, dist_step = (np.asarray(e) for e in dualquat.distance(Q[1:], Q[:-1]))
+    ang_step, dist_step = algebra.distance(Q[1:], Q[:-1])
     rot_amp, trans_amp = factor * np.median(ang_step), factor * np.median(dist_step)
     outliers = rng.uniform(size=n) < outlier_rate
     amp = np.where(outliers, outlier_factor, 1.0)
     ax = rng.normal(size=(n, 3))
     ang = rng.uniform(-rot_amp, rot_amp, n) * amp
     dt = rng.uniform(-trans_amp, trans_amp, (n, 3)) * amp[:, None]
-    r, tr = dualquat.to_rt(Q)
-    r2 = quat.mul(r, quat.from_axis_angle(ax, ang))
-    noisy = np.asarray(dualquat.from_rt(r2, np.asarray(tr) + dt))
+    c = unstack(Q)
+    r2 = stack(algebra.qmul_c(c[:4], unstack(_axis_angle(ax, ang))))
+    noisy = _from_rt(r2, stack(algebra.translation_c(c)) + dt).astype(_FLOAT())
     times = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
     return Trajectory(Q, noisy, times, outliers)

@@ -165,8 +165,8 @@ def rpe_errors(
 ) -> tuple[Array, Array]:
     """The relative pose error of each index pair ``(i_k, j_k)``: the rotation angle
     (radians) and translation distance of ``(ref_i^-1 ref_j)^-1 (est_i^-1 est_j)``,
-    shape ``(*b, K)``."""
-    return algebra.relative_errors(jnp.asarray(est), jnp.asarray(ref), i, j)
+    shape ``(*b, K)``. One compiled program per shape (not one per operation)."""
+    return compiled.jit(algebra.relative_errors)(est, ref, i, j)
 
 
 def rpe_terms(
@@ -175,10 +175,15 @@ def rpe_terms(
     pairs: dict[str, tuple[Any, Any]],
 ) -> dict[str, Array]:
     """``{"<delta> rotation": mean angle^2, "<delta> translation": mean distance^2}`` of
-    the relative pose error (:func:`rpe_errors`) over each delta's index pairs."""
+    the relative pose error (:func:`rpe_errors`) over each delta's index pairs (one
+    compiled program per shape)."""
+    return compiled.jit(_rpe_terms)(est, ref, pairs)
+
+
+def _rpe_terms(est: Array, ref: Array, pairs: dict[str, tuple[Any, Any]]) -> dict[str, Array]:
     out = {}
     for name, (i, j) in pairs.items():
-        ang, dist = rpe_errors(est, ref, i, j)
+        ang, dist = algebra.relative_errors(est, ref, i, j)
         out[f"{name} rotation"] = jnp.mean(ang**2)
         out[f"{name} translation"] = jnp.mean(dist**2)
     return out
