@@ -103,18 +103,17 @@ def fill(
     timestamps ``(..., N)`` (or ``None``). NumPy in (concrete lengths too), NumPy out; the
     timestamps are filled in NumPy wherever they and the lengths are NumPy."""
     host = isinstance(lengths, np.ndarray)
+    mx = np if host else jnp  # the marks below: NumPy for concrete lengths, whatever Q is
+    n = np.shape(Q)[-2]
+    ok = valid(mx.asarray(lengths), n)
+    last = mx.clip(mx.asarray(lengths) - 1, 0, n - 1)[..., None]
     xp = np if host and isinstance(Q, np.ndarray) else jnp
     Q = xp.asarray(Q)
-    n = Q.shape[-2]
-    ok = valid(lengths if host else xp.asarray(lengths), n)
-    last = xp.clip(xp.asarray(lengths) - 1, 0, n - 1)[..., None]
     end = xp.take_along_axis(Q, last[..., None], axis=-2)  # (..., 1, 8)
     Qf = xp.where(ok[..., None], Q, end)
     if t is None:
         return Qf, None
     xp = np if host and isinstance(t, np.ndarray) else jnp
-    ok = valid(lengths if xp is np else jnp.asarray(lengths), n)
-    last = xp.clip(xp.asarray(lengths) - 1, 0, n - 1)[..., None]
     t = xp.broadcast_to(xp.asarray(t), Q.shape[:-1])
     tl = xp.take_along_axis(t, last, axis=-1)  # (..., 1)
     beyond = xp.arange(n) - last  # whole steps past the end

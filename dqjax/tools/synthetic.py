@@ -36,10 +36,10 @@ def axis_angle_to_dq(axis: np.ndarray, angle: np.ndarray, trans: np.ndarray) -> 
     """Poses ``(N, 8)`` from axes ``(N, 3)`` (normalised here), angles ``(N,)`` and
     translations ``(N, 3)``; in JAX's default float type, as :mod:`dqjax.geometry` would
     return them (computed in NumPy: no eager program per shape)."""
-    return _from_rt(_axis_angle(axis, angle), trans).astype(_FLOAT())
+    return _from_rt(_axis_angle(axis, angle), trans).astype(_default_float())
 
 
-def _FLOAT() -> np.dtype:
+def _default_float() -> np.dtype:
     """JAX's default float type (float32, or float64 with ``jax_enable_x64``)."""
     return np.dtype(jax.dtypes.canonicalize_dtype(np.float64))
 
@@ -137,6 +137,6 @@ def perturb(
     dt = rng.uniform(-trans_amp, trans_amp, (n, 3)) * amp[:, None]
     c = unstack(Q)
     r2 = stack(algebra.qmul_c(c[:4], unstack(_axis_angle(ax, ang))))
-    noisy = _from_rt(r2, stack(algebra.translation_c(c)) + dt).astype(_FLOAT())
+    noisy = _from_rt(r2, stack(algebra.translation_c(c)) + dt).astype(_default_float())
     times = np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
     return Trajectory(Q, noisy, times, outliers)
