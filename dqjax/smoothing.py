@@ -12,7 +12,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from .checks import float_array, is_concrete, last_axis
 from .engine import compiled, frame, ragged, sharded
 from .engine.call import Call
-from .engine.data import prepare
+from .engine.data import prepare, unresolved
 from .filters import Auto, Filter, make
 from .filters import covariance as covariances
 from .filters.base import check_filter
@@ -50,9 +50,11 @@ def smooth(
       timestamps: ``(..., N)`` seconds, non-decreasing (equal ones are simultaneous
         samples); concrete ones are taken in float64 (epoch seconds keep their digits),
         traced ones arrive in their own dtype, so under ``jit`` pass seconds since the start
-        (float32 holds 1.4e9 to 128 s, before dqjax can see it). The kernel is then over time:
-        neighbours farther than the kernel half-width (across a gap) get no weight; the
-        Kalman filter steps by the time differences.
+        (float32 holds 1.4e9 to 128 s, before dqjax can see it): traced times that their
+        float type rounds to more than a tenth of their median step
+        (``engine.data.TIME_RESOLUTION``) give NaN poses, never finite wrong ones. The
+        kernel is then over time: neighbours farther than the kernel half-width (across a
+        gap) get no weight; the Kalman filter steps by the time differences.
       at: query times ``(M,)`` or ``(..., M)`` seconds, on the timestamps' clock: the
         smoothed trajectory there instead of at the samples, ``(..., M, 8)`` (a filter that
         fits a curve in time: ``Loess`` or the default). Queries outside the samples' span
@@ -230,8 +232,8 @@ def _smooth(
         if _traced(Q, t, filt, concrete, sharding):  # one compiled program (_apply)
             held = compiled.Held(t) if isinstance(t, np.ndarray) else None  # float64 offsets
             run = compiled.jit(_apply, (), ("held",))
-            return run(filt, Q, None if held else t, lengths, held=held)
-        return filt.apply(Q, t, call)
+            return _loud(run(filt, Q, None if held else t, lengths, held=held), t)
+        return _loud(filt.apply(Q, t, call), t)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
     tq = _queries(at, timestamps, Q, extrapolate)
@@ -241,10 +243,23 @@ def _smooth(
     tf = xp.broadcast_to(xp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
     out = filt.at(Qf, tf, tqf, twist)
+    if not isinstance(tq, np.ndarray):  # traced queries the float type rounds: NaN (prepare)
+        bad = jnp.isnan(tqf).any(-1) | jnp.isnan(tf).any(-1)
+        out = jax.tree_util.tree_map(lambda x: jnp.where(bad[:, None, None], jnp.nan, x), out)
     shape = tq.shape
     if twist:
         return out[0].reshape(shape + (8,)), out[1].reshape(shape + (6,))
     return out.reshape(shape + (8,))
+
+
+def _loud(out: Array, t: Any) -> Array:
+    """``out`` ``(..., N, 8)`` NaN for each sequence whose traced offsets ``t`` are NaN
+    (:func:`~dqjax.engine.data.prepare`: times their float type rounds beyond a fit's use),
+    whatever path the filter takes with them."""
+    if t is None or isinstance(t, np.ndarray):
+        return out
+    bad = jnp.isnan(t).any(-1)
+    return jnp.where(bad[..., None, None], jnp.asarray(jnp.nan, out.dtype), out)
 
 
 def _traced(Q: Any, t: Any, filt: Filter, concrete: bool, sharding: Any) -> bool:
@@ -277,7 +292,12 @@ def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) 
         tq = jnp.asarray(at)
         t0 = jnp.broadcast_to(jnp.asarray(timestamps), Q.shape[:-1])[..., :1]
         tq = jnp.broadcast_to(tq, batch + tq.shape[-1:]) if tq.ndim >= 1 else tq
-        return (tq - t0).astype(Q.dtype)
+        off = (tq - t0).astype(Q.dtype)
+        ts = jnp.broadcast_to(jnp.asarray(timestamps), Q.shape[:-1])
+        if tq.ndim == 0 or not jnp.issubdtype(ts.dtype, jnp.floating):
+            return off
+        bad = unresolved(ts, jnp.asarray(tq, ts.dtype), off)  # NaN, not a wrong pose (prepare)
+        return jnp.where(bad[..., None], jnp.asarray(jnp.nan, off.dtype), off)
     tq = np.asarray(at, np.float64)
     if tq.ndim == 0 or tq.shape[-1] == 0:
         raise ValueError(f"smooth: at= must be query times (M,) or (..., M), got {tq.shape}")

@@ -147,3 +147,21 @@ def test_float32_far_from_the_origin_is_warned_about():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         dqjax.smooth(noisy.astype(np.float32), filters.Loess(11), normalize=True)
+
+
+@pytest.mark.slow
+def test_a_jitted_closure_over_a_long_jax_array_is_checked_and_runs():
+    """``jit`` of a function of the filter that closes over a float32 ``jax.Array`` of
+    70,000 poses (more than the stretch the precision check reads): it runs and gives the
+    eager call's poses; far from the origin the check still warns."""
+    import jax
+
+    rng = np.random.default_rng(7)
+    _, noisy = truth_and_noisy(rng, 70_000, noise=0.01, speed=0.05)
+    Q = jax.numpy.asarray(noisy.astype(np.float32))
+    f = filters.Loess(5)
+    got = np.asarray(jax.jit(lambda g: dqjax.smooth(Q, g))(f))
+    np.testing.assert_allclose(got, np.asarray(dqjax.smooth(Q, f)), atol=1e-3)  # float32, ~100 out
+    far = jax.numpy.asarray(_moved(noisy[:2000]).astype(np.float32))
+    with pytest.warns(UserWarning, match="float64 NumPy array"):
+        jax.jit(lambda g: dqjax.smooth(far, g, normalize=True))(f)

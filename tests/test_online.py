@@ -149,11 +149,69 @@ def test_stream_errors():
         Stream(filters.Auto(), lag=2)
     with pytest.raises(ValueError, match=r"q must be \(8,\)"):
         Stream(filters.Loess(9), lag=2).push(Stream(filters.Loess(9), lag=2).init(), 0.0, [1, 0])
-    # epoch seconds in float32: refused with the remedy, the default and a filter alike
-    for s in (Stream(lag=0.2), Stream(filters.Loess(9), lag=2)):
-        with pytest.raises(ValueError, match=r"1\.4e\+09 s is held in float32 to 128 s; push "
-                           "seconds since the start"):  # fmt: skip
-            s.push(s.init(np.float32), 1.4e9, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
+    # the default chooses on the host: under jit it says so and what to do
+    with pytest.raises(ValueError, match="cannot run under jit or vmap: call push outside jit"):
+        s = Stream(lag=0.2)
+        jax.jit(s.push)(s.init(), 0.0, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
+
+
+def _pushed(s, t, Q, block):
+    """The poses and times a stream releases over ``t`` (pushed ``block`` at a time outside
+    a trace) and its flush, by index."""
+    n = len(t)
+    state, got, times = s.init(Q.dtype), np.full((n, 8), np.nan, Q.dtype), np.zeros(n)
+    outs = []
+    for a in range(0, n, block):
+        state, o = s.push_many(state, t[a : a + block], Q[a : a + block])
+        outs.append(o)
+    for o in outs + [s.flush(state)]:
+        r = np.asarray(o.ready)
+        got[np.asarray(o.index)[r]], times[np.asarray(o.index)[r]] = np.asarray(o.q)[r], o.t[r]
+    return got, times
+
+
+@pytest.mark.parametrize("filt", [filters.Loess(9), pytest.param(filters.Kalman(),
+                         marks=pytest.mark.slow)], ids=["loess", "kalman"])  # fmt: skip
+def test_a_stream_on_an_epoch_clock_is_the_stream_from_zero(filt):
+    """Float32 poses pushed outside a trace with Unix-epoch times (float64 on the host) for
+    140 s, past a move of the clock's origin: the poses released are those of the same
+    stream with seconds since the start, and ``Out.t`` gives back the epoch times pushed
+    (float64); a Loess released at a lag of its half-width is the batch ``smooth`` (float64
+    timestamps). Under the caller's ``jit`` seconds since the start give the same poses, and
+    so do float64 epoch times; float32 epoch times (as a trace without x64 holds them, to
+    128 s) make every pose released NaN, never a finite wrong pose."""
+    n, rate = 1400, 10.0
+    Q, _ = _data(np.float32, n=n)
+    t0 = np.arange(n) / rate
+    t = 1.4e9 + t0
+    s = Stream(filt, lag=4)
+    got, times = _pushed(s, t, Q, 500)
+    ref, _ = _pushed(s, t0, Q, 500)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    np.testing.assert_allclose(times, t, atol=1e-5, rtol=0)
+    if isinstance(filt, filters.Loess):
+        want = np.asarray(dqjax.smooth(Q, filt, timestamps=t))
+        aligned = np.where(np.sum(got * want, -1, keepdims=True) < 0, -got, got)
+        np.testing.assert_allclose(aligned, want, atol=1e-4)  # float32 poses up to ~100 away
+    one, state = {}, s.init(np.float32)
+    for j in range(12):  # one at a time: the same poses
+        state, o = s.push(state, t[j], Q[j])
+        assert o.t.dtype == np.float64
+        for k in np.nonzero(np.asarray(o.ready))[0]:
+            one[int(o.index[k])] = np.asarray(o.q[k])
+    traced = _released(s, Q[:12], t0[:12].astype(np.float32))  # jit, seconds since the start
+    assert one and set(one) <= set(traced)
+    for i, q in one.items():
+        np.testing.assert_allclose(q, traced[i][1], atol=2e-6)
+    push, state = jax.jit(s.push), s.init(np.float32)  # jit, epoch times in float64 (x64)
+    for j in range(12):
+        state, o = push(state, t[j], Q[j])
+        for k in np.nonzero(np.asarray(o.ready))[0]:
+            np.testing.assert_allclose(np.asarray(o.q[k]), traced[int(o.index[k])][1], atol=2e-6)
+    state = s.init(np.float32)  # jit, epoch times in float32 (as without x64)
+    for j in range(12):
+        state, o = push(state, np.float32(t[j]), Q[j])
+        assert not np.isfinite(np.asarray(o.q)[np.asarray(o.ready)]).any()
 
 
 @pytest.mark.slow

@@ -128,3 +128,28 @@ def _traced_calls_with_epoch_seconds():
     np.testing.assert_allclose(bw(a), bw(b), rtol=1e-4)
     other = f.replace(window=f.window.replace(bandwidth=0.31 + 0 * f.window.bandwidth))
     assert bw(jax.grad(loss)(other)) != bw(a)  # another filter, the same program
+
+
+def test_traced_timestamps_their_float_type_cannot_hold_give_nan():
+    """Timestamps traced under the caller's ``jit`` arrive in their own dtype: float32 Unix
+    epoch seconds (held to 128 s) give NaN poses, for a filter that fits in time (Loess)
+    and one that does not look at the times but is given them (PCA) alike, and so do
+    queries at ``at=``; seconds since the start (float32) give the eager call's poses
+    (float64 timestamps), within 1e-5, and so do float64 epoch times (x64)."""
+    rng = np.random.default_rng(5)
+    Q = curved(rng, 120, noise=0.01).astype(np.float32)
+    t = 1.4e9 + np.cumsum(rng.uniform(0.04, 0.06, 120))
+    for f in (filters.Loess(9), filters.PCA(9)):
+        want = np.asarray(dqjax.smooth(Q, f, timestamps=t))
+        run = jax.jit(lambda q, s, f=f: dqjax.smooth(q, f, timestamps=s))
+        assert np.isnan(np.asarray(run(Q, t.astype(np.float32)))).all()
+        since = (t - t[0]).astype(np.float32)
+        assert np.abs(np.asarray(run(Q, since)) - want).max() <= 1e-5
+        assert np.abs(np.asarray(run(Q, t)) - want).max() <= 1e-5  # float64 in the trace
+    f = filters.Loess(9)
+    tq = t[10:20] + 0.01
+    want = np.asarray(dqjax.smooth(Q, f, timestamps=t, at=tq))
+    at = jax.jit(lambda s, a: dqjax.smooth(Q, f, timestamps=s, at=a))
+    assert np.isnan(np.asarray(at(t.astype(np.float32), tq.astype(np.float32)))).all()
+    got = np.asarray(at((t - t[0]).astype(np.float32), (tq - t[0]).astype(np.float32)))
+    assert np.abs(got - want).max() <= 1e-5

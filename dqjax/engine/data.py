@@ -12,7 +12,13 @@ from ..checks import check_finite, check_timestamps, check_unit, float_array, is
 from ..geometry import dualquat
 from . import sharded
 
-__all__ = ["prepare"]
+__all__ = ["prepare", "TIME_RESOLUTION", "unresolved"]
+
+
+TIME_RESOLUTION = 0.1
+"""The coarsest rounding of a traced time, as a fraction of the median step between samples,
+that a fit takes (:func:`unresolved`): float32 holds times to a tenth of a 20 Hz step up to
+about 65,000 s, and Unix-epoch seconds only to 128 s."""
 
 
 def prepare(
@@ -72,4 +78,24 @@ def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
         raise ValueError(
             f"{func}: timestamps must have shape {Q.shape[:-1]} (..., N), got {t.shape}"
         )
-    return (t - jax.lax.stop_gradient(t[..., :1])).astype(Q.dtype)
+    off = (t - jax.lax.stop_gradient(t[..., :1])).astype(Q.dtype)
+    if not jnp.issubdtype(t.dtype, jnp.floating):
+        return off
+    bad = unresolved(t, off)  # NaN, not a finite wrong pose: nothing can be raised here
+    return jnp.where(bad[..., None], jnp.asarray(jnp.nan, off.dtype), off)
+
+
+def unresolved(t: Array, *held: Array) -> Array:
+    """Whether the traced times ``t`` ``(..., N)`` (and ``held``, the same times or queries
+    as a fit takes them, offsets in the poses' dtype, shapes ``(..., M)``) are rounded by
+    their float type to more than :data:`TIME_RESOLUTION` of the median step of ``t``:
+    ``(...)`` booleans. Float32 epoch seconds (about 1.4e9, held to 128 s) are; seconds since
+    the start of a run are. The check is computed in the trace, so the program stays one
+    for every clock (module doc of :mod:`dqjax.smoothing`: the remedy)."""
+    t = jax.lax.stop_gradient(t)
+    step = jnp.median(jnp.diff(t, axis=-1), axis=-1)
+    worst = jnp.spacing(jnp.max(jnp.abs(t), axis=-1)).astype(step.dtype)
+    for x in held:
+        x = jax.lax.stop_gradient(x)
+        worst = jnp.maximum(worst, jnp.spacing(jnp.max(jnp.abs(x), axis=-1)).astype(step.dtype))
+    return ~(worst <= TIME_RESOLUTION * step)  # a step of 0 (times lost) is unresolved too

@@ -112,7 +112,9 @@ def check_precision(Q: Any, func: str) -> None:
     if not isinstance(Q, np.ndarray):  # a JAX array: only where it is whole on this host
         if not getattr(Q, "is_fully_addressable", False) or len(Q.sharding.device_set) > 1:
             return
-    p = _positions(np.asarray(Q[..., :CHECKED, :], np.float64))  # a stretch tells
+    with jax.ensure_compile_time_eval():  # a closed-over array inside a trace stays concrete
+        part = Q[..., :CHECKED, :]
+    p = _positions(np.asarray(part, np.float64))  # a stretch tells
     far = float(np.max(np.abs(p)))
     steps = np.linalg.norm(np.diff(p, axis=-2), axis=-1)
     steps = steps[steps > 0]

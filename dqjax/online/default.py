@@ -13,8 +13,9 @@ the last :data:`HISTORY` at most (candidates of degree 0 too:
 :data:`DEGREES`), each choice on the host in NumPy (a pause of a fraction of a second at
 that pose), and streams the chosen filter's
 compiled pushes in between; poses waiting at a choice are released by the new filter. Its
-state (:class:`Default`) lives on the host, so its ``push`` is not jittable; a chosen filter
-(``Auto().choose(Q, t, lag=k).filter``) streams as any other.
+state (:class:`Default`) lives on the host, so its ``push`` is not jittable (under a trace
+it says so, :func:`check_concrete`): call it outside ``jit`` (it runs compiled programs), or
+stream a chosen filter (``Auto().choose(Q, t, lag=k).filter``) as any other.
 
 At a lag of 0 the default passes every pose through as it comes: there the fit extrapolates
 to its newest pose, and on real runs (``benchmarks/README.md``) the risk estimate of those
@@ -55,11 +56,11 @@ noise with it; a lagged mean's error in an increment is the motion's change over
 
 
 class Default(NamedTuple):
-    """The default stream's state, on the host: the last poses ``Q`` ``(K, 8)`` and times
-    ``t`` (up to :data:`HISTORY`), ``n`` the poses pushed, ``done`` released, the stream
-    of the filter chosen so far with its state (``None`` during the warm-up), ``t0`` the first
-    pose's time, ``next`` the pose count of the next choice (0: not yet known) and ``first``
-    the poses the warm-up passed through."""
+    """The default stream's state, on the host: the last poses ``Q`` ``(K, 8)`` and their
+    times ``t`` (float64 seconds after ``t0``; up to :data:`HISTORY`), ``n`` the poses
+    pushed, ``done`` released, the stream of the filter chosen so far with its state
+    (``None`` during the warm-up), ``t0`` the first pose's time, ``next`` the pose count of
+    the next choice (0: not yet known) and ``first`` the poses the warm-up passed through."""
 
     Q: np.ndarray
     t: np.ndarray
@@ -88,7 +89,7 @@ def _choose(stream: Stream, st: Default) -> Stream:
     from ..filters import Auto
     from ..filters.windowing import median_step
 
-    step = float(median_step(np.asarray(st.t, np.float64)))
+    step = float(median_step(st.t))
     lag = stream.lag if isinstance(stream.lag, int) else int(np.floor(stream.lag / step + 1e-6))
     choice = Auto(degrees=DEGREES).choose(st.Q, st.t, lag=lag)
     rate = stream.rate
@@ -99,7 +100,19 @@ def _choose(stream: Stream, st: Default) -> Stream:
 
 def start(dtype: Any) -> Default:
     """The default stream's empty state."""
-    return Default(np.zeros((0, 8), dtype), np.zeros(0, dtype), 0, 0, None, None)
+    return Default(np.zeros((0, 8), dtype), np.zeros(0), 0, 0, None, None)
+
+
+def check_concrete(t: Any, q: Any, func: str) -> None:
+    """Refuse traced poses or times: the default stream chooses on the host (module doc)."""
+    from ..checks import is_concrete
+
+    if not (is_concrete(t) and is_concrete(q)):
+        raise ValueError(
+            f"{func}: the default stream (no filter) chooses its filter on the host as the "
+            "poses come, so it cannot run under jit or vmap: call push outside jit (it runs "
+            "compiled programs itself), or give a filter: Stream(filters.Loess(9), lag=4)"
+        )
 
 
 def flush(st: Default) -> Out:
@@ -113,6 +126,7 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
     """The default stream's pushes of the poses ``q`` ``(K, 8)`` at ``t`` ``(K,)``: during
     the warm-up each pose out as it came in; at each choice the chosen stream primed with
     the poses kept (those not yet out stay waiting); between choices, its compiled pushes."""
+    t = np.asarray(t, np.float64)
     outs = []
     i = 0
     while i < len(t):
@@ -132,7 +146,7 @@ def push(stream: Stream, st: Default, t: np.ndarray, q: np.ndarray) -> tuple[Def
             continue
         if n >= st.next:  # choose again from what is kept
             new = _choose(stream, st)
-            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done),
+            st = st._replace(stream=new, state=new.primed(st.Q, st.t, n, st.done, st.t0),
                              next=n + _every(n))  # fmt: skip
         k = min(len(t) - i, st.next - n)  # up to the next choice
         state, o = _push_many(st.stream, st.state, t[i : i + k], q[i : i + k])
@@ -153,7 +167,7 @@ def warming(st: Default) -> bool:
 def _over(st: Default) -> bool:
     """The warm-up is over: :data:`WARMUP` poses, or :data:`WARMUP_SECONDS` since the first
     with at least :data:`WARMUP_MIN` of them, whichever came sooner."""
-    late = st.n >= WARMUP_MIN and float(st.t[-1]) - st.t0 >= WARMUP_SECONDS
+    late = st.n >= WARMUP_MIN and float(st.t[-1]) >= WARMUP_SECONDS
     return st.n >= WARMUP or late
 
 
@@ -175,7 +189,7 @@ def _every(n: int) -> int:
 def _kept(st: Default, t: np.ndarray, q: np.ndarray) -> Default:
     """``st`` with the poses ``q`` at ``t`` pushed onto what it keeps."""
     Q = np.concatenate([st.Q, np.asarray(q, st.Q.dtype)])[-HISTORY:]
-    tt = np.concatenate([st.t, np.asarray(t, st.t.dtype)])[-HISTORY:]
+    tt = np.concatenate([st.t, np.asarray(t, np.float64) - st.t0])[-HISTORY:]
     return st._replace(Q=Q, t=tt, n=st.n + len(t))
 
 

@@ -11,35 +11,29 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from ..tools.io.common import dq_from_rt, rt_from_dq
-from .stream import Stream, rebase
+from .stream import Stream
 
-__all__ = ["Local", "replay", "CHUNK", "REBASE"]
+__all__ = ["Local", "replay", "CHUNK"]
 
 CHUNK = 256
 """The most poses pushed in one compiled call."""
-REBASE = 64.0
-"""Seconds the clock's origin moves by, each time the times reach twice it."""
 
 
 class Local:
-    """The frame a stream runs in: positions from the first pose's and times from its
-    clock's origin, taken in float64 and then given in float32 (which then sees local motion
-    only), the origin moving by :data:`REBASE` seconds each time the times reach twice it."""
+    """The frame a stream runs in: positions from the first pose's, taken in float64 and
+    then given in float32 (which then sees local motion only); the times as they came, in
+    float64 (the stream keeps its clock's origin: :class:`~dqjax.online.Stream`)."""
 
     def __init__(self, t0: float, Q0: ArrayLike) -> None:
         self.t0 = float(t0)
         self.p0 = rt_from_dq(np.asarray(Q0, np.float64)[None])[1][0]
 
     def to(self, state: Any, t: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray]:
-        """The state (rebased where the clock's origin moves) and the times ``(K,)`` and
-        poses ``(K, 8)`` in the local frame, float32."""
-        t = np.asarray(t, np.float64)
-        while t[0] - self.t0 >= 2 * REBASE:  # float32 times stay below 128 s
-            self.t0 += REBASE
-            state = rebase(state, REBASE)
+        """The state, the times ``(K,)`` (float64) and the poses ``(K, 8)`` in the local
+        frame, float32."""
         r, p = rt_from_dq(np.asarray(Q, np.float64))  # NumPy float64, whatever JAX's dtype
         local = dq_from_rt(r, p - self.p0).astype(np.float32)
-        return state, (t - self.t0).astype(np.float32), local
+        return state, np.asarray(t, np.float64), local
 
     def back(self, Q: ArrayLike) -> np.ndarray:
         """Poses ``(K, 8)`` of the local frame back in the input's, float64 (unit rotations)."""

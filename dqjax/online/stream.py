@@ -34,10 +34,12 @@ states, and each push runs the backward pass over them.
   highest rate the stream will see; poses that arrive faster than that overrun it, and then
   the oldest pose waiting is released when it would leave the buffer, before its lag
   (``Out.early`` says so), and a centre's window loses the poses that have left.
-- Timestamps are in the poses' dtype: in float32 pass seconds since the start of the stream,
-  not epoch seconds, which float32 rounds to minutes; on a long stream keep them small with
-  :func:`rebase` (``dqjax stream`` moves its clock's origin by 64 s each time the times
-  reach 128 s, so that float32 resolves them to 8 microseconds).
+- Times: a push outside a trace takes them in float64 and keeps the clock's origin beside
+  the buffer (:class:`State`; it moves on by :data:`REBASE` as the clock grows), so float32
+  poses take Unix-epoch seconds; do not ``jit`` ``push`` yourself (it is compiled). Inside
+  your own ``jit`` or ``vmap`` the times arrive in their dtype (float32 without x64:
+  epoch seconds held to 128 s): pass seconds since the start; a time held more coarsely
+  than :data:`CLOCK_RESOLUTION` makes the poses released NaN, never finite wrong ones.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ from ..geometry import dualquat
 from . import default
 from .records import Out, State
 
-__all__ = ["Stream", "State", "Out", "rebase", "CLOCK"]
+__all__ = ["Stream", "State", "Out", "rebase", "CLOCK", "CLOCK_RESOLUTION", "REBASE"]
 
 
 class Stream(Record):
@@ -74,7 +76,8 @@ class Stream(Record):
         window is in seconds (it sizes the buffer).
 
     Use ``state = stream.init()``, then ``state, out = stream.push(state, t, q)`` per pose
-    (``t`` seconds, ``q`` ``(8,)``; jit it), and ``stream.flush(state)`` at the end.
+    (``t`` seconds on any clock, ``q`` ``(8,)``; compiled already: under your own ``jit``
+    pass seconds since the start), and ``stream.flush(state)`` at the end.
     """
 
     _static = ("lag", "capacity", "rate")
@@ -100,10 +103,11 @@ class Stream(Record):
         cap = max(2 * half + 1, half + back + 1, CLOCK if half == 0 else 0)
         self._set(filt=filt, lag=lag, capacity=int(cap), rate=rate)
 
-    def primed(self, Q: Any, t: Any, n: int, done: int) -> State:
+    def primed(self, Q: Any, t: Any, n: int, done: int, origin: float | None = None) -> State:
         """The state of a stream that has taken ``n`` poses and released the first ``done``,
-        its buffer the last of them, ``Q`` ``(K, 8)`` at ``t`` ``(K,)`` (at least the
-        buffer's worth, or all ``n``); for a filter that carries nothing beyond its buffer."""
+        its buffer the last of them, ``Q`` ``(K, 8)`` at ``t`` ``(K,)`` seconds after
+        ``origin`` (at least the buffer's worth, or all ``n``); for a filter that carries
+        nothing beyond its buffer."""
         Q, t = np.asarray(Q), np.asarray(t)
         M, k = self.capacity, min(len(t), self.capacity, n)
         Qb = np.zeros((M, 8), Q.dtype)
@@ -111,7 +115,9 @@ class Stream(Record):
         tb = np.zeros(M, Q.dtype)
         Qb[:k], tb[:k] = Q[len(t) - k :], t[len(t) - k :]
         i32 = lambda x: jnp.asarray(x, jnp.int32)
-        return State(jnp.asarray(Qb), jnp.asarray(tb), i32(n), i32(done), None)
+        origin = _split(0.0 if origin is None else origin, Q.dtype)
+        return State(jnp.asarray(Qb), jnp.asarray(tb), i32(n), i32(done), None,
+                     device_array(origin))  # fmt: skip
 
     # Operations.
     def init(self, dtype: Any = None) -> State:
@@ -125,16 +131,38 @@ class Stream(Record):
         Q[:, 0] = 1
         zero = device_array(np.zeros((), np.int32))
         times = device_array(np.zeros(M, dtype))
-        return State(device_array(Q), times, zero, zero, self.filt.carry(M, dtype))
+        origin = device_array(np.zeros(2, dtype))
+        return State(device_array(Q), times, zero, zero, self.filt.carry(M, dtype), origin)
 
     def push(self, state: State, t: Any, q: Any) -> tuple[State, Out]:
-        """Take the pose ``q`` ``(8,)`` at time ``t`` (seconds, after the last); returns the
-        new state and the poses released (:class:`Out`)."""
-        _check_clock(t, _dtype(state), "Stream.push")
+        """Take the pose ``q`` ``(8,)`` at time ``t`` (seconds, after the last; any clock,
+        epoch seconds too); returns the new state and the poses released (:class:`Out`).
+
+        Outside a trace it runs as one compiled program and takes ``t`` in float64: the
+        clock's origin is kept beside the buffer (:class:`State`), so float32 poses take
+        epoch times (do not ``jit`` it yourself). Inside a trace (your ``jit`` or ``vmap``)
+        ``t`` arrives in its own dtype: pass seconds since the start; a time its float type
+        holds more coarsely than :data:`CLOCK_RESOLUTION` makes the poses released NaN."""
         if self.filt is None:
+            default.check_concrete(t, q, "Stream.push")
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
-        if is_concrete(state.Q):  # outside a trace: one compiled program, not op by op
-            return _compiled("push")(self, state, t, q)
+        if is_concrete(state.Q) and is_concrete(t):  # one compiled program, not op by op
+            state, rel, shift, origin = _local(state, t, "Stream.push")
+            new, out = _compiled("_push")(self, state, rel, q, shift)
+            return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
+        t = jnp.asarray(t)
+        if jnp.ndim(t) != 0:
+            raise ValueError(f"Stream.push: t must be a number, got shape {jnp.shape(t)}")
+        state, rel, bad = _traced_local(state, t)
+        new, out = self._push(state, rel, q, 0.0, bad)
+        return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
+
+    def _push(
+        self, state: State, t: Any, q: Any, shift: Any, bad: Any = False
+    ) -> tuple[State, Out]:
+        """:meth:`push` of ``q`` at ``t`` seconds after the state's origin, the buffer's
+        times first moved ``shift`` seconds earlier (the origin moved on); ``bad``: the time
+        was not held (:data:`CLOCK_RESOLUTION`), and the poses released are NaN."""
         M = self.capacity
         dtype = state.Q.dtype
         q = jnp.asarray(q, dtype)
@@ -143,6 +171,8 @@ class Stream(Record):
             raise ValueError(
                 f"Stream.push: q must be (8,) and t a number, got {q.shape}, {t.shape}"
             )
+        t = jnp.where(bad, jnp.asarray(jnp.nan, dtype), t)
+        state = state._replace(t=state.t - jnp.asarray(shift, dtype))
         full = state.n >= M
         k = jnp.minimum(state.n, M - 1)
         slot = jnp.arange(M)
@@ -170,10 +200,11 @@ class Stream(Record):
         ready = pending & (due | leaves)
         first = jnp.clip(state.done - (n - cnt), 0, M - 1)  # the oldest slot waiting
         q = self._smoothed(Qb, tb, cnt, kal, first, jnp.sum(ready))
+        q = jnp.where(jnp.isnan(tb).any(), jnp.asarray(jnp.nan, dtype), q)  # a time not held
         by = jnp.full(M, n - 1, jnp.int32)
         out = Out(index, tb, q, ready, by, ready & ~due)
-        new = State(Qb, tb, n, state.done + jnp.sum(ready, dtype=jnp.int32), kal)
-        return new, out
+        done = state.done + jnp.sum(ready, dtype=jnp.int32)
+        return State(Qb, tb, n, done, kal, state.origin), out
 
     def push_many(self, state: State, t: Any, q: Any, active: Any = None) -> tuple[State, Out]:
         """:meth:`push` of ``K`` poses in turn, ``t`` ``(K,)`` and ``q`` ``(K, 8)`` (a
@@ -183,21 +214,35 @@ class Stream(Record):
         one flat axis. A windowed filter at a lag in samples fits them all in one call of
         the window engine (each window cut at its lag, as it was when its pose was due);
         else the pushes run in a ``lax.scan``."""
-        _check_clock(t, _dtype(state), "Stream.push_many")
         if self.filt is None:
+            default.check_concrete(t, q, "Stream.push_many")
             on = slice(None) if active is None else np.asarray(active, bool)
             return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
-        if is_concrete(state.Q):
-            return _compiled("push_many")(self, state, t, q, active)
-        t = jnp.asarray(t, state.Q.dtype)
-        q = jnp.asarray(q, state.Q.dtype)
+        if is_concrete(state.Q) and is_concrete(t):
+            state, rel, shift, origin = _local(state, t, "Stream.push_many")
+            new, out = _compiled("_push_many")(self, state, rel, q, active, shift)
+            return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
+        t = jnp.asarray(t)
+        state, rel, bad = _traced_local(state, t)
+        new, out = self._push_many(state, rel, q, active, 0.0, bad)
+        return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
+
+    def _push_many(
+        self, state: State, t: Any, q: Any, active: Any, shift: Any, bad: Any = False
+    ) -> tuple[State, Out]:
+        """:meth:`push_many` at ``t`` seconds after the state's origin (:meth:`_push`)."""
+        dtype = state.Q.dtype
+        t = jnp.where(bad, jnp.asarray(jnp.nan, dtype), jnp.asarray(t, dtype))
+        t = jnp.broadcast_to(t, jnp.shape(t))
+        q = jnp.asarray(q, dtype)
+        state = state._replace(t=state.t - jnp.asarray(shift, dtype))
         active = jnp.ones(t.shape, bool) if active is None else jnp.asarray(active, bool)
         if isinstance(self.lag, int) and state.carry is None:
             return self._block(state, t, q, jnp.sum(active, dtype=jnp.int32))
 
         def one(st: State, x: tuple) -> tuple[State, Out]:
             tj, qj, on = x
-            new, out = self.push(st, tj, qj)
+            new, out = self._push(st, tj, qj, 0.0)
             new = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), new, st)
             return new, out._replace(ready=out.ready & on, early=out.early & on)
 
@@ -220,6 +265,7 @@ class Stream(Record):
         filt = self.filt.astype(E.dtype)
         call = Call(False, None, None, jnp.maximum(valid, 2), (first, K), lag)
         fit = filt.apply(E, Et - Et[0], call)  # (K, 8)
+        fit = jnp.where(jnp.isnan(Et).any(), jnp.asarray(jnp.nan, E.dtype), fit)  # not held
         index = state.done + jnp.arange(K)
         if lag == 0:  # the stream's first pose at lag 0 sees itself alone: as it is
             own = jax.lax.dynamic_slice_in_dim(E, first, K, 0)
@@ -232,6 +278,7 @@ class Stream(Record):
             n,
             state.done + jnp.sum(ready, dtype=jnp.int32),
             None,
+            state.origin,
         )
         tout = jax.lax.dynamic_slice_in_dim(Et, first, K, 0)
         return new, Out(index, tout, fit, ready, index + lag, jnp.zeros(K, bool))
@@ -241,13 +288,21 @@ class Stream(Record):
         if self.filt is None:
             return default.flush(state)
         if is_concrete(state.Q):
-            return _compiled("flush")(self, state)
+            out = _compiled("_flush")(self, state)
+            origin = float(np.sum(np.asarray(state.origin, np.float64)))
+            return out._replace(t=np.asarray(out.t, np.float64) + origin)
+        out = self._flush(state)
+        return out._replace(t=out.t + state.origin[0] + state.origin[1])
+
+    def _flush(self, state: State) -> Out:
+        """:meth:`flush`, the times after the state's origin."""
         M = self.capacity
         slot = jnp.arange(M)
         cnt = jnp.minimum(state.n, M)
         index = jnp.maximum(state.n - M, 0) + slot
         ready = (slot < cnt) & (index >= state.done)
         q = self._smoothed(state.Q, state.t, cnt, state.carry, 0, M)
+        q = jnp.where(jnp.isnan(state.t).any(), jnp.asarray(jnp.nan, q.dtype), q)  # not held
         by = jnp.full(M, state.n - 1, jnp.int32)
         return Out(index, state.t, q, ready, by, jnp.zeros(M, bool))
 
@@ -285,37 +340,72 @@ the steps whose median is its time unit."""
 
 
 CLOCK_RESOLUTION = 0.01
-"""Seconds: the coarsest spacing of the state's float type at the pushed times that
-:meth:`Stream.push` takes (float32 holds 1.4e9 epoch seconds to 128 s)."""
+"""Seconds: the coarsest spacing of a traced pushed time in its float type that a traced
+:meth:`Stream.push` takes (float32 holds 1.4e9 epoch seconds to 128 s); beyond it the poses
+released are NaN. A push outside a trace takes any clock (:func:`_local`)."""
+REBASE = 64.0
+"""Seconds the clock's origin moves by, each time the times after it reach twice it (a
+push outside a trace; float32 then holds them to 8 microseconds)."""
 
 
-def _dtype(state: Any) -> Any:
-    return np.asarray(state.Q).dtype if is_concrete(state.Q) else state.Q.dtype
+def _split(x: float, dtype: Any) -> np.ndarray:
+    """``x`` (float64) as two numbers of ``dtype`` whose sum is ``x`` to its precision."""
+    hi = np.asarray(x, np.float64).astype(dtype)
+    return np.asarray([hi, np.float64(x) - np.float64(hi)], np.float64).astype(dtype)
 
 
-def _check_clock(t: Any, dtype: Any, func: str) -> None:
-    """Refuse concrete times that the state's float type cannot hold to
-    :data:`CLOCK_RESOLUTION` (epoch seconds in float32), naming the remedy."""
-    if not is_concrete(t) or not jnp.issubdtype(dtype, jnp.floating):
-        return
-    big = float(np.max(np.abs(np.asarray(t, np.float64)), initial=0.0))
-    gap = float(np.spacing(np.asarray(big, dtype)))
-    if gap > CLOCK_RESOLUTION:
-        raise ValueError(
-            f"{func}: a time of {big:.6g} s is held in {np.dtype(dtype).name} to {gap:g} s; "
-            "push seconds since the start (t - t0, computed in float64), or rebase the "
-            "state as the clock grows (online.rebase), or enable float64"
-        )
+def _local(state: State, t: Any, func: str) -> tuple[State, np.ndarray, np.ndarray, float]:
+    """For a push outside a trace: the state with its origin (the first pose's time, moved
+    on by :data:`REBASE` as the clock grows), the times ``t`` as seconds after it in the
+    poses' dtype, how far the buffer's times move back, and the origin (float64)."""
+    dtype = np.asarray(state.t).dtype if is_concrete(state.t) else state.t.dtype
+    t64 = np.asarray(t, np.float64)
+    if not np.all(np.isfinite(t64)):
+        raise ValueError(f"{func}: the time is NaN/Inf ({t64!r})")
+    n, origin = jax.device_get((state.n, state.origin))
+    o = float(t64.reshape(-1)[0]) if int(n) == 0 else float(np.sum(np.asarray(origin, np.float64)))
+    rel = t64 - o
+    shift = 0.0
+    first = float(rel.reshape(-1)[0])
+    if first >= 2 * REBASE:  # the origin moves on: the buffer's times stay small
+        shift = REBASE * (np.floor(first / REBASE) - 1)
+        o, rel = o + shift, rel - shift
+    hold = _split(o, dtype)
+    state = state._replace(origin=device_array(hold))
+    o = float(np.sum(hold.astype(np.float64)))
+    return state, (t64 - o).astype(dtype), np.asarray(shift, dtype), o
+
+
+def _traced_local(state: State, t: Array) -> tuple[State, Array, Array]:
+    """For a traced push: the state with its origin (the first pose's time), the times ``t``
+    after it (taken in ``t``'s own float type, then the poses'), and whether any time is
+    held more coarsely than :data:`CLOCK_RESOLUTION` (by its own float type, or by the
+    poses' at its offset)."""
+    dtype = state.Q.dtype
+    t = jnp.asarray(t)
+    if not jnp.issubdtype(t.dtype, jnp.floating):
+        t = t.astype(dtype)
+    first = t.reshape(-1)[0]
+    hi = first.astype(dtype)
+    start = jnp.stack([hi, (first - hi.astype(t.dtype)).astype(dtype)])
+    origin = jnp.where(state.n == 0, start, state.origin)
+    rel = ((t - origin[0].astype(t.dtype)) - origin[1].astype(t.dtype)).astype(dtype)
+    held = jax.lax.stop_gradient
+    gap = jnp.maximum(jnp.spacing(jnp.abs(held(t))).astype(dtype), jnp.spacing(jnp.abs(held(rel))))
+    return state._replace(origin=origin), rel, jnp.any(gap > CLOCK_RESOLUTION)
 
 
 def rebase(state: Any, seconds: float) -> Any:
-    """The state with its times moved ``seconds`` earlier: the times pushed next are then
-    ``seconds`` earlier too (a new origin of the clock; keep it a power of two below the
-    times held, so that float32 subtracts it exactly)."""
+    """The state with its clock's origin moved ``seconds`` earlier: the times pushed next
+    are then ``seconds`` earlier too (a push outside a trace moves the origin itself; a
+    stream pushed inside a trace keeps its times small with it)."""
     if isinstance(state, default.Default):
         inner = None if state.state is None else rebase(state.state, seconds)
-        return state._replace(t=state.t - np.asarray(seconds, state.t.dtype), state=inner)
-    return state._replace(t=state.t - jnp.asarray(seconds, state.t.dtype))
+        return state._replace(t0=state.t0 - float(seconds), state=inner)
+    if is_concrete(state.origin):
+        held = float(np.sum(np.asarray(state.origin, np.float64))) - float(seconds)
+        return state._replace(origin=device_array(_split(held, state.origin.dtype)))
+    return state._replace(origin=state.origin - jnp.asarray([0.0, seconds], state.origin.dtype))
 
 
 @functools.cache
