@@ -98,6 +98,7 @@ def tier(*values: Any, quick: bool, id: str) -> Any:
     return pytest.param(*values, id=id, marks=[] if quick else [pytest.mark.slow])
 
 
-def each(entries: list[Entry]) -> list[Any]:
-    """``entries`` as ``parametrize`` values, those outside :data:`QUICK` marked slow."""
-    return [tier(e, quick=e.name in QUICK, id=e.name) for e in entries]
+def each(entries: list[Entry], quick: tuple[str, ...] = QUICK) -> list[Any]:
+    """``entries`` as ``parametrize`` values, those outside ``quick`` (:data:`QUICK`, or
+    fewer for a heavy property) marked slow."""
+    return [tier(e, quick=e.name in quick, id=e.name) for e in entries]

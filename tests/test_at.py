@@ -31,7 +31,11 @@ def _irregular(rng, n=90, span=9.0):
     return np.sort(t)
 
 
-@pytest.mark.parametrize("space,degree,window", [("dual", 1, 9), ("split", 2, 11), ("dual", 2, 7)])
+@pytest.mark.parametrize("space,degree,window", [
+    ("dual", 1, 9),
+    pytest.param("split", 2, 11, marks=pytest.mark.slow),
+    pytest.param("dual", 2, 7, marks=pytest.mark.slow),
+])  # fmt: skip
 def test_at_equals_a_plain_loop(dtype, space, degree, window):
     rng = np.random.default_rng(3)
     t = _irregular(rng)
@@ -133,6 +137,7 @@ def test_bad_queries_are_named():
         dqjax.smooth(Q, filters.Loess(7, causal=True), timestamps=t, at=[1.0])
 
 
+@pytest.mark.slow
 @needs_data
 def test_a_20_hz_ground_truth_resampled_at_200_hz():
     g = io.read_tum(data_file("euroc/MH_01_easy_groundtruth.tum"))
@@ -172,7 +177,7 @@ CASES = [("default", None, 1.0)] + [(k, f, b) for k, f in LOESS_AT.items() for b
 
 
 # the default and the first Loess in the quick tier, every blend
-QUICK_AT = ("default", "dual-1")
+QUICK_AT = ("dual-1",)
 
 
 @pytest.mark.parametrize(

@@ -44,7 +44,8 @@ def _measured(noisy, truth, t, degree, bandwidth, dtype):
     return np.sqrt(a1 / a0), np.sqrt(t1 / t0)
 
 
-@pytest.mark.parametrize("shared", [False, True], ids=["white", "shared"])
+@pytest.mark.parametrize("shared", [False, pytest.param(True, marks=pytest.mark.slow)],
+                         ids=["white", "shared"])  # fmt: skip
 def test_predicted_rpe_is_what_the_fit_does(dtype, shared):
     """Each candidate's predicted one-frame RPE ratio (from the data alone) against the
     ratio the fit gives, measured with the ground truth: within 0.1 where the fit keeps at

@@ -435,9 +435,10 @@ def test_outputs_are_made_with_the_users_umask(tmp_path):
 
 
 def test_bad_options_and_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
-    """A window that is no odd number of 3 or more, an output in a missing folder and an
-    existing folder as output: status 2, one line, and nothing read (the reader is never
-    called)."""
+    """A window that is no odd number of 3 or more, an output in a missing folder, an
+    existing folder as output and a recording's name as the output of a trajectory file
+    (it was written as TUM text into OUT.bag): status 2, one line, and nothing read (the
+    reader is never called)."""
     est, *_ = _files(tmp_path)
     (tmp_path / "dir").mkdir()
     calls = []
@@ -449,6 +450,8 @@ def test_bad_options_and_outputs_are_refused_before_any_work(tmp_path, capsys, m
          "got 4"),
         (["smooth", str(est), str(tmp_path / "nope" / "o.tum")], "nope does not exist"),
         (["smooth", str(est), str(tmp_path / "dir")], "is a folder; name a file"),
+        (["smooth", str(est), str(tmp_path / "o.bag")], "o.bag names a recording, but"),
+        (["smooth", str(est), str(tmp_path / "o.mcap")], "is a trajectory file: a recording"),
         (["plot", str(est), "-o", str(tmp_path / "nope" / "f.png")], "does not exist"),
         (["eval", str(est), str(est), "--tol", "-1"], "--tol must be positive, got -1.0"),
         (["eval", str(est), str(est), "--delta", "0"], "--delta must be positive, got 0"),
@@ -792,6 +795,41 @@ def test_kitti_files_plot_and_tune_by_index(tmp_path, capsys):
     assert main(["tune", str(est), "--truth", str(gt), "-o", str(tmp_path / "t2.json"),
                  "--times", str(times), str(times)]) == 2  # fmt: skip
     assert "--times: 2 times files for 1 files" in capsys.readouterr().err
+
+
+def test_each_bad_file_is_named_with_what_to_do(tmp_path, capsys, monkeypatch):
+    """Files a new user gave, named as they gave them (relative to the folder they are in):
+    exit 2 and one line that names the file, the problem and the remedy: a binary file, an
+    empty one, one pose, timestamps all equal, a KITTI times file short of its poses, a
+    recording that is not there and a folder that is no ROS 2 bag."""
+    monkeypatch.chdir(tmp_path)
+    pathlib.Path("bin.tum").write_bytes(bytes(range(128, 256)) * 8)
+    pathlib.Path("empty.tum").write_text("# only a comment\n")
+    pathlib.Path("one.tum").write_text("1.0 0 0 0 0 0 0 1\n")
+    pathlib.Path("same.tum").write_text("".join(f"5.0 {0.1 * i} 0 0 0 0 0 1\n" for i in range(20)))
+    row = lambda z: f"1 0 0 0 0 1 0 0 0 0 1 {z}\n"
+    pathlib.Path("k.txt").write_text("".join(row(0.1 * i) for i in range(50)))
+    pathlib.Path("k_times.txt").write_text("".join(f"{0.1 * i}\n" for i in range(10)))
+    pathlib.Path("adir").mkdir()
+    cases = [
+        (["smooth", "bin.tum", "o.tum"], "bin.tum: not a text file (byte 0 is not UTF-8): give"),
+        (["smooth", "empty.tum", "o.tum"], "empty.tum: no poses (an empty file, or only comments)"),
+        (["smooth", "one.tum", "o.tum"], "one.tum: 1 pose; the default filter chooses from at "
+         "least 7: give a longer trajectory (or name a filter"),
+        (["smooth", "same.tum", "o.tum"], "same.tum: its 20 timestamps are all equal (5 s), so "
+         "they span no time: give the poses' own times, or --no-timestamps"),
+        (["smooth", "k.txt", "o.txt", "--times", "k_times.txt"], "k_times.txt: 10 times for 50 "
+         "poses: give the times file of these poses"),
+        (["topics", "nope.bag"], "nope.bag: no such file or folder (a recording"),
+        (["topics", "adir"], "adir: a folder without metadata.yaml, so not a ROS 2 bag: name"),
+    ]  # fmt: skip
+    for argv, want in cases:
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.endswith("\n") and want in err.splitlines()[-1], (argv, err)
+        assert err.splitlines()[-1].startswith("dqjax: error: "), err
+    assert not any(pathlib.Path(p).exists() for p in ("o.tum", "o.txt"))
 
 
 def test_bad_input_is_refused_in_one_line_before_any_work(tmp_path, capsys):

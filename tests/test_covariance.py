@@ -66,6 +66,7 @@ def test_equivalent_kernel_falls_back_on_a_degenerate_design():
     np.testing.assert_allclose(l, [[0, 1, 0, 0, 0]], atol=1e-12)  # the line's value at 0
 
 
+@pytest.mark.slow
 def test_kernels_are_the_engines_linear_response():
     """The translation block of an unrobust split-space Loess is linear in the positions:
     its Jacobian (autodiff through the engine) is the equivalent kernel."""
@@ -134,6 +135,7 @@ def test_pose_noise_inverts_the_increments_autocovariance(c, q):
     assert abs(gq - q) < 1e-12
 
 
+@pytest.mark.slow
 def test_a_given_covariance_is_the_smoothers_linearisation():
     """Under white pose noise of a given covariance, the poses' and increments' covariances
     equal those of the smoother's own linearisation (the Jacobian of its output in the
@@ -166,6 +168,7 @@ def test_a_given_covariance_is_the_smoothers_linearisation():
         np.testing.assert_allclose(np.diag(cov.increments[i]), np.diag(want), rtol=0.03)
 
 
+@pytest.mark.slow
 def test_the_default_holds_white_noise_errors():
     """Monte Carlo: the default's covariance (its own noise model and bias term) gives the
     smoothed poses of a noisy smooth motion a mean NEES near 6; the increments' errs large

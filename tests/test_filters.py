@@ -135,6 +135,7 @@ def test_stream_layout_rounds_the_block_up_to_a_bucket():
     assert stream.layout(1000, 9) == (1024, 5)  # two blocks of 5 sequences, not 8 + 1
 
 
+@pytest.mark.slow
 def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
     """Streamed calls compile the block kernel per block shape, not per sequence length:
     40 and 57 poses (one bucket of 64) compile it at most once (not at all when an earlier
@@ -255,7 +256,7 @@ def _perturbed_loss(delta, Q, truth, f):
 _grads = jax.jit(jax.grad(_perturbed_loss, argnums=(0, 3)))
 
 
-@pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
+@pytest.mark.parametrize("entry", each(ENTRIES, quick=("loess-split",)), ids=repr)
 def test_gradients_finite_at_degenerate_inputs(dtype, entry):
     """Constant poses, a geodesic, the identity, a turn up to 180 degrees and noise: the
     gradient with respect to the poses and to every leaf is finite (one compilation)."""

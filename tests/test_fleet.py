@@ -52,7 +52,7 @@ def _singles(filt, singles):
     return [np.asarray(dqjax.smooth(q, filt, timestamps=tt)) for q, tt in singles]
 
 
-QUICK = [e for e in ENTRIES if e.name in ("loess-dual", "kalman")]
+QUICK = [e for e in ENTRIES if e.name in ("loess-dual",)]
 SLOW = [pytest.param(e, marks=pytest.mark.slow) for e in ENTRIES if e not in QUICK]
 
 
@@ -88,7 +88,7 @@ def test_a_window_in_samples_keeps_each_trajectorys_own_clock(dtype):
             assert np.abs(out[b] - ref).max() <= TOL[dtype], (f, b)
 
 
-@pytest.mark.parametrize("pad", ["zeros", "last"])
+@pytest.mark.parametrize("pad", [pytest.param("zeros", marks=pytest.mark.slow), "last"])
 def test_the_padding_value_never_reaches_a_valid_pose(pad):
     """NaN, zeros or copies of the last pose as padding: the same valid output, bit for bit,
     for a bandwidth in seconds and a window in samples."""
@@ -102,6 +102,7 @@ def test_the_padding_value_never_reaches_a_valid_pose(pad):
             assert np.array_equal(b[k, n:], Qp[k, n:])
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_of_a_padded_batch(dtype):
     """``jit`` with traced lengths and timestamps, and ``vmap`` over the trajectories (each
     call a trajectory with its length): the concrete padded call's result."""
@@ -162,6 +163,7 @@ def test_the_gradient_of_a_padded_batch_is_the_sum_of_the_single_gradients(build
             assert rel <= 1e-4, (name, a, b)
 
 
+@pytest.mark.slow
 def test_the_default_chooses_for_each_trajectory_from_its_own_poses():
     """``smooth(Q, lengths=)`` with the default: each trajectory its own choice and its own
     poses (the report a list of the single calls' choices), as smoothed alone."""

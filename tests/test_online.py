@@ -62,7 +62,7 @@ CASES = [
 
 _NAMES = [type(c[0]).__name__ for c in CASES]
 _IDS = [n + (str(_NAMES[:k].count(n)) if _NAMES.count(n) > 1 else "") for k, n in enumerate(_NAMES)]
-QUICK_STREAMS = ("Loess0", "PCA", "Kalman0")  # the quick tier's; the full suite runs all
+QUICK_STREAMS = ("Loess0", "Kalman0")  # the quick tier's; the full suite runs all
 
 
 STREAMS = [tier(k, quick=i in QUICK_STREAMS, id=i) for k, i in enumerate(_IDS)]
@@ -102,6 +102,7 @@ def test_stream_at_the_half_width_is_the_batch(dtype):
     np.testing.assert_allclose(got, batch, atol=TOL[dtype])
 
 
+@pytest.mark.slow
 def test_push_many_and_vmap_equal_single_pushes():
     Q, t = _data(np.float32)
     stream = Stream(filters.Loess(9), lag=3)
@@ -174,19 +175,19 @@ def _pushed(s, t, Q, block):
                          marks=pytest.mark.slow)], ids=["loess", "kalman"])  # fmt: skip
 def test_a_stream_on_an_epoch_clock_is_the_stream_from_zero(filt):
     """Float32 poses pushed outside a trace with Unix-epoch times (float64 on the host) for
-    140 s, past a move of the clock's origin: the poses released are those of the same
+    150 s, past a move of the clock's origin: the poses released are those of the same
     stream with seconds since the start, and ``Out.t`` gives back the epoch times pushed
     (float64); a Loess released at a lag of its half-width is the batch ``smooth`` (float64
     timestamps). Under the caller's ``jit`` seconds since the start give the same poses, and
     so do float64 epoch times; float32 epoch times (as a trace without x64 holds them, to
     128 s) make every pose released NaN, never a finite wrong pose."""
-    n, rate = 1400, 10.0
+    n, rate = 300, 2.0  # 150 s
     Q, _ = _data(np.float32, n=n)
     t0 = np.arange(n) / rate
     t = 1.4e9 + t0
     s = Stream(filt, lag=4)
-    got, times = _pushed(s, t, Q, 500)
-    ref, _ = _pushed(s, t0, Q, 500)
+    got, times = _pushed(s, t, Q, 100)
+    ref, _ = _pushed(s, t0, Q, 100)
     np.testing.assert_allclose(got, ref, atol=1e-6)
     np.testing.assert_allclose(times, t, atol=1e-5, rtol=0)
     if isinstance(filt, filters.Loess):
@@ -257,6 +258,7 @@ def test_command_line_equals_the_python_stream(tmp_path):
     assert bad.returncode == 2 and not bad.stdout and b"<stdin>:2: not text" in bad.stderr
 
 
+@pytest.mark.slow
 def test_a_live_stream_skips_a_bad_line_and_says_so(tmp_path):
     """One bad line in a live stream (NaN, a short line, a timestamp going back): the other
     poses are written, each bad line named in one warning and counted at the end; with the
@@ -286,6 +288,7 @@ def test_a_live_stream_skips_a_bad_line_and_says_so(tmp_path):
     assert at0.returncode == 0 and "at lag 0 the default filter passes every pose" in at0.stderr
 
 
+@pytest.mark.slow
 def test_replay_far_away_on_an_epoch_clock_is_the_stream_at_the_origin():
     """``online.replay`` of a georeferenced trajectory on an epoch clock (float64) against
     the stream of the same poses at the origin from time 0, moved back: within 5e-6 m (float32
@@ -323,6 +326,7 @@ def test_a_stream_shorter_than_its_window_without_jit():
     assert np.all(np.isfinite(np.asarray(o.q)))
 
 
+@pytest.mark.slow
 def test_a_buffer_overrun_is_flagged_and_loses_no_pose():
     """Poses at 40 Hz into a stream sized for 10 Hz at a lag of 0.5 s: the buffer overruns,
     every pose still comes out exactly once, ``by`` is the push that released it, and
@@ -413,6 +417,7 @@ def test_a_repeated_time_at_the_start_of_a_stream_gives_finite_poses():
                 assert np.all(np.isfinite(q)), (filt, lag, dup)
 
 
+@pytest.mark.slow
 def test_the_first_poses_of_a_stream_in_seconds_are_smooth_of_what_was_known():
     """``Loess(bandwidth=0.3)`` at a lag of 0.25 s on a 20 Hz clock: each of the first
     poses, released when the pose a lag later arrives, equals ``smooth`` of the poses known

@@ -38,7 +38,7 @@ def test_matches_slow_loop(method, space, placement):
         np.testing.assert_allclose(pose_mats(np.asarray(out)), ref, atol=1e-8)
 
 
-QUICK_PAPER = [pytest.param("pca", marks=pytest.mark.slow), "wpca", "irls"]  # fmt: skip
+QUICK_PAPER = [pytest.param(m, marks=pytest.mark.slow) for m in ("pca", "wpca")] + ["irls"]
 
 
 @pytest.mark.parametrize("method", QUICK_PAPER)
@@ -56,7 +56,8 @@ def test_geodesic_at_irregular_times_stays_fixed(dtype, method):
             assert same_pose(a, b) <= tol
 
 
-@pytest.mark.parametrize("method", [pytest.param("wpca", marks=pytest.mark.slow), "irls"])
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["wpca", "irls"])
 def test_centre_outlier_along_the_motion_is_averaged_away(method):
     """The paper's projection keeps a centre's error along the line in full; placement 1
     removes most of it (wPCA keeps more than IRLS: its prior weighs neighbours by their

@@ -53,6 +53,7 @@ def test_the_sample_is_the_excerpt_it_says():
         np.testing.assert_allclose([x.rmse, x.median], [y.rmse, y.median], rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_demo_real(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["demo", "--real", "--methods", "default,loess", "--window", "9"]) == 0

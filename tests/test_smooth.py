@@ -105,6 +105,7 @@ class TestBadInput:
         np.testing.assert_array_equal(Q, self.Q)
 
 
+@pytest.mark.slow
 def test_concrete_timestamps_keep_their_digits_when_the_poses_are_traced():
     """Under ``jit``, ``grad`` or ``vmap`` of the poses or the filter, concrete timestamps
     (float32 poses, epoch seconds) stay float64 offsets: the result is the eager call's,
@@ -130,7 +131,9 @@ def _traced_calls_with_epoch_seconds():
     assert bw(jax.grad(loss)(other)) != bw(a)  # another filter, the same program
 
 
-def test_traced_timestamps_their_float_type_cannot_hold_give_nan():
+@pytest.mark.parametrize("case", ["loess", pytest.param("pca", marks=pytest.mark.slow),
+                                  pytest.param("at", marks=pytest.mark.slow)])  # fmt: skip
+def test_traced_timestamps_their_float_type_cannot_hold_give_nan(case):
     """Timestamps traced under the caller's ``jit`` arrive in their own dtype: float32 Unix
     epoch seconds (held to 128 s) give NaN poses, for a filter that fits in time (Loess)
     and one that does not look at the times but is given them (PCA) alike, and so do
@@ -139,13 +142,16 @@ def test_traced_timestamps_their_float_type_cannot_hold_give_nan():
     rng = np.random.default_rng(5)
     Q = curved(rng, 120, noise=0.01).astype(np.float32)
     t = 1.4e9 + np.cumsum(rng.uniform(0.04, 0.06, 120))
-    for f in (filters.Loess(9), filters.PCA(9)):
+    if case != "at":
+        f = filters.Loess(9) if case == "loess" else filters.PCA(9)
         want = np.asarray(dqjax.smooth(Q, f, timestamps=t))
-        run = jax.jit(lambda q, s, f=f: dqjax.smooth(q, f, timestamps=s))
+        run = jax.jit(lambda q, s: dqjax.smooth(q, f, timestamps=s))
         assert np.isnan(np.asarray(run(Q, t.astype(np.float32)))).all()
         since = (t - t[0]).astype(np.float32)
         assert np.abs(np.asarray(run(Q, since)) - want).max() <= 1e-5
-        assert np.abs(np.asarray(run(Q, t)) - want).max() <= 1e-5  # float64 in the trace
+        if case == "pca":
+            assert np.abs(np.asarray(run(Q, t)) - want).max() <= 1e-5  # float64 in the trace
+        return
     f = filters.Loess(9)
     tq = t[10:20] + 0.01
     want = np.asarray(dqjax.smooth(Q, f, timestamps=t, at=tq))

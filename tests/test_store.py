@@ -51,7 +51,7 @@ def test_filters_round_trip_through_json(tmp_path):
 V1 = Path(__file__).parent / "data" / "filters_v1"
 
 
-QUICK_V1 = ("auto", "kalman", "pca", "loess_tuned")  # the quick tier's files; the suite: all
+QUICK_V1 = ("auto", "kalman", "pca")  # the quick tier's files; the suite: all
 
 
 @pytest.mark.parametrize("name", [tier(p.stem, quick=p.stem in QUICK_V1, id=p.stem)

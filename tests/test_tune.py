@@ -23,7 +23,7 @@ def _problem(seed=0, B=2, N=40, noise=0.02, speed=0.03):
     return noisy, truth
 
 
-QUICK_SOFT = ((filters.PCA, "dual"), (filters.Loess, "split"))
+QUICK_SOFT = ((filters.Loess, "split"),)
 # a principal line in the dual space and Loess in the split space in the quick tier
 LINES = (filters.PCA, filters.WPCA, filters.IRLS, filters.Loess)
 SOFT = [tier(c, s, quick=(c, s) in QUICK_SOFT, id=f"{s}-{c.__name__}")
@@ -189,3 +189,20 @@ def test_tuning_against_another_run_needs_no_truth():
     a = rpe_t(dqjax.smooth(runs[2], crossed, timestamps=t)) / raw
     b = rpe_t(dqjax.smooth(runs[2], truthful, timestamps=t)) / raw
     assert a < 0.7 and a <= b + 0.1 * (1 - b), (a, b)
+
+
+def test_the_progress_bar_is_drawn_on_a_terminal_only(monkeypatch):
+    """``fit(progress=True)`` (the default) draws its bar where stderr is a terminal and
+    writes nothing into a pipe or a log file."""
+    import io
+    import sys
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    noisy, truth = _problem(3, B=1, N=40)
+    for err, drawn in ((io.StringIO(), False), (Terminal(), True)):
+        monkeypatch.setattr(sys, "stderr", err)
+        fit(filters.Kalman(), noisy, truth, steps=2, optimizer=optax.adam(0.05))
+        assert ("tune Kalman" in err.getvalue()) is drawn, err.getvalue()

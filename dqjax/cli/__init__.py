@@ -24,6 +24,7 @@ turns it off.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import signal
 import sys
@@ -96,6 +97,20 @@ _FLAGS = (("extrapolate=True", "--extrapolate"), ("overwrite=True", "--force"), 
 _INTERNAL = re.compile(r"^[A-Za-z_][A-Za-z_]*(\.[A-Za-z_]+)*(\(\w+=\))?: ")
 
 
+#: The first names of the library's dotted spellings in its messages (``io.read: ...``).
+_MODULES = frozenset({"dqjax", "dualquat", "quat", "io", "metrics", "synthetic", "online",
+                      "tune", "filters", "losses", "align", "plot", "fleet"})  # fmt: skip
+
+
+def _is_internal(name: str) -> bool:
+    """Whether a message's leading ``name`` is the library's (a function, ``Class.method``,
+    ``module.function``), not a file the message is about (``run.tum``, a folder)."""
+    head = name.split("(")[0].split(".")[0]
+    if os.path.exists(name):
+        return False
+    return "." not in name.split("(")[0] or head[:1].isupper() or head in _MODULES
+
+
 def _one_line(e: Exception) -> str:
     """The first line of an error in the command line's words: no library function's name
     before it, flags for the library's keyword spellings."""
@@ -103,7 +118,9 @@ def _one_line(e: Exception) -> str:
         return f"{e.filename}: {e.strerror}"
     text = str(e).strip()
     line = text.splitlines()[0] if text else type(e).__name__
-    line = _INTERNAL.sub("", line)
+    m = _INTERNAL.match(line)
+    if m and _is_internal(m.group(0)[:-2]):
+        line = line[m.end() :]
     for word, flag in _FLAGS:
         line = line.replace(word, flag)
     return line

@@ -88,6 +88,12 @@ def run(args: argparse.Namespace) -> int:
     path, topic = source(args.input, args.topic)
     check_output(out_path, [args.input], args.force, folder=topic is not None)
     to_bag = topic is not None and _is_recording(out_path)
+    if topic is None and out_path.endswith((".bag", ".mcap")):
+        raise ValueError(
+            f"{out_path} names a recording, but {args.input} is a trajectory file: a recording "
+            "is written from one (IN a .bag, .mcap or folder with --topic); name a trajectory "
+            "file as OUT (.tum, .txt, .csv)"
+        )
     if args.out_topic and not to_bag:
         raise ValueError("--out-topic is for a recording's output (OUT a .bag, .mcap or folder)")
     if to_bag and (args.at or args.out_format):
@@ -260,8 +266,15 @@ def _check_input(args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any)
     need = 2 if live else filt.min_poses
     if len(f.Q) < need:
         which = "the default filter chooses from" if need > 2 else "smoothing needs"
+        fewer = " (or name a filter: --filter kalman takes 2)" if need > 2 else ""
         raise ValueError(
-            f"{args.input}: {len(f.Q)} pose{'s' if len(f.Q) != 1 else ''}; {which} at least {need}"
+            f"{args.input}: {len(f.Q)} pose{'s' if len(f.Q) != 1 else ''}; {which} at least "
+            f"{need}: give a longer trajectory{fewer}"
+        )
+    if t is not None and len(t) > 1 and not np.any(np.diff(t) > 0):
+        raise ValueError(
+            f"{args.input}: its {len(t)} timestamps are all equal ({float(t[0]):.9g} s), so they "
+            "span no time: give the poses' own times, or --no-timestamps (the poses by index)"
         )
     if args.bandwidth is not None and t is None:
         raise ValueError(f"--bandwidth is in seconds: {args.input} has no timestamps")

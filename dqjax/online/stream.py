@@ -59,6 +59,7 @@ from ..filters.base import Record, check_filter
 from ..filters.windowing import frames
 from ..geometry import dualquat
 from . import default
+from .clock import CLOCK_RESOLUTION, REBASE, eager_origin, rebase, split, traced_origin
 from .records import Out, State
 
 __all__ = ["Stream", "State", "Out", "rebase", "CLOCK", "CLOCK_RESOLUTION", "REBASE"]
@@ -115,7 +116,7 @@ class Stream(Record):
         tb = np.zeros(M, Q.dtype)
         Qb[:k], tb[:k] = Q[len(t) - k :], t[len(t) - k :]
         i32 = lambda x: jnp.asarray(x, jnp.int32)
-        origin = _split(0.0 if origin is None else origin, Q.dtype)
+        origin = split(0.0 if origin is None else origin, Q.dtype)
         return State(jnp.asarray(Qb), jnp.asarray(tb), i32(n), i32(done), None,
                      device_array(origin))  # fmt: skip
 
@@ -147,13 +148,13 @@ class Stream(Record):
             default.check_concrete(t, q, "Stream.push")
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
         if is_concrete(state.Q) and is_concrete(t):  # one compiled program, not op by op
-            state, rel, shift, origin = _local(state, t, "Stream.push")
+            state, rel, shift, origin = eager_origin(state, t, "Stream.push")
             new, out = _compiled("_push")(self, state, rel, q, shift)
             return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
         t = jnp.asarray(t)
         if jnp.ndim(t) != 0:
             raise ValueError(f"Stream.push: t must be a number, got shape {jnp.shape(t)}")
-        state, rel, bad = _traced_local(state, t)
+        state, rel, bad = traced_origin(state, t)
         new, out = self._push(state, rel, q, 0.0, bad)
         return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
 
@@ -219,11 +220,11 @@ class Stream(Record):
             on = slice(None) if active is None else np.asarray(active, bool)
             return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
         if is_concrete(state.Q) and is_concrete(t):
-            state, rel, shift, origin = _local(state, t, "Stream.push_many")
+            state, rel, shift, origin = eager_origin(state, t, "Stream.push_many")
             new, out = _compiled("_push_many")(self, state, rel, q, active, shift)
             return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
         t = jnp.asarray(t)
-        state, rel, bad = _traced_local(state, t)
+        state, rel, bad = traced_origin(state, t)
         new, out = self._push_many(state, rel, q, active, 0.0, bad)
         return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
 
@@ -337,75 +338,6 @@ class Stream(Record):
 CLOCK = 16
 """The fewest slots of a stream whose filter carries a state beyond its buffer (``Kalman``):
 the steps whose median is its time unit."""
-
-
-CLOCK_RESOLUTION = 0.01
-"""Seconds: the coarsest spacing of a traced pushed time in its float type that a traced
-:meth:`Stream.push` takes (float32 holds 1.4e9 epoch seconds to 128 s); beyond it the poses
-released are NaN. A push outside a trace takes any clock (:func:`_local`)."""
-REBASE = 64.0
-"""Seconds the clock's origin moves by, each time the times after it reach twice it (a
-push outside a trace; float32 then holds them to 8 microseconds)."""
-
-
-def _split(x: float, dtype: Any) -> np.ndarray:
-    """``x`` (float64) as two numbers of ``dtype`` whose sum is ``x`` to its precision."""
-    hi = np.asarray(x, np.float64).astype(dtype)
-    return np.asarray([hi, np.float64(x) - np.float64(hi)], np.float64).astype(dtype)
-
-
-def _local(state: State, t: Any, func: str) -> tuple[State, np.ndarray, np.ndarray, float]:
-    """For a push outside a trace: the state with its origin (the first pose's time, moved
-    on by :data:`REBASE` as the clock grows), the times ``t`` as seconds after it in the
-    poses' dtype, how far the buffer's times move back, and the origin (float64)."""
-    dtype = np.asarray(state.t).dtype if is_concrete(state.t) else state.t.dtype
-    t64 = np.asarray(t, np.float64)
-    if not np.all(np.isfinite(t64)):
-        raise ValueError(f"{func}: the time is NaN/Inf ({t64!r})")
-    n, origin = jax.device_get((state.n, state.origin))
-    o = float(t64.reshape(-1)[0]) if int(n) == 0 else float(np.sum(np.asarray(origin, np.float64)))
-    rel = t64 - o
-    shift = 0.0
-    first = float(rel.reshape(-1)[0])
-    if first >= 2 * REBASE:  # the origin moves on: the buffer's times stay small
-        shift = REBASE * (np.floor(first / REBASE) - 1)
-        o, rel = o + shift, rel - shift
-    hold = _split(o, dtype)
-    state = state._replace(origin=device_array(hold))
-    o = float(np.sum(hold.astype(np.float64)))
-    return state, (t64 - o).astype(dtype), np.asarray(shift, dtype), o
-
-
-def _traced_local(state: State, t: Array) -> tuple[State, Array, Array]:
-    """For a traced push: the state with its origin (the first pose's time), the times ``t``
-    after it (taken in ``t``'s own float type, then the poses'), and whether any time is
-    held more coarsely than :data:`CLOCK_RESOLUTION` (by its own float type, or by the
-    poses' at its offset)."""
-    dtype = state.Q.dtype
-    t = jnp.asarray(t)
-    if not jnp.issubdtype(t.dtype, jnp.floating):
-        t = t.astype(dtype)
-    first = t.reshape(-1)[0]
-    hi = first.astype(dtype)
-    start = jnp.stack([hi, (first - hi.astype(t.dtype)).astype(dtype)])
-    origin = jnp.where(state.n == 0, start, state.origin)
-    rel = ((t - origin[0].astype(t.dtype)) - origin[1].astype(t.dtype)).astype(dtype)
-    held = jax.lax.stop_gradient
-    gap = jnp.maximum(jnp.spacing(jnp.abs(held(t))).astype(dtype), jnp.spacing(jnp.abs(held(rel))))
-    return state._replace(origin=origin), rel, jnp.any(gap > CLOCK_RESOLUTION)
-
-
-def rebase(state: Any, seconds: float) -> Any:
-    """The state with its clock's origin moved ``seconds`` earlier: the times pushed next
-    are then ``seconds`` earlier too (a push outside a trace moves the origin itself; a
-    stream pushed inside a trace keeps its times small with it)."""
-    if isinstance(state, default.Default):
-        inner = None if state.state is None else rebase(state.state, seconds)
-        return state._replace(t0=state.t0 - float(seconds), state=inner)
-    if is_concrete(state.origin):
-        held = float(np.sum(np.asarray(state.origin, np.float64))) - float(seconds)
-        return state._replace(origin=device_array(_split(held, state.origin.dtype)))
-    return state._replace(origin=state.origin - jnp.asarray([0.0, seconds], state.origin.dtype))
 
 
 @functools.cache

@@ -26,6 +26,7 @@ A filter's window is learned when it is learnable (``IRLS(Soft(19, max_window=31
 from __future__ import annotations
 
 import functools
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -260,7 +261,8 @@ def fit(
         ``seconds``).
       batch_size, key: sample ``batch_size`` trajectories of an array batch per step with
         ``key`` (default: the whole batch every step).
-      progress: show a progress bar (tqdm).
+      progress: show a progress bar (tqdm) in a notebook or on a terminal (never into a
+        pipe or a log).
       freeze: the leaves to hold at their starting values: a mask pytree shaped like
         ``filt`` (``True`` holds a leaf, or a boolean array some of its elements), or leaf
         names (``filt.leaf_names``, ``"window"``), one element as ``"blend[0]"`` (keep the
@@ -320,11 +322,16 @@ def fit(
 
 
 def _progress(progress: bool, steps: int, filt: Filter) -> Any:
-    """The progress bar of :func:`fit` (tqdm), or ``None``."""
+    """The progress bar of :func:`fit` (tqdm), or ``None``: in a notebook, or on a terminal
+    (none into a pipe or a log file)."""
     if not progress:
         return None
     from tqdm.auto import tqdm
+    from tqdm.notebook import tqdm_notebook
 
+    shown = issubclass(tqdm, tqdm_notebook) or sys.stderr.isatty()
+    if not shown:
+        return None
     return tqdm(total=steps, desc=f"tune {type(filt).__name__}", leave=False)
 
 

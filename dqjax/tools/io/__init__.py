@@ -31,7 +31,7 @@ import os
 
 import numpy as np
 
-from .common import Digits, FormatError, PoseFile, atomic_write
+from .common import KINDS, Digits, FormatError, PoseFile, atomic_write, not_text
 from .cov import Covariances, covariance_path, from_ros, read_covariance, to_ros, write_covariance
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, times_path, write_kitti
@@ -83,18 +83,21 @@ def guess(path: str | os.PathLike) -> str:
     (``euroc`` when it names EuRoC's); data lines of 8 numbers are ``tum``, of 12 ``kitti``,
     of 8 or more comma-separated with an integer nanosecond stamp ``euroc``."""
     first_comment, data = None, None
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s:
-                continue
-            if s.startswith("#"):
-                first_comment = first_comment or s
-                continue
-            data = (no, s)
-            break
+    try:
+        with open(path, encoding="utf-8") as f:
+            for no, line in enumerate(f, start=1):
+                s = line.strip()
+                if not s:
+                    continue
+                if s.startswith("#"):
+                    first_comment = first_comment or s
+                    continue
+                data = (no, s)
+                break
+    except UnicodeDecodeError as e:
+        raise not_text(path, e) from None
     if data is None:
-        raise FormatError(f"{path}: no poses (an empty file)")
+        raise FormatError(f"{path}: no poses (an empty file, or only comments): give {KINDS}")
     no, s = data
     parts = _split(s)
     if any(c.isalpha() and c.lower() != "e" for c in s.replace("nan", "").replace("inf", "")):

@@ -41,6 +41,18 @@ class Digits(NamedTuple):
 
 
 #: The unit of each format's stamps as written (a stamp is reused only in the same unit).
+KINDS = "a TUM, KITTI, EuRoC or CSV trajectory, or a recording (.bag, .mcap, a ROS 2 folder)"
+"""What dqjax reads, for the messages about a file that is none of them."""
+
+
+def not_text(path: str | os.PathLike, e: UnicodeDecodeError) -> FormatError:
+    """The error for a file that is not UTF-8 text (a binary file given as a trajectory)."""
+    return FormatError(
+        f"{path}: not a text file (byte {e.start} is not UTF-8): give {KINDS}; a recording "
+        "with its topic (--topic T, or FILE:T)"
+    )
+
+
 STAMP_UNIT = {"tum": "s", "kitti": "s", "csv": "s", "euroc": "ns", "bag": "ns"}
 
 
@@ -122,7 +134,7 @@ def poses_from(
     timestamps that do not decrease (equal ones are simultaneous samples). ``lines`` ``(N,)``
     are the rows' line numbers, for the messages."""
     if len(r_wxyz) == 0:
-        raise FormatError(f"{path}: no poses (an empty file)")
+        raise FormatError(f"{path}: no poses (an empty file, or only comments): give {KINDS}")
     vals = np.column_stack([r_wxyz, trans] + ([] if t is None else [t]))
     bad = ~np.all(np.isfinite(vals), axis=1)
     if bad.any():
@@ -268,18 +280,21 @@ def data_lines(
     field count fails ``columns`` is a :class:`FormatError` naming the line, ``expected``
     saying what a line holds; a file without data lines is one too (no ``what``)."""
     fields, lines = [], []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = [p.strip() for p in s.split(",")] if comma else s.replace(",", " ").split()
-            if not columns(len(parts)):
-                raise FormatError(f"{path}:{no}: expected {expected}, got {len(parts)}")
-            fields.append(parts)
-            lines.append(no)
+    try:
+        with open(path, encoding="utf-8") as f:
+            for no, line in enumerate(f, start=1):
+                s = line.strip()
+                if not s or s.startswith("#"):
+                    continue
+                parts = [p.strip() for p in s.split(",")] if comma else s.replace(",", " ").split()
+                if not columns(len(parts)):
+                    raise FormatError(f"{path}:{no}: expected {expected}, got {len(parts)}")
+                fields.append(parts)
+                lines.append(no)
+    except UnicodeDecodeError as e:
+        raise not_text(path, e) from None
     if not fields:
-        raise FormatError(f"{path}: no {what} (an empty file)")
+        raise FormatError(f"{path}: no {what} (an empty file, or only comments)")
     return fields, lines
 
 

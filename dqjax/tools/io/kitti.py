@@ -49,7 +49,10 @@ def read_times(path: str | os.PathLike, n: int | None = None) -> tuple[np.ndarra
     if not np.all(np.isfinite(t)):
         raise FormatError(f"{path}:{lines[int(np.argmax(~np.isfinite(t)))]}: NaN or Inf")
     if n is not None and len(t) != n:
-        raise FormatError(f"{path}: {len(t)} times for {n} poses")
+        raise FormatError(
+            f"{path}: {len(t)} times for {n} poses: give the times file of these poses "
+            "(--times; one time a line, a line a pose), or none (the poses by index)"
+        )
     return t, strs
 
 

@@ -84,7 +84,15 @@ def _open(path: str | os.PathLike) -> Iterator[Any]:
     """An open ``rosbags`` reader of ``path``; a file it cannot read is one clear error."""
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(f"{path}: no such bag")
+        raise FileNotFoundError(
+            f"{path}: no such file or folder (a recording: a ROS 1 .bag, an .mcap, or the folder "
+            "of a ROS 2 bag)"
+        )
+    if p.is_dir() and not (p / "metadata.yaml").is_file():
+        raise FormatError(
+            f"{path}: a folder without metadata.yaml, so not a ROS 2 bag: name the bag's folder "
+            "(it holds metadata.yaml), a .bag or an .mcap file"
+        )
     try:
         r = _rosbags().highlevel.AnyReader([p])
         r.open()
