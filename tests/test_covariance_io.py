@@ -239,3 +239,74 @@ def test_dqjax_smooth_writes_the_covariance_into_a_recording(tmp_path, capsys):
     np.testing.assert_allclose(back.poses.cov, cov.poses, rtol=1e-6, atol=1e-15)
     assert cli(["smooth", f"{src}:/path", str(tmp_path / "p.mcap"), "--covariance"]) == 2
     assert "has no covariance" in capsys.readouterr().err
+
+
+def test_the_nees_table_stays_aligned_and_kitti_matches_by_index(tmp_path, capsys):
+    """``dqjax eval --nees`` of covariances a million times too small (NEES in the
+    millions): every row of the table has its five columns apart, each right-aligned
+    under its heading; KITTI files without times are matched by index, their NEES that of
+    the same poses in TUM files with times."""
+    G, t, _, S, cov = _smoothed(80, 6)
+    io.write(tmp_path / "gt.tum", t, G)
+    io.write(tmp_path / "est.tum", t, S)
+    io.write_covariance(tmp_path / "est.cov.txt", t, cov.poses * 1e-6,
+                        increments=cov.increments * 1e-6)  # fmt: skip
+    capsys.readouterr()
+    assert cli(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--nees"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    head = next(i for i, line in enumerate(out) if line.strip().startswith("dof"))
+    rows = out[head + 1 : head + 7]
+    means = []
+    for line in rows:
+        cells = [c for c in line.split("  ") if c.strip()]
+        assert len(cells) == 5, line
+        ends = [line.index(c) + len(c) for c in cells[1:]]
+        assert ends == [out[head].index(h) + len(h) for h in
+                        ("dof", "mean", "bounds of the mean", "inside 95 %")], line  # fmt: skip
+        means.append(float(cells[2]))
+    assert max(means) > 1e5
+    io.write(tmp_path / "gt.txt", None, G, "kitti")
+    io.write(tmp_path / "est.txt", None, S, "kitti")
+    got = {}
+    for est, gt, times in (("est.tum", "gt.tum", t), ("est.txt", "gt.txt", np.arange(len(t)))):
+        # est.tum's and est.txt's covariances alike are est.cov.txt: by time, then by index
+        io.write_covariance(tmp_path / "est.cov.txt", np.asarray(times, float), cov.poses,
+                            increments=cov.increments, overwrite=True)  # fmt: skip
+        capsys.readouterr()
+        assert cli(["eval", str(tmp_path / est), str(tmp_path / gt), "--nees", "--json"]) == 0
+        got[est] = json.loads(capsys.readouterr().out)["nees"]
+    for what in ("poses", "increments"):
+        for name in ("rotation", "translation", "pose"):
+            a, b = got["est.tum"][what][name]["mean"], got["est.txt"][what][name]["mean"]
+            assert a == pytest.approx(b, rel=1e-4), (what, name)
+
+
+def test_the_command_line_takes_the_poses_noise(tmp_path, capsys):
+    """``dqjax smooth --covariance --noise RX RY RZ TX TY TZ``: the covariances written are
+    those of ``smooth(..., covariance=diag(sigma^2))`` (the Python call, as the library's
+    message names it); ``--noise`` alone, or a negative deviation, is refused; the library's
+    advice for keyframes reads in the command line's flags."""
+    from dqjax.cli import _one_line
+
+    G, t, Q, _, _ = _smoothed(80, 6)
+    io.write(tmp_path / "est.tum", t, Q)
+    sig = [0.01, 0.01, 0.02, 0.03, 0.03, 0.05]
+    capsys.readouterr()
+    args = ["smooth", str(tmp_path / "est.tum"), str(tmp_path / "out.tum"), "--quiet"]
+    assert cli([*args, "--covariance", "--noise", *map(str, sig)]) == 0
+    back = io.read(tmp_path / "out.tum")
+    Qin = io.read(tmp_path / "est.tum")
+    _, want = dqjax.smooth(Qin.Q, timestamps=Qin.t, covariance=np.diag(np.square(sig)))
+    np.testing.assert_allclose(back.cov, want.poses, rtol=1e-6, atol=1e-15)
+    for extra, msg in (
+        (["--noise", *map(str, sig)], "--noise is the poses' noise of"),
+        (["--covariance", "--noise", "-1", *map(str, sig[1:])], "0 or more"),
+    ):
+        capsys.readouterr()
+        assert cli([*args[:2], str(tmp_path / "o2.tum"), *extra]) == 2
+        assert msg in capsys.readouterr().err
+    e = ValueError("smooth: covariance=True: no noise model of the rotation could be fitted to "
+                   "trajectory 0's increments (x); pass the poses' noise covariance instead "
+                   "(covariance=<a (6, 6) array>)")  # fmt: skip
+    line = _one_line(e)
+    assert line.startswith("--covariance: no noise model") and "(--noise RX RY RZ TX TY TZ)" in line

@@ -288,7 +288,7 @@ def test_bad_input_names_the_problem(tmp_path):
     bad.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 50)
     with pytest.raises(io.FormatError, match="not a readable ROS bag"):
         ros.read_bag(bad, "/pose")
-    with pytest.raises(FileNotFoundError, match="no such file or folder \(a recording"):
+    with pytest.raises(FileNotFoundError, match=r"no such file or folder \(a recording"):
         ros.read_bag(tmp_path / "none.bag", "/pose")
 
 

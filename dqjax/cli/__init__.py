@@ -91,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 #: The library's spellings of what the command line calls by its flags.
-_FLAGS = (("extrapolate=True", "--extrapolate"), ("overwrite=True", "--force"), ("at= ", "--at "))
+_FLAGS = (("extrapolate=True", "--extrapolate"), ("overwrite=True", "--force"), ("at= ", "--at "),
+          ("covariance=<a (6, 6) array>", "--noise RX RY RZ TX TY TZ"),
+          ("covariance=True", "--covariance"))  # fmt: skip
 #: A message's leading name of the library function that raised it (``fit: ...``,
 #: ``smooth(at=): ...``, ``Auto.choose: ...``), not a file (``run.tum:3: ...``).
 _INTERNAL = re.compile(r"^[A-Za-z_][A-Za-z_]*(\.[A-Za-z_]+)*(\(\w+=\))?: ")

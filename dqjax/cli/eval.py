@@ -94,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
     gt = read(args.truth, args.truth_format, times=args.truth_times, topic=args.truth_topic,
               stamps=args.stamps)  # fmt: skip
     t_est, Q_est, t_gt, Q_gt, tol, how = _by_index(args, est, gt)
+    matched = (t_est, t_gt, tol)  # the times --nees matches by (the indices, where none)
     if args.resample_truth:
         start_jax(args)
         t_est, Q_est, Q_gt, left = _resample(est, gt, args.resample_truth)
@@ -105,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         delta_seconds=args.delta_seconds, delta_distance=args.delta_distance,
         all_pairs=args.all_pairs, pairs_from_reference=args.pairs_from_reference, tol=tol,
     )  # fmt: skip
-    nees = _nees(args, est, gt) if args.nees else None
+    nees = _nees(args, est, gt, *matched) if args.nees else None
     if args.json:
         extra = {} if nees is None else {"nees": _nees_dict(nees)}
         print(json.dumps({**r.as_dict(), "association": how, **extra}, indent=2))
@@ -130,20 +131,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _nees(args: argparse.Namespace, est: Any, gt: Any) -> Any:
-    """The NEES of ``--nees`` (:func:`dqjax.consistency.consistency`); an estimate without
-    covariances, or without timestamps, is an error that says where they come from."""
+def _nees(args: argparse.Namespace, est: Any, gt: Any, t_est: Any, t_gt: Any, tol: float) -> Any:
+    """The NEES of ``--nees`` (:func:`dqjax.consistency.consistency`) with the poses matched
+    at ``t_est`` and ``t_gt`` within ``tol`` (their times, or their indices where neither
+    file has any); an estimate without covariances is an error that says where they come
+    from."""
     if est.cov is None:
         raise ValueError(f"--nees: {args.estimate} has no covariances: write them with dqjax "
                          "smooth --covariance (a .cov.txt beside it, or a recording's topic), "
                          "or read a topic that carries them")  # fmt: skip
-    if est.t is None or gt.t is None:
+    if t_est is None or t_gt is None:
         raise ValueError("--nees matches the poses by their times: both files need them")
     start_jax(args)
     from ..tools import consistency
 
-    return consistency.consistency(est.t, est.Q, est.cov, gt.t, gt.Q, align=args.align,
-                                   increments=est.cov_increments, tol=args.tol)  # fmt: skip
+    return consistency.consistency(t_est, est.Q, est.cov, t_gt, gt.Q, align=args.align,
+                                   increments=est.cov_increments, tol=tol)  # fmt: skip
 
 
 def _nees_dict(c: Any) -> dict:
@@ -156,17 +159,26 @@ def _nees_dict(c: Any) -> dict:
 
 def _print_nees(c: Any) -> None:
     print(f"\nNEES ({c.matched} poses; calibrated: the mean within its bounds, 95 % inside)")
-    print(f"{'':<24}{'dof':>5}{'mean':>10}{'bounds of the mean':>22}{'inside 95 %':>13}")
+    rows, missing = [], []
     for what, blocks in (("pose", c.poses), ("increment", c.increments)):
         if blocks is None:
-            print(f"{what}s: no covariances of them (the .cov.txt of dqjax smooth --covariance "
-                  "has them; a ROS message carries a pose's only)")  # fmt: skip
+            missing.append(what)
             continue
         for name, b in blocks.items():
             label = f"{what} {name}" if name != "pose" else f"{what} (both)"
             lo, hi = b.bounds
-            print(f"{label:<24}{b.dof:>5}{b.mean:>10.3f}{f'{lo:.3f}-{hi:.3f}':>22}"
-                  f"{100 * b.inside:>12.1f}%")  # fmt: skip
+            rows.append((label, str(b.dof), f"{b.mean:.3f}", f"{lo:.3f}-{hi:.3f}",
+                         f"{100 * b.inside:.1f}%"))  # fmt: skip
+    head = ("", "dof", "mean", "bounds of the mean", "inside 95 %")
+    # each column as wide as its widest cell, two spaces apart: aligned at any magnitude
+    w = [max(len(r[k]) for r in (head, *rows)) for k in range(len(head))]
+    for r in (head, *rows):
+        print(
+            f"{r[0]:<{w[0]}}" + "".join(f"  {v:>{wk}}" for v, wk in zip(r[1:], w[1:], strict=True))
+        )
+    for what in missing:
+        print(f"{what}s: no covariances of them (the .cov.txt of dqjax smooth --covariance "
+              "has them; a ROS message carries a pose's only)")  # fmt: skip
     print(f"(the poses aligned: {c.align}; the increments need no alignment. A smoothed "
           "pose's covariance is its error about the estimate's own path, not the estimator's "
           "drift, so against a truth a drifting estimate's poses read a large NEES; its "

@@ -72,6 +72,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
              "recording's new topic (PoseWithCovarianceStamped, or Odometry for one, in ROS's "
              "convention)",
     )  # fmt: skip
+    s.add_argument(
+        "--noise", type=float, nargs=6, metavar=("RX", "RY", "RZ", "TX", "TY", "TZ"),
+        help="with --covariance: the poses' noise, six standard deviations (rotation in "
+             "radians, then translation in the file's unit, in the body frame), instead of "
+             "the noise model read from the data (keyframes, which give none)",
+    )  # fmt: skip
     s.set_defaults(run=run)
 
 
@@ -100,6 +106,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
     if to_bag:
         io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
+    if args.noise is not None:
+        if not args.covariance:
+            raise ValueError("--noise is the poses' noise of --covariance: give both")
+        if not all(np.isfinite(v) and v >= 0 for v in args.noise):
+            raise ValueError(f"--noise must be six standard deviations of 0 or more; got "
+                             f"{' '.join(f'{v:g}' for v in args.noise)}")  # fmt: skip
     if args.covariance:
         if args.at or args.lag is not None or args.lag_frames is not None:
             raise ValueError("--covariance is of the poses at their samples (not with --at or "
@@ -251,8 +263,9 @@ def _smoothed(
                      progress=bar)  # fmt: skip
         return out, t_out, what + f", at the {len(t_out)} times of {args.at}", False, None
     if args.covariance:
+        given = True if args.noise is None else np.diag(np.square(args.noise))
         out, report, cov = smooth(f.Q, filt, timestamps=t, progress=bar, report=True,
-                                  covariance=True)  # fmt: skip
+                                  covariance=given)  # fmt: skip
     else:
         (out, report), cov = smooth(f.Q, filt, timestamps=t, progress=bar, report=True), None
     if report is None:
