@@ -860,3 +860,21 @@ def test_bad_input_is_refused_in_one_line_before_any_work(tmp_path, capsys):
         assert main(["smooth", str(path), str(out), *extra]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and want in err and not out.exists(), err
+
+
+def test_a_stream_of_another_format_says_so_once(tmp_path, capsys):
+    """``dqjax stream`` on a KITTI file, a CSV file with its header and a comma-separated
+    EuRoC-like file: exit 2 with one line that names the file, its first data line and
+    the format it looks like (it warned once a line, thousands of times, then failed)."""
+    rows = "".join("1 0 0 0 0 1 0 0 0 0 1 %g\n" % (0.1 * i) for i in range(300))
+    (tmp_path / "k.txt").write_text("# a KITTI file\n" + rows)
+    (tmp_path / "h.csv").write_text("t,x,y,z,qw,qx,qy,qz\n1,0,0,0,1,0,0,0\n")
+    (tmp_path / "e.csv").write_text("".join(f"{i},0,0,0,1,0,0,0,0,0,0\n" for i in range(9)))
+    for name, line, kind in (("k.txt", 2, "12 numbers, a KITTI row"),
+                             ("h.csv", 1, "a header line (a CSV file?)"),
+                             ("e.csv", 1, "11 comma-separated numbers")):  # fmt: skip
+        capsys.readouterr()
+        assert main(["stream", str(tmp_path / name), "--lag", "0.2"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{name}:{line}: {kind}" in err, err
+        assert "dqjax stream reads TUM lines" in err

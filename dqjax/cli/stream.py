@@ -88,12 +88,14 @@ def _batches(
     numbers. A bad line goes to ``skip`` (its message), or raises where ``skip`` is None."""
     from ..tools.io.tum import parse_lines
 
-    rest, no = b"", 1
+    rest, no, seen = b"", 1, False
     while True:
         data = os.read(fd, 1 << 16)
         lines = (rest + data).split(b"\n")
         rest = lines.pop() if data else b""
         texts = [_text(x, name, no + k) for k, x in enumerate(lines)]
+        if not seen:  # the first data line tells a file of another format: said once
+            seen = _check_format(texts, no, name)
         try:
             stamps, t, Q, nos = parse_lines(texts, no, name)
         except ValueError:
@@ -105,6 +107,31 @@ def _batches(
             yield stamps, t, Q, nos
         if not data:
             return
+
+
+def _check_format(texts: list[str], first: int, name: str) -> bool:
+    """Whether ``texts`` hold a data line; raise where the first one is of another format
+    than TUM's (a KITTI matrix row, a CSV or EuRoC line, a header), naming the format."""
+    for no, text in enumerate(texts, start=first):
+        s = text.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        kind = None
+        if any(c.isalpha() and c.lower() != "e" for c in s.replace("nan", "").replace("inf", "")):
+            kind = "a header line (a CSV file?)"
+        elif len(parts) == 12:
+            kind = "12 numbers, a KITTI row (a 3 x 4 pose matrix)"
+        elif "," in s and len(parts) != 8:
+            kind = f"{len(parts)} comma-separated numbers (a CSV or EuRoC line)"
+        if kind is not None:
+            raise ValueError(
+                f"{name}:{no}: {kind}; dqjax stream reads TUM lines (t x y z qx qy qz qw): "
+                "a file of another format replays as a stream with dqjax smooth IN OUT --lag "
+                "SECONDS (what the stream would have given, in IN's format)"
+            )
+        return True
+    return False
 
 
 def _text(line: bytes, name: str, no: int) -> str:
