@@ -26,7 +26,7 @@ from tests import data
 from tests.data import needs_data
 from tests.jitted import jdq
 from tests.oracles import rpe_oracle
-from tests.trajectories import truth_and_noisy
+from tests.trajectories import curved, truth_and_noisy
 
 
 def _rt(Q):
@@ -878,3 +878,26 @@ def test_a_stream_of_another_format_says_so_once(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"{name}:{line}: {kind}" in err, err
         assert "dqjax stream reads TUM lines" in err
+
+
+def test_nanosecond_stamps_are_said_and_kept(tmp_path, capsys):
+    """``dqjax smooth`` of a TUM file with epoch nanosecond stamps: it says so, smooths over
+    seconds (a bandwidth of a fraction of a second, not 1e8 s) and writes the stamps back
+    as they were."""
+    rng = np.random.default_rng(2)
+    n = 200
+    Q = curved(rng, n, noise=0.01)
+    ns = 1_400_000_000_000_000_000 + 50_000_000 * np.arange(n, dtype=np.int64)
+    io.write_tum(tmp_path / "s.tum", ns / 1e9, Q)
+    lines = (tmp_path / "s.tum").read_text().splitlines()
+    body = [ln for ln in lines if not ln.startswith("#")]
+    (tmp_path / "ns.tum").write_text("".join(f"{k} {' '.join(ln.split()[1:])}\n"
+                                             for k, ln in zip(ns, body, strict=True)))  # fmt: skip
+    capsys.readouterr()
+    assert main(["smooth", str(tmp_path / "ns.tum"), str(tmp_path / "out.tum"), "--quiet"]) == 0
+    cap = capsys.readouterr()
+    assert "its timestamps are nanoseconds (the first 1400000000000000000)" in cap.err
+    out = [ln.split()[0] for ln in (tmp_path / "out.tum").read_text().splitlines()
+           if not ln.startswith("#")]  # fmt: skip
+    assert out == [str(k) for k in ns]
+    assert "e+08 s" not in cap.out and "e+07 s" not in cap.out, cap.out

@@ -175,3 +175,37 @@ def test_writes_are_atomic_and_never_destructive(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert p.read_text() == before
     assert sorted(os.listdir(tmp_path)) == ["out.tum"]
+
+
+@pytest.mark.parametrize("fmt", ["tum", "csv"])
+@pytest.mark.parametrize("unit,scale,t0", [("ns", 1e9, 1.4e9), ("us", 1e6, 1.4e9),
+                                           ("ms", 1e3, 1.4e9), ("ns", 1e9, 0.0),
+                                           ("s", 1.0, 1.4e9), ("s", 1.0, 0.0)])  # fmt: skip
+def test_micro_and_nanosecond_stamps_are_read_as_such(tmp_path, fmt, unit, scale, t0):
+    """TUM and CSV files whose stamps are whole milli-, micro- or nanoseconds (epoch, or a
+    nanosecond clock from zero) are read in seconds, their unit said (``PoseFile.unit``),
+    and written back in it: the stamps as they were where the times are the input's, and
+    new times in the same unit; seconds stay seconds."""
+    n = 40
+    secs = t0 + 0.05 * np.arange(n)
+    stamps = [f"{round(v * scale)}" if unit != "s" else f"{v:.6f}" for v in secs]
+    Q = np.tile([1.0, 0, 0, 0, 0, 0, 0, 0], (n, 1))
+    Q[:, 5] = 0.5 * 0.01 * np.arange(n)  # s = 1/2 t r: x = 0.01 i
+    if fmt == "tum":
+        text = "".join(f"{s} {0.01 * i} 0 0 0 0 0 1\n" for i, s in enumerate(stamps))
+    else:
+        text = "t,x,y,z,qw,qx,qy,qz\n" + "".join(f"{s},{0.01 * i},0,0,1,0,0,0\n"
+                                                 for i, s in enumerate(stamps))  # fmt: skip
+    path = tmp_path / f"in.{'tum' if fmt == 'tum' else 'csv'}"
+    path.write_text(text)
+    f = io.read(path)
+    assert f.unit == unit
+    np.testing.assert_allclose(f.t, secs, atol=1e-6, rtol=0)
+    io.write(tmp_path / f"same.{fmt}", f.t, f.Q, like=f)
+    back = [ln.replace(",", " ").split()[0] for ln in (tmp_path / f"same.{fmt}").read_text()
+            .splitlines() if ln and not ln.startswith(("#", "t,", "t "))]  # fmt: skip
+    assert back == stamps
+    io.write(tmp_path / f"new.{fmt}", f.t + 0.025, f.Q, like=f)
+    g = io.read(tmp_path / f"new.{fmt}")
+    assert g.unit == unit
+    np.testing.assert_allclose(g.t, secs + 0.025, atol=1e-6, rtol=0)

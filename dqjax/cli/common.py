@@ -152,6 +152,10 @@ def read(
         raise ValueError(f"{path} is a recording: --format and --times are for trajectory files")
     else:
         f = io.read_bag(path, topic, stamps=stamps).poses
+    if f.unit != "s":
+        word = {"ms": "milliseconds", "us": "microseconds", "ns": "nanoseconds"}[f.unit]
+        print(f"{spec}: its timestamps are {word} (the first {f.stamps[0]}), read as such; "
+              f"a file written in its format keeps them in {word}", file=sys.stderr)  # fmt: skip
     if f.t is not None and len(f.t) > 1:
         same = int(np.count_nonzero(np.diff(f.t) == 0))
         if same:

@@ -155,7 +155,7 @@ def read(
     if f.t is not None and not np.allclose(tc, f.t, rtol=0, atol=1e-6):
         k = int(np.argmax(~np.isclose(tc, f.t, rtol=0, atol=1e-6)))
         raise FormatError(f"{beside}: covariance {k + 1} is at {tc[k]!r} s, its pose at {f.t[k]!r}")
-    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C, inc)  # (_replace: len is N)
+    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C, inc, f.unit)  # (len is N)
 
 
 def write(

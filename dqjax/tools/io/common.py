@@ -40,7 +40,6 @@ class Digits(NamedTuple):
         return tuple(".9f" if v is None else v for v in self)  # type: ignore[return-value]
 
 
-#: The unit of each format's stamps as written (a stamp is reused only in the same unit).
 KINDS = "a TUM, KITTI, EuRoC or CSV trajectory, or a recording (.bag, .mcap, a ROS 2 folder)"
 """What dqjax reads, for the messages about a file that is none of them."""
 
@@ -53,6 +52,7 @@ def not_text(path: str | os.PathLike, e: UnicodeDecodeError) -> FormatError:
     )
 
 
+#: The unit of each format's stamps as written (a stamp is reused only in the same unit).
 STAMP_UNIT = {"tum": "s", "kitti": "s", "csv": "s", "euroc": "ns", "bag": "ns"}
 
 
@@ -67,7 +67,10 @@ class PoseFile(NamedTuple):
     pose's covariance ``(N, 6, 6)`` where a covariance file is beside it
     (:mod:`dqjax.tools.io.cov`) or the recording's messages carry one, else ``None``;
     ``cov_increments``: each one-frame increment's ``(N - 1, 6, 6)`` where the covariance
-    file holds them, else ``None``.
+    file holds them, else ``None``; ``unit``: the unit of a TUM or CSV file's stamps as
+    written (``"s"``; ``"ms"``, ``"us"`` or ``"ns"`` where their magnitude says so:
+    :func:`seconds`),
+    which the writers keep.
     """
 
     t: np.ndarray | None
@@ -77,6 +80,7 @@ class PoseFile(NamedTuple):
     digits: Digits = Digits()
     cov: np.ndarray | None = None
     cov_increments: np.ndarray | None = None
+    unit: str = "s"
 
     def __len__(self) -> int:  # type: ignore[override]
         return len(self.Q)
@@ -97,6 +101,7 @@ class PoseFile(NamedTuple):
             self.digits,
             None if self.cov is None else self.cov[idx],
             inc,
+            self.unit,
         )
 
 
@@ -218,13 +223,42 @@ def check_times(t: np.ndarray | None, n: int, func: str) -> np.ndarray | None:
     return t
 
 
+#: Seconds per unit of a file's stamps.
+SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def seconds(path: str | os.PathLike, t: np.ndarray) -> tuple[np.ndarray, str]:
+    """A TUM or CSV file's stamps ``t`` as seconds, and their unit as written: nanoseconds
+    where they reach 1e17 (epoch nanoseconds; as seconds, 3e9 years) or, smaller, step by a
+    median of 1e6 or more (a nanosecond clock from zero; as seconds, 11 days a pose),
+    microseconds where they reach 1e14 (epoch microseconds), milliseconds where they reach
+    1e11 (epoch milliseconds; as seconds, 3,000 years); else seconds."""
+    if not len(t):
+        return t, "s"
+    big = float(np.max(np.abs(t)))
+    d = np.diff(t)
+    d = d[d > 0]
+    step = float(np.median(d)) if d.size else 0.0
+    if big >= 1e17 or (big < 1e11 and step >= 1e6):
+        unit = "ns"
+    else:
+        unit = "us" if big >= 1e14 else "ms" if big >= 1e11 else "s"
+    return t * SCALE[unit], unit
+
+
+def unit_of(like: PoseFile | None) -> str | None:
+    """The unit ``like``'s stamps are written in (``None``: no stamps)."""
+    if like is None or like.stamps is None:
+        return None
+    return like.unit if like.format in ("tum", "csv") else STAMP_UNIT.get(like.format)
+
+
 def same_stamps(t: np.ndarray, like: PoseFile | None, unit: str) -> bool:
     """Whether ``t`` is ``like``'s times and its stamps are written in ``unit``."""
     return (
         like is not None
-        and like.stamps is not None
         and like.t is not None
-        and STAMP_UNIT.get(like.format) == unit
+        and unit_of(like) == unit
         and len(like.t) == len(t)
         and bool(np.array_equal(like.t, t))
     )
@@ -232,9 +266,13 @@ def same_stamps(t: np.ndarray, like: PoseFile | None, unit: str) -> bool:
 
 def stamps_for(t: np.ndarray, like: PoseFile | None, spec: str) -> list[str]:
     """The timestamps (seconds) to write: the input's own strings when ``t`` is the input's
-    times (a smoothed trajectory at its input's times), else ``t`` formatted by ``spec``."""
-    if same_stamps(t, like, "s"):
+    times (a smoothed trajectory at its input's times); in the input's unit where its
+    stamps were micro- or nanoseconds (whole numbers); else ``t`` formatted by ``spec``."""
+    unit = unit_of(like) if like is not None and like.format in ("tum", "csv") else "s"
+    if same_stamps(t, like, unit or "s"):
         return list(like.stamps)  # type: ignore[union-attr, arg-type]
+    if unit in ("ms", "us", "ns"):
+        return [f"{round(v / SCALE[unit])}" for v in np.asarray(t, np.float64)]
     return [f"{v:{spec}}" for v in t]
 
 

@@ -20,6 +20,7 @@ from .common import (
     digits_of,
     numbers,
     poses_from,
+    seconds,
     split_rt,
     stamps_for,
 )
@@ -84,13 +85,13 @@ def read_csv(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
         [numbers(path, no, [p[c] for c in used]) for no, p in zip(lines, fields, strict=True)]
     )
     off = 1 if ti is not None else 0
-    t = a[:, 0] if ti is not None else None
+    t, unit = seconds(path, a[:, 0]) if ti is not None else (None, "s")
     Q = poses_from(
         path, np.asarray(lines), t, a[:, off + 3 : off + 7], a[:, off : off + 3], normalize_tol
     )
     digits = digits_of(fields, (() if ti is None else (ti,), pi, qi))
     stamps = None if ti is None else tuple(p[ti] for p in fields)
-    return PoseFile(t, Q, "csv", stamps, digits)
+    return PoseFile(t, Q, "csv", stamps, digits, unit=unit)
 
 
 def write_csv(

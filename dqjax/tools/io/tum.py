@@ -18,6 +18,7 @@ from .common import (
     digits_of,
     numbers,
     poses_from,
+    seconds,
     split_rt,
     stamps_for,
 )
@@ -75,10 +76,10 @@ def read_tum(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     far from unit length (nearer than ``normalize_tol`` ones are normalised)."""
     fields, lines = data_lines(path, lambda k: k == 8, "8 columns (t tx ty tz qx qy qz qw)")
     a = np.asarray([numbers(path, no, p) for no, p in zip(lines, fields, strict=True)])
-    t = a[:, _T]
+    t, unit = seconds(path, a[:, _T])
     Q = poses_from(path, np.asarray(lines), t, a[:, _WXYZ], a[:, _XYZ], normalize_tol)
     digits = digits_of(fields, ((0,), (1, 2, 3), (4, 5, 6, 7)))
-    return PoseFile(t, Q, "tum", tuple(p[0] for p in fields), digits)
+    return PoseFile(t, Q, "tum", tuple(p[0] for p in fields), digits, unit=unit)
 
 
 def write_tum(
