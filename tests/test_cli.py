@@ -901,3 +901,52 @@ def test_nanosecond_stamps_are_said_and_kept(tmp_path, capsys):
            if not ln.startswith("#")]  # fmt: skip
     assert out == [str(k) for k in ns]
     assert "e+08 s" not in cap.out and "e+07 s" not in cap.out, cap.out
+
+
+@pytest.mark.skipif(shutil.which("evo_res") is None, reason="evo is not installed (the dev extra)")
+def test_results_files_are_read_by_evo_res(tmp_path, capsys):
+    """``dqjax eval EST1 EST2 EST3 --truth GT --save-results DIR``: one table, a row each,
+    whose figures are each estimate's own ``dqjax eval EST GT``; the three results files,
+    read by ``evo_res`` itself (its table saved as CSV), give the same RMSE, mean, median
+    and max (1e-9) and evo's std, min and sse of the same errors; a results file that
+    exists is refused before any work, and replaced with --force."""
+    rng = np.random.default_rng(9)
+    G, _ = truth_and_noisy(rng, 120, noise=0.01)
+    t = 1403636579.0 + 0.05 * np.arange(120)
+    io.write_tum(tmp_path / "gt.tum", t, G)
+    names = ["a", "b", "c"]
+    for k, name in enumerate(names):
+        _, E = truth_and_noisy(np.random.default_rng(20 + k), 120, noise=0.005 * (k + 1))
+        io.write_tum(tmp_path / f"{name}.tum", t, E)
+    ests = [str(tmp_path / f"{n}.tum") for n in names]
+    res = tmp_path / "res"
+    args = ["eval", *ests, "--truth", str(tmp_path / "gt.tum"), "--align", "se3"]
+    both = _json(capsys, [*args, "--json", "--save-results", str(res)])
+    capsys.readouterr()
+    assert main(args) == 0
+    table = capsys.readouterr().out.splitlines()
+    for name, row in zip(names, both["estimates"], strict=True):
+        one = _json(capsys, ["eval", str(tmp_path / f"{name}.tum"), str(tmp_path / "gt.tum"),
+                             "--align", "se3", "--json"])  # fmt: skip
+        assert row["ate_t"] == one["ate_t"] and row["rpe_r"] == one["rpe_r"]
+        line = next(ln for ln in table if ln.startswith(f"{name} "))
+        assert f"{one['ate_t']['rmse']:.6g}" in line and f"{one['rpe_t']['rmse']:.6g}" in line
+    out = subprocess.run(["evo_res", *sorted(str(p) for p in res.glob("*.zip")), "--no_warnings",
+                          "--save_table", str(tmp_path / "t.csv")], capture_output=True,
+                         text=True)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = (tmp_path / "t.csv").read_text().splitlines()
+    cols = rows[0].split(",")
+    for name, row in zip(names, both["estimates"], strict=True):
+        vals = dict(zip(cols[1:], map(float, next(r for r in rows if r.startswith(f"{name},"))
+                                      .split(",")[1:]), strict=True))  # fmt: skip
+        for k in ("rmse", "mean", "median", "max"):
+            assert abs(vals[k] - row["ate_t"][k]) <= 1e-9, (name, k)
+        assert abs(vals["std"] - row["ate_t"]["std"]) <= 1e-9
+        n = row["matched"]
+        assert abs(vals["sse"] - n * row["ate_t"]["rmse"] ** 2) <= 1e-9 * max(1, vals["sse"])
+    assert f"{both['estimates'][0]['ate_t']['rmse']:.6f}"[:8] in out.stdout + out.stderr
+    capsys.readouterr()
+    assert main([*args, "--save-results", str(res)]) == 2
+    assert "a.zip exists; pass --force" in capsys.readouterr().err
+    assert main([*args, "--save-results", str(res), "--force"]) == 0

@@ -1,6 +1,8 @@
-"""``dqjax eval EST GT``: the absolute and relative pose errors of an estimate against a
-ground truth, as ``evo_ape`` / ``evo_rpe`` compute them with the same options (evo's
-association, no alignment unless ``--align``, consecutive RPE pairs unless ``--all-pairs``).
+"""``dqjax eval EST GT`` (or ``dqjax eval EST1 EST2 ... --truth GT``, one table): the absolute
+and relative pose errors of an estimate against a ground truth, as ``evo_ape`` / ``evo_rpe``
+compute them with the same options (evo's association, no alignment unless ``--align``,
+consecutive RPE pairs unless ``--all-pairs``); ``--save-results`` writes evo's results file
+of the ATE (:mod:`dqjax.tools.io.results`), which ``evo_res`` reads.
 NumPy only: no JAX is imported unless ``--resample-truth`` asks for a loess fit of the
 truth."""
 
@@ -22,8 +24,12 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
     e = sub.add_parser(
         "eval", parents=[common], help="ATE and RPE of an estimate against a ground truth"
     )
-    e.add_argument("estimate", metavar="EST", help="the estimate: a trajectory file, or FILE:TOPIC")
-    e.add_argument("truth", metavar="GT", help="its ground truth: a trajectory file, or FILE:TOPIC")
+    e.add_argument(
+        "files", nargs="+", metavar="FILE",
+        help="EST GT: an estimate and its ground truth (a trajectory file, or FILE:TOPIC); "
+             "with --truth GT, one or more estimates, one row each in one table",
+    )  # fmt: skip
+    e.add_argument("--truth", metavar="GT", help="the ground truth of every estimate given")
     add_format(e, "estimate")
     add_format(e, "ground truth", "--truth-format")
     add_topic(e, "estimate")
@@ -80,19 +86,103 @@ def add(sub: Any, common: argparse.ArgumentParser) -> None:
              "increments, with their chi-square bounds",
     )  # fmt: skip
     e.add_argument("--json", action="store_true", help="print the figures as JSON")
+    e.add_argument(
+        "--save-results", metavar="ZIP",
+        help="also write each estimate's ATE as evo's results file, which evo_res reads "
+             "(needs evo: pip install 'dqjax[evo]'): ZIP for one estimate; for several, a "
+             "folder ZIP with each estimate's NAME.zip",
+    )  # fmt: skip
+    e.add_argument("--force", action="store_true", help="replace results files that exist")
     e.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tools import metrics
-
     check_positive(args, "tol", "delta", "delta_seconds", "delta_distance")
     if args.pairs_from_reference and args.delta_distance is None:
         raise ValueError("--pairs-from-reference applies to --delta-distance only")
-    est = read(args.estimate, args.format, args.drop_first, times=args.times, topic=args.topic,
-               stamps=args.stamps)  # fmt: skip
-    gt = read(args.truth, args.truth_format, times=args.truth_times, topic=args.truth_topic,
+    if args.truth is None:
+        if len(args.files) != 2:
+            raise ValueError(f"give EST GT, or estimates and --truth GT (got {len(args.files)} "
+                             "files and no --truth)")  # fmt: skip
+        ests, truth = args.files[:1], args.files[1]
+    else:
+        ests, truth = args.files, args.truth
+    many = len(ests) > 1
+    if many and (args.times or args.nees):
+        raise ValueError("--times and --nees are for one estimate (EST GT)")
+    targets = _targets(args, ests)  # the results files, checked before any work
+    gt = read(truth, args.truth_format, times=args.truth_times, topic=args.truth_topic,
               stamps=args.stamps)  # fmt: skip
+    rows = []
+    for spec in ests:
+        est = read(spec, args.format, args.drop_first, times=args.times, topic=args.topic,
+                   stamps=args.stamps)  # fmt: skip
+        r, how, matched = _report(args, est, gt)
+        nees = _nees(args, spec, est, gt, *matched) if args.nees else None
+        rows.append((spec, est, r, how, nees))
+    for (spec, _, r, _, _), path in zip(rows, targets, strict=True):
+        if path is not None:
+            from ..tools.io import write_results
+
+            write_results(path, r, _name(spec), _name(truth), overwrite=args.force)
+    if args.json:
+        out = []
+        for _, _, r, how, nees in rows:
+            extra = {} if nees is None else {"nees": _nees_dict(nees)}
+            out.append({**r.as_dict(), "association": how, **extra})
+        doc = out[0] if not many else {"truth": truth, "estimates": [
+            {"estimate": spec, **o} for (spec, *_), o in zip(rows, out, strict=True)]}  # fmt: skip
+        print(json.dumps(doc, indent=2))
+    elif many:
+        _table(rows, truth, gt)
+    else:
+        spec, est, r, how, nees = rows[0]
+        _print_one(spec, est, truth, gt, r, how, nees)
+    for path in targets:
+        if path is not None and not args.json:
+            print(f"results: {path} (evo_res reads it)")
+    return 0
+
+
+def _targets(args: argparse.Namespace, ests: list[str]) -> list[str | None]:
+    """Where ``--save-results`` writes each estimate's results file (``None``: nowhere):
+    the ZIP for one estimate, ``ZIP/NAME.zip`` for several; refused before any work where
+    one exists (without ``--force``), its folder is missing or two names clash."""
+    import os
+
+    if args.save_results is None:
+        return [None] * len(ests)
+    if len(ests) == 1:
+        paths = [args.save_results]
+    else:
+        os.makedirs(args.save_results, exist_ok=True)
+        paths = [os.path.join(args.save_results, f"{_name(s)}.zip") for s in ests]
+        if len(set(paths)) < len(paths):
+            raise ValueError("--save-results: two estimates have the same name; give them "
+                             "different file names")  # fmt: skip
+    for p in paths:
+        folder = os.path.dirname(os.path.abspath(p))
+        if not os.path.isdir(folder):
+            raise ValueError(f"--save-results: the folder {folder} does not exist")
+        if os.path.exists(p) and not args.force:
+            raise ValueError(f"{p} exists; pass --force to replace it")
+    return paths
+
+
+def _name(spec: str) -> str:
+    """A file's (or a recording's topic's) name for a table's row and a results file."""
+    import os
+
+    path, _, topic = spec.partition(":") if not os.path.exists(spec) else (spec, "", "")
+    stem = os.path.splitext(os.path.basename(path.rstrip("/")))[0]
+    return stem + (topic.replace("/", "_") if topic else "")
+
+
+def _report(args: argparse.Namespace, est: Any, gt: Any) -> tuple[Any, str, tuple]:
+    """The :func:`~dqjax.metrics.report` of one estimate, how its samples were matched, and
+    the times ``--nees`` matches by."""
+    from ..tools import metrics
+
     t_est, Q_est, t_gt, Q_gt, tol, how = _by_index(args, est, gt)
     matched = (t_est, t_gt, tol)  # the times --nees matches by (the indices, where none)
     if args.resample_truth:
@@ -106,38 +196,57 @@ def run(args: argparse.Namespace) -> int:
         delta_seconds=args.delta_seconds, delta_distance=args.delta_distance,
         all_pairs=args.all_pairs, pairs_from_reference=args.pairs_from_reference, tol=tol,
     )  # fmt: skip
-    nees = _nees(args, est, gt, *matched) if args.nees else None
-    if args.json:
-        extra = {} if nees is None else {"nees": _nees_dict(nees)}
-        print(json.dumps({**r.as_dict(), "association": how, **extra}, indent=2))
-        return 0
-    print(f"{args.estimate} ({est.format}, {len(est.Q)} poses) against {args.truth} "
+    return r, how, matched
+
+
+_ROWS = (("ATE transl.", "ate_t", 1.0), ("ATE rot [deg]", "ate_r", 180 / np.pi),
+         ("RPE transl.", "rpe_t", 1.0), ("RPE rot [deg]", "rpe_r", 180 / np.pi))  # fmt: skip
+
+
+def _print_one(spec: str, est: Any, truth: str, gt: Any, r: Any, how: str, nees: Any) -> None:
+    print(f"{spec} ({est.format}, {len(est.Q)} poses) against {truth} "
           f"({gt.format}, {len(gt.Q)} poses): {r.matched} {how}")  # fmt: skip
     scale = f" (scale {r.scale:.6g})" if r.align == "sim3" else ""
     print(f"aligned: {r.align}{scale}; RPE over {r.delta}, {r.pairing} ({r.rpe_t.n} pairs)")
     print(f"{'':<14}{'RMSE':>12}{'mean':>12}{'median':>12}{'max':>12}")
-    deg = 180 / np.pi
-    for name, s, k in (
-        ("ATE transl.", r.ate_t, 1.0),
-        ("ATE rot [deg]", r.ate_r, deg),
-        ("RPE transl.", r.rpe_t, 1.0),
-        ("RPE rot [deg]", r.rpe_r, deg),
-    ):
-        s = s.scaled(k)
+    for name, key, k in _ROWS:
+        s = getattr(r, key).scaled(k)
         print(f"{name:<14}" + "".join(f"{v:>12.6g}" for v in (s.rmse, s.mean, s.median, s.max)))
     print("(translation in the files' length unit)")
     if nees is not None:
         _print_nees(nees)
-    return 0
 
 
-def _nees(args: argparse.Namespace, est: Any, gt: Any, t_est: Any, t_gt: Any, tol: float) -> Any:
+def _table(rows: list, truth: str, gt: Any) -> None:
+    """One row an estimate: its ATE's RMSE, mean, median and max (position), its RPE's
+    RMSE (translation and rotation) and the samples matched."""
+    r0 = rows[0][2]
+    print(f"{len(rows)} estimates against {truth} ({gt.format}, {len(gt.Q)} poses); aligned: "
+          f"{r0.align}; RPE over {r0.delta}, {r0.pairing}")  # fmt: skip
+    head = ("estimate", "ATE RMSE", "mean", "median", "max", "RPE t RMSE", "RPE r [deg]",
+            "matched")  # fmt: skip
+    cells = [head]
+    for spec, _, r, _, _ in rows:
+        a = r.ate_t
+        cells.append((_name(spec), *(f"{v:.6g}" for v in (a.rmse, a.mean, a.median, a.max)),
+                      f"{r.rpe_t.rmse:.6g}", f"{r.rpe_r.scaled(180 / np.pi).rmse:.6g}",
+                      str(r.matched)))  # fmt: skip
+    w = [max(len(c[k]) for c in cells) for k in range(len(head))]
+    for c in cells:
+        rest = (f"  {v:>{wk}}" for v, wk in zip(c[1:], w[1:], strict=True))
+        print(f"{c[0]:<{w[0]}}" + "".join(rest))
+    print("(ATE of the positions; translation in the files' length unit)")
+
+
+def _nees(
+    args: argparse.Namespace, spec: str, est: Any, gt: Any, t_est: Any, t_gt: Any, tol: float
+) -> Any:
     """The NEES of ``--nees`` (:func:`dqjax.consistency.consistency`) with the poses matched
     at ``t_est`` and ``t_gt`` within ``tol`` (their times, or their indices where neither
     file has any); an estimate without covariances is an error that says where they come
     from."""
     if est.cov is None:
-        raise ValueError(f"--nees: {args.estimate} has no covariances: write them with dqjax "
+        raise ValueError(f"--nees: {spec} has no covariances: write them with dqjax "
                          "smooth --covariance (a .cov.txt beside it, or a recording's topic), "
                          "or read a topic that carries them")  # fmt: skip
     if t_est is None or t_gt is None:

@@ -36,6 +36,7 @@ __all__ = [
     "Figures",
     "Summary",
     "pose_errors",
+    "Matches",
     "axis_errors",
     "summary",
     "rmse",
@@ -271,13 +272,26 @@ def apply_alignment(T: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return dq_from_rt(quat_from_matrix(R @ matrix_from_quat(r)), p @ T[:3, :3].T + T[:3, 3])
 
 
+class Matches(NamedTuple):
+    """The samples a :class:`Report` matched: the estimate's times ``t`` ``(K,)`` (seconds),
+    the aligned estimate ``est`` and the reference ``ref`` ``(K, 8)`` (float64), and the
+    position error of each ``ate_t`` ``(K,)`` (the ATE's, before its statistics)."""
+
+    t: np.ndarray
+    est: np.ndarray
+    ref: np.ndarray
+    ate_t: np.ndarray
+
+
 class Report(NamedTuple):
     """What ``dqjax eval`` prints: the :class:`Summary` (RMSE, mean, median, max, ...) of
     the absolute trajectory error after alignment (``ate_t``: position, length unit;
     ``ate_r``: rotation angle, radians) and of the relative pose error over ``delta``
     (``rpe_t``, ``rpe_r``), with the ``matched`` sample count, the ``align`` used, its
     ``scale`` (1 unless sim3), the ``delta`` in words and the RPE's ``pairing`` in words
-    (``"consecutive"`` or ``"all"``, and whose path for a distance)."""
+    (``"consecutive"`` or ``"all"``, and whose path for a distance); ``matches``: the
+    matched samples (:class:`Matches`: their times, the aligned estimate and the reference,
+    the position errors), what a results file keeps."""
 
     ate_t: Summary
     ate_r: Summary
@@ -288,6 +302,7 @@ class Report(NamedTuple):
     scale: float
     delta: str
     pairing: str
+    matches: Matches | None = None
 
     def as_dict(self) -> dict:
         """Plain JSON-ready numbers: rotations in degrees, lengths in the file's unit."""
@@ -366,8 +381,9 @@ def report(
         ((i, j),) = pr_.values()
     # the RPE of the aligned estimate (invariant to the rigid part; sim3 scales the motion)
     r_ang, r_dist = algebra.relative_errors(ea, r, np.asarray(i), np.asarray(j))
+    err = np.linalg.norm(pa - pr, axis=1)
     return Report(
-        summary(np.linalg.norm(pa - pr, axis=1)),
+        summary(err),
         summary(ang),
         summary(r_dist),
         summary(r_ang),
@@ -376,4 +392,5 @@ def report(
         _scale(T),
         what,
         pairing,
+        Matches(np.asarray(t_est, np.float64)[ie], ea, r, err),
     )

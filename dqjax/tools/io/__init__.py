@@ -35,6 +35,7 @@ from .common import KINDS, Digits, FormatError, PoseFile, atomic_write, not_text
 from .cov import Covariances, covariance_path, from_ros, read_covariance, to_ros, write_covariance
 from .euroc import read_euroc, write_euroc
 from .kitti import read_kitti, read_times, times_path, write_kitti
+from .results import write_results
 from .ros import BagPoses, read_bag, topics, write_bag
 from .table import columns, read_csv, write_csv
 from .tum import read_tum, write_tum
@@ -63,6 +64,7 @@ __all__ = [
     "write_euroc",
     "read_csv",
     "write_csv",
+    "write_results",
     "atomic_write",
     "BagPoses",
     "read_bag",

@@ -284,17 +284,19 @@ def user_mode(path: str | os.PathLike) -> None:
     os.chmod(path, 0o666 & ~mask)
 
 
-def atomic_write(path: str | os.PathLike, text: str, overwrite: bool = False) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed into
-    place: a failed or killed write leaves no partial output and the old file intact. An
-    existing ``path`` is replaced only with ``overwrite``."""
+def atomic_write(path: str | os.PathLike, text: str | bytes, overwrite: bool = False) -> None:
+    """Write ``text`` (or bytes) to ``path`` through a temporary file in the same folder,
+    renamed into place: a failed or killed write leaves no partial output and the old file
+    intact. An existing ``path`` is replaced only with ``overwrite``."""
     path = os.fspath(path)
     if os.path.exists(path) and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --force) to replace it")
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+        binary = isinstance(text, bytes)
+        opts = {} if binary else {"encoding": "utf-8", "newline": "\n"}
+        with os.fdopen(fd, "wb" if binary else "w", **opts) as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
