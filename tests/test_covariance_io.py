@@ -310,3 +310,39 @@ def test_the_command_line_takes_the_poses_noise(tmp_path, capsys):
                    "(covariance=<a (6, 6) array>)")  # fmt: skip
     line = _one_line(e)
     assert line.startswith("--covariance: no noise model") and "(--noise RX RY RZ TX TY TZ)" in line
+
+
+def test_a_block_left_alone_keeps_the_inputs_covariance(tmp_path, capsys):
+    """``dqjax smooth --covariance`` of a file with its own covariances beside it: where
+    the default leaves the rotation as it is (exact) and smooths the noisy translation, the
+    rotation's variances written are the input's, the translation's the smoother's, their
+    cross terms 0; where it leaves both (an exact screw motion), the input's covariances
+    whole, the increments' too (it wrote its own noise model's over AMCL's, 13x smaller)."""
+    n = 150
+    rng = np.random.default_rng(3)
+    twist = np.array([0.01, 0.0, 0.02, 0.05, 0.0, 0.01])
+    exact = np.asarray(jdq.exp(np.arange(n)[:, None] * twist))
+    t = 100.0 + 0.05 * np.arange(n)
+    C = np.diag([1e-4, 2e-4, 3e-4, 0.1, 0.2, 0.3]) + 1e-5 * (np.ones((6, 6)) - np.eye(6))
+    Cs = np.broadcast_to(C, (n, 6, 6))
+    Ci = np.broadcast_to(2 * C, (n - 1, 6, 6))
+    r, p = io.common.rt_from_dq(exact)
+    noisy = io.common.dq_from_rt(r, p + rng.normal(size=(n, 3)) * 0.01)  # the rotation exact
+    for name, Q in (("half", noisy), ("both", exact)):
+        io.write(tmp_path / f"{name}.tum", t, Q)
+        io.write_covariance(tmp_path / f"{name}.cov.txt", t, Cs, increments=Ci)
+        capsys.readouterr()
+        assert cli(["smooth", str(tmp_path / f"{name}.tum"), str(tmp_path / f"{name}_out.tum"),
+                    "--covariance", "--quiet"]) == 0  # fmt: skip
+        said = capsys.readouterr().out
+        got = io.read_covariance(tmp_path / f"{name}_out.cov.txt", n)
+        if name == "both":
+            assert "left the" in said
+            np.testing.assert_allclose(got[1], Cs, rtol=1e-6)
+            np.testing.assert_allclose(got[2], Ci, rtol=1e-6)
+            continue
+        assert "rotation: left as it is" in said and "translation: smoothed" in said, said
+        np.testing.assert_allclose(got[1][:, :3, :3], Cs[:, :3, :3], rtol=1e-6)
+        assert np.all(got[1][:, :3, 3:] == 0) and np.all(got[1][:, 3:, :3] == 0)
+        _, own = dqjax.smooth(io.read(tmp_path / "half.tum").Q, timestamps=t, covariance=True)
+        np.testing.assert_allclose(got[1][:, 3:, 3:], own.poses[:, 3:, 3:], rtol=1e-5)

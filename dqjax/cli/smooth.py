@@ -268,9 +268,37 @@ def _smoothed(
                                   covariance=given)  # fmt: skip
     else:
         (out, report), cov = smooth(f.Q, filt, timestamps=t, progress=bar, report=True), None
+    if cov is not None and f.cov is not None:
+        cov = _kept(cov, f, report)
     if report is None:
         return out, f.t, what, False, cov
     return out, f.t, f"{what}: {report}", report.unchanged, cov  # what the filter chose
+
+
+def _kept(cov: Any, f: Any, report: Any) -> Any:
+    """The covariances written for the input ``f`` that carries its own (a recording's
+    messages, or a covariance file beside it): a block the default left as it is keeps the
+    input's (its variances, and their cross terms where both blocks are left alone: then
+    the input's covariances whole, the increments' too where it has them); a smoothed
+    block's are the smoother's, and the cross terms between a kept and a smoothed block are
+    not known (0). A filter given by name smooths both blocks: the smoother's."""
+    if report is None or not hasattr(report, "rotation"):
+        return cov
+    kept = [not report.rotation.smoothed, not report.translation.smoothed]
+    if not any(kept):
+        return cov
+    C_in = np.asarray(f.cov, np.float64)
+    if all(kept):
+        inc = cov.increments if f.cov_increments is None else np.asarray(f.cov_increments)
+        return cov._replace(poses=C_in.copy(), increments=inc)
+    P = np.array(cov.poses, np.float64)
+    b = slice(0, 3) if kept[0] else slice(3, 6)
+    other = slice(3, 6) if kept[0] else slice(0, 3)
+    P[:, b, :] = 0.0
+    P[:, :, b] = 0.0
+    P[:, b, b] = C_in[:, b, b]
+    P[:, b, other] = P[:, other, b] = 0.0
+    return cov._replace(poses=P)
 
 
 def _check_input(args: argparse.Namespace, f: Any, t: Any, t_at: Any, filt: Any) -> None:
