@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import IO, Any
 
 import jax
@@ -10,7 +11,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .checks import float_array, is_concrete, last_axis
-from .engine import compiled, frame, ragged, sharded
+from .engine import compiled, frame, outliers, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare, unresolved
 from .filters import Auto, Filter, make
@@ -154,6 +155,8 @@ def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
     """:func:`_smooth` of float64 poses near them (moved back in float64), else as given."""
     filt, timestamps, at = args[:3]
     known = filt.is_concrete() and all(x is None or is_concrete(x) for x in (timestamps, at))
+    if known and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
+        Q = _without_absurd(Q)
     if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
         out = _smooth(local.Q, *args)
@@ -163,6 +166,29 @@ def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
     if is_concrete(Q):
         frame.check_precision(Q, "smooth")
     return _smooth(Q, *args)
+
+
+def _without_absurd(Q: np.ndarray) -> np.ndarray:
+    """``Q`` with each absurd pose (:mod:`dqjax.engine.outliers`: a corrupt translation)
+    filled in from its neighbours, named in a warning; ``Q`` itself where there is none."""
+    if not np.issubdtype(Q.dtype, np.floating) or not np.all(np.isfinite(Q)):
+        return Q  # prepare names a NaN
+    bad = outliers.absurd(Q)
+    if not bad.any():
+        return Q
+    where = [tuple(int(i) for i in k) for k in np.argwhere(bad)]
+    p = np.linalg.norm(outliers.positions(np.asarray(Q, np.float64)), axis=-1)
+    names = ", ".join(f"{k[-1] if len(k) == 1 else k} ({p[k]:.3g} from the origin)"
+                      for k in where[:5]) + " (counting from 0)"  # fmt: skip
+    more = f" and {len(where) - 5} more" if len(where) > 5 else ""
+    warnings.warn(
+        f"smooth: {len(where)} pose{'s' if len(where) > 1 else ''} absurdly far from "
+        f"{'their' if len(where) > 1 else 'its'} neighbours (more than {outliers.ABSURD:g} "
+        f"times their spread): pose {names}{more}; an outlier each, smoothed as a missing "
+        "sample (the fit of its neighbours there)",
+        stacklevel=4,
+    )
+    return outliers.filled(Q, bad).astype(Q.dtype)
 
 
 def _with_covariance(Q: Any, filt: Filter, timestamps: Any, covariance: Any, report: bool,

@@ -159,3 +159,32 @@ def test_traced_timestamps_their_float_type_cannot_hold_give_nan(case):
     assert np.isnan(np.asarray(at(t.astype(np.float32), tq.astype(np.float32)))).all()
     got = np.asarray(at((t - t[0]).astype(np.float32), (tq - t[0]).astype(np.float32)))
     assert np.abs(got - want).max() <= 1e-5
+
+
+def test_an_absurd_pose_is_named_and_smoothed_as_a_missing_sample():
+    """One translation of 1e30 in a trajectory of centimetre steps (a corrupt line): a
+    warning names the pose; the result elsewhere is the result without it (within the
+    noise, and exactly far from it), there the fit of its neighbours, for the default and
+    an explicit filter alike (it wrecked every pose: the local frame's centre and the
+    default's noise estimate). A jump of the whole trajectory is no outlier."""
+    from dqjax.engine import outliers
+
+    rng = np.random.default_rng(8)
+    Q = curved(rng, 300, noise=0.002)
+    t = 0.05 * np.arange(300)
+    bad = Q.copy()
+    bad[150] = np.asarray(jdq.from_rt(Q[150, :4], np.array([1e30, 0.0, 0.0])))
+    for f in (None, filters.Loess(9)):
+        want = np.asarray(dqjax.smooth(Q, f, timestamps=t))
+        with pytest.warns(UserWarning, match=r"pose 150 \(1e\+30 from the origin\)"):
+            got = np.asarray(dqjax.smooth(bad, f, timestamps=t))
+        assert np.isfinite(got).all()
+        got = np.where(np.sum(got * want, -1, keepdims=True) < 0, -got, got)  # Q and -Q alike
+        far = np.r_[0:120, 181:300]
+        np.testing.assert_allclose(got[far], want[far], atol=1e-9)
+        assert np.abs(got - want).max() < 0.02
+    jump = Q.copy()
+    jump[150:, 4:] += np.asarray(jdq.mul(np.array([1.0, 0, 0, 0, 0, 50.0, 0, 0]), Q[150:]))[:, 4:] \
+        - Q[150:, 4:]  # fmt: skip
+    assert not outliers.absurd(jump).any() and not outliers.absurd(Q).any()
+    assert outliers.absurd(bad).tolist() == [i == 150 for i in range(300)]

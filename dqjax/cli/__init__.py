@@ -29,6 +29,8 @@ import re
 import signal
 import sys
 import threading
+import warnings
+from typing import Any
 
 from . import demo, plot, smooth, stream, topics, tune
 from . import eval as evaluate
@@ -75,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     # temporary file; an output is renamed into place only when complete
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    shown = warnings.showwarning
+    warnings.showwarning = _warning  # the library's warnings in one line each, in its words
     try:
         return args.run(args)
     except BrokenPipeError:  # the reader went away (`dqjax eval ... | head -1`): not an error
@@ -86,8 +90,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dqjax: error: {_one_line(e)}", file=sys.stderr)
         return 2
     finally:
+        warnings.showwarning = shown
         if main_thread:
             signal.signal(signal.SIGTERM, old)
+
+
+def _warning(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+    """A warning of the library on standard error as one line, in the command line's words
+    (:func:`_one_line`)."""
+    print(f"dqjax: warning: {_one_line(Warning(str(message)))}", file=sys.stderr)
 
 
 #: The library's spellings of what the command line calls by its flags.

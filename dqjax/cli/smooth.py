@@ -92,35 +92,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output_opt and args.output:
         raise ValueError("give the output once (OUT or -o OUT, not both)")
     path, topic = source(args.input, args.topic)
-    check_output(out_path, [args.input], args.force, folder=topic is not None)
-    to_bag = topic is not None and _is_recording(out_path)
-    if topic is None and out_path.endswith((".bag", ".mcap")):
-        raise ValueError(
-            f"{out_path} names a recording, but {args.input} is a trajectory file: a recording "
-            "is written from one (IN a .bag, .mcap or folder with --topic); name a trajectory "
-            "file as OUT (.tum, .txt, .csv)"
-        )
-    if args.out_topic and not to_bag:
-        raise ValueError("--out-topic is for a recording's output (OUT a .bag, .mcap or folder)")
-    if to_bag and (args.at or args.out_format):
-        raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
-    if to_bag:
-        io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
-    if args.noise is not None:
-        if not args.covariance:
-            raise ValueError("--noise is the poses' noise of --covariance: give both")
-        if not all(np.isfinite(v) and v >= 0 for v in args.noise):
-            raise ValueError(f"--noise must be six standard deviations of 0 or more; got "
-                             f"{' '.join(f'{v:g}' for v in args.noise)}")  # fmt: skip
-    if args.covariance:
-        if args.at or args.lag is not None or args.lag_frames is not None:
-            raise ValueError("--covariance is of the poses at their samples (not with --at or "
-                             "a stream's lag)")  # fmt: skip
-        if not to_bag:
-            check_output(io.covariance_path(out_path), [args.input], args.force)
-    if args.out_format == "kitti" or (args.out_format is None and not to_bag
-                                      and _kitti_in(args, path, topic)):  # fmt: skip
-        check_output(io.times_path(out_path), [args.input], args.force)  # before the work too
+    to_bag = _check_outputs(args, out_path, path, topic)
     start_jax(args)
     filt, what = make_filter(args)  # every setting checked before the input is read
     t_at = _query_times(args.at) if args.at else None
@@ -166,6 +138,44 @@ def run(args: argparse.Namespace) -> int:
                                                            if cov_path else "")  # fmt: skip
     print(f"smoothed {len(f.Q)} poses ({what}) -> {out_path} ({fmt}{also})")
     return 0
+
+
+def _check_outputs(args: argparse.Namespace, out_path: str, path: str, topic: str | None) -> bool:
+    """The outputs and the options that go with them, checked before any work; whether the
+    output is a recording."""
+    from ..tools import io
+
+    path, topic = source(args.input, args.topic)
+    check_output(out_path, [args.input], args.force, folder=topic is not None)
+    to_bag = topic is not None and _is_recording(out_path)
+    if topic is None and out_path.endswith((".bag", ".mcap")):
+        raise ValueError(
+            f"{out_path} names a recording, but {args.input} is a trajectory file: a recording "
+            "is written from one (IN a .bag, .mcap or folder with --topic); name a trajectory "
+            "file as OUT (.tum, .txt, .csv)"
+        )
+    if args.out_topic and not to_bag:
+        raise ValueError("--out-topic is for a recording's output (OUT a .bag, .mcap or folder)")
+    if to_bag and (args.at or args.out_format):
+        raise ValueError("--at and --out-format write a trajectory file: name one as OUT")
+    if to_bag:
+        io.ros.output_kind(path, out_path)  # before the work: an output the input cannot be
+    if args.noise is not None:
+        if not args.covariance:
+            raise ValueError("--noise is the poses' noise of --covariance: give both")
+        if not all(np.isfinite(v) and v >= 0 for v in args.noise):
+            raise ValueError(f"--noise must be six standard deviations of 0 or more; got "
+                             f"{' '.join(f'{v:g}' for v in args.noise)}")  # fmt: skip
+    if args.covariance:
+        if args.at or args.lag is not None or args.lag_frames is not None:
+            raise ValueError("--covariance is of the poses at their samples (not with --at or "
+                             "a stream's lag)")  # fmt: skip
+        if not to_bag:
+            check_output(io.covariance_path(out_path), [args.input], args.force)
+    if args.out_format == "kitti" or (args.out_format is None and not to_bag
+                                      and _kitti_in(args, path, topic)):  # fmt: skip
+        check_output(io.times_path(out_path), [args.input], args.force)  # before the work too
+    return to_bag
 
 
 def _kitti_in(args: argparse.Namespace, path: str, topic: str | None) -> bool:
