@@ -18,6 +18,10 @@ the warm cache: from a TUM file to a TUM file, and from the ``/odom`` topic
 (``nav_msgs/Odometry``) of an MCAP file beside a ``/tf`` topic of as many messages, to a TUM
 file and to a new MCAP file (every message copied, the smoothed topic added). Each is
 given as its median over the TUM row's.
+
+The ``topics`` row (issue 56) lists a ROS 1 bag of three ``geometry_msgs/PoseStamped``
+topics, 26,566 messages in all (MH_01's ground truth, noise added; about 3.7 MB): a whole
+process of at most 1 s, the topics' counts and times read from the bag's index.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ PAIR = ("euroc/MH_01_easy_vio_stereo_estimate.tum", "euroc/MH_01_easy_groundtrut
 FLOORS = {"dqjax eval": 2.0, "dqjax smooth (warm)": 2.5, "dqjax smooth (cold)": 5.0}
 IMPORT_FLOOR = 0.5  # seconds that `import dqjax` may add to `import jax`
 BAG_N, BAG_FLOOR = 10_000, 1.5  # issue 28: a bag topic's smooth, at most 1.5x its TUM file's
+TOPICS_N, TOPICS_FLOOR = 26_566, 1.0  # issue 56: `dqjax topics` on a ROS 1 bag, seconds
 # `import dqjax` imports its modules on first use: this row touches every one of them
 EVERY = "import dqjax; [getattr(dqjax, name) for name in dqjax.__all__]"
 
@@ -87,7 +92,46 @@ def commands(est: str, gt: str, work: pathlib.Path) -> dict[str, tuple[list[str]
         rows["10k: TUM -> TUM"] = ([*smooth, tum, str(work / "b.tum")], lambda k: warm)
         rows["10k: bag -> TUM"] = ([*smooth, f"{bag}:/odom", str(work / "c.tum")], lambda k: warm)
         rows["10k: bag -> bag"] = ([*smooth, f"{bag}:/odom", str(work / "d.mcap")], lambda k: warm)
+        rows["topics: ROS 1 bag"] = ([*_dqjax(), "topics", str(_ros1_bag(gt, work))],
+                                     lambda k: base)  # fmt: skip
     return rows
+
+
+def _ros1_bag(gt: str, work: pathlib.Path) -> pathlib.Path:
+    """A ROS 1 bag of three PoseStamped topics, :data:`TOPICS_N` messages in all."""
+    import numpy as np
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from dqjax import io
+
+    f = io.read_tum(gt)
+    r, p = io.common.rt_from_dq(f.Q)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    path = work / "three.bag"
+    rng = np.random.default_rng(1)
+    with Writer(path) as w:
+        for j, name in enumerate(("/pose", "/vio", "/slam")):
+            c = w.add_connection(name, "geometry_msgs/msg/PoseStamped", typestore=ts)
+            for k in range(TOPICS_N // 3 + (j < TOPICS_N % 3)):
+                ns = int(round(f.t[k] * 1e9))
+                x, y, z = p[k] + rng.normal(scale=0.01, size=3)
+                msg = T["geometry_msgs/msg/PoseStamped"](
+                    header=T["std_msgs/msg/Header"](
+                        seq=k,
+                        frame_id="map",
+                        stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                    ),
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+                        orientation=T["geometry_msgs/msg/Quaternion"](
+                            w=r[k, 0], x=r[k, 1], y=r[k, 2], z=r[k, 3]
+                        ),
+                    ),
+                )
+                w.write(c, ns, ts.serialize_ros1(msg, "geometry_msgs/msg/PoseStamped"))
+    return path
 
 
 def _bag_files(gt: str, work: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path] | None:
@@ -189,6 +233,10 @@ def _report(times: dict[str, list[float]], runs: int) -> None:
             r = med[name] / base
             print(f"{name}: {r:.2f} x TUM -> TUM (floor {BAG_FLOOR} x): "
                   f"{'met' if r <= BAG_FLOOR else 'NOT met'}")  # fmt: skip
+        top, imp = med["topics: ROS 1 bag"], med["python -c 'import jax'"]
+        print(f"dqjax topics, a ROS 1 bag of {TOPICS_N:,} messages: {top:.2f} s "
+              f"({top / imp:.2f} x import jax; floor {TOPICS_FLOOR} s): "
+              f"{'met' if top <= TOPICS_FLOOR else 'NOT met'}")  # fmt: skip
     else:
         print("rosbags not installed (pip install 'dqjax[ros]'): no bag rows")
     if not evo:

@@ -501,6 +501,31 @@ def test_duplicate_timestamps_are_counted_and_csv_is_written_as_csv(tmp_path, ca
     assert back.format == "csv" and len(back.Q) == len(data)
 
 
+def test_smooth_writes_a_file_back_as_it_came(tmp_path, capsys):
+    """Issue 56: a space-separated file with a one-line header (read as CSV: the header names
+    its columns) and comments, smoothed by the command line: the output has the input's
+    header, separator, column order (``qw`` last), stamps as written and comments where they
+    stood; only the pose fields are new."""
+    est, _, e, _ = _files(tmp_path)
+    data = [r for r in est.read_text().splitlines() if not r.startswith("#")]
+    text = ["# from a phone", "time tx ty tz qx qy qz qw", *data[:30], "# a pause", *data[30:]]
+    src = tmp_path / "phone.txt"
+    src.write_text("\n".join(text) + "\n")
+    out = tmp_path / "smoothed.txt"
+    assert main(["smooth", str(src), str(out), "--filter", "loess", "--window", "5",
+                 "--quiet"]) == 0  # fmt: skip
+    got = out.read_text().splitlines()
+    assert len(got) == len(text)
+    for a, b in zip(text, got, strict=True):
+        if a.startswith(("#", "time")):
+            assert a == b
+        else:
+            assert len(b.split(" ")) == 8 and b.split(" ")[0] == a.split(" ")[0], (a, b)
+    back = io.read(out)
+    assert back.format == "csv" and back.layout.slots == io.tum.SLOTS
+    assert not np.allclose(back.Q, e.Q, atol=1e-4)  # (smoothed)
+
+
 def test_every_argument_has_help_with_its_default():
     """Every positional and option of every command has a help line, and one whose default
     is a value (not none or off) names it."""

@@ -69,13 +69,15 @@ def test_the_input_precision_is_kept(tmp_path):
     p.write_text("1.5 1.25 2.5 3.0 0.0 0.0 0.0 1.0\n2.5 1.5 2.25 3.125 0.0 0.0 0.0 1.0\n")
     f = io.read(p)
     out = tmp_path / "b.tum"
-    io.write(out, f.t, f.Q, like=f)
+    io.write(out, f.t + 1.0, f.Q, like=f)  # (new times: every field printed anew)
     body = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
     # per column group (time, translation, rotation) the most places the input used
     assert body == [
-        "1.5 1.250 2.500 3.000 0.0 0.0 0.0 1.0",
-        "2.5 1.500 2.250 3.125 0.0 0.0 0.0 1.0",
+        "2.5 1.250 2.500 3.000 0.0 0.0 0.0 1.0",
+        "3.5 1.500 2.250 3.125 0.0 0.0 0.0 1.0",
     ]
+    io.write(out, f.t, f.Q, like=f, overwrite=True)  # its own poses: as they were written
+    assert out.read_text() == p.read_text()
 
 
 def test_euroc_keeps_nanoseconds_and_ignores_extra_columns(tmp_path):
@@ -209,3 +211,102 @@ def test_micro_and_nanosecond_stamps_are_read_as_such(tmp_path, fmt, unit, scale
     g = io.read(tmp_path / f"new.{fmt}")
     assert g.unit == unit
     np.testing.assert_allclose(g.t, secs + 0.025, atol=1e-6, rtol=0)
+
+
+AS_THEY_CAME = {
+    # a space-separated file with a one-line header: read as CSV (the header names columns)
+    "spaced.txt": "t x y z qx qy qz qw\n"
+    "0.00 1.000 2.000 3.000 0.000000 0.000000 0.000000 1.000000\n"
+    "# a comment between poses\n"
+    "0.05 1.010 2.000 3.000 0.000000 0.000000 0.099833 0.995004\n"
+    "0.10 1.020 2.000 3.000 0.000000 0.000000 0.198669 0.980067\n",
+    # renamed, reordered columns with units, another column, comments before and after
+    "named.csv": "# exported by a tracker\n"
+    "QX, QY, QZ, QW, Time [s], PX [m], PY [m], PZ [m], quality\n"
+    "0.0000, 0.0000, 0.0000, 1.0000, 10.000, 0.50, 0.25, 0.00, good\n"
+    "0.0000, 0.0000, 0.0998, 0.9950, 10.033, 0.51, 0.25, 0.00, fair\n"
+    "# tracking lost here\n"
+    "0.0000, 0.0000, 0.1987, 0.9801, 10.067, 0.52, 0.26, 0.00, good\n"
+    "# end\n",
+    # a TUM file with commas, its own header comment and a comment inside
+    "comma.tum": "# time,x,y,z,qx,qy,qz,qw (from a phone)\n"
+    "1.5,0.1,0.2,0.3,0.0,0.0,0.0,1.0\n"
+    "# pause\n"
+    "1.6,0.1,0.2,0.4,0.0,0.0,0.0,1.0\n",
+    # a EuRoC ground truth: its header, the velocity and bias columns after the pose
+    "gt.csv": "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],"
+    "q_RS_y [],q_RS_z [],v_RS_R_x [m s^-1],b_w_RS_S_x [rad s^-1]\n"
+    "1403636579763555584,4.688319,-1.786938,0.783338,0.995004,0.000000,0.000000,"
+    "0.099833,-0.027876,-0.003172\n"
+    "1403636579768555520,4.688177,-1.786770,0.787350,0.980067,0.000000,0.000000,"
+    "0.198669,-0.029272,-0.003172\n",
+}
+
+
+@pytest.mark.parametrize("name", AS_THEY_CAME)
+def test_a_file_is_written_back_as_it_came(tmp_path, name):
+    """A file read and written back with its own poses is the same text, byte for byte: its
+    format, separator, column order and names, other columns, header and comments (the
+    oracle is the input itself). New poses at its times keep all of that; poses at other
+    times keep the header and separator, leave out the other columns (which belong to the
+    input's rows) and read back as written."""
+    src = tmp_path / name
+    src.write_text(AS_THEY_CAME[name])
+    f = io.read(src)
+    out = tmp_path / f"out{src.suffix}"
+    io.write(out, f.t, f.Q, like=f)
+    assert out.read_text() == src.read_text()
+
+    # new poses (a shift of 1 m in x) at the input's times: only the pose fields change
+    Q = f.Q.copy()
+    w, x, y, z = Q[:, :4].T
+    Q[:, 4:] += 0.5 * np.stack([-x, w, -z, y], axis=1)  # s += 1/2 (0, 1, 0, 0) r, by hand
+    io.write(out, f.t, Q, like=f, overwrite=True)
+    a, b = src.read_text().splitlines(), out.read_text().splitlines()
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        if x.lstrip().startswith("#") or not x[:1].isdigit():
+            assert x == y  # comments and the header
+        else:
+            sep = ", " if ", " in x else "," if "," in x else " "
+            fx, fy = x.split(sep), y.split(sep)
+            assert sum(p != q for p, q in zip(fx, fy, strict=True)) == 1, (x, y)
+    same_pose(io.read(out).Q, Q, 1e-3)
+
+    # other times: a re-readable file of the same layout, less the input's own columns
+    io.write(out, f.t + 0.001, f.Q, like=f, overwrite=True)
+    g = io.read(out)
+    assert g.format == f.format and g.layout.sep == f.layout.sep
+    assert [s for s in g.layout.slots if s] == [s for s in f.layout.slots if s]
+    np.testing.assert_allclose(g.t, f.t + 0.001, atol=1e-6, rtol=0)
+    same_pose(g.Q, f.Q, 1e-9)
+
+    def comments(lay):
+        return [h for i, h in enumerate(lay.head) if i != lay.header]
+
+    assert comments(g.layout) == comments(f.layout) and not g.layout.notes
+
+
+def test_a_file_of_another_format_is_written_in_the_writers_own(tmp_path):
+    """Converting (a CSV read, a TUM written) lays the file out as TUM does, not as the CSV."""
+    src = tmp_path / "named.csv"
+    src.write_text(AS_THEY_CAME["named.csv"])
+    f = io.read(src)
+    out = tmp_path / "out.tum"
+    io.write(out, f.t, f.Q, "tum", like=f)
+    lines = out.read_text().splitlines()
+    assert lines[0] == io.tum.HEADER and len(lines) == 4
+    assert [len(ln.split(" ")) for ln in lines[1:]] == [8, 8, 8]
+    assert [ln.split(" ")[0] for ln in lines[1:]] == ["10.000", "10.033", "10.067"]
+
+
+@needs_data
+@pytest.mark.parametrize(
+    "rel", ["tum_rgbd/freiburg2_desk_groundtruth.tum", "euroc/V2_01_easy_vio_stereo_estimate.tum"]
+)
+def test_a_real_file_written_back_is_byte_for_byte_the_same(tmp_path, rel):
+    """Real files (their comment headers, 18-digit exponent fields, 4-place TUM RGB-D ones):
+    read and written back with their own poses, the very same bytes."""
+    f = io.read(data_file(rel))
+    io.write(tmp_path / "out.tum", f.t, f.Q, like=f)
+    assert (tmp_path / "out.tum").read_bytes() == data_file(rel).read_bytes()

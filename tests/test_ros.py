@@ -158,6 +158,35 @@ def test_every_pose_type_reads_back_exactly(tmp_path, store):
                                       ros.read_bag(path, "/posestamped").poses.Q)  # fmt: skip
 
 
+@pytest.mark.parametrize("store", STORAGES)
+def test_topics_come_from_a_ros1_bags_index(tmp_path, store, monkeypatch):
+    """``topics`` gives each topic's count, first and last recording time and rate (the
+    oracle: the times written); on a ROS 1 bag from its index alone, with reading a message
+    made to fail (issue 56: 4.9 s on a 3.7 MB bag when it read every message)."""
+    m, rng = _Msgs(store), np.random.default_rng(5)
+    rec = {}
+    for name, n in (("/a", 30), ("/b", 7)):
+        rec[name] = 1_700_000_000_000_000_000 + np.cumsum(rng.integers(10**7, 5 * 10**7, n))
+    topics = {name: ("geometry_msgs/msg/PoseStamped",
+                     [(int(x), m.make("PoseStamped", int(x), np.array([1.0, 0, 0, 0]),
+                                      np.zeros(3), None)) for x in ns])
+              for name, ns in rec.items()}  # fmt: skip
+    path = _write(tmp_path / ("r.bag" if store == "ros1" else "r"), store, topics)
+    if store == "ros1":
+        import rosbags.rosbag1
+
+        def unread(*a, **k):
+            raise AssertionError("a message was read")
+
+        monkeypatch.setattr(rosbags.rosbag1.Reader, "messages", unread)
+    got, links = ros.topics(path)
+    assert links == []
+    for x, (name, ns) in zip(got, rec.items(), strict=True):
+        assert (x.name, x.msgtype, x.count) == (name, "geometry_msgs/msg/PoseStamped", len(ns))
+        assert (x.start, x.end) == (ns[0] / 1e9, ns[-1] / 1e9)
+        assert x.rate == pytest.approx((len(ns) - 1) / ((ns[-1] - ns[0]) / 1e9), rel=1e-12)
+
+
 @pytest.mark.parametrize("store", ["ros1", "mcap"])
 def test_frames_that_change_between_messages(tmp_path, store):
     """Messages of one topic whose frame names change length from one to the next (so that

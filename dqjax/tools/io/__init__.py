@@ -19,8 +19,11 @@ frames and covariance, :func:`write_bag` writes a copy with new poses as a new t
 :func:`topics` lists a recording (:mod:`.ros`).
 
 Readers return a :class:`PoseFile`: ``t`` (seconds, float64, or ``None``), ``Q`` ``(N, 8)``
-(signs made continuous), ``format``, the ``stamps`` as written and the input's decimal
-places, which the writers keep (``like=``). A malformed file raises :class:`FormatError`
+(signs made continuous), ``format``, the ``stamps`` as written, the input's decimal places
+and, for the text formats with comments (TUM, EuRoC, CSV), its ``layout``
+(:mod:`.layout`): a file written back with ``like=`` comes as it came, its header,
+separator, column order, other columns and comments kept, and a pose left as it is
+written as it was. A malformed file raises :class:`FormatError`
 (a ``ValueError``) whose message starts with ``path:line:``. Writes are atomic (a temporary
 file renamed into place) and never replace an existing file unless ``overwrite=True``.
 """
@@ -157,7 +160,7 @@ def read(
     if f.t is not None and not np.allclose(tc, f.t, rtol=0, atol=1e-6):
         k = int(np.argmax(~np.isclose(tc, f.t, rtol=0, atol=1e-6)))
         raise FormatError(f"{beside}: covariance {k + 1} is at {tc[k]!r} s, its pose at {f.t[k]!r}")
-    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C, inc, f.unit)  # (len is N)
+    return PoseFile(f.t, f.Q, f.format, f.stamps, f.digits, C, inc, f.unit, f.layout)
 
 
 def write(
@@ -171,7 +174,7 @@ def write(
     overwrite: bool = False,
 ) -> str:
     """Write poses ``Q`` ``(N, 8)`` at times ``t`` in ``format`` (default: ``like``'s format,
-    else ``tum``); ``like``: the input, whose stamps and decimal places are kept; ``times``:
+    else ``tum``); ``like``: the input, whose stamps, decimal places and layout are kept; ``times``:
     KITTI's times file. Returns the format written."""
     fmt = format or (like.format if like is not None else "tum")
     if fmt not in FORMATS:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ...geometry import algebra
 from ...geometry.components import stack, unstack
+from .layout import Layout, pose_cells, render, row_for_row
 
 __all__ = ["PoseFile", "FormatError", "Digits", "poses_from", "digits_of", "atomic_write",
            "user_mode"]  # fmt: skip
@@ -70,7 +71,9 @@ class PoseFile(NamedTuple):
     file holds them, else ``None``; ``unit``: the unit of a TUM or CSV file's stamps as
     written (``"s"``; ``"ms"``, ``"us"`` or ``"ns"`` where their magnitude says so:
     :func:`seconds`),
-    which the writers keep.
+    which the writers keep; ``layout``: how a text file laid its lines out
+    (:class:`~dqjax.tools.io.layout.Layout`: comments, header, separator, column order),
+    which its format's writer keeps, or ``None``.
     """
 
     t: np.ndarray | None
@@ -81,6 +84,7 @@ class PoseFile(NamedTuple):
     cov: np.ndarray | None = None
     cov_increments: np.ndarray | None = None
     unit: str = "s"
+    layout: Layout | None = None
 
     def __len__(self) -> int:  # type: ignore[override]
         return len(self.Q)
@@ -102,6 +106,7 @@ class PoseFile(NamedTuple):
             None if self.cov is None else self.cov[idx],
             inc,
             self.unit,
+            None if self.layout is None else self.layout.select(idx, len(self.Q)),
         )
 
 
@@ -267,13 +272,42 @@ def same_stamps(t: np.ndarray, like: PoseFile | None, unit: str) -> bool:
 def stamps_for(t: np.ndarray, like: PoseFile | None, spec: str) -> list[str]:
     """The timestamps (seconds) to write: the input's own strings when ``t`` is the input's
     times (a smoothed trajectory at its input's times); in the input's unit where its
-    stamps were micro- or nanoseconds (whole numbers); else ``t`` formatted by ``spec``."""
+    stamps were micro- or nanoseconds (whole numbers); else ``t`` formatted by ``spec`` (the
+    input's places), or to the nanosecond where those places would round the times."""
     unit = unit_of(like) if like is not None and like.format in ("tum", "csv") else "s"
     if same_stamps(t, like, unit or "s"):
         return list(like.stamps)  # type: ignore[union-attr, arg-type]
     if unit in ("ms", "us", "ns"):
         return [f"{round(v / SCALE[unit])}" for v in np.asarray(t, np.float64)]
-    return [f"{v:{spec}}" for v in t]
+    out = [f"{v:{spec}}" for v in t]
+    if spec.endswith("f") and np.abs(np.asarray(out, np.float64) - t).max(initial=0) > 5e-10:
+        out = [f"{v:.9f}" for v in t]  # the input's places do not hold these times
+    return out
+
+
+def laid_out(
+    fmt: str,
+    fallback: Layout,
+    like: PoseFile | None,
+    t: np.ndarray | None,
+    r: np.ndarray,
+    tr: np.ndarray,
+    stamps: Sequence[str] | None,
+    dx: str,
+    dq: str,
+) -> str:
+    """The text of a ``fmt`` file of poses (rotations ``r`` ``(N, 4)`` wxyz, translations
+    ``tr`` ``(N, 3)``, formatted by ``dq`` and ``dx``) at times ``t`` written as ``stamps``:
+    laid out as ``like`` was where it was read as ``fmt`` (:func:`~.layout.render`; its
+    fields kept as written where the poses are its own), else as ``fallback``."""
+    own = like is not None and like.format == fmt and like.layout is not None
+    same = own and row_for_row(like.t, len(like), t, len(r))  # type: ignore[union-attr]
+    before = None
+    if same:
+        r0, tr0 = rt_from_dq(like.Q)  # type: ignore[union-attr]
+        before = pose_cells(tr0, r0, dx, dq, like.stamps)  # type: ignore[union-attr]
+    cells = pose_cells(tr, r, dx, dq, stamps)
+    return render(like.layout if own else None, fallback, cells, same, before)  # type: ignore[union-attr]
 
 
 def user_mode(path: str | os.PathLike) -> None:
@@ -308,31 +342,38 @@ def atomic_write(path: str | os.PathLike, text: str | bytes, overwrite: bool = F
         raise
 
 
+def read_text(path: str | os.PathLike) -> list[str]:
+    """The lines of a text file (UTF-8), or the error for one that is not text."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read().split("\n")
+    except UnicodeDecodeError as e:
+        raise not_text(path, e) from None
+
+
 def data_lines(
     path: str | os.PathLike,
     columns: Callable[[int], bool],
     expected: str,
     comma: bool = False,
     what: str = "poses",
+    text: Sequence[str] | None = None,
 ) -> tuple[list[list[str]], list[int]]:
     """The fields of each data line of a text file (blank and ``#`` lines skipped) and the
     line numbers: split on commas (``comma``) or on white space and commas. A line whose
     field count fails ``columns`` is a :class:`FormatError` naming the line, ``expected``
-    saying what a line holds; a file without data lines is one too (no ``what``)."""
+    saying what a line holds; a file without data lines is one too (no ``what``). ``text``:
+    the file's lines, where the caller has read them (:func:`read_text`)."""
     fields, lines = [], []
-    try:
-        with open(path, encoding="utf-8") as f:
-            for no, line in enumerate(f, start=1):
-                s = line.strip()
-                if not s or s.startswith("#"):
-                    continue
-                parts = [p.strip() for p in s.split(",")] if comma else s.replace(",", " ").split()
-                if not columns(len(parts)):
-                    raise FormatError(f"{path}:{no}: expected {expected}, got {len(parts)}")
-                fields.append(parts)
-                lines.append(no)
-    except UnicodeDecodeError as e:
-        raise not_text(path, e) from None
+    for no, line in enumerate(read_text(path) if text is None else text, start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.split(",")] if comma else s.replace(",", " ").split()
+        if not columns(len(parts)):
+            raise FormatError(f"{path}:{no}: expected {expected}, got {len(parts)}")
+        fields.append(parts)
+        lines.append(no)
     if not fields:
         raise FormatError(f"{path}: no {what} (an empty file, or only comments)")
     return fields, lines

@@ -1,7 +1,8 @@
 """Plain CSV with a header that names its columns: a time column (``t``, ``time``,
 ``timestamp``; optional), the position (``x y z``, ``tx ty tz`` or ``px py pz``) and the
 quaternion (``qw qx qy qz`` in any order); names are matched without case or units in
-brackets, other columns are ignored. Comma-separated (or whitespace, if no comma)."""
+brackets, other columns are ignored. Comma-separated (or whitespace, if no comma); ``#``
+lines are comments. A file is written back as it came (:mod:`.layout`)."""
 
 from __future__ import annotations
 
@@ -18,18 +19,24 @@ from .common import (
     atomic_write,
     check_times,
     digits_of,
+    laid_out,
     numbers,
     poses_from,
+    read_text,
     seconds,
     split_rt,
     stamps_for,
 )
+from .layout import Layout, layout_of
 
 __all__ = ["read_csv", "write_csv", "columns"]
 
 TIME = ("t", "time", "timestamp", "stamp", "times")
 POSITION = (("x", "y", "z"), ("tx", "ty", "tz"), ("px", "py", "pz"), ("p_x", "p_y", "p_z"))
 QUAT = ("qw", "qx", "qy", "qz")
+SLOTS = ("t", "x", "y", "z", *QUAT)
+#: How :func:`write_csv` lays out a file that was not read as CSV.
+LAYOUT = Layout(head=(",".join(SLOTS),), header=0, sep=",", slots=SLOTS)
 
 
 def _norm(name: str) -> str:
@@ -53,13 +60,16 @@ def columns(header: list[str]) -> tuple[int | None, list[int], list[int]] | None
 
 
 def read_csv(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> PoseFile:
-    """Read a CSV whose first line names its columns (module doc)."""
-    with open(path, encoding="utf-8") as f:
-        raw = f.read().splitlines()
-    rows = [(no, s.strip()) for no, s in enumerate(raw, start=1) if s.strip()]
+    """Read a CSV whose first line (after any ``#`` comments) names its columns (module
+    doc); its layout (header, separator, column order, other columns, comments) is kept in
+    ``layout`` for :func:`write_csv`."""
+    text = read_text(path)
+    rows = [(no, s.strip()) for no, s in enumerate(text, start=1) if s.strip()]
     if not rows:
         raise FormatError(f"{path}: no poses (an empty file)")
-    hno, head = rows[0]
+    at = next((i for i, (_, s) in enumerate(rows) if not s.startswith("#")
+               or columns(_split(s)) is not None), len(rows) - 1)  # fmt: skip
+    hno, head = rows[at]
     cols = columns(_split(head))
     if cols is None:
         raise FormatError(
@@ -68,7 +78,7 @@ def read_csv(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     ti, pi, qi = cols
     width = len(_split(head))
     fields, lines = [], []
-    for no, s in rows[1:]:
+    for no, s in rows[at + 1 :]:
         if s.startswith("#"):
             continue
         parts = _split(s)
@@ -91,7 +101,11 @@ def read_csv(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     )
     digits = digits_of(fields, (() if ti is None else (ti,), pi, qi))
     stamps = None if ti is None else tuple(p[ti] for p in fields)
-    return PoseFile(t, Q, "csv", stamps, digits, unit=unit)
+    slots: list[str | None] = [None] * width
+    for c, k in zip(used, (["t"] if ti is not None else []) + list(SLOTS[1:]), strict=True):
+        slots[c] = k
+    layout = layout_of(text, lines, slots, first=hno, header=hno)
+    return PoseFile(t, Q, "csv", stamps, digits, unit=unit, layout=layout)
 
 
 def write_csv(
@@ -101,16 +115,12 @@ def write_csv(
     overwrite: bool = False,
     like: PoseFile | None = None,
 ) -> None:
-    """Write ``t,x,y,z,qw,qx,qy,qz`` (``t`` left out when ``None``) with a header, atomically;
-    ``like`` keeps the input's stamps and decimal places (default 9)."""
+    """Write poses ``Q`` ``(N, 8)`` at times ``t`` (seconds; left out when ``None``) as a CSV,
+    atomically: by default ``t,x,y,z,qw,qx,qy,qz`` under that header, 9 decimal places;
+    ``like`` (a CSV read) keeps its header, separator, column order, decimal places and
+    stamps, and, where the poses are its own row for row, its other columns and comments."""
     r, tr = split_rt(Q, "write_csv")
     t = check_times(t, len(r), "write_csv")
     dt, dx, dq = (like.digits if like is not None else Digits()).specs()
-    cells = [
-        [f"{v:{dx}}" for v in p] + [f"{v:{dq}}" for v in q] for p, q in zip(tr, r, strict=True)
-    ]
-    head = ["x", "y", "z", "qw", "qx", "qy", "qz"]
-    if t is not None:
-        head = ["t", *head]
-        cells = [[s, *c] for s, c in zip(stamps_for(t, like, dt), cells, strict=True)]
-    atomic_write(path, "\n".join(",".join(c) for c in [head, *cells]) + "\n", overwrite)
+    stamps = None if t is None else stamps_for(t, like, dt)
+    atomic_write(path, laid_out("csv", LAYOUT, like, t, r, tr, stamps, dx, dq), overwrite)

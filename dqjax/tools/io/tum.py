@@ -1,5 +1,6 @@
 """TUM files: one pose a line, ``timestamp tx ty tz qx qy qz qw`` (seconds, the scalar last),
-``#`` comments; commas are accepted as separators."""
+``#`` comments; commas are accepted as separators. A file is written back as it came: its
+comments where they stood, its separator (:mod:`.layout`)."""
 
 from __future__ import annotations
 
@@ -16,17 +17,23 @@ from .common import (
     check_times,
     data_lines,
     digits_of,
+    laid_out,
     numbers,
     poses_from,
+    read_text,
     seconds,
     split_rt,
     stamps_for,
 )
+from .layout import Layout, layout_of
 
 __all__ = ["read_tum", "write_tum", "parse_lines", "format_line"]
 
 HEADER = "# timestamp tx ty tz qx qy qz qw"
 _T, _XYZ, _WXYZ = 0, [1, 2, 3], [7, 4, 5, 6]  # the columns of a line
+SLOTS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
+#: How :func:`write_tum` lays out a file that was not read as TUM.
+LAYOUT = Layout(head=(HEADER,), slots=SLOTS)
 
 
 def parse_lines(
@@ -74,12 +81,15 @@ def read_tum(path: str | os.PathLike, normalize_tol: float = NORMALIZE_TOL) -> P
     """Read a TUM file (module doc). Errors name the file and line: a wrong column count, a
     field that is not a number, NaN/Inf, an empty file, a decreasing timestamp, a quaternion
     far from unit length (nearer than ``normalize_tol`` ones are normalised)."""
-    fields, lines = data_lines(path, lambda k: k == 8, "8 columns (t tx ty tz qx qy qz qw)")
+    text = read_text(path)
+    fields, lines = data_lines(path, lambda k: k == 8, "8 columns (t tx ty tz qx qy qz qw)",
+                               text=text)  # fmt: skip
     a = np.asarray([numbers(path, no, p) for no, p in zip(lines, fields, strict=True)])
     t, unit = seconds(path, a[:, _T])
     Q = poses_from(path, np.asarray(lines), t, a[:, _WXYZ], a[:, _XYZ], normalize_tol)
     digits = digits_of(fields, ((0,), (1, 2, 3), (4, 5, 6, 7)))
-    return PoseFile(t, Q, "tum", tuple(p[0] for p in fields), digits, unit=unit)
+    layout = layout_of(text, lines, SLOTS)
+    return PoseFile(t, Q, "tum", tuple(p[0] for p in fields), digits, unit=unit, layout=layout)
 
 
 def write_tum(
@@ -90,13 +100,13 @@ def write_tum(
     like: PoseFile | None = None,
 ) -> None:
     """Write poses ``Q`` ``(N, 8)`` at times ``t`` ``(N,)`` (seconds) as a TUM file, atomically.
-    ``like`` (the input's :class:`PoseFile`) keeps its timestamps as written and its decimal
-    places; the default is 9 places."""
+    ``like`` (the input's :class:`PoseFile`) keeps its timestamps as written, its decimal
+    places, its separator and its comments (where the poses are its own, row for row); the
+    default is 9 places, separated by spaces, under :data:`HEADER`."""
     r, tr = split_rt(Q, "write_tum")
     t = check_times(t, len(r), "write_tum")
     if t is None:
         raise ValueError("write_tum: TUM files need timestamps")
     dt, dx, dq = (like.digits if like is not None else Digits()).specs()
-    stamps = stamps_for(t, like, dt)
-    body = [format_line(s, a, b, dx, dq) for s, a, b in zip(stamps, tr, r, strict=True)]
-    atomic_write(path, "\n".join([HEADER, *body]) + "\n", overwrite)
+    text = laid_out("tum", LAYOUT, like, t, r, tr, stamps_for(t, like, dt), dx, dq)
+    atomic_write(path, text, overwrite)

@@ -27,17 +27,31 @@ def topics(path: str | os.PathLike) -> tuple[list[Topic], list[tuple[str, str, b
     """Every topic of a recording (:class:`Topic`), and the frames of its transform tree:
     ``(parent, child, static)`` for each link on ``/tf`` and ``/tf_static``."""
     with _open(path) as r:
-        times: dict[int, list[int]] = {c.id: [] for c in r.connections}
-        for c, t, _ in r.messages():  # one pass over the recording
-            times[c.id].append(t)
+        times = _times(r)
         out = []
         for c in sorted(r.connections, key=lambda c: c.topic):
-            ts = times[c.id]
-            a, b = (ts[0] / 1e9, ts[-1] / 1e9) if ts else (float("nan"), float("nan"))
-            rate = (len(ts) - 1) / (b - a) if len(ts) > 1 and b > a else float("nan")
-            out.append(Topic(c.topic, _norm(c.msgtype), len(ts), a, b, rate))
+            n, a, b = times[id(c)]
+            rate = (n - 1) / ((b - a) / 1e9) if n > 1 and b > a else float("nan")
+            first, last = (a / 1e9, b / 1e9) if n else (float("nan"), float("nan"))
+            out.append(Topic(c.topic, _norm(c.msgtype), n, first, last, rate))
         links = sorted({(p, ch, s) for p, ch, s, *_ in _links(r)})
     return out, links
+
+
+def _times(r: Any) -> dict[int, tuple[int, int, int]]:
+    """Each connection's message count and first and last recording times (integer ns),
+    keyed by ``id(connection)``: from a ROS 1 bag's index (its messages unread), else from
+    one pass over the recording's messages (a ROS 2 bag's metadata has no times per topic)."""
+    if not r.is2:
+        out = {}
+        for c in r.connections:
+            idx = c.owner.indexes[c.id]  # (sorted by time: rosbags' ROS 1 reader)
+            out[id(c)] = (len(idx), idx[0].time, idx[-1].time) if idx else (0, 0, 0)
+        return out
+    ts: dict[int, list[int]] = {id(c): [] for c in r.connections}
+    for c, t, _ in r.messages():
+        ts[id(c)].append(t)
+    return {k: (len(v), v[0], v[-1]) if v else (0, 0, 0) for k, v in ts.items()}
 
 
 def read_bag(
