@@ -99,8 +99,14 @@ def check_finite(x: np.ndarray, name: str, func: str) -> None:
         )
 
 
-def check_unit(Q: np.ndarray, tol: float, func: str) -> None:
-    """Raise unless every 8-vector satisfies ``|r| = 1`` and ``r . s = 0`` within ``tol``."""
+def check_unit(
+    Q: np.ndarray,
+    tol: float,
+    func: str,
+    remedy: str = "pass normalize=True to project the input onto the manifold",
+) -> None:
+    """Raise unless every 8-vector satisfies ``|r| = 1`` and ``r . s = 0`` within ``tol``;
+    the message ends with ``remedy``."""
     # in Q's own dtype (its rounding is far below any sensible tol); einsum avoids the
     # temporaries of norm() on long sequences
     r, s = Q[..., :4], Q[..., 4:]
@@ -112,8 +118,7 @@ def check_unit(Q: np.ndarray, tol: float, func: str) -> None:
         idx = _first_index(bad)
         raise ValueError(
             f"{func}: Q is not a unit dual quaternion at pose index {idx} (|r| = {nr[idx]:.6g}, "
-            f"constraint error {err[idx]:.3g} > tol {tol:g}); pass normalize=True to project "
-            "the input onto the manifold"
+            f"constraint error {err[idx]:.3g} > tol {tol:g}); {remedy}"
         )
 
 

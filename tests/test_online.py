@@ -156,6 +156,42 @@ def test_stream_errors():
         jax.jit(s.push)(s.init(), 0.0, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
 
 
+@pytest.mark.parametrize(
+    "make",
+    [lambda: Stream(filters.Loess(9), lag=2), lambda: Stream(lag=0.2, rate=20.0)],
+    ids=["loess", "default"],
+)
+def test_a_bad_push_is_an_error_that_names_the_pose(make):
+    """A push outside a trace is checked as ``smooth``'s input is (the stream took a NaN
+    pose, a non-unit one and a time before the last without a word): each an error naming
+    the pose; the state it had is still good. A time equal to the last's is a simultaneous
+    sample, on an epoch clock too (the float32 buffer's rounding is not a step back)."""
+    s = make()
+    Q = curved(np.random.default_rng(2), 12, noise=0.0).astype(np.float32)
+    t = 1.7e9 + 0.05 * np.arange(12)
+    state = s.init(np.float32)
+    for k in range(6):
+        state, _ = s.push(state, t[k], Q[k])
+    state, _ = s.push(state, t[5], Q[5])  # the same time again
+    nan, big = Q[6].copy(), Q[6] * 3
+    nan[2] = np.nan
+    cases = [(t[6], nan, r"the pose at t = 1700000000.300000 s holds NaN or Inf"),
+             (t[6], big, r"the pose at t = 1700000000.300000 s is not a unit dual quaternion"),
+             (t[3], Q[6], r"t = 1700000000.150000 s is before the pose pushed before it "
+                          r"\(t = 1700000000.250000 s\): push the poses in time order"),
+             (np.nan, Q[6], "the time of the pose is NaN or Inf"),
+             (t[6], Q[6, :7], r"q must be \(8,\) and t a number, got \(7,\)")]  # fmt: skip
+    for tk, qk, match in cases:
+        with pytest.raises(ValueError, match=match):
+            s.push(state, tk, qk)
+    many = np.stack([Q[6], nan])
+    with pytest.raises(ValueError, match=r"pose 1 of the push \(t = 1700000000.350000 s\) holds"):
+        s.push_many(state, t[6:8], many)
+    state, _ = s.push_many(state, t[6:12], Q[6:12])  # the state is still good
+    out = s.flush(state)
+    assert np.all(np.isfinite(np.asarray(out.q)[np.asarray(out.ready)]))
+
+
 def _pushed(s, t, Q, block):
     """The poses and times a stream releases over ``t`` (pushed ``block`` at a time outside
     a trace) and its flush, by index."""

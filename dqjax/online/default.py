@@ -115,6 +115,15 @@ def check_concrete(t: Any, q: Any, func: str) -> None:
         )
 
 
+def last_time(st: Default) -> tuple[float, float] | None:
+    """The time (seconds) of the last pose pushed, and how far it may lie from the time
+    pushed (float64 offsets from the first), or ``None`` before the first."""
+    if st.n == 0:
+        return None
+    last = st.t0 + float(st.t[-1])
+    return last, 4 * float(np.spacing(abs(last)))
+
+
 def flush(st: Default) -> Out:
     """Every pose still waiting (none during the warm-up: each is out on arrival)."""
     if st.stream is None:

@@ -58,7 +58,7 @@ from ..filters import Filter
 from ..filters.base import Record, check_filter
 from ..filters.windowing import frames
 from ..geometry import dualquat
-from . import default
+from . import default, inputs
 from .clock import CLOCK_RESOLUTION, REBASE, eager_origin, rebase, split, traced_origin
 from .records import Out, State
 
@@ -146,8 +146,11 @@ class Stream(Record):
         holds more coarsely than :data:`CLOCK_RESOLUTION` makes the poses released NaN."""
         if self.filt is None:
             default.check_concrete(t, q, "Stream.push")
+            inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push", False)
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
         if is_concrete(state.Q) and is_concrete(t):  # one compiled program, not op by op
+            if is_concrete(q):
+                inputs.check(t, q, inputs.last_time(state), state.Q.dtype, "Stream.push", False)
             state, rel, shift, origin = eager_origin(state, t, "Stream.push")
             new, out = _compiled("_push")(self, state, rel, q, shift)
             return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
@@ -218,8 +221,14 @@ class Stream(Record):
         if self.filt is None:
             default.check_concrete(t, q, "Stream.push_many")
             on = slice(None) if active is None else np.asarray(active, bool)
-            return default.push(self, state, np.asarray(t)[on], np.asarray(q)[on])
+            t, q = np.asarray(t)[on], np.asarray(q)[on]
+            inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push_many", True)
+            return default.push(self, state, t, q)
         if is_concrete(state.Q) and is_concrete(t):
+            if is_concrete(q) and is_concrete(active):
+                on = slice(None) if active is None else np.asarray(active, bool)
+                inputs.check(np.asarray(t)[on], np.asarray(q)[on], inputs.last_time(state),
+                             state.Q.dtype, "Stream.push_many", True)  # fmt: skip
             state, rel, shift, origin = eager_origin(state, t, "Stream.push_many")
             new, out = _compiled("_push_many")(self, state, rel, q, active, shift)
             return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
