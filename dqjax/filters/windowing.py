@@ -249,7 +249,7 @@ class Soft(Window):
         if host is not None:  # a constant: NumPy, no eager program
             k = np.abs(np.asarray(offs, np.float64))
             z = (host[0].astype(np.float64) + 0.5 - k) / self.tau
-            return (1.0 / (1.0 + np.exp(-z))).astype(dtype)
+            return (0.5 + 0.5 * np.tanh(0.5 * z)).astype(dtype)  # the sigmoid, no overflow
         k = jnp.abs(jnp.asarray(offs, dtype))
         return jax.nn.sigmoid((self.h + 0.5 - k) / self.tau)
 
