@@ -213,7 +213,7 @@ def test_motion_that_oscillates_at_the_kernels_scale_is_left_alone(dtype, monkey
     assert not c.translation.smoothed and "fit no noise" in c.translation.reason, str(c)
     np.testing.assert_array_equal(np.asarray(dqjax.smooth(noisy, timestamps=t)), noisy)
     monkeypatch.setattr(risk, "MISFIT", (np.inf, np.inf))
-    ungated = filters.Auto().choose(noisy, t)
+    ungated = filters.Auto(min_rate=None).choose(noisy, t)  # 10 Hz: chosen at any rate
     assert ungated.translation.smoothed, str(ungated)
     S = np.asarray(dqjax.smooth(noisy, ungated.filter, timestamps=t), np.float64)
     j = np.arange(n - 1)
@@ -230,7 +230,7 @@ def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
     exact = np.asarray(jdq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
     Qs = [_noisy(rng, curved(rng, n, noise=0.0, speed=0.01), k == 1) for k in range(3)] + [exact]
     Qs = [q.astype(dtype) for q in Qs]
-    ts = [t, 2 * t, 0.5 * t, t]
+    ts = [t, 1.25 * t, 0.5 * t, t]  # 20, 16 and 40 Hz: each chosen for
     alone = [filters.Auto().choose_and_smooth(q, s) for q, s in zip(Qs, ts, strict=True)]
     out, choices = filters.Auto().choose_and_smooth(np.stack(Qs), np.stack(ts))
     assert [str(c) for c in choices] == [str(c) for _, c in alone]
@@ -266,11 +266,42 @@ def test_rotation_needs_the_stronger_evidence(dtype):
         (dict(degrees=(3,)), "degree"),
         (dict(gain=(1.0, 0.0)), "gain must be within"),
         (dict(max_lag1=(2.0, None)), "max_lag1 must be a correlation"),
+        (dict(min_rate=0.0), "min_rate must be a rate in Hz above 0"),
+        (dict(min_rate="15"), "min_rate must be a rate in Hz above 0"),
     ],
 )
 def test_bad_settings_are_refused(kw, msg):
     with pytest.raises(ValueError, match=msg):
         filters.Auto(**kw)
+
+
+def test_a_sequence_sampled_below_the_checked_rates_is_left_alone_and_said(dtype):
+    """Below ``min_rate`` (15 Hz) a timed sequence is left as it is, the choice's reason and
+    a warning say why and what to do; the same poses at 20 Hz, or without timestamps, or
+    with ``min_rate=None``, are chosen for as before (the strong noise of the test above:
+    smoothed). In a batch, only the slow trajectory is left alone."""
+    n = 120
+    rng = np.random.default_rng(7)
+    truth = curved(rng, n, noise=0.0, speed=0.01)
+    noisy = np.asarray(jdq.mul(truth, jdq.exp(0.03 * rng.normal(size=(n, 6))))).astype(dtype)
+    slow = np.arange(n) * 0.2  # 5 Hz
+    with pytest.warns(UserWarning, match=r"left it as it is: sampled at 5 Hz, below the 15 Hz"):
+        c = filters.Auto().choose(noisy, slow)
+    assert c.unchanged and "below the 15 Hz" in c.translation.reason, str(c)
+    assert np.isfinite(c.translation.scores).any()  # the evidence is still there to read
+    with pytest.warns(UserWarning, match=r"Auto\(min_rate=None\)"):
+        out = dqjax.smooth(noisy, timestamps=slow)
+    np.testing.assert_array_equal(np.asarray(out), noisy)
+    for chosen in (filters.Auto().choose(noisy, np.arange(n) * STEP),
+                   filters.Auto().choose(noisy),
+                   filters.Auto(min_rate=None).choose(noisy, slow),
+                   filters.Auto(min_rate=4.0).choose(noisy, slow)):  # fmt: skip
+        assert chosen.translation.smoothed, str(chosen)
+    both = np.stack([noisy, noisy])
+    times = np.stack([np.arange(n) * STEP, slow])
+    with pytest.warns(UserWarning, match="1 of its 2 trajectories"):
+        cs = filters.Auto().choose(both, times)
+    assert cs[0].translation.smoothed and cs[1].unchanged
 
 
 def test_too_few_poses_are_refused():
@@ -311,7 +342,7 @@ def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
     stretches given as one trajectory whose timestamps break between them, and on a
     stationary sequence it chooses what the whole sequence's evidence chooses (or a
     candidate as good by it)."""
-    from dqjax.filters import auto
+    from dqjax.filters import auto, stretches
 
     rng = np.random.default_rng(11)
     n = 12_000
@@ -319,14 +350,14 @@ def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
     noisy = _noisy(rng, truth, True).astype(dtype)
     t = STEP * np.arange(n)
     whole = filters.Auto().choose(noisy, t)
-    monkeypatch.setattr(auto, "SAMPLED", 4096)
+    monkeypatch.setattr(stretches, "SAMPLED", 4096)
     fetched = []
     host = auto._host
     monkeypatch.setattr(auto, "_host", lambda Q, idx: fetched.append(idx) or host(Q, idx))
     part = filters.Auto().choose(noisy, t)
     (idx,) = fetched
     starts = np.flatnonzero(np.diff(idx) != 1) + 1
-    assert len(idx) == 4096 and len(starts) == auto.STRETCHES - 1
+    assert len(idx) == 4096 and len(starts) == stretches.STRETCHES - 1
     assert idx[0] == 0 and idx[-1] == n - 1 and (np.diff(idx) >= 1).all()
     steps = np.diff(t[idx])
     steps[starts - 1] = 0.5 * STEP  # between stretches a half step: no whole step, a break

@@ -51,6 +51,7 @@ def site(tmp_path_factory) -> pathlib.Path:
     return out
 
 
+@pytest.mark.slow  # quick tier: a secondary property (issue 55)
 def test_the_site_builds_strict_with_its_pages(site):
     for page in ("index.html", "getting-started/index.html", "guide/index.html",
                  "default/index.html", "architecture/index.html", "paper/index.html"):  # fmt: skip
@@ -65,6 +66,7 @@ def test_the_site_builds_strict_with_its_pages(site):
         assert "jp-OutputArea" in html and "<img" in html, f"{nb.name}: rendered without outputs"
 
 
+@pytest.mark.slow  # quick tier: a secondary property (issue 55)
 def test_the_api_reference_holds_every_public_name(site):
     raw = (site / "objects.inv").read_bytes()
     body = zlib.decompress(raw.split(b"\n", 4)[4]).decode()

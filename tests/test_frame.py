@@ -84,6 +84,7 @@ def test_every_filter_commutes_with_a_far_world_frame(name):
     assert metres < 1e-6 and degrees < 1e-6, (metres, degrees)
 
 
+@pytest.mark.slow  # quick tier: a secondary property (issue 55)
 def test_float64_input_keeps_its_precision_without_x64():
     """With JAX in float32 (a fresh process, x64 off): float64 poses at UTM coordinates come
     back as float64 NumPy, within 1e-4 m and 1e-4 degrees of the same poses smoothed at

@@ -140,7 +140,18 @@ def test_gradients_finite_and_learnable(dtype, space):
     g = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
     assert float(jnp.abs(g.window.h)) > 0 and float(jnp.abs(g.log_robust).max()) > 0
     assert float(jnp.abs(jnp.tril(g.L)).max()) > 0  # metric
-    gb = grad(Loess(bandwidth=2.0, max_window=7, dtype=dtype), noisy, truth)
+
+
+@pytest.mark.slow
+def test_the_gradient_reaches_a_bandwidth_in_seconds(dtype):
+    """A ``Loess(bandwidth=)`` (a window in seconds) has a finite, non-zero gradient with
+    respect to its bandwidth (the timed poses of the test above)."""
+    rng = np.random.default_rng(7)
+    truth = curved(rng, 16, noise=0.0)[None].repeat(2, 0)
+    noisy = np.stack([curved(rng, 16, noise=0.02) for _ in range(2)])
+    grad = jax.jit(jax.grad(make_loss(timestamps=np.cumsum(rng.uniform(0.5, 1.5, 16)))))
+    f = Loess(bandwidth=2.0, max_window=7, dtype=dtype)
+    gb = grad(f, jnp.asarray(noisy, dtype), jnp.asarray(truth, dtype))
     assert np.isfinite(float(gb.window.bandwidth)) and float(jnp.abs(gb.window.bandwidth)) > 0
 
 

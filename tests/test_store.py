@@ -36,6 +36,11 @@ def test_filters_round_trip_through_json(tmp_path):
         np.testing.assert_array_equal(
             np.asarray(dqjax.smooth(Q, f)), np.asarray(dqjax.smooth(Q, g))
         )
+    for k, f in enumerate([filters.Auto(min_rate=None), filters.Auto(min_rate=8.0)]):
+        filters.save(f, tmp_path / f"auto{k}.json")
+        assert filters.load(tmp_path / f"auto{k}.json").min_rate == f.min_rate
+    # a file written before the setting: the filter it described, chosen at any rate
+    assert filters.load(V1 / "auto.json").min_rate is None
     with pytest.raises(FileExistsError, match="exists"):
         filters.save(fs[0], tmp_path / "f0.json")
     d = json.loads((tmp_path / "f0.json").read_text())

@@ -191,6 +191,7 @@ def test_tuning_against_another_run_needs_no_truth():
     assert a < 0.7 and a <= b + 0.1 * (1 - b), (a, b)
 
 
+@pytest.mark.slow  # quick tier: a secondary property (issue 55)
 def test_the_progress_bar_is_drawn_on_a_terminal_only(monkeypatch):
     """``fit(progress=True)`` (the default) draws its bar where stderr is a terminal and
     writes nothing into a pipe or a log file."""

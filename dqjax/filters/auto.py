@@ -41,6 +41,8 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    stretch each), so that the choice's time and memory do not grow with the sequence; only
    those poses are brought to the host (from devices of other processes too, for an array
    that spans them), the fit then runs where the poses lie.
+6. **Slow sampling.** Below ``min_rate`` (:data:`MIN_RATE`, the rates it was checked at) a
+   timed sequence is left as it is, with a warning (:func:`~dqjax.filters.choice.slow`).
 
 The output is :meth:`Loess.run` with the chosen degrees and bandwidths and a blend of ``0``
 (left alone, its poses exactly the input's) or ``1`` (smoothed) per block;
@@ -70,29 +72,19 @@ from ..geometry.components import stack, unstack
 from . import choice as choices
 from . import fields, risk
 from .base import Filter
-from .choice import BlockChoice, Choice
+from .choice import MIN_RATE, BlockChoice, Choice
 from .loess import Loess
+from .stretches import SAMPLED, STRETCHES, joined_times, sampled
 from .windowing import Seconds, median_step
 
-__all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "SAMPLED", "STRETCHES"]
+__all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "MIN_RATE", "SAMPLED",
+           "STRETCHES"]  # fmt: skip
 
 HALFWIDTHS = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 GAIN = (0.5, 0.01)
 MIN_POSES = 7
 """The fewest poses :meth:`Auto.choose` chooses from."""
 MAX_LAG1 = (0.25, None)
-#: The most poses of one sequence the choice reads, and in how many stretches (module doc).
-SAMPLED, STRETCHES = 1 << 17, 8
-
-
-def _sampled(n: int) -> np.ndarray | None:
-    """The indices of the poses the choice reads from a sequence of ``n`` (``None``: all):
-    :data:`STRETCHES` contiguous stretches spread evenly over it, :data:`SAMPLED` in all."""
-    if n <= SAMPLED:
-        return None
-    m = SAMPLED // STRETCHES
-    starts = np.rint(np.linspace(0, n - m, STRETCHES)).astype(np.int64)
-    return (starts[:, None] + np.arange(m)[None, :]).reshape(-1)
 
 
 def _host(Q: Array, idx: np.ndarray | None) -> np.ndarray:
@@ -119,14 +111,6 @@ def _host(Q: Array, idx: np.ndarray | None) -> np.ndarray:
 def _take(Q: Array, idx: Array) -> Array:
     """The poses ``Q[:, idx]``."""
     return Q[:, idx]
-
-
-def _joined_times(t: np.ndarray | None, idx: np.ndarray, step: float) -> np.ndarray:
-    """Times for the sampled stretches that keep each stretch's steps and break the grid
-    between stretches (a step of half a median step is no whole number of steps)."""
-    d = np.ones(len(idx) - 1) * step if t is None else np.diff(t[idx])
-    d[np.diff(idx) != 1] = 0.5 * step
-    return np.concatenate([[0.0], np.cumsum(d)])
 
 
 def _increments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -170,6 +154,9 @@ class Auto(Filter):
       degrees: the candidates' polynomial degrees (default 1 and 2).
       gain: ``(rotation, translation)``: the least predicted gain (a fraction of the raw
         one-frame RPE) that smooths the block; default ``(0.5, 0.01)``.
+      min_rate: the lowest median sampling rate, Hz, of a timed sequence that is chosen
+        for (:data:`MIN_RATE`); a slower one is left as it is, with a warning. ``None``:
+        any rate.
       max_lag1: ``(rotation, translation)``: the largest lag-one correlation of the
         increments' noise at which the block is smoothed (``None``: any); default
         ``(0.25, None)``, halfway from noise that neighbouring poses share (0) to motion that
@@ -180,7 +167,7 @@ class Auto(Filter):
     takes its own degree and bandwidth).
     """
 
-    _static = ("halfwidths", "degrees", "gain", "max_lag1")
+    _static = ("halfwidths", "degrees", "gain", "max_lag1", "min_rate")
     _leaves = ()
     min_poses = MIN_POSES
     _fields = {
@@ -188,6 +175,7 @@ class Auto(Filter):
         "degrees": fields.distinct(fields.choice(0, 1, 2), 1, 3),
         "gain": fields.tuple_of(fields.number(0, 1 - 1e-12), 2, 2),
         "max_lag1": fields.tuple_of(fields.optional(fields.number(-1, 1)), 2, 2),
+        "min_rate": fields.optional(fields.number(0, np.inf, open_lo=True)),
     }
 
     def __init__(
@@ -197,6 +185,7 @@ class Auto(Filter):
         degrees: tuple[int, ...] = (1, 2),
         gain: tuple[float, float] = GAIN,
         max_lag1: tuple[float | None, float | None] = MAX_LAG1,
+        min_rate: float | None = MIN_RATE,
     ) -> None:
         hw = tuple(float(h) for h in halfwidths)
         if len(hw) < 1 or any(not h > 1 for h in hw) or list(hw) != sorted(set(hw)):
@@ -220,7 +209,12 @@ class Auto(Filter):
                 f"{max_lag1!r}"
             )
         ml = tuple(None if x is None else float(x) for x in ml)
-        self._set(halfwidths=hw, degrees=degs, gain=g, max_lag1=ml)
+        if min_rate is not None and not (num(min_rate) and 0 < min_rate < math.inf):
+            raise ValueError(
+                f"Auto: min_rate must be a rate in Hz above 0 or None, got {min_rate!r}"
+            )
+        mr = None if min_rate is None else float(min_rate)
+        self._set(halfwidths=hw, degrees=degs, gain=g, max_lag1=ml, min_rate=mr)
 
     def choose(
         self,
@@ -284,15 +278,16 @@ class Auto(Filter):
             raise ValueError(
                 f"Auto: N = {n} poses are too few to choose a filter (need {MIN_POSES})"
             )
-        idx = _sampled(n)
+        idx = sampled(n)
         incs = _increments(_host(Q, idx))
         eps = float(jnp.finfo(Q.dtype).eps)
-        out = []
+        out: list[Choice] = []
+        slow: list[float] = []
         for b in range(incs[0].shape[0]):
             tb = None if tf is None else np.asarray(tf[b], np.float64)
             step = 1.0 if tb is None else float(median_step(tb if idx is None else tb[idx]))
             if idx is not None:
-                tb = _joined_times(tb, idx, step)
+                tb = joined_times(tb, idx, step)
             g = risk.grid(tb, len(tb) if tb is not None else n, self._window(), step)
             blocks = [
                 choices.decide(
@@ -313,8 +308,11 @@ class Auto(Filter):
                 )
                 for k in range(2)
             ]
+            if tb is not None:
+                blocks = choices.slow(blocks, step, self.min_rate, slow)
             out.append(Choice(self._loess(blocks, Q.dtype), blocks[0], blocks[1], step,
                               tf is not None))  # fmt: skip
+        choices.say_slow(slow, len(out), self.min_rate)
         return out
 
     def _loess(self, blocks: list[BlockChoice], dtype: Any) -> Loess:

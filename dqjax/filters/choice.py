@@ -6,6 +6,9 @@ evidence (:mod:`dqjax.filters.risk`), and the record of that decision: :class:`B
 from __future__ import annotations
 
 import math
+import os
+import sys
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -14,7 +17,7 @@ from .loess import Loess
 from .risk import Evidence
 from .windowing import Seconds
 
-__all__ = ["BlockChoice", "Choice", "decide", "WEAK"]
+__all__ = ["BlockChoice", "Choice", "decide", "slow", "say_slow", "WEAK", "MIN_RATE"]
 
 WEAK = 0.25
 """A standard error of the predicted RPE ratio at least this large is weak evidence: the
@@ -138,3 +141,55 @@ def decide(ev: Evidence, step: float, gain: float, max_lag1: float | None = None
     if white:
         return record(True, i, f"{said}; white noise: the least leave-one-out pose error")
     return record(True, i, said)
+
+
+MIN_RATE = 15.0
+"""Hz: the lowest median sampling rate of a timed sequence that the default smooths
+(``Auto(min_rate=)``): the rates its choice was checked at on real estimates with their
+ground truth (20-31 Hz). Below it the evidence reads a coarsely sampled motion as noise
+(benchmarks/README, ``noise_level.py``: 17-32x the truth's noise at 5 Hz) and the choice made
+real 10 Hz and 5 Hz estimates up to 1.7x and 4x worse: where the motion changes within a few
+samples, no second-order statistic tells it from an estimator's correlated noise."""
+
+
+def _slow_reason(step: float, min_rate: float, remedy: bool) -> str:
+    why = (f"sampled at {1.0 / step:.3g} Hz, below the {min_rate:g} Hz the default's choice "
+           "is checked at")  # fmt: skip
+    if not remedy:
+        return why
+    return (why + " (at lower rates it reads motion as noise and smooths too much); give a "
+            "filter to smooth it (Loess(bandwidth=...); dqjax smooth --filter loess --bandwidth "
+            "S), or Auto(min_rate=None) to choose at this rate")  # fmt: skip
+
+
+def slow(
+    blocks: list[BlockChoice], step: float, min_rate: float | None, rates: list[float]
+) -> list[BlockChoice]:
+    """``blocks`` of a timed sequence of median step ``step`` seconds, each one that would
+    be smoothed left as it is where the rate is below ``min_rate`` Hz (``None``: any rate);
+    the rate is then added to ``rates`` (for :func:`say_slow`)."""
+    if min_rate is None or not step * min_rate > 1.0 + 1e-9 or not any(b.smoothed for b in blocks):
+        return blocks
+    rates.append(1.0 / step)
+    why = _slow_reason(step, min_rate, remedy=False)
+    return [b._replace(smoothed=False, reason=why) if b.smoothed else b for b in blocks]
+
+
+def say_slow(rates: list[float], n: int, min_rate: float | None) -> None:
+    """One warning for the trajectories (``rates``, Hz, of the ``n`` chosen for) that
+    :func:`slow` left as they are."""
+    if rates:
+        which = "it" if n == 1 else f"{len(rates)} of its {n} trajectories"
+        warnings.warn(f"dqjax: the default filter left {which} as it is: "
+                      + _slow_reason(1.0 / min(rates), float(min_rate), remedy=True),
+                      stacklevel=_outside())  # fmt: skip
+
+
+def _outside() -> int:
+    """The ``stacklevel`` of the first caller of :func:`say_slow` outside the package (the
+    user's line, whichever entry point led here)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+    k, f = 2, sys._getframe(2)  # 2: say_slow's caller
+    while f is not None and os.path.abspath(f.f_code.co_filename).startswith(root):
+        k, f = k + 1, f.f_back
+    return k

@@ -14,7 +14,8 @@ record (the window, :mod:`dqjax.filters.windowing`) as a class of its own, so
 
 ``note`` is free text (the command line records what the filter was tuned on). Files of
 version 1 (the window's settings and leaves in the filter's own: ``max_window``, ``tau``,
-``windows``, ``h``, ``bandwidth``) load as the same filter.
+``windows``, ``h``, ``bandwidth``) load as the same filter; a setting added since a file
+was written takes the value of the filter it described (:data:`ADDED`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ __all__ = ["save", "load", "to_dict", "from_dict", "CLASSES"]
 FORMAT, VERSION = "dqjax.filter", 2
 CLASSES: dict[str, type[Filter]] = {c.__name__: c for c in (*METHODS.values(), Auto)}
 WINDOWS: dict[str, type[Window]] = {c.__name__: c for c in (Fixed, Soft, Seconds)}
+#: Settings added to a class after files of it were written, each with the value that gives
+#: the filter an older file (written without it) described: ``Auto``'s ``min_rate`` (None:
+#: chosen at any rate, as before the setting).
+ADDED: dict[str, dict[str, Any]] = {"Auto": {"min_rate": None}}
 
 
 def _plain(v: Any) -> Any:
@@ -78,6 +83,8 @@ def to_dict(filt: Filter, note: str = "") -> dict[str, Any]:
 def _build(cls: type[Record], d: dict[str, Any], source: str, classes: dict[str, Any]) -> Any:
     """The record of class ``cls`` that the ``static`` and ``leaves`` of ``d`` describe."""
     st, lv = d.get("static", {}), d.get("leaves", {})
+    if isinstance(st, dict):
+        st = {**ADDED.get(cls.__name__, {}), **st}
     for what, given, names in (("settings", st, cls._static), ("leaves", lv, cls._leaves)):
         if not isinstance(given, dict) or set(given) != set(names):
             got = sorted(given) if isinstance(given, dict) else given
