@@ -473,7 +473,8 @@ def test_the_default_stream_warms_up_then_smooths(dtype):
 
 def test_the_default_streams_warm_up_ends_after_ten_seconds_where_that_is_sooner():
     """At 5 Hz the warm-up ends after 10 s (51 poses, not 128): those pass through on
-    arrival, the next waits for its lag; at 1 Hz it takes its least, 32 poses."""
+    arrival, the next waits for its lag; at 1 Hz it takes its least, 32 poses. (Below 15 Hz
+    the choice then leaves the stream as it is, and says so.)"""
     from dqjax import online
 
     rng = np.random.default_rng(7)
@@ -482,10 +483,11 @@ def test_the_default_streams_warm_up_ends_after_ten_seconds_where_that_is_sooner
         t = (np.arange(120) * step).astype(np.float32)
         s = online.Stream(lag=4)
         state, on_arrival = s.init(np.float32), []
-        for k in range(120):
-            state, o = s.push(state, t[k], noisy[k])
-            if o.ready.any() and int(o.index[o.ready][-1]) == k:
-                on_arrival.append(k)
+        with pytest.warns(UserWarning, match="below the 15 Hz"):  # then left as they are
+            for k in range(120):
+                state, o = s.push(state, t[k], noisy[k])
+                if o.ready.any() and int(o.index[o.ready][-1]) == k:
+                    on_arrival.append(k)
         assert on_arrival == list(range(first)), (step, on_arrival[-3:])
         assert state.first == first
 
