@@ -11,7 +11,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .checks import float_array, is_concrete, last_axis
-from .engine import compiled, frame, outliers, ragged, sharded
+from .engine import compiled, frame, outliers, ragged, sharded, stream
 from .engine.call import Call
 from .engine.data import prepare, unresolved
 from .filters import Auto, Filter, make
@@ -268,14 +268,20 @@ def _smooth(
     xp = np if isinstance(t, np.ndarray) else jnp  # NumPy: no eager program
     tf = xp.broadcast_to(xp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
+    host, m = isinstance(tq, np.ndarray), tqf.shape[-1]
+    if host:  # nearby query counts share one program: the queries padded to a length bucket
+        tqf = np.pad(tqf, ((0, 0), (0, max(stream.bucket(m), m) - m)), mode="edge")
     out = filt.at(Qf, tf, tqf, twist)
-    if not isinstance(tq, np.ndarray):  # traced queries the float type rounds: NaN (prepare)
+    if host:  # cut and shaped on the host: no program per query count
+        out = jax.tree_util.tree_map(lambda x: np.asarray(x)[:, :m], out)
+    else:  # traced queries the float type rounds: NaN (prepare)
         bad = jnp.isnan(tqf).any(-1) | jnp.isnan(tf).any(-1)
         out = jax.tree_util.tree_map(lambda x: jnp.where(bad[:, None, None], jnp.nan, x), out)
     shape = tq.shape
+    done = jax.device_put if host else (lambda x: x)  # a transfer, no program
     if twist:
-        return out[0].reshape(shape + (8,)), out[1].reshape(shape + (6,))
-    return out.reshape(shape + (8,))
+        return done(out[0].reshape(shape + (8,))), done(out[1].reshape(shape + (6,)))
+    return done(out.reshape(shape + (8,)))
 
 
 def _loud(out: Array, t: Any) -> Array:

@@ -217,3 +217,35 @@ def test_between_samples_a_block_left_alone_is_the_input_interpolated(dtype, fil
         smoothed = max(10 * at_samples[b], 0.01 * old[b])
         bound = 10 * TOL[dtype] + (0.0 if left[b] else smoothed)
         assert at_queries[b] <= bound, (b, at_queries, at_samples)
+
+
+def test_nearby_query_counts_share_one_compiled_program():
+    """Queries are padded to the engine's length buckets and cut on the host: six query
+    counts of one bucket (101-106 queries, 600 poses, ``Loess(19)``) compile at most two
+    programs after the first (none where an earlier test compiled them), and each count's
+    poses and twist equal those of its queries asked one at a time (the padding changes
+    no query's fit)."""
+    Q = curved(np.random.default_rng(31), 600, noise=0.01).astype(np.float32)
+    t = np.arange(600) * 0.05
+    f = filters.Loess(19)
+    names = []
+
+    def listener(event, secs, fun_name=None, **kw):
+        if event.endswith("backend_compile_duration"):
+            names.append(str(fun_name))
+
+    dqjax.smooth(Q, f, timestamps=t, at=np.linspace(1.0, 28.0, 100), twist=True)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        outs = [dqjax.smooth(Q, f, timestamps=t, at=np.linspace(1.0, 28.0, m), twist=True)
+                for m in range(101, 107)]  # fmt: skip
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert len(names) <= 2, names
+    S, V = outs[-1]
+    assert S.shape == (106, 8) and V.shape == (106, 6) and isinstance(S, jax.Array)
+    tq = np.linspace(1.0, 28.0, 106)
+    for k in (0, 57, 105):
+        s1, v1 = dqjax.smooth(Q, f, timestamps=t, at=tq[k : k + 1], twist=True)
+        np.testing.assert_allclose(np.asarray(S[k]), np.asarray(s1[0]), atol=1e-5)
+        np.testing.assert_allclose(np.asarray(V[k]), np.asarray(v1[0]), atol=1e-4)
