@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from .engine import stream
+from .engine import blocks
 from .filters import Filter
 from .smoothing import smooth
 
@@ -18,12 +18,12 @@ __all__ = ["smooth_many", "buckets"]
 
 def buckets(ns: Sequence[int]) -> list[list[int]]:
     """The indices of trajectories of ``ns`` poses each, in length buckets (the block lengths
-    of :func:`dqjax.engine.stream.bucket`: powers of two up to 1,024, then multiples of
+    of :func:`dqjax.engine.blocks.bucket`: powers of two up to 1,024, then multiples of
     1,024), so that padding a bucket to its longest costs at most as much again below 1,024
     poses and at most half as much again above; longest bucket first."""
     by: dict[int, list[int]] = {}
     for i, n in enumerate(ns):
-        by.setdefault(stream.bucket(int(n)) if n <= stream.CHUNK else int(n), []).append(i)
+        by.setdefault(blocks.bucket(int(n)) if n <= blocks.CHUNK else int(n), []).append(i)
     return [by[k] for k in sorted(by, reverse=True)]
 
 

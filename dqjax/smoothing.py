@@ -11,7 +11,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .checks import float_array, is_concrete, last_axis
-from .engine import compiled, frame, outliers, ragged, sharded, stream
+from .engine import blocks, compiled, frame, outliers, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare, unresolved
 from .filters import Auto, Filter, make
@@ -117,7 +117,7 @@ def smooth(
     Called on concrete arrays with a concrete filter, ``smooth`` compiles its kernel once per
     filter configuration and block shape (cached) and streams the windows through it in
     blocks of up to 8,192, which keeps the working set in cache. A block's length is rounded
-    up (powers of two to 1,024, then multiples of 1,024; :func:`dqjax.engine.stream.layout`),
+    up (powers of two to 1,024, then multiples of 1,024; :func:`dqjax.engine.blocks.layout`),
     so sequences of nearby lengths share one compilation. Inside the caller's
     ``jit``/``vmap``/``grad`` the same blocks go through :func:`jax.lax.map`, each
     checkpointed: the speed and the memory per pose of the streamed call, and a gradient
@@ -270,7 +270,7 @@ def _smooth(
     tqf = tq.reshape(Qf.shape[0], -1)
     host, m = isinstance(tq, np.ndarray), tqf.shape[-1]
     if host:  # nearby query counts share one program: the queries padded to a length bucket
-        tqf = np.pad(tqf, ((0, 0), (0, max(stream.bucket(m), m) - m)), mode="edge")
+        tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")
     out = filt.at(Qf, tf, tqf, twist)
     if host:  # cut and shaped on the host: no program per query count
         out = jax.tree_util.tree_map(lambda x: np.asarray(x)[:, :m], out)

@@ -15,7 +15,7 @@ import pytest
 
 import dqjax
 from dqjax import filters
-from dqjax.engine import compiled, stream
+from dqjax.engine import blocks, compiled
 from tests.conftest import tol
 from tests.jitted import jdq
 from tests.oracles import pose_mats, same_pose
@@ -92,7 +92,7 @@ def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
     np.testing.assert_allclose(np.asarray(vm), loop, atol=1e-10)
     # streaming in small blocks (several along each sequence and along the batch, the last
     # one padded) gives the same result
-    monkeypatch.setattr(stream, "CHUNK", 16)
+    monkeypatch.setattr(blocks, "CHUNK", 16)
     np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
     # inside a trace the same blocks go through lax.map
     traced = jax.jit(dqjax.smooth)(Qs, f)
@@ -111,7 +111,7 @@ def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype,
     loss = lambda q: jnp.sum(dqjax.smooth(q, f)[..., 4:] ** 2)
     value_and_grad = lambda: jax.jit(jax.value_and_grad(loss))(Q)
     v1, g1 = value_and_grad()
-    monkeypatch.setattr(stream, "CHUNK", 32)  # three blocks along the sequence
+    monkeypatch.setattr(blocks, "CHUNK", 32)  # three blocks along the sequence
     v3, g3 = value_and_grad()
     atol = tol(dtype, 10)
     np.testing.assert_allclose(float(v3), float(v1), rtol=tol(dtype))
@@ -122,17 +122,17 @@ def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype,
 def test_stream_layout_rounds_the_block_up_to_a_bucket():
     """Block lengths: powers of two (at least 32) to 1,024, then multiples of 1,024, at
     most CHUNK, of an equal share of a long sequence; an equal share of the batch."""
-    assert [stream.bucket(n) for n in (1, 30, 32, 33, 600, 1024, 1025, 5000, 9000)] == [
-        32, 32, 32, 64, 1024, 1024, 2048, 5120, stream.CHUNK,
+    assert [blocks.bucket(n) for n in (1, 30, 32, 33, 600, 1024, 1025, 5000, 9000)] == [
+        32, 32, 32, 64, 1024, 1024, 2048, 5120, blocks.CHUNK,
     ]  # fmt: skip
     for n, b in [(30, 9), (1000, 9), (10_000, 1), (10_000, 9), (100_000, 3), (200, 100)]:
-        L, gb = stream.layout(n, b)
+        L, gb = blocks.layout(n, b)
         na, nb = -(-n // L), -(-b // gb)
-        assert L in (stream.bucket(L), stream.CHUNK) and L <= stream.CHUNK
+        assert L in (blocks.bucket(L), blocks.CHUNK) and L <= blocks.CHUNK
         assert (na - 1) * L < n <= na * L and (nb - 1) * gb < b <= nb * gb
-        assert gb * L <= max(stream.CHUNK, L)
-    assert stream.layout(10_000, 9) == (5120, 1)  # two blocks of 5,120, not 2 x 8,192
-    assert stream.layout(1000, 9) == (1024, 5)  # two blocks of 5 sequences, not 8 + 1
+        assert gb * L <= max(blocks.CHUNK, L)
+    assert blocks.layout(10_000, 9) == (5120, 1)  # two blocks of 5,120, not 2 x 8,192
+    assert blocks.layout(1000, 9) == (1024, 5)  # two blocks of 5 sequences, not 8 + 1
 
 
 @pytest.mark.slow
@@ -170,7 +170,7 @@ def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
     assert filters.PCA.compiler_options == filters.IRLS.compiler_options == ()
     Q = curved(np.random.default_rng(12), 40, noise=0.01)
     out = np.asarray(dqjax.smooth(Q, filters.Loess(5)))
-    assert (stream._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
+    assert (blocks._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
     oracle = next(e for e in ENTRIES if e.name == "loess-dual").oracle
     np.testing.assert_allclose(pose_mats(out), oracle(Q, 5), atol=1e-8)
     assert compiled.supported((("xla_dqjax_no_such_option", "1"),)) is None
@@ -195,7 +195,7 @@ def test_a_streamed_call_reports_its_progress(monkeypatch):
     kernels). Two calls at once on two threads keep their own settings (no shared state)."""
     Qs = np.stack([curved(np.random.default_rng(4), 30, noise=0.01) for _ in range(6)])
     f = ENTRIES[0].build(7)
-    monkeypatch.setattr(stream, "CHUNK", 16)
+    monkeypatch.setattr(blocks, "CHUNK", 16)
     plain = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f))
     log = io.StringIO()
     shown = np.asarray(dqjax.smooth(Qs.reshape(2, 3, 30, 8), f, progress=("smoothing test", log)))

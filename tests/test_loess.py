@@ -254,9 +254,9 @@ def test_float32_keeps_the_time_steps_of_samples_far_from_the_first(monkeypatch)
     result equals the float64 one to float32 rounding (2.8e-6, with the gap or without;
     with float32 offsets 0.097). CHUNK = 128 puts the gap at a block boundary, as a block
     of a long recording spans 41 s, not the recording."""
-    from dqjax.engine import stream
+    from dqjax.engine import blocks
 
-    monkeypatch.setattr(stream, "CHUNK", 128)
+    monkeypatch.setattr(blocks, "CHUNK", 128)
     n = 400
     Q = curved(np.random.default_rng(9), n, noise=0.01)
     t = np.arange(n) / 200.0

@@ -2,7 +2,7 @@
 
 A concrete ``Q`` ``(..., N, 8)`` whose :class:`~jax.sharding.NamedSharding` splits its batch
 axes, its time axis ``N``, or both, is smoothed by one :func:`jax.shard_map` program: each
-device smooths its own shard through the blocks of :func:`dqjax.engine.stream.map_blocks`,
+device smooths its own shard through the blocks of :func:`dqjax.engine.blocks.map_blocks`,
 and the result has the input's sharding. JAX's sharding is the distributed engine; this
 module only says what each shard needs.
 
@@ -40,7 +40,7 @@ import numpy as np
 from jax.sharding import AxisType, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
-from . import compiled, stream, windows
+from . import blocks, compiled, windows
 from .lift import LocalFit, Opts
 
 __all__ = [
@@ -213,7 +213,7 @@ def _shard(
     Qf = Q.reshape(-1, n_loc, 8)
     tf = None if t is None else t.reshape(-1, n_loc)
     b = Qf.shape[0]
-    L, gb = stream.layout(n_loc, b)
+    L, gb = blocks.layout(n_loc, b)
     nb, na = -(-b // gb), -(-n_loc // L)
     if time_axis is None:
         start = 0
@@ -243,8 +243,8 @@ def _shard(
 
     P = pad(Qf)
     Pt = None if tf is None else pad(tf)
-    bw, rows = stream.per_sequence(bw, lengths, b, nb * gb, n, jnp)  # the shard's, padded
-    out = stream.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start, rows)
+    bw, rows = blocks.per_sequence(bw, lengths, b, nb * gb, n, jnp)  # the shard's, padded
+    out = blocks.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start, rows)
     return out[:b, :n_loc].reshape(shape)
 
 
@@ -291,7 +291,7 @@ def run(
     traced: bool = False,
     lengths: Array | None = None,
 ) -> Float[Array, "*batch N 8"]:
-    """:func:`dqjax.engine.stream.run` of a ``Q`` that lies as ``placed`` (its mesh and
+    """:func:`dqjax.engine.blocks.run` of a ``Q`` that lies as ``placed`` (its mesh and
     partition spec, :func:`placement`) says (module doc), on its devices; returns an array
     with that sharding. Timestamps are placed with the same sharding (less the pose axis).
     ``traced``: inside the caller's trace (the program is traced in place, not compiled

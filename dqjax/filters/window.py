@@ -12,7 +12,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ..checks import is_concrete
-from ..engine import sharded, stream, windows
+from ..engine import blocks, sharded, windows
 from ..engine.call import Call
 from ..engine.lift import Opts
 from . import fields
@@ -265,8 +265,8 @@ class Windowed(Filter):
         stream_it = call.concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
         if call.centres is not None:  # a stream's newest poses alone
-            return stream.some(Q, t, self, weights, bw, opts, lengths, *call.centres)
+            return blocks.some(Q, t, self, weights, bw, opts, lengths, *call.centres)
         placed = sharded.placement(Q, call.sharding)
         if placed is not None:  # on the devices that hold Q (inside a trace too)
             return sharded.run(Q, t, self, weights, bw, opts, placed, not stream_it, lengths)
-        return stream.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)
+        return blocks.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)
