@@ -272,16 +272,24 @@ def _smooth(
     if host:  # nearby query counts share one program: the queries padded to a length bucket
         tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")
     out = filt.at(Qf, tf, tqf, twist)
-    if host:  # cut and shaped on the host: no program per query count
-        out = jax.tree_util.tree_map(lambda x: np.asarray(x)[:, :m], out)
-    else:  # traced queries the float type rounds: NaN (prepare)
+    if not host:  # traced queries the float type rounds: NaN (prepare)
         bad = jnp.isnan(tqf).any(-1) | jnp.isnan(tf).any(-1)
         out = jax.tree_util.tree_map(lambda x: jnp.where(bad[:, None, None], jnp.nan, x), out)
     shape = tq.shape
-    done = jax.device_put if host else (lambda x: x)  # a transfer, no program
+    done = lambda x, k: _cut(x, m, shape + (k,)) if host else x.reshape(shape + (k,))
     if twist:
-        return done(out[0].reshape(shape + (8,))), done(out[1].reshape(shape + (6,)))
-    return done(out.reshape(shape + (8,)))
+        return done(out[0], 8), done(out[1], 6)
+    return done(out, 8)
+
+
+def _cut(x: Array, m: int, shape: tuple[int, ...]) -> Array:
+    """The padded queries' results ``x`` ``(B, Mb, k)`` cut to the first ``m`` and shaped
+    ``shape``: on the host and put back on its device where ``x`` lies on one (a transfer,
+    no program per query count), else where it lies."""
+    devices = x.sharding.device_set if isinstance(x, jax.Array) else ()
+    if len(devices) != 1:
+        return x[:, :m].reshape(shape)
+    return jax.device_put(np.asarray(x)[:, :m].reshape(shape), next(iter(devices)))
 
 
 def _loud(out: Array, t: Any) -> Array:
