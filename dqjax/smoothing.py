@@ -268,11 +268,14 @@ def _smooth(
     xp = np if isinstance(t, np.ndarray) else jnp  # NumPy: no eager program
     tf = xp.broadcast_to(xp.asarray(t, Q.dtype), Q.shape[:-1]).reshape(-1, n)
     tqf = tq.reshape(Qf.shape[0], -1)
-    host, m = isinstance(tq, np.ndarray), tqf.shape[-1]
-    if host:  # nearby query counts share one program: the queries padded to a length bucket
+    # a concrete call: nearby query counts share one compiled program, the queries padded
+    # to a length bucket and the result cut on the host (inside a trace it is inlined)
+    host = isinstance(tq, np.ndarray) and is_concrete(Qf) and filt.is_concrete()
+    m = tqf.shape[-1]
+    if host:
         tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")
     out = filt.at(Qf, tf, tqf, twist)
-    if not host:  # traced queries the float type rounds: NaN (prepare)
+    if not isinstance(tq, np.ndarray):  # traced queries the float type rounds: NaN (prepare)
         bad = jnp.isnan(tqf).any(-1) | jnp.isnan(tf).any(-1)
         out = jax.tree_util.tree_map(lambda x: jnp.where(bad[:, None, None], jnp.nan, x), out)
     shape = tq.shape

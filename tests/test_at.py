@@ -249,3 +249,26 @@ def test_nearby_query_counts_share_one_compiled_program():
         s1, v1 = dqjax.smooth(Q, f, timestamps=t, at=tq[k : k + 1], twist=True)
         np.testing.assert_allclose(np.asarray(S[k]), np.asarray(s1[0]), atol=1e-5)
         np.testing.assert_allclose(np.asarray(V[k]), np.asarray(v1[0]), atol=1e-4)
+
+
+def _concrete_queries():
+    Q = curved(np.random.default_rng(32), 120, noise=0.01).astype(np.float32)
+    return Q, np.arange(120) * 0.05, np.linspace(0.5, 5.5, 37), filters.Loess(9)
+
+
+def test_concrete_queries_inside_the_callers_jit_equal_the_eager_call():
+    """Concrete timestamps and queries with poses traced by the caller's ``jit``: the eager
+    call's poses (the padding to a length bucket is for concrete calls only)."""
+    Q, t, tq, f = _concrete_queries()
+    eager = np.asarray(dqjax.smooth(Q, f, timestamps=t, at=tq))
+    traced = jax.jit(lambda q: dqjax.smooth(q, f, timestamps=t, at=tq))(Q)
+    assert traced.shape == (37, 8)
+    np.testing.assert_allclose(np.asarray(traced), eager, atol=1e-5)
+
+
+@pytest.mark.slow
+def test_concrete_queries_under_grad_give_a_finite_gradient():
+    """The same under ``grad``: a finite, non-zero gradient with respect to the poses."""
+    Q, t, tq, f = _concrete_queries()
+    g = jax.grad(lambda q: jnp.sum(dqjax.smooth(q, f, timestamps=t, at=tq)[:, 4:] ** 2))(Q)
+    assert np.isfinite(np.asarray(g)).all() and np.abs(np.asarray(g)).max() > 0
