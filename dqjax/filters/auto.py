@@ -309,7 +309,10 @@ class Auto(Filter):
                 for k in range(2)
             ]
             if tb is not None:
-                blocks = choices.slow(blocks, step, self.min_rate, slow)
+                kept = choices.slow(blocks, step, self.min_rate)
+                if any(a is not b for a, b in zip(kept, blocks, strict=True)):  # left alone
+                    slow.append(1.0 / step)
+                blocks = kept
             out.append(Choice(self._loess(blocks, Q.dtype), blocks[0], blocks[1], step,
                               tf is not None))  # fmt: skip
         choices.say_slow(slow, len(out), self.min_rate)

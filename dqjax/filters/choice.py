@@ -162,21 +162,18 @@ def _slow_reason(step: float, min_rate: float, remedy: bool) -> str:
             "S), or Auto(min_rate=None) to choose at this rate")  # fmt: skip
 
 
-def slow(
-    blocks: list[BlockChoice], step: float, min_rate: float | None, rates: list[float]
-) -> list[BlockChoice]:
+def slow(blocks: list[BlockChoice], step: float, min_rate: float | None) -> list[BlockChoice]:
     """``blocks`` of a timed sequence of median step ``step`` seconds, each one that would
-    be smoothed left as it is where the rate is below ``min_rate`` Hz (``None``: any rate);
-    the rate is then added to ``rates`` (for :func:`say_slow`)."""
-    if min_rate is None or not step * min_rate > 1.0 + 1e-9 or not any(b.smoothed for b in blocks):
+    be smoothed left as it is where the rate is below ``min_rate`` Hz (``None``: any
+    rate)."""
+    if min_rate is None or not step * min_rate > 1.0 + 1e-9:
         return blocks
-    rates.append(1.0 / step)
     why = _slow_reason(step, min_rate, remedy=False)
     return [b._replace(smoothed=False, reason=why) if b.smoothed else b for b in blocks]
 
 
 def say_slow(rates: list[float], n: int, min_rate: float | None) -> None:
-    """One warning for the trajectories (``rates``, Hz, of the ``n`` chosen for) that
+    """One warning for the trajectories (their ``rates``, Hz, of the ``n`` chosen for) that
     :func:`slow` left as they are."""
     if rates:
         which = "it" if n == 1 else f"{len(rates)} of its {n} trajectories"
