@@ -170,7 +170,7 @@ def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
     assert filters.PCA.compiler_options == filters.IRLS.compiler_options == ()
     Q = curved(np.random.default_rng(12), 40, noise=0.01)
     out = np.asarray(dqjax.smooth(Q, filters.Loess(5)))
-    assert (blocks._block, compiled.PLAIN_REDUCTIONS, ("L", "opts")) in compiled.KERNELS
+    assert (blocks._block, compiled.PLAIN_REDUCTIONS, ("L",)) in compiled.KERNELS
     oracle = next(e for e in ENTRIES if e.name == "loess-dual").oracle
     np.testing.assert_allclose(pose_mats(out), oracle(Q, 5), atol=1e-8)
     assert compiled.supported((("xla_dqjax_no_such_option", "1"),)) is None

@@ -18,7 +18,7 @@ from jaxtyping import Array, Float
 
 from ..checks import device_array
 from . import compiled, ragged, windows
-from .lift import LocalFit, Opts, smooth_block
+from .lift import Win, smooth_block
 
 __all__ = ["CHUNK", "bucket", "layout", "map_blocks", "run"]
 
@@ -27,29 +27,26 @@ CHUNK = 1 << 13
 set (the ``(19, 6, CHUNK)`` tangent coordinates and the per-neighbour weights) to stay in a
 core's L2 cache (the measurements: ``benchmarks/README.md``)."""
 
+TRACED = 1 << 11
+"""Windows per block inside a trace (:func:`traced_layout`): a gradient holds a block's
+intermediates for its backward pass, and with blocks of :data:`CHUNK` windows its cost per
+pose at 16,000 and 64,000 poses was 2.5-3 times that at 1,000; the forward pass under the
+caller's ``jit`` slows below about 2,000 (``benchmarks/README.md``, issue 57)."""
+
 
 def _block(
-    blk: Array,
-    tblk: Array | None,
-    a0: Any,
-    filt: LocalFit,
-    weights: Array,
-    bw: Array | None,
-    n: Any,
-    rows: Array | None,
-    L: int,
-    opts: Opts,
+    blk: Array, tblk: Array | None, win: Win, *, a0: Any, n: Any, rows: Array | None, L: int
 ) -> Array:
     """One block of a streamed call: the padded poses ``blk`` ``(gb, L + lo + hi, 8)`` (and
     timestamps) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses (``rows``
     ``(gb,)``: the valid length of each, :mod:`dqjax.engine.ragged`). ``a0`` and ``n`` are
     traced and the block is sliced by the caller, so that one compiled kernel serves every
     block, batch size and sequence length with the same block shape."""
-    m = windows.mask(n, opts.offs, weights, blk.dtype, a0, L, rows)
-    return smooth_block(blk, tblk, m, filt, windows.per_centre(bw, L), opts)
+    m = windows.mask(n, win.opts.offs, win.weights, blk.dtype, start=a0, length=L, rows=rows)
+    return smooth_block(blk, tblk, m, win.replace(bw=windows.per_centre(win.bw, L)))
 
 
-def per_sequence(bw: Any, lengths: Any, b: int, rows: int, n: int, xp: Any) -> tuple[Any, Any]:
+def per_sequence(bw: Any, lengths: Any, *, b: int, rows: int, n: int, xp: Any) -> tuple[Any, Any]:
     """The kernel half-width of each of ``b`` sequences ``(rows, k)`` where it is one per
     sequence (else as it is) and their valid lengths ``(rows,)`` (or ``None``), the batch
     padded to ``rows``: a padded row is a whole sequence of ``n`` poses with the last
@@ -86,14 +83,26 @@ def layout(n: int, b: int = 1) -> tuple[int, int]:
     return L, -(-b // -(-b // most))
 
 
+def traced_layout(n: int, b: int = 1) -> tuple[int, int]:
+    """The blocks of ``b`` sequences of ``n`` poses inside a trace: ``(L, gb)`` as
+    :func:`layout` gives, of at most about :data:`TRACED` windows each, their length an
+    equal share of the sequence rounded up to a multiple of 32 (the caller's shapes are
+    fixed: no power-of-two buckets, whose padding a trace would pay for each call)."""
+    na = -(-n // TRACED)
+    share = -(-n // na)
+    L = 32 * -(-share // 32)
+    most = max(1, TRACED // L)
+    return L, -(-b // -(-b // most))
+
+
 def map_blocks(
     P: Array,
     Pt: Array | None,
-    args: tuple,
+    win: Win,
+    *,
     n: Any,
     L: int,
     gb: int,
-    opts: Opts,
     start: Any = 0,
     rows: Array | None = None,
 ) -> Array:
@@ -103,30 +112,30 @@ def map_blocks(
     path, so that a long sequence under ``jit`` keeps the block's working set in cache.
     Each block is checkpointed (:func:`jax.checkpoint`): a gradient keeps only the blocks'
     inputs and recomputes one block's forward pass at a time, so its memory grows with the
-    sequence as the forward pass's does. ``args`` are ``(filt, weights, bw)``; ``P``'s first
+    sequence as the forward pass's does. ``win``: the call's windows; ``P``'s first
     centre is the sequence's pose ``start`` (a shard of a longer sequence of ``n`` poses,
     :mod:`dqjax.engine.sharded`; both may be traced); ``rows`` ``(nb * gb,)``: each
     sequence's valid length (or ``None``). Returns ``(nb * gb, na * L, 8)``."""
-    lo, hi = windows.reach(opts.offs)
+    lo, hi = windows.reach(win.opts.offs)
     size = L + lo + hi
     nb, na = P.shape[0] // gb, (P.shape[1] - lo - hi) // L
-    idx = L * np.arange(na)[:, None] + np.arange(size)[None, :]  # (na, size)
 
     def blocks(x: Array) -> Array:  # (nb * gb, S, ...) -> (nb * na, gb, size, ...)
-        y = x[:, idx].reshape((nb, gb, na, size) + x.shape[2:])
+        y = overlapping(x, L, size)  # (nb * gb, na, size, ...)
+        y = y.reshape((nb, gb, na, size) + x.shape[2:])
         return jnp.swapaxes(y, 1, 2).reshape((nb * na, gb, size) + x.shape[2:])
 
     a0 = start + jnp.asarray(np.tile(L * np.arange(na), nb), jnp.int32)
     length = jnp.asarray(n, jnp.int32)
 
-    filt, weights, bw = args
+    bw = win.bw
     per_row = bw is not None and jnp.ndim(bw) == 2  # (nb * gb, k): per sequence
 
     @functools.partial(jax.checkpoint, prevent_cse=False)
     def one(x: tuple) -> Array:
         blk, tblk, a, r, h = x
-        return _block(blk, tblk, a, filt, weights, h if per_row else bw, length, r, L=L,
-                      opts=opts)  # fmt: skip
+        w = win.replace(bw=h) if per_row else win
+        return _block(blk, tblk, w, a0=a, n=length, rows=r, L=L)
 
     r = None
     if rows is not None:  # (nb * gb,) -> (nb * na, gb), the rows of each block
@@ -142,19 +151,32 @@ def map_blocks(
     return out.reshape(nb * gb, na * L, 8)
 
 
+def overlapping(x: Array, L: int, size: int) -> Array:
+    """The blocks ``x[:, j L : j L + size]`` of ``x`` ``(B, na L + size - L, ...)`` side by
+    side, ``(B, na, size, ...)``, made of reshaped slices (no gather): the transpose of a
+    gather is a scatter-add, which on CPU made a gradient's cost per pose grow with the
+    sequence (three times as much at 16,000 poses as at 1,000)."""
+    na = (x.shape[1] - size) // L + 1
+    k = -(-size // L)  # the blocks' rows of L that each block spans
+    tail = [(0, 0)] * x.ndim
+    tail[1] = (0, (na + k - 1) * L - x.shape[1])
+    y = jnp.pad(x, tail)
+    rows = (x.shape[0], na, L) + x.shape[2:]
+    parts = [y[:, i * L : (i + na) * L].reshape(rows) for i in range(k)]
+    return jnp.concatenate(parts, axis=2)[:, :, :size]
+
+
 def run(
     Q: Float[Array, "*batch N 8"],
     t: Float[Array, "*batch N"] | None,
-    filt: LocalFit,
-    weights: Float[Array, " W"],
-    bw: Array | None,
-    opts: Opts,
-    stream: bool,
+    win: Win,
+    *,
+    concrete: bool,
     progress: tuple[str, IO[str] | None] | None = None,
     lengths: Any = None,
 ) -> Float[Array, "*batch N 8"]:
-    """Smooth every window of ``Q`` with the filter ``filt``; ``weights`` ``(W,)`` are the
-    window's weights per offset of ``opts.offs``, ``bw`` the kernel half-width. A streamed
+    """Smooth every window of ``Q`` with the call's windows ``win`` (:class:`Win`): streamed
+    through one compiled kernel block by block where ``concrete``, else traced. A streamed
     call of more than one block with ``progress`` ``(description, file)`` shows a progress
     bar (tqdm, in poses) as its blocks complete, each block then waited for before the next
     is dispatched; on ``file``, else on stderr where it is a terminal. ``lengths``
@@ -162,26 +184,27 @@ def run(
     (:mod:`dqjax.engine.ragged`), or ``None``."""
     shape = Q.shape
     n = shape[-2]
-    lo, hi = windows.reach(opts.offs)
+    lo, hi = windows.reach(win.opts.offs)
     # concrete input on the host (CPU) is staged in NumPy: the padding, the blocks' slices
     # and the result's assembly then cost no small compilations of their own
-    host = stream and _on_host(Q)
+    host = concrete and _on_host(Q)
     xp = np if host else jnp
     Qf = xp.asarray(Q).reshape(-1, n, 8)
     # on the host the times keep their precision until each block's own offsets are taken
     tt = None if t is None else (xp.asarray(t) if host else jnp.asarray(t, Q.dtype))
     tf = None if tt is None else xp.broadcast_to(tt, shape[:-1]).reshape(-1, n)
     b = Qf.shape[0]
+    if not concrete:  # traced: one compiled core (module doc), blocks or one piece
+        L, gb = traced_layout(n, b)
+        core = compiled.jit(_traced, (), ("L", "gb"))
+        return core(Qf, tf, win, lengths, L=L, gb=gb).reshape(shape)
     L, gb = layout(n, b)
     nb, na = -(-b // gb), -(-n // L)
-    if not stream:  # traced: one compiled core (module doc), blocks or one piece
-        core = compiled.jit(_traced, (), ("opts", "L", "gb"))
-        return core(Qf, tf, filt, weights, bw, lengths, opts=opts, L=L, gb=gb).reshape(shape)
     # pad the batch to a multiple of gb and the sequence to a multiple of L (edge values)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
-    bw, rows = per_sequence(bw, lengths, b, nb * gb, n, xp)
-    kernel = compiled.jit(_block, filt.compiler_options, ("L", "opts"))
+    bw, rows = per_sequence(win.bw, lengths, b=b, rows=nb * gb, n=n, xp=xp)
+    kernel = compiled.jit(_block, win.filt.compiler_options, ("L",))
     length, lens, size = np.int32(n), rows, L + lo + hi
 
     def block(i: int, j: int) -> Array:
@@ -195,8 +218,8 @@ def run(
             tblk = (tblk - tblk[:, lo : lo + 1]).astype(P.dtype)
         r = None if lens is None else lens[rows]
         h = bw[rows] if bw is not None and jnp.ndim(bw) == 2 else bw
-        return kernel(P[rows, cols], tblk, np.int32(j * L), filt, weights, h, length, r, L=L,
-                      opts=opts)  # fmt: skip
+        w = win.replace(bw=h)
+        return kernel(P[rows, cols], tblk, w, a0=np.int32(j * L), n=length, rows=r, L=L)
 
     pb = _bar(b * n, progress) if nb * na > 1 else None
 
@@ -238,10 +261,7 @@ def run(
     return device_array(res.reshape(shape))
 
 
-def _traced(
-    Qf: Array, tf: Array | None, filt: LocalFit, weights: Array, bw: Any, lengths: Any,
-    opts: Opts, L: int, gb: int,
-) -> Array:  # fmt: skip
+def _traced(Qf: Array, tf: Array | None, win: Win, lengths: Any, *, L: int, gb: int) -> Array:
     """:func:`run` of the sequences ``Qf`` ``(b, n, 8)`` inside a trace (one jitted function:
     under ``grad`` or ``vmap`` outside ``jit`` its forward and backward passes are each one
     compiled program, not one per operation; inside the caller's ``jit`` it is inlined).
@@ -249,32 +269,36 @@ def _traced(
     poses to 12,288), else blocks of ``(gb, L)`` centres through :func:`map_blocks`."""
     b, n = Qf.shape[:2]
     nb, na = -(-b // gb), -(-n // L)
-    if nb * na == 1 or b * n <= CHUNK:
-        return _one_piece(Qf, tf, filt, weights, bw, opts, lengths)
-    lo, hi = windows.reach(opts.offs)
+    if nb * na == 1 or b * n <= TRACED:
+        return _one_piece(Qf, tf, win, lengths)
+    lo, hi = windows.reach(win.opts.offs)
     P = windows.pad(Qf, lo, hi, nb * gb - b, na * L - n)
     Pt = None if tf is None else windows.pad(tf, lo, hi, nb * gb - b, na * L - n)
-    bw, rows = per_sequence(bw, lengths, b, nb * gb, n, jnp)
-    out = map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, rows=rows)
+    bw, rows = per_sequence(win.bw, lengths, b=b, rows=nb * gb, n=n, xp=jnp)
+    out = map_blocks(P, Pt, win.replace(bw=bw), n=n, L=L, gb=gb, rows=rows)
     return out[:b, :n]
 
 
-def _one_piece(
-    Qf: Array, tf: Array | None, filt: LocalFit, weights: Array, bw: Any, opts: Opts, lengths: Any
-) -> Array:
+def _one_piece(Qf: Array, tf: Array | None, win: Win, lengths: Any) -> Array:
     """:func:`run` of the sequences ``Qf`` ``(b, n, 8)`` inside a trace, in one piece."""
     b, n = Qf.shape[:2]
-    lo, hi = windows.reach(opts.offs)
-    bw, rows = per_sequence(bw, lengths, b, b, n, jnp)
-    m = windows.mask(n, opts.offs, weights, Qf.dtype, rows=rows)
+    lo, hi = windows.reach(win.opts.offs)
+    bw, rows = per_sequence(win.bw, lengths, b=b, rows=b, n=n, xp=jnp)
+    m = windows.mask(n, win.opts.offs, win.weights, Qf.dtype, rows=rows)
     Pt = None if tf is None else windows.pad(tf, lo, hi)
-    return smooth_block(windows.pad(Qf, lo, hi), Pt, m, filt, windows.per_centre(bw, n), opts)
+    w = win.replace(bw=windows.per_centre(bw, n))
+    return smooth_block(windows.pad(Qf, lo, hi), Pt, m, w)
 
 
 def some(
-    Q: Float[Array, "*batch N 8"], t: Float[Array, "*batch N"] | None, filt: LocalFit,
-    weights: Array, bw: Any, opts: Opts, lengths: Any, a0: Any, L: int,
-) -> Float[Array, "*batch L 8"]:  # fmt: skip
+    Q: Float[Array, "*batch N 8"],
+    t: Float[Array, "*batch N"] | None,
+    win: Win,
+    *,
+    lengths: Any,
+    a0: Any,
+    L: int,
+) -> Float[Array, "*batch L 8"]:
     """:func:`run` of the centres ``a0 .. a0 + L`` of each sequence only (``a0`` traced),
     inside a trace: their block sliced out of the padded sequences, one kernel call (a
     stream's newest poses, :mod:`dqjax.online`)."""
@@ -283,11 +307,11 @@ def some(
     b = Qf.shape[0]
     tf = None if t is None else jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
     tf = None if tf is None else tf.reshape(-1, n)
-    lo, hi = windows.reach(opts.offs)
-    bw, rows = per_sequence(bw, lengths, b, b, n, jnp)
+    lo, hi = windows.reach(win.opts.offs)
+    bw, rows = per_sequence(win.bw, lengths, b=b, rows=b, n=n, xp=jnp)
     cut = lambda x: jax.lax.dynamic_slice_in_dim(windows.pad(x, lo, hi), a0, L + lo + hi, 1)
     tblk = None if tf is None else cut(tf)
-    out = _block(cut(Qf), tblk, a0, filt, weights, bw, n, rows, L, opts)
+    out = _block(cut(Qf), tblk, win.replace(bw=bw), a0=a0, n=n, rows=rows, L=L)
     return out.reshape(Q.shape[:-2] + (L, 8))
 
 

@@ -12,15 +12,17 @@ The fit itself is the filter's (:class:`LocalFit`); this module only moves coord
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, NamedTuple, Protocol
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..geometry import components, dualquat, manifold, quat
 from . import windows
 
-__all__ = ["Opts", "LocalFit", "smooth_block", "toward"]
+__all__ = ["Opts", "LocalFit", "Win", "smooth_block", "toward"]
 
 
 class Opts(NamedTuple):
@@ -41,8 +43,29 @@ class LocalFit(Protocol):
     def blend_of(self, dtype: Any) -> Array: ...
 
     def fit_blocks(
-        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, *, bw: Array | None, opts: Opts
     ) -> tuple[Array, Array]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Win:
+    """One call's windows, what every fit of the engine takes (a pytree: ``filt``,
+    ``weights`` and ``bw`` are its children, ``opts`` is static and part of a compiled
+    program's key): the filter, the window's weights ``(W,)`` per offset of ``opts.offs``,
+    the kernel half-width ``bw`` (seconds, or samples without timestamps; ``None``: no time
+    kernel; ``(2,)``: one per block; ``(B, k)``: one per sequence; ``(n,)`` or ``(2, n)``:
+    one per centre, :func:`~dqjax.engine.windows.per_centre`)."""
+
+    filt: LocalFit
+    weights: Array
+    bw: Array | None
+    opts: Opts
+
+    def replace(self, **changes: Any) -> Win:
+        return dataclasses.replace(self, **changes)
+
+
+jax.tree_util.register_dataclass(Win, data_fields=["filt", "weights", "bw"], meta_fields=["opts"])
 
 
 def _rot_log(rc: tuple, r: tuple) -> tuple:
@@ -57,38 +80,36 @@ def smooth_block(
     P: Float[Array, "B S 8"],
     Pt: Float[Array, "B S"] | None,
     m: Float[Array, "W L"],
-    filt: LocalFit,
-    bw: Array | None,
-    opts: Opts,
+    win: Win,
+    *,
     t_centre: Float[Array, "B L"] | None = None,
     blend: Array | None = None,
 ) -> Float[Array, "B L 8"]:
     """Smooth the centres of a padded block ``P`` ``(B, L + lo + hi, 8)`` (timestamps ``Pt``
-    or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``bw`` the kernel
-    half-width (seconds, or samples without timestamps; ``None``: no time kernel; ``(2,)``:
-    one per block; ``(n,)`` or ``(2, n)``: one per centre,
-    :func:`~dqjax.engine.windows.per_centre`). The filter fits the rotation block ``Xr`` and
-    the translation block ``Xt`` (``(W, 3, n)`` each: in ``space="dual"``
-    the two halves of the dual tangent coordinates) and returns the fitted tangent points
-    ``(3, n)`` of each; both are scaled by the filter's blend (0: the input, 1: the fit)
-    before they go back.
+    or ``None``); ``m`` ``(W, L)`` is the block's neighbour mask, ``win`` the call's windows
+    (:class:`Win`; its half-width one per centre, if not one for all). The filter fits the
+    rotation block ``Xr`` and the translation block ``Xt`` (``(W, 3, n)`` each: in
+    ``space="dual"`` the two halves of the dual tangent coordinates) and returns the fitted
+    tangent points ``(3, n)`` of each; both are scaled by the filter's blend (0: the input,
+    1: the fit) before they go back.
 
     ``m`` may also be ``(W, B, L)``, a mask per window; ``t_centre`` ``(B, L)``: the times
     the fits are evaluated at (the centres' own by default), the coordinates staying at the
     centre poses (:func:`dqjax.smooth` with ``at=``); ``blend`` ``(2,)``: instead of the
     filter's."""
     P = jnp.asarray(P)
+    filt, bw, opts = win.filt, win.bw, win.opts
     lo, hi = windows.reach(opts.offs)
     B, L = P.shape[0], P.shape[1] - lo - hi
     W = m.shape[0]
     m = (m if m.ndim == 3 else jnp.broadcast_to(m[:, None, :], (W, B, L))).reshape(W, -1)
-    tau = windows.time_offsets(Pt, opts.offs, B, L, m.dtype, t_centre)
+    tau = windows.time_offsets(Pt, opts.offs, B, L, dtype=m.dtype, centre=t_centre)
     cs = components.unstack(P)
     blend = filt.blend_of(P.dtype) if blend is None else blend
     if filt.space == "dual":
         x, nbrs = windows.rows(cs, opts.offs, L)
         X = windows.per_neighbour(manifold.log_at_c, x, nbrs)  # (W, 6, n)
-        pr, pt = filt.fit_blocks(X[:, :3], X[:, 3:], tau, m, bw, opts)
+        pr, pt = filt.fit_blocks(X[:, :3], X[:, 3:], tau, m, bw=bw, opts=opts)
         p = windows.split_rows(pr, (B, L)) + windows.split_rows(pt, (B, L))
         p = tuple(c * blend[i // 3] for i, c in enumerate(p))
         return components.stack(manifold.exp_at_c(x, p))
@@ -98,7 +119,7 @@ def smooth_block(
     rc = quat.conj_c(r)
     A = windows.per_neighbour(_rot_log, rc, rn)
     T = windows.per_neighbour(_difference, t, tn)
-    pr, pt = filt.fit_blocks(A, T, tau, m, bw, opts)
+    pr, pt = filt.fit_blocks(A, T, tau, m, bw=bw, opts=opts)
     rot = quat.mul_c(r, quat.exp_c(windows.split_rows(pr * blend[0], (B, L))))
     dt = windows.split_rows(pt * blend[1], (B, L))
     tr = tuple(a + b for a, b in zip(t, dt, strict=True))

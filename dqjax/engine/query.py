@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..geometry import dualquat
-from .lift import LocalFit, Opts, smooth_block, toward
+from .lift import Win, smooth_block, toward
 
 __all__ = ["at", "body_twist"]
 
@@ -31,14 +31,13 @@ def at(
     Q: Float[Array, "N 8"],
     t: Float[Array, " N"],
     tq: Float[Array, " M"],
-    filt: LocalFit,
-    weights: Float[Array, " W"],
-    bw: Array,
-    opts: Opts,
+    win: Win,
 ) -> Float[Array, "M 8"]:
     """The filter's fit at the query times ``tq`` (seconds) of one trajectory ``Q`` with
-    timestamps ``t`` (non-decreasing); ``weights`` per offset of ``opts.offs``."""
+    timestamps ``t`` (non-decreasing), with the call's windows ``win`` (its half-width one
+    for all or one per block)."""
     n = Q.shape[0]
+    filt, weights, bw, opts = win.filt, win.weights, win.bw, win.opts
     j = jnp.clip(jnp.searchsorted(t, tq), 1, n - 1)
     c = jnp.where(jnp.abs(t[j - 1] - tq) <= jnp.abs(t[j] - tq), j - 1, j)
     idx = c[:, None] + jnp.asarray(opts.offs)[None, :]  # (M, W)
@@ -49,7 +48,7 @@ def at(
     # two samples on either side well inside the kernel (a fit needs points around s)
     reach = 1.5 * jnp.maximum(tq - t[jnp.maximum(j - 2, 0)], t[jnp.minimum(j + 1, n - 1)] - tq)
     bwq = jnp.maximum(jnp.asarray(bw, Q.dtype)[:, None], reach[None, :].astype(Q.dtype))
-    fit = smooth_block(Q[idx], t[idx], m, filt, bwq, opts, t_centre=tq[:, None], blend=ones)
+    fit = smooth_block(Q[idx], t[idx], m, win.replace(bw=bwq), t_centre=tq[:, None], blend=ones)
     span = t[j] - t[j - 1]
     tau = jnp.where(span > 0, (tq - t[j - 1]) / jnp.where(span > 0, span, 1), 0)
     base = dualquat.sclerp(Q[j - 1], Q[j], jnp.clip(tau, 0, 1).astype(Q.dtype))

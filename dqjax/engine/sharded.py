@@ -41,7 +41,7 @@ from jax.sharding import AxisType, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
 from . import blocks, compiled, windows
-from .lift import LocalFit, Opts
+from .lift import Win
 
 __all__ = [
     "spec_of",
@@ -196,20 +196,18 @@ def check(Q: Array, spec: PartitionSpec, mesh: Any, reach: tuple[int, int]) -> N
 def _shard(
     Q: Array,
     t: Array | None,
-    filt: LocalFit,
-    weights: Array,
-    bw: Array | None,
+    win: Win,
+    *,
     n: int,
     time_axis: str | None,
     devices: int,
-    opts: Opts,
     lengths: Array | None = None,
 ) -> Array:
     """One device's shard ``(..., n_loc, 8)``: its halos, its blocks, its centres
     (``lengths``: the shard's trajectories' valid lengths, :mod:`dqjax.engine.ragged`)."""
     shape = Q.shape
     n_loc = shape[-2]
-    lo, hi = windows.reach(opts.offs)
+    lo, hi = windows.reach(win.opts.offs)
     Qf = Q.reshape(-1, n_loc, 8)
     tf = None if t is None else t.reshape(-1, n_loc)
     b = Qf.shape[0]
@@ -243,50 +241,49 @@ def _shard(
 
     P = pad(Qf)
     Pt = None if tf is None else pad(tf)
-    bw, rows = blocks.per_sequence(bw, lengths, b, nb * gb, n, jnp)  # the shard's, padded
-    out = blocks.map_blocks(P, Pt, (filt, weights, bw), n, L, gb, opts, start, rows)
+    # the shard's half-widths and lengths, padded
+    bw, rows = blocks.per_sequence(win.bw, lengths, b=b, rows=nb * gb, n=n, xp=jnp)
+    w = win.replace(bw=bw)
+    out = blocks.map_blocks(P, Pt, w, n=n, L=L, gb=gb, start=start, rows=rows)
     return out[:b, :n_loc].reshape(shape)
 
 
 def _program(
     Q: Array,
     t: Array | None,
-    filt: LocalFit,
-    weights: Array,
-    bw: Array | None,
+    win: Win,
     *,
     mesh: Any,
     spec: PartitionSpec,
-    opts: Opts,
     lengths: Array | None = None,
 ) -> Array:
     n = Q.shape[-2]
     time_axis = spec[-2]
     devices = _axis_size(mesh, time_axis)
     tspec = PartitionSpec(*spec[:-1])
+    bw = win.bw
 
-    def body(q: Array, tq: Array | None, f: LocalFit, w: Array, h: Array | None,
-             ln: Array | None) -> Array:  # fmt: skip
-        return _shard(q, tq, f, w, h, n, time_axis, devices, opts, ln)
+    def body(q: Array, tq: Array | None, parts: tuple, ln: Array | None) -> Array:
+        f, w, h = parts
+        here = Win(f, w, h, win.opts)
+        return _shard(q, tq, here, n=n, time_axis=time_axis, devices=devices, lengths=ln)
 
     rep = PartitionSpec()
     lspec = None if lengths is None else PartitionSpec(*spec[:-2])
     per_row = bw is not None and jnp.ndim(bw) >= 2  # one per sequence: placed as they are
     bspec = PartitionSpec(*spec[:-2], None) if per_row else rep
-    in_specs = (spec, None if t is None else tspec, rep, rep, bspec, lspec)
+    in_specs = (spec, None if t is None else tspec, (rep, rep, bspec), lspec)
     # check_vma off: the fits start loops from window masks, which do not vary by device
     return jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=spec, check_vma=False)(
-        Q, t, filt, weights, bw, lengths
+        Q, t, (win.filt, win.weights, bw), lengths
     )
 
 
 def run(
     Q: Float[Array, "*batch N 8"],
     t: Float[Array, "*batch N"] | None,
-    filt: LocalFit,
-    weights: Float[Array, " W"],
-    bw: Array | None,
-    opts: Opts,
+    win: Win,
+    *,
     placed: tuple[Any, PartitionSpec],
     traced: bool = False,
     lengths: Array | None = None,
@@ -298,7 +295,8 @@ def run(
     apart). ``lengths``: the valid length of each trajectory of a padded batch
     (:mod:`dqjax.engine.ragged`), placed as the batch axes are."""
     mesh, spec = placed
-    check(Q, spec, mesh, windows.reach(opts.offs))
+    check(Q, spec, mesh, windows.reach(win.opts.offs))
+    bw = win.bw
     rows = NamedSharding(mesh, PartitionSpec(*spec[:-2]))  # per sequence: as the batch axes
     place = jax.device_put if not traced else jax.reshard if _explicit(mesh) else None
     if place is not None and bw is not None and jnp.ndim(bw) >= 2:
@@ -310,15 +308,14 @@ def run(
             t = jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1])
             if _explicit(mesh):  # placed as Q's type is
                 t = jax.reshard(t, NamedSharding(mesh, PartitionSpec(*spec[:-1])))
-        return _program(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts,
-                        lengths=lengths)  # fmt: skip
+        return _program(Q, t, win.replace(bw=bw), mesh=mesh, spec=spec, lengths=lengths)
     if t is not None:
         t = jax.device_put(
             jnp.broadcast_to(jnp.asarray(t, Q.dtype), Q.shape[:-1]),
             NamedSharding(mesh, PartitionSpec(*spec[:-1])),
         )
-    kernel = compiled.jit(_program, filt.compiler_options, ("mesh", "spec", "opts"))
-    return kernel(Q, t, filt, weights, bw, mesh=mesh, spec=spec, opts=opts, lengths=lengths)
+    kernel = compiled.jit(_program, win.filt.compiler_options, ("mesh", "spec"))
+    return kernel(Q, t, win.replace(bw=bw), mesh=mesh, spec=spec, lengths=lengths)
 
 
 def any_bad(Q: Array, tol: float | None) -> bool:

@@ -48,6 +48,7 @@ def mask(
     offs: tuple[int, ...],
     weights: Float[Array, " W"],
     dtype: Any,
+    *,
     start: Any = 0,
     length: int | None = None,
     rows: Any = None,
@@ -128,6 +129,7 @@ def time_offsets(
     offs: tuple[int, ...],
     B: int,
     L: int,
+    *,
     dtype: Any,
     centre: Float[Array, "B L"] | None = None,
 ) -> Float[Array, "W n"]:

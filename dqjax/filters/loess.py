@@ -19,7 +19,7 @@ from jaxtyping import Array
 from ..checks import is_concrete
 from ..engine import compiled, query, windows
 from ..engine.call import Call
-from ..engine.lift import Opts
+from ..engine.lift import Opts, Win
 from ..fits import loess, prior
 from . import fields
 from .base import check_choice, check_positive, log
@@ -165,10 +165,11 @@ class Loess(Windowed):
         bw = self.kernel_halfwidth(t, Q.dtype)
         opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
         concrete = self.is_concrete() and all(is_concrete(x) for x in (Q, t, tq))
+        win = Win(self, weights, bw, opts)
         if not concrete:
-            return _at(Q, t, tq, self, weights, bw, opts, twist)
-        run = compiled.jit(_at, self.compiler_options, ("opts", "twist"))
-        return run(Q, t, tq, self, weights, bw, opts, twist)
+            return _at(Q, t, tq, win, twist=twist)
+        run = compiled.jit(_at, self.compiler_options, ("twist",))
+        return run(Q, t, tq, win, twist=twist)
 
     def kernel_halfwidth(self, t: Array | None, dtype: Any) -> Array:
         """The kernel half-width of each block ``(2,)`` (see the class doc)."""
@@ -186,7 +187,7 @@ class Loess(Windowed):
         return prior.gaussian(X, m, self.metric.astype(X.dtype)[block, block], self.relative)
 
     def fit_blocks(
-        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, *, bw: Array | None, opts: Opts
     ) -> tuple[Array, Array]:
         """Each block with its own kernel half-width, degree and robust cut-off; side by
         side in one fit where the degrees agree. In ``space="dual"`` the translation block
@@ -224,15 +225,14 @@ class Loess(Windowed):
         return pr, pt
 
 
-def _at(
-    Q: Array, t: Array, tq: Array, filt: Loess, weights: Array, bw: Array, opts: Opts, twist: bool
-) -> Array | tuple[Array, Array]:
+def _at(Q: Array, t: Array, tq: Array, win: Win, *, twist: bool) -> Array | tuple[Array, Array]:
     """:meth:`Loess.at` for each trajectory of the batch (one compiled kernel per shape and
     setting, as the streamed smoothing has; inside a caller's trace it is inlined)."""
 
     def one(q: Array, tt: Array, s: Array, h: Array) -> Any:
-        f = lambda s: query.at(q, tt, s, filt, weights, h, opts)
+        f = lambda s: query.at(q, tt, s, win.replace(bw=h))
         return query.body_twist(f, s) if twist else f(s)
 
+    bw = win.bw
     per_row = bw.ndim >= 2  # a window in samples: each trajectory's own time unit
     return jax.vmap(one, in_axes=(0, 0, 0, 0 if per_row else None))(Q, t, tq, bw)

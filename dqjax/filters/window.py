@@ -14,7 +14,7 @@ from jaxtyping import Array
 from ..checks import is_concrete
 from ..engine import blocks, sharded, windows
 from ..engine.call import Call
-from ..engine.lift import Opts
+from ..engine.lift import Opts, Win
 from . import fields
 from .base import Filter, check_choice, check_positive, leaf, log
 from .windowing import Window, window_of
@@ -220,7 +220,7 @@ class Windowed(Filter):
         return timed
 
     def fit_blocks(
-        self, Xr: Array, Xt: Array, tau: Array, m: Array, bw: Array | None, opts: Opts
+        self, Xr: Array, Xt: Array, tau: Array, m: Array, *, bw: Array | None, opts: Opts
     ) -> tuple[Array, Array]:
         """Fit the window's rotation and translation blocks ``(W, 3, n)``; returns the fitted
         points ``(3, n)`` of each. The dual space fits one 6-D problem on ``(a, b / scale)``;
@@ -262,11 +262,13 @@ class Windowed(Filter):
             weights = (np if is_concrete(weights) else jnp).asarray(weights) * factors
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
         known = self.is_concrete()
-        stream_it = call.concrete and (t is None or is_concrete(t)) and known
+        concrete = call.concrete and (t is None or is_concrete(t)) and known
         opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
+        win = Win(self, weights, bw, opts)
         if call.centres is not None:  # a stream's newest poses alone
-            return blocks.some(Q, t, self, weights, bw, opts, lengths, *call.centres)
+            a0, L = call.centres
+            return blocks.some(Q, t, win, lengths=lengths, a0=a0, L=L)
         placed = sharded.placement(Q, call.sharding)
         if placed is not None:  # on the devices that hold Q (inside a trace too)
-            return sharded.run(Q, t, self, weights, bw, opts, placed, not stream_it, lengths)
-        return blocks.run(Q, t, self, weights, bw, opts, stream_it, call.progress, lengths)
+            return sharded.run(Q, t, win, placed=placed, traced=not concrete, lengths=lengths)
+        return blocks.run(Q, t, win, concrete=concrete, progress=call.progress, lengths=lengths)
