@@ -8,6 +8,7 @@ apart.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -20,6 +21,9 @@ __all__ = [
     "last_axis",
     "float_array",
     "is_concrete",
+    "known",
+    "where_known",
+    "held",
     "on_host",
     "check_finite",
     "check_unit",
@@ -67,6 +71,28 @@ def is_concrete(x: Any) -> bool:
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         return False
     return True
+
+
+def known(*xs: Any) -> bool:
+    """Whether every leaf of ``xs`` (arrays, filters, states or other pytrees; ``None`` has
+    none) holds values, not tracers: the one test of concreteness that a call's path
+    follows (decided once where a call enters, :func:`dqjax.smooth`, a stream's push, and
+    carried down in :class:`~dqjax.engine.call.Call`)."""
+    return all(is_concrete(x) for x in jax.tree_util.tree_leaves(xs))
+
+
+def where_known(x: Any, ok: Callable[[np.ndarray], Any], message: str) -> None:
+    """Raise ``ValueError(message)`` where ``x`` is known (:func:`known`) and ``ok`` of it
+    (a NumPy array) is not all true; a traced ``x`` passes (its values are not known yet)."""
+    if known(x) and not np.all(ok(np.asarray(x))):
+        raise ValueError(message)
+
+
+def held(x: Any, dtype: Any = None) -> Any:
+    """``x`` as a NumPy array where it is known (a filter built inside a trace keeps
+    concrete leaves, so that its shortcuts and checks stay available), else as a JAX
+    array."""
+    return np.asarray(x, dtype) if known(x) else jnp.asarray(x, dtype)
 
 
 def on_host(*xs: Any) -> Any:

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from .checks import float_array, is_concrete, last_axis
+from .checks import float_array, known, last_axis
 from .engine import blocks, compiled, frame, outliers, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare, unresolved
@@ -154,16 +154,16 @@ def smooth(
 def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
     """:func:`_smooth` of float64 poses near them (moved back in float64), else as given."""
     filt, timestamps, at = args[:3]
-    known = filt.is_concrete() and all(x is None or is_concrete(x) for x in (timestamps, at))
-    if known and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
+    given = known(filt, timestamps, at)
+    if given and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
         Q = _without_absurd(Q)
-    if known and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
+    if given and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
         out = _smooth(local.Q, *args)
         if report:
             return local.restore(out[0]), out[1]
         return _in_precision(local, out, twist)
-    if is_concrete(Q):
+    if known(Q):
         frame.check_precision(Q, "smooth")
     return _smooth(Q, *args)
 
@@ -198,9 +198,7 @@ def _with_covariance(Q: Any, filt: Filter, timestamps: Any, covariance: Any, rep
     if at is not None:
         raise ValueError("smooth: covariance= goes with the poses at the samples (not with "
                          "at=)")  # fmt: skip
-    if not (
-        filt.is_concrete() and is_concrete(Q) and (timestamps is None or is_concrete(timestamps))
-    ):
+    if not known(filt, Q, timestamps):
         raise ValueError("smooth: covariance= needs concrete poses, timestamps and filter "
                          "(not inside jit/grad/vmap)")  # fmt: skip
     given = None if covariance is True else covariance
@@ -245,10 +243,11 @@ def _smooth(
     lengths: Any,
 ) -> Any:
     """:func:`smooth` on poses in the frame they are smoothed in."""
-    if sharding is not None and is_concrete(Q):
+    if sharding is not None and known(Q):
         Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
     Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
     filt = filt.astype(Q.dtype)
+    concrete = concrete and known(filt, t)  # decided here once, for every layer below
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
@@ -270,7 +269,7 @@ def _smooth(
     tqf = tq.reshape(Qf.shape[0], -1)
     # a concrete call: nearby query counts share one compiled program, the queries padded
     # to a length bucket and the result cut on the host (inside a trace it is inlined)
-    host = isinstance(tq, np.ndarray) and is_concrete(Qf) and filt.is_concrete()
+    host = isinstance(tq, np.ndarray) and known(Qf, filt)
     m = tqf.shape[-1]
     if host:
         tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")
@@ -311,7 +310,7 @@ def _traced(Q: Any, t: Any, filt: Filter, concrete: bool, sharding: Any) -> bool
     caller's ``jit`` the filter then runs as one compiled forward program and one backward
     program, not one program per operation (inside the caller's ``jit`` it is inlined).
     A sharded call keeps its own path (:mod:`dqjax.engine.sharded`)."""
-    if concrete and filt.is_concrete() and (t is None or is_concrete(t)):
+    if concrete:
         return False
     one_device = len(getattr(getattr(Q, "sharding", None), "device_set", ())) <= 1
     return sharding is None and one_device
@@ -331,7 +330,7 @@ def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) 
     :func:`prepare` makes the timestamps (in float64 first, when concrete), checked: finite,
     within the samples' span unless ``extrapolate``."""
     batch = Q.shape[:-2]
-    if not is_concrete(at) or not is_concrete(timestamps):
+    if not known(at, timestamps):
         tq = jnp.asarray(at)
         t0 = jnp.broadcast_to(jnp.asarray(timestamps), Q.shape[:-1])[..., :1]
         tq = jnp.broadcast_to(tq, batch + tq.shape[-1:]) if tq.ndim >= 1 else tq

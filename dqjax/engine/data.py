@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ..checks import check_finite, check_timestamps, check_unit, float_array, is_concrete
+from ..checks import check_finite, check_timestamps, check_unit, float_array, known
 from ..geometry import dualquat
 from . import sharded
 
@@ -38,7 +38,7 @@ def prepare(
     n = Q.shape[-2]
     if n < 2:
         raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
-    concrete = is_concrete(Q)
+    concrete = known(Q)
     if concrete:
         tol = None
         if not normalize:
@@ -59,7 +59,7 @@ def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
     """Timestamps ``(..., N)`` as offsets from each sequence's first sample: float64 NumPy
     when concrete (epoch times lose their sub-second digits in float32, and so do the
     offsets of a long sequence), else in ``Q``'s dtype."""
-    if is_concrete(timestamps):
+    if known(timestamps):
         t64 = np.asarray(timestamps, np.float64)
         if t64.shape != Q.shape[:-1]:
             try:

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..checks import is_concrete
+from ..checks import known
 
 __all__ = [
     "check_lengths", "valid", "fill", "restore", "row_lengths", "row_steps", "scan_length",
@@ -50,7 +50,7 @@ def check_lengths(lengths: ArrayLike, batch: tuple[int, ...], n: int, func: str)
             f"{func}: lengths must have the batch shape {batch} (Q is (..., N, 8), one length "
             f"per trajectory), got shape {shape}"
         )
-    if not is_concrete(lengths):
+    if not known(lengths):
         x = jnp.asarray(lengths)
         if not jnp.issubdtype(x.dtype, jnp.integer):
             raise ValueError(f"{func}: lengths must be integers, got {x.dtype}")

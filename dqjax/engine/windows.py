@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..checks import is_concrete
+from ..checks import known
 
 __all__ = [
     "offsets",
@@ -151,7 +151,7 @@ def window_for_bandwidth(bw: Any, t: Array | None, n: int, fallback: int) -> int
     """The gathered window (an odd count of poses) that covers every neighbour within the
     kernel half-width ``bw`` (seconds with timestamps ``t`` ``(..., N)``, samples without).
     Inside a trace (``bw`` or ``t`` abstract) it is ``fallback``."""
-    if not is_concrete(bw) or (t is not None and not is_concrete(t)):
+    if not known(bw, t):
         return fallback
     bw = float(bw)
     if not bw > 0:

@@ -63,7 +63,7 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 from jaxtyping import Array, ArrayLike
 
-from ..checks import is_concrete
+from ..checks import known
 from ..engine import compiled, frame, sharded
 from ..engine.call import Call
 from ..engine.data import prepare
@@ -235,7 +235,7 @@ class Auto(Filter):
         if frame.wants_local(Q):  # the evidence is of the local motion
             Q = frame.localize(Q).Q
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
-        if not concrete or (t is not None and not is_concrete(t)):
+        if not (concrete and known(t)):
             raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
         with sharded.auto_axes(Qc) as Qa:
             out = self._choose_all(Qa, t, None, lag)
@@ -367,7 +367,7 @@ class Auto(Filter):
     def apply_reported(self, Q: Array, t: Array | None, call: Call) -> tuple[Array, Any]:
         """The smoothed poses and the choice (one :class:`Choice` for ``(N, 8)``, a list
         for a batch)."""
-        if not call.concrete or (t is not None and not is_concrete(t)):
+        if not call.concrete:  # poses, times and the filter's leaves (dqjax.smooth)
             raise ValueError(
                 "smooth: the default filter (dqjax.filters.Auto) chooses its filter from "
                 "concrete data and cannot run inside jit/grad/vmap; choose first "

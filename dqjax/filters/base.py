@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete
+from ..checks import held, known, where_known
 from ..engine.call import Call
 
 __all__ = ["Record", "Filter", "check_filter", "leaf", "log", "check_choice", "check_positive"]
@@ -106,7 +106,7 @@ class Record:
 
     def is_concrete(self) -> bool:
         """True when every leaf holds values (not a tracer)."""
-        return all(is_concrete(x) for x in jax.tree_util.tree_leaves(self))
+        return known(self)
 
     def __repr__(self) -> str:
         parts = [f"{n}={getattr(self, n)!r}" for n in self._static]
@@ -116,7 +116,7 @@ class Record:
                 continue
             if isinstance(v, Record):
                 parts.append(f"{n}={v!r}")
-            elif is_concrete(v) and np.size(v) <= 4:
+            elif known(v) and np.size(v) <= 4:
                 parts.append(f"{n}={np.asarray(v).tolist()!r}")
             else:
                 parts.append(f"{n}=<{getattr(v, 'shape', '?')} {getattr(v, 'dtype', '')}>")
@@ -197,11 +197,10 @@ def leaf(value: Any, dtype: Any, name: str, owner: str, shape: tuple[int, ...] =
     """A user value as a leaf of ``dtype``: shape checked, finite where concrete. Concrete
     values are stored as NumPy arrays, so that a filter built inside a trace still has
     concrete leaves (its static shortcuts and checks stay available)."""
-    x = np.asarray(value, dtype) if is_concrete(value) else jnp.asarray(value, dtype)
+    x = held(value, dtype)
     if x.shape != shape:
         raise ValueError(f"{owner}: {name} must have shape {shape}, got {x.shape}")
-    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+    where_known(x, np.isfinite, f"{owner}: {name} must be finite, got {value!r}")
     return x
 
 
@@ -212,7 +211,7 @@ def log(x: Any) -> Any:
 
 def check_positive(x: Any, name: str, owner: str, unit: str = "") -> None:
     """Raise unless concrete ``x`` is positive (traced values pass)."""
-    if is_concrete(x) and not np.all(np.asarray(x, np.float64) > 0):
+    if known(x) and not np.all(np.asarray(x, np.float64) > 0):
         raise ValueError(f"{owner}: {name} must be positive{unit}, got {np.asarray(x)!r}")
 
 

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete, on_host
+from ..checks import known, on_host
 from ..engine import compiled, ragged, sharded
 from ..engine.call import Call
 from ..fits import kalman
@@ -44,7 +44,7 @@ class Kalman(Filter):
     ) -> None:
         dtype = dtype or jnp.result_type(float)
         check_choice(rts, (False, True), "rts", "Kalman")
-        if is_concrete(noise):
+        if known(noise):
             x = leaf(np.asarray(noise, np.float64), dtype, "noise", "Kalman", (4,))
         else:
             x = leaf(
@@ -97,7 +97,7 @@ class Kalman(Filter):
             dt = xp.concatenate([xp.ones_like(t[..., :1]), dt], axis=-1).astype(Q.dtype)
         noise = self.noise
         Qw, dt, back = sharded.whole_in_time(Q, dt, call.sharding)
-        if call.concrete and self.is_concrete() and (t is None or is_concrete(t)):
+        if call.concrete:  # poses, times and the filter's leaves (dqjax.smooth)
             return back(_padded(Qw, noise, dt, self.rts, call.lengths))
         return back(kalman.kalman_smooth(Qw, noise, dt=dt, rts=self.rts, lengths=call.lengths))
 

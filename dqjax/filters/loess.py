@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete
+from ..checks import known
 from ..engine import compiled, query, windows
 from ..engine.call import Call
 from ..engine.lift import Opts, Win
@@ -163,8 +163,8 @@ class Loess(Windowed):
         offs = windows.offsets(min(half, (n - 1) // 2))
         weights = np.ones(len(offs), Q.dtype)
         bw = self.kernel_halfwidth(t, Q.dtype)
-        opts = Opts(offs, timed=True, **(self._shortcuts() if self.is_concrete() else {}))
-        concrete = self.is_concrete() and all(is_concrete(x) for x in (Q, t, tq))
+        opts = Opts(offs, timed=True, **(self._shortcuts() if known(self) else {}))
+        concrete = known(self, Q, t, tq)
         win = Win(self, weights, bw, opts)
         if not concrete:
             return _at(Q, t, tq, win, twist=twist)

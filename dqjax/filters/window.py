@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import is_concrete
+from ..checks import held, known, where_known
 from ..engine import blocks, sharded, windows
 from ..engine.call import Call
 from ..engine.lift import Opts, Win
@@ -74,7 +74,7 @@ def pair(value: Any, dtype: Any, name: str, owner: str) -> Array:
         )
     return leaf(
         jnp.broadcast_to(jnp.asarray(value), (2,))
-        if not is_concrete(value)
+        if not known(value)
         else np.broadcast_to(np.asarray(value), (2,)),
         dtype,
         name,
@@ -89,7 +89,7 @@ def metric_factor(metric: Any, dtype: Any, owner: str) -> Array:
     D = jnp.asarray(metric, dtype)
     if D.shape != (6, 6):
         raise ValueError(f"{owner}: metric must have shape (6, 6), got {D.shape}")
-    if not is_concrete(D):
+    if not known(D):
         jitter = jnp.finfo(dtype).eps * (jnp.trace(D) + 1)
         return jnp.linalg.cholesky(D + jitter * jnp.eye(6, dtype=dtype))
     Dn = np.asarray(metric, np.float64)
@@ -162,8 +162,8 @@ class Windowed(Filter):
             log_scale=log(sc),
             blend=pair(blend, dtype, "blend", owner),
         )
-        if is_concrete(self.blend) and not np.all((self.blend >= 0) & (self.blend <= 1)):
-            raise ValueError(f"{owner}: blend must be within [0, 1], got {blend!r}")
+        within = lambda b: (b >= 0) & (b <= 1)
+        where_known(self.blend, within, f"{owner}: blend must be within [0, 1], got {blend!r}")
         return dtype
 
     # Accessors.
@@ -253,17 +253,16 @@ class Windowed(Filter):
         n = Q.shape[-2]
         offs = self._gather(n, t, call.lead)
         lengths = call.lengths
-        if lengths is not None and is_concrete(lengths) and call.centres is None:
+        if lengths is not None and known(lengths) and call.centres is None:
             # the shortest trajectory's window (a stream fits its first poses on fewer)
             self.window.fits(int(np.min(lengths)), type(self).__name__)
         weights = self.window.weights(offs, Q.dtype)
         if centre != 1.0:
             factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
-            weights = (np if is_concrete(weights) else jnp).asarray(weights) * factors
+            weights = held(weights) * factors
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
-        known = self.is_concrete()
-        concrete = call.concrete and (t is None or is_concrete(t)) and known
-        opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known else {}))
+        opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known(self) else {}))
+        concrete = call.concrete  # poses, times and the filter's leaves (dqjax.smooth)
         win = Win(self, weights, bw, opts)
         if call.centres is not None:  # a stream's newest poses alone
             a0, L = call.centres

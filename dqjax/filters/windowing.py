@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window, is_concrete, on_host
+from ..checks import check_window, known, on_host
 from ..engine import ragged, windows
 from . import fields
 from .base import Record, check_positive, leaf
@@ -317,7 +317,7 @@ class Seconds(Window):
     def gather(self, n: int, t: Array | None, owner: str) -> int:
         if self.max_window is not None:  # up to n - 1 neighbours each side (window_for_bandwidth)
             return min(self.max_window, 2 * n - 1)
-        if not is_concrete(self.bandwidth) or (t is not None and not is_concrete(t)):
+        if not known(self.bandwidth, t):
             raise ValueError(
                 f"{owner}: inside a trace a bandwidth needs max_window= (the gathered window "
                 "cannot follow traced values)"

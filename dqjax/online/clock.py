@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import device_array, is_concrete
+from ..checks import device_array, known
 from . import default
 from .records import State
 
@@ -38,7 +38,7 @@ def eager_origin(state: State, t: Any, func: str) -> tuple[State, np.ndarray, np
     """For a push outside a trace: the state with its origin (the first pose's time, moved
     on by :data:`REBASE` as the clock grows), the times ``t`` as seconds after it in the
     poses' dtype, how far the buffer's times move back, and the origin (float64)."""
-    dtype = np.asarray(state.t).dtype if is_concrete(state.t) else state.t.dtype
+    dtype = np.asarray(state.t).dtype if known(state.t) else state.t.dtype
     t64 = np.asarray(t, np.float64)
     if not np.all(np.isfinite(t64)):
         raise ValueError(f"{func}: the time is NaN/Inf ({t64!r})")
@@ -82,7 +82,7 @@ def rebase(state: Any, seconds: float) -> Any:
     if isinstance(state, default.Default):
         inner = None if state.state is None else rebase(state.state, seconds)
         return state._replace(t0=state.t0 - float(seconds), state=inner)
-    if is_concrete(state.origin):
+    if known(state.origin):
         held = float(np.sum(np.asarray(state.origin, np.float64))) - float(seconds)
         return state._replace(origin=device_array(split(held, state.origin.dtype)))
     return state._replace(origin=state.origin - jnp.asarray([0.0, seconds], state.origin.dtype))

@@ -105,9 +105,9 @@ def start(dtype: Any) -> Default:
 
 def check_concrete(t: Any, q: Any, func: str) -> None:
     """Refuse traced poses or times: the default stream chooses on the host (module doc)."""
-    from ..checks import is_concrete
+    from ..checks import known
 
-    if not (is_concrete(t) and is_concrete(q)):
+    if not known(t, q):
         raise ValueError(
             f"{func}: the default stream (no filter) chooses its filter on the host as the "
             "poses come, so it cannot run under jit or vmap: call push outside jit (it runs "

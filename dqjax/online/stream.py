@@ -52,7 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import device_array, is_concrete
+from ..checks import device_array, known
 from ..engine.call import Call
 from ..filters import Filter
 from ..filters.base import Record, check_filter
@@ -148,8 +148,8 @@ class Stream(Record):
             default.check_concrete(t, q, "Stream.push")
             inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push", False)
             return default.push(self, state, np.asarray([t]), np.asarray([q]))
-        if is_concrete(state.Q) and is_concrete(t):  # one compiled program, not op by op
-            if is_concrete(q):
+        if known(state.Q, t):  # one compiled program, not op by op
+            if known(q):
                 inputs.check(t, q, inputs.last_time(state), state.Q.dtype, "Stream.push", False)
             state, rel, shift, origin = eager_origin(state, t, "Stream.push")
             new, out = _compiled("_push")(self, state, rel, q, shift)
@@ -224,8 +224,8 @@ class Stream(Record):
             t, q = np.asarray(t)[on], np.asarray(q)[on]
             inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push_many", True)
             return default.push(self, state, t, q)
-        if is_concrete(state.Q) and is_concrete(t):
-            if is_concrete(q) and is_concrete(active):
+        if known(state.Q, t):
+            if known(q, active):
                 on = slice(None) if active is None else np.asarray(active, bool)
                 inputs.check(np.asarray(t)[on], np.asarray(q)[on], inputs.last_time(state),
                              state.Q.dtype, "Stream.push_many", True)  # fmt: skip
@@ -297,7 +297,7 @@ class Stream(Record):
         """Every pose still waiting, released on what is known (the end of the stream)."""
         if self.filt is None:
             return default.flush(state)
-        if is_concrete(state.Q):
+        if known(state.Q):
             out = _compiled("_flush")(self, state)
             origin = float(np.sum(np.asarray(state.origin, np.float64)))
             return out._replace(t=np.asarray(out.t, np.float64) + origin)
