@@ -59,6 +59,7 @@ nav:
       - smooth: api/smooth.md
       - online: api/online.md
       - filters: api/filters.md
+      - chooser (the default's evidence and decision): api/chooser.md
       - geometry: api/geometry.md
       - tune: api/tune.md
       - io: api/io.md

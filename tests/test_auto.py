@@ -13,7 +13,7 @@ import pytest
 
 import dqjax
 from dqjax import filters, metrics
-from dqjax.filters import risk
+from dqjax.chooser import risk
 from tests.jitted import jdq
 from tests.oracles import rpe_oracle
 from tests.trajectories import curved, geodesic
@@ -314,7 +314,7 @@ def test_too_few_poses_are_refused():
 def test_leave_one_out_fit_with_missing_samples_is_weighted_least_squares(dtype, h, degree):
     """The white-noise branch's leave-one-out fit of gridded poses with missing samples,
     against weighted least squares written as a plain loop."""
-    from dqjax.filters import risk
+    from dqjax.chooser import risk
 
     rng = np.random.default_rng(0)
     size = 60
@@ -342,7 +342,8 @@ def test_a_long_sequence_is_read_in_stretches(dtype, monkeypatch):
     stretches given as one trajectory whose timestamps break between them, and on a
     stationary sequence it chooses what the whole sequence's evidence chooses (or a
     candidate as good by it)."""
-    from dqjax.filters import auto, stretches
+    from dqjax.chooser import stretches
+    from dqjax.filters import auto
 
     rng = np.random.default_rng(11)
     n = 12_000
@@ -380,15 +381,15 @@ def test_evidence_without_a_standard_error_leaves_the_block_alone():
     """Where no part of the sequence on its own can score the best candidate (its standard
     error is ``nan``), the decision leaves the block alone and says why, whatever the
     prediction; it never smooths on a comparison with ``nan``."""
-    from dqjax.filters import choice
+    from dqjax.chooser import decide
 
     cands = [(1, 4.0), (2, 8.0)]
     ev = risk.Evidence(cands, np.array([0.3, 0.2]), np.array([0.05, np.nan]), False,
                        np.full(2, np.nan), 0.01, "", 0.0)  # fmt: skip
-    b = choice.decide(ev, 0.05, 0.01)
+    b = decide.decide(ev, 0.05, 0.01)
     assert not b.smoothed and "its standard error unknown" in b.reason
     ev = ev._replace(se=np.array([0.05, 0.04]))
-    assert choice.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed
+    assert decide.decide(ev, 0.05, 0.01).smoothed  # the same evidence with its error: smoothed
 
 
 @pytest.mark.parametrize("lag", [0, pytest.param(2, marks=pytest.mark.slow)])
@@ -512,18 +513,18 @@ def test_the_choice_says_its_units_and_when_the_evidence_is_weak():
     a best prediction whose standard error is a quarter of the raw or more is weak evidence:
     "not enough evidence" where the block is left alone, the bound it smoothed on where it is
     smoothed, not a ratio of 0.00 that looks like a promise."""
-    from dqjax.filters import choice
+    from dqjax.chooser import decide
 
     cands = [(1, 4.0), (2, 8.0)]
     ev = risk.Evidence(cands, np.array([0.3, 0.001]), np.array([0.05, 0.53]), False,
                        np.full(2, np.nan), 0.01, "", 0.0)  # fmt: skip
-    b = choice.decide(ev, 0.05, 0.01)  # smoothed on its bound, 0.53
+    b = decide.decide(ev, 0.05, 0.01)  # smoothed on its bound, 0.53
     assert b.smoothed and b.reason.startswith("weak evidence: predicted one-frame RPE at most "
                                               "0.53 of the raw"), b.reason  # fmt: skip
-    b = choice.decide(ev._replace(ratios=np.array([1.3, 0.7])), 0.05, 0.01)
+    b = decide.decide(ev._replace(ratios=np.array([1.3, 0.7])), 0.05, 0.01)
     assert not b.smoothed and b.reason.startswith("not enough evidence"), b.reason
     ev = ev._replace(se=np.array([0.05, 0.1]), ratios=np.array([1.3, 0.95]))
-    assert "not below 0.99" in choice.decide(ev, 0.05, 0.01).reason  # a confident "no gain"
+    assert "not below 0.99" in decide.decide(ev, 0.05, 0.01).reason  # a confident "no gain"
     Q = curved(np.random.default_rng(5), 300, noise=0.01)
     said = str(filters.Auto().choose(Q, np.arange(300) * 0.05))
     assert len(re.findall(r"smoothed, degree \d, bandwidth [0-9.]+ s \(", said)) == 2, said

@@ -12,8 +12,8 @@ import pytest
 
 import dqjax
 from dqjax import filters
+from dqjax.chooser import equivalent as E
 from dqjax.filters import covariance as C
-from dqjax.filters import equivalent as E
 from dqjax.filters.windowing import Seconds
 from tests.jitted import jdq
 

@@ -17,8 +17,8 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PUBLIC = [
-    "dqjax", "dqjax.smoothing", "dqjax.filters", "dqjax.filters.risk", "dqjax.filters.choice",
-    "dqjax.filters.noise", "dqjax.filters.windowing",
+    "dqjax", "dqjax.smoothing", "dqjax.filters", "dqjax.chooser.risk", "dqjax.chooser.decide",
+    "dqjax.chooser.noise", "dqjax.filters.windowing",
     "dqjax.tune", "dqjax.tune.loop", "dqjax.tune.losses", "dqjax.tune.masks", "dqjax.tune.runs",
     "dqjax.tune.start",
     "dqjax.tools", "dqjax.tools.io", "dqjax.tools.metrics", "dqjax.tools.plot",

@@ -1,7 +1,7 @@
 """The layers import only the layers below them (``docs/architecture.md``), read from every
 module's import statements: ``checks``, ``geometry``, ``tools`` (NumPy: files, metrics,
-figures, samples), ``engine``, ``fits``, ``filters``, ``smoothing``, ``tune``, ``cli``. So
-``dqjax.tune`` and ``dqjax.tools`` never import each other both ways, and ``dqjax eval``
+figures, samples), ``engine``, ``fits``, ``chooser``, ``filters``, ``smoothing``, ``tune``,
+``cli``. So ``dqjax.tune`` and ``dqjax.tools`` never import each other both ways, and ``dqjax eval``
 needs no JAX."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import ast
 import pathlib
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "dqjax"
-ORDER = ["checks", "geometry", "tools", "engine", "fits", "filters", "smoothing", "fleet",
-         "online", "tune", "cli"]  # fmt: skip
+ORDER = ["checks", "geometry", "tools", "engine", "fits", "chooser", "filters", "smoothing",
+         "fleet", "online", "tune", "cli"]  # fmt: skip
 
 
 def _layer(module: str) -> str | None:

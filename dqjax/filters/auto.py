@@ -7,7 +7,7 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    :class:`~dqjax.filters.Loess` (degree 1 or 2, kernel half-widths of ``halfwidths``
    median time steps, split space) from the block's increments, as a ratio to the raw
    estimate's: an unbiased risk estimate of a linear smoother (Mallows' C_p) written for
-   correlated noise (:mod:`dqjax.filters.risk`).
+   correlated noise (:mod:`dqjax.chooser.risk`).
 2. **Correlated errors.** An estimator's error is shared by neighbouring poses. The noise of
    the increments is modelled as correlated over ``L = 1 .. 4`` samples (moving averages),
    each fitted to the autocovariance of the increments' second differences, where the
@@ -31,7 +31,7 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    estimator's precision.
 4. **Sparse or irregular sampling.** The model is of an evenly sampled sequence; a dropped
    sample is a missing one and a jittering camera clock an even one
-   (:mod:`dqjax.filters.risk`), but steps that are no whole number of median steps break
+   (:mod:`dqjax.chooser.risk`), but steps that are no whole number of median steps break
    the grid, and a block with too few evenly spaced samples behind each statistic is left
    as it is (keyframes 0.1-2.1 s apart: a fit across them would be made up).
 
@@ -42,14 +42,13 @@ No ground truth is needed. For each trajectory and each block (rotation, transla
    those poses are brought to the host (from devices of other processes too, for an array
    that spans them), the fit then runs where the poses lie.
 6. **Slow sampling.** Below ``min_rate`` (:data:`MIN_RATE`, the rates it was checked at) a
-   timed sequence is left as it is, with a warning (:func:`~dqjax.filters.choice.slow`).
+   timed sequence is left as it is, with a warning (:func:`~dqjax.chooser.decide.slow`).
 
-The output is :meth:`Loess.run` with the chosen degrees and bandwidths and a blend of ``0``
-(left alone, its poses exactly the input's) or ``1`` (smoothed) per block;
-:meth:`Auto.choose` returns the choice and its evidence in words, and ``Auto`` as a filter
-applies it. The choice reads each sequence in O(N) NumPy work (no fit; at most
-:data:`SAMPLED` poses), then one fit runs. It needs concrete data: it cannot run inside
-``jit``/``grad``/``vmap`` (choose first, then trace the chosen :class:`Loess`).
+The evidence and the decision are :mod:`dqjax.chooser`'s. The output is :meth:`Loess.run`
+with the chosen degrees and bandwidths and a blend of ``0`` (left alone: the input's poses)
+or ``1`` (smoothed) per block; :meth:`Auto.choose` returns the choice and its evidence in
+words. The choice reads each sequence in O(N) NumPy work (at most :data:`SAMPLED` poses),
+then one fit runs; it needs concrete data (choose first, then trace the chosen Loess).
 """
 
 from __future__ import annotations
@@ -64,17 +63,18 @@ from jax.sharding import NamedSharding, PartitionSpec
 from jaxtyping import Array, ArrayLike
 
 from ..checks import known
+from ..chooser import decide, risk
+from ..chooser.decide import MIN_RATE, BlockChoice
+from ..chooser.stretches import SAMPLED, STRETCHES, joined_times, sampled
 from ..engine import compiled, frame, sharded
 from ..engine.call import Call
 from ..engine.data import prepare
 from ..geometry import algebra, dualquat
 from ..geometry.components import stack, unstack
-from . import choice as choices
-from . import fields, risk
+from . import fields
 from .base import Filter
-from .choice import MIN_RATE, BlockChoice, Choice
+from .choice import Choice
 from .loess import Loess
-from .stretches import SAMPLED, STRETCHES, joined_times, sampled
 from .windowing import Seconds, median_step
 
 __all__ = ["Auto", "Choice", "BlockChoice", "HALFWIDTHS", "GAIN", "MIN_RATE", "SAMPLED",
@@ -290,7 +290,7 @@ class Auto(Filter):
                 tb = joined_times(tb, idx, step)
             g = risk.grid(tb, len(tb) if tb is not None else n, self._window(), step)
             blocks = [
-                choices.decide(
+                decide.decide(
                     risk.evidence(
                         np.asarray(incs[k][b], np.float64),
                         g,
@@ -309,13 +309,13 @@ class Auto(Filter):
                 for k in range(2)
             ]
             if tb is not None:
-                kept = choices.slow(blocks, step, self.min_rate)
+                kept = decide.slow(blocks, step, self.min_rate)
                 if any(a is not b for a, b in zip(kept, blocks, strict=True)):  # left alone
                     slow.append(1.0 / step)
                 blocks = kept
             out.append(Choice(self._loess(blocks, Q.dtype), blocks[0], blocks[1], step,
                               tf is not None))  # fmt: skip
-        choices.say_slow(slow, len(out), self.min_rate)
+        decide.say_slow(slow, len(out), self.min_rate)
         return out
 
     def _loess(self, blocks: list[BlockChoice], dtype: Any) -> Loess:

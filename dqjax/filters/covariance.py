@@ -7,14 +7,14 @@ terms.
 
 **Linear in the data.** With its weights fixed, a windowed fit's value at a centre is a
 weighted sum of its neighbours' tangent coordinates: ``x_hat_i = sum_a l_ia x_(i + o_a)``, the
-fit's equivalent kernel ``l`` (:mod:`dqjax.filters.equivalent`: a weighted least-squares
+fit's equivalent kernel ``l`` (:mod:`dqjax.chooser.equivalent`: a weighted least-squares
 polynomial in the neighbours' time offsets, evaluated at the centre's; the tricube weight of the
 kernel half-width, the neighbours outside the sequence given none, the same fallback to a
 lower degree on a degenerate design as the fit). A filter's blend ``b`` mixes it with the
 input, ``b l + (1 - b) delta``. The robust fit's weights are taken as those of the kernel:
 where the robust steps give an outlying neighbour less weight, its true weight is less.
 
-**The noise it propagates.** The default's noise model (:mod:`dqjax.filters.risk`) is of the
+**The noise it propagates.** The default's noise model (:mod:`dqjax.chooser.risk`) is of the
 *increments*' noise ``n``: moving averages of order ``L``, autocovariance ``gamma(0 .. L)``.
 The smoothed one-frame increment is a weighted sum of increments (its weights on the poses
 sum to zero; :func:`variances`), so its variance is ``c' Gamma c`` from ``gamma`` directly.
@@ -52,9 +52,9 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ..chooser.equivalent import kernels, movavg, neighbours, reach, tangents
 from . import linearised
 from .auto import Auto
-from .equivalent import kernels, movavg, neighbours, reach, tangents
 from .loess import Loess
 from .window import Windowed
 
@@ -178,7 +178,7 @@ def from_model(
     gammas: tuple[np.ndarray, np.ndarray],
 ) -> Covariance:  # fmt: skip
     """The covariances of one sequence under the increments' noise models ``gammas`` (per
-    block, :class:`~dqjax.filters.risk.Evidence`'s ``gamma``) with the blocks' equivalent
+    block, :class:`~dqjax.chooser.risk.Evidence`'s ``gamma``) with the blocks' equivalent
     kernels ``ls`` and blends (module doc)."""
     pv, iv = [], []
     for l, b, g in zip(ls, blends, gammas, strict=True):

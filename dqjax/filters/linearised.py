@@ -34,9 +34,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..chooser.equivalent import movavg, tangents
 from ..geometry import algebra, dualquat
 from ..geometry.components import stack, unstack
-from .equivalent import movavg, tangents
 
 __all__ = ["jacobians", "propagate", "propagate_white", "bias2"]
 

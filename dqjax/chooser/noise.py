@@ -1,4 +1,4 @@
-"""The noise models behind the default's risk estimate (:mod:`dqjax.filters.risk`, whose
+"""The noise models behind the default's risk estimate (:mod:`dqjax.chooser.risk`, whose
 module doc states them): moving-average noise of the increments of order ``L`` beside the
 motion's part, an even polynomial in the lag, fitted to the autocovariance ``Gamma_u`` of
 the increments' second differences, and the models' Akaike weights. NumPy, float64."""
@@ -20,7 +20,7 @@ MODELS = [(L, m) for m in MOTION_DEGREES for L in NOISE_ORDERS]  # (noise order,
 def design(L: int, lags: int, motion: int = 2) -> np.ndarray:
     """The map ``(gamma(0 .. L), c_0, c_2[, c_4]) -> Gamma_u(0 .. lags - 1)`` of
     moving-average noise of order ``L`` and the motion's part, an even polynomial of degree
-    ``motion`` in ``j / lags`` (:mod:`dqjax.filters.risk`)."""
+    ``motion`` in ``j / lags`` (:mod:`dqjax.chooser.risk`)."""
     rows = []
     for j in range(lags):
         r = np.zeros(L + 2 + motion // 2)
