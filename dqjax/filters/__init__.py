@@ -24,7 +24,7 @@ from .kalman import Kalman
 from .lines import IRLS, PCA, WPCA
 from .loess import Loess
 from .store import load, save
-from .window import DEFAULT_WINDOW, SPACES, Windowed
+from .windowed import DEFAULT_WINDOW, SPACES, Windowed
 from .windowing import Fixed, Seconds, Soft, Window
 
 __all__ = [

@@ -136,7 +136,7 @@ class Filter(Record):
     # Operations.
     def project(self) -> Filter:
         """The filter with its leaves moved back into their domain after a gradient step
-        (the identity here; see :meth:`dqjax.filters.window.Windowed.project`)."""
+        (the identity here; see :meth:`dqjax.filters.windowed.Windowed.project`)."""
         return self
 
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
@@ -152,7 +152,7 @@ class Filter(Record):
         return self.apply(Q, t, call), None
 
     # Streaming (:mod:`dqjax.online`).
-    def streamed(self, rate: float | None) -> tuple[Filter, int]:
+    def for_stream(self, rate: float | None) -> tuple[Filter, int]:
         """The filter as a fixed-lag stream runs it (its window one that can be gathered
         inside a trace; ``rate`` Hz, the highest sampling rate, sizes a window in seconds)
         and its reach into the past in poses; an error for a filter that cannot stream."""

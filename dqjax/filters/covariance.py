@@ -56,7 +56,7 @@ from ..chooser.equivalent import kernels, movavg, neighbours, reach, tangents
 from . import linearised
 from .auto import Auto
 from .loess import Loess
-from .window import Windowed
+from .windowed import Windowed
 
 __all__ = ["Covariance", "pose_noise", "variances", "white", "assemble", "from_model", "of"]
 

@@ -72,7 +72,7 @@ class Kalman(Filter):
         return sharded.place_like(out, Q)
 
     # Streaming: the forward filter's state per slot of the buffer (dqjax.online).
-    def streamed(self, rate: float | None) -> tuple[Kalman, int]:
+    def for_stream(self, rate: float | None) -> tuple[Kalman, int]:
         return self, 0
 
     def carry(self, slots: int, dtype: Any) -> Any:

@@ -6,7 +6,7 @@ coordinates, the window's centre placed on it and mapped back.
 - :class:`IRLS`: Algorithm 1 / eq. (52) as docs/paper.md reads it, reweighting by the distance to
   the current line.
 
-Leaves beyond the window's (:mod:`dqjax.filters.window`): ``placement``
+Leaves beyond the window's (:mod:`dqjax.filters.windowed`): ``placement``
 (where the centre goes on its line: ``0`` is the paper's projection, ``1`` the intercept of a
 weighted straight-line fit of the along-line coordinates against time, see
 :meth:`dqjax.fits.lines.LineFit.place`; geodesics stay fixed points for every value), and for
@@ -24,7 +24,7 @@ from ..engine.lift import Opts
 from ..fits import lines, prior
 from . import fields
 from .base import leaf
-from .window import DEFAULT_WINDOW, Windowed, WindowOptions, metric_factor, metric_of
+from .windowed import DEFAULT_WINDOW, Windowed, WindowOptions, metric_factor, metric_of
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
@@ -39,7 +39,7 @@ class PCA(Windowed):
       window: odd number of poses in a full window (>= 3); windows are truncated at the ends
         of a sequence (only existing neighbours count).
       placement: where the centre goes on the fitted line (0: the paper).
-      **options: :class:`~dqjax.filters.window.WindowOptions` (``max_window``, ``tau``,
+      **options: :class:`~dqjax.filters.windowed.WindowOptions` (``max_window``, ``tau``,
         ``bandwidth``, ``causal``, ``space``, ``scale``, ``dtype``).
     """
 

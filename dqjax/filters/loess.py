@@ -23,7 +23,7 @@ from ..engine.lift import Opts, Win
 from ..fits import loess, prior
 from . import fields
 from .base import check_choice, check_positive, log
-from .window import (
+from .windowed import (
     DEFAULT_WINDOW,
     Windowed,
     WindowOptions,
@@ -72,7 +72,7 @@ class Loess(Windowed):
         :class:`~dqjax.filters.WPCA` (default none: the time kernel alone weighs).
       leave_out: leave each centre out of its own fit, the leave-one-out prediction of every
         pose from its neighbours (for cross-validation, :class:`~dqjax.filters.Auto`).
-      **options: :class:`~dqjax.filters.window.WindowOptions` (``max_window``, ``tau``,
+      **options: :class:`~dqjax.filters.windowed.WindowOptions` (``max_window``, ``tau``,
         ``bandwidth``, ``causal``, ``space``, ``scale``, ``blend``, ``dtype``).
     """
 

@@ -98,7 +98,7 @@ class Stream(Record):
             self._set(filt=None, lag=lag, capacity=0, rate=rate)
             return
         check_filter(filt, "Stream")
-        filt, half = filt.streamed(rate)
+        filt, half = filt.for_stream(rate)
         back = frames(lag, rate, "the lag")
         # the window's reach into the past and the lag; a carried state keeps a clock's worth
         cap = max(2 * half + 1, half + back + 1, CLOCK if half == 0 else 0)

@@ -184,7 +184,7 @@ class Windowed(Filter):
         offs = windows.offsets((win - 1) // 2, self.causal)
         return offs if lead is None else tuple(k for k in offs if k <= lead)
 
-    def streamed(self, rate: float | None) -> tuple[Windowed, int]:
+    def for_stream(self, rate: float | None) -> tuple[Windowed, int]:
         win, size = self.window.for_stream(rate, type(self).__name__)
         return self.replace(window=win), (size - 1) // 2
 
