@@ -239,6 +239,29 @@ def test_a_batch_is_chosen_as_each_trajectory_alone(dtype):
         np.testing.assert_array_equal(np.asarray(out[b]), np.asarray(o))
 
 
+def test_a_batch_runs_one_engine_call_per_distinct_choice(dtype, monkeypatch):
+    """Trajectories that get the same choice are smoothed in one engine call (three copies
+    of one noisy run), one left alone in none; each output is that trajectory smoothed
+    alone."""
+    from dqjax.engine import blocks
+
+    rng = np.random.default_rng(12)
+    n = 150
+    t = np.arange(n) * STEP
+    exact = np.asarray(jdq.exp(np.arange(n)[:, None] * np.array([0.02, 0.01, 0, 0.05, 0, 0.01])))
+    noisy = _noisy(rng, curved(rng, n, noise=0.0, speed=0.01), False)
+    Qs = np.stack([noisy, noisy, exact, noisy]).astype(dtype)
+    alone = [filters.Auto().choose_and_smooth(q, t) for q in Qs]
+    calls = []
+    run = blocks.run
+    monkeypatch.setattr(blocks, "run", lambda *a, **k: calls.append(a[0].shape) or run(*a, **k))
+    out, choices = filters.Auto().choose_and_smooth(Qs, np.stack([t] * 4))
+    assert calls == [(3, n, 8)], calls  # the three copies together; the exact one left alone
+    assert choices[0].translation.smoothed and choices[2].unchanged
+    for b, (o, _) in enumerate(alone):
+        np.testing.assert_array_equal(np.asarray(out[b]), np.asarray(o))
+
+
 def test_rotation_needs_the_stronger_evidence(dtype):
     """A fast-turning rotation under a little noise: smoothing is predicted to keep more
     than half of its one-frame error, so the default leaves it (rotation needs a predicted

@@ -331,35 +331,27 @@ class Auto(Filter):
         )
 
     def _apply_all(self, Q: Array, t: Array | None, cs: list[Choice], call: Call) -> Array:
-        """Each trajectory smoothed by its choice (a block left alone is the input's)."""
+        """Each trajectory smoothed by its choice, one engine call per distinct choice (the
+        trajectories that share it smoothed together, a padded batch's with their lengths);
+        a choice that leaves both blocks alone returns the input's poses."""
         n = Q.shape[-2]
         if len(cs) == 1 and call.lengths is None:  # as Q lies: no slices, no stack
             return _fitted(cs[0], Q, t, call)  # (a sharded one's fit stays sharded)
         Qf = Q.reshape(-1, n, 8)
         tf = None if t is None else jnp.broadcast_to(t, Q.shape[:-1]).reshape(-1, n)
-        if call.lengths is not None:
-            return self._apply_padded(Qf, tf, cs, call).reshape(Q.shape)
-        cut = lambda x, b: None if x is None else x[b : b + 1]
-        outs = [_fitted(c, Qf[b : b + 1], cut(tf, b), call)[0] for b, c in enumerate(cs)]
-        return jnp.stack(outs).reshape(Q.shape)
-
-    def _apply_padded(self, Qf: Array, tf: Array | None, cs: list[Choice], call: Call) -> Array:
-        """:meth:`_apply_all` of a padded batch ``(B, N, 8)`` (``call.lengths``): the
-        trajectories of one choice smoothed together, as one padded batch."""
-        rows = np.asarray(call.lengths).reshape(-1)
+        rows = None if call.lengths is None else np.asarray(call.lengths).reshape(-1)
         groups: dict[tuple, list[int]] = {}
         for b, c in enumerate(cs):
             f = c.filter
             bw, blend = np.asarray(f.window.bandwidth), np.asarray(f.blend)
-            key = (bw.tobytes(), f.degree, blend.tobytes())
-            groups.setdefault(key, []).append(b)
+            groups.setdefault((bw.tobytes(), f.degree, blend.tobytes()), []).append(b)
         out = jnp.asarray(Qf)
         for idx in groups.values():
             c, i = cs[idx[0]], np.asarray(idx)
             if not c.unchanged:
-                tb = None if tf is None else tf[i]
-                out = out.at[i].set(_fitted(c, Qf[i], tb, call._replace(lengths=rows[i])))
-        return out
+                part = call if rows is None else call._replace(lengths=rows[i])
+                out = out.at[i].set(_fitted(c, Qf[i], None if tf is None else tf[i], part))
+        return out.reshape(Q.shape)
 
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
         return self.apply_reported(Q, t, call)[0]
