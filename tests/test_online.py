@@ -156,6 +156,31 @@ def test_stream_errors():
         jax.jit(s.push)(s.init(), 0.0, np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
 
 
+def test_the_default_stream_is_a_stream_of_its_own_class():
+    """``Stream(lag=)`` is a :class:`DefaultStream` (its own methods, no branch on a missing
+    filter in each); given a filter (by ``replace`` or as a pytree) it is a plain stream that
+    pushes as one built with that filter; a pytree round trip keeps the class."""
+    from dqjax.online import DefaultStream
+
+    s = Stream(lag=2)
+    assert type(s) is DefaultStream and isinstance(s, Stream)
+    assert type(Stream(filters.Loess(9), lag=2)) is Stream
+    with pytest.raises(TypeError, match="DefaultStream takes no filter"):
+        DefaultStream(filters.Loess(9), lag=2)
+    for x in (s, Stream(filters.Loess(9), lag=2)):
+        leaves, tree = jax.tree_util.tree_flatten(x)
+        assert type(jax.tree_util.tree_unflatten(tree, leaves)) is type(x)
+    plain = Stream(filters.Loess(9), lag=2)
+    moved = s.replace(filt=plain.filt, capacity=plain.capacity)
+    assert type(moved) is Stream
+    rng = np.random.default_rng(3)
+    Q = np.asarray(curved(rng, 30, noise=0.01), np.float32)
+    t = np.arange(30) * 0.05
+    a = moved.push_many(moved.init(jnp.float32), t, Q)[1]
+    b = plain.push_many(plain.init(jnp.float32), t, Q)[1]
+    np.testing.assert_array_equal(np.asarray(a.q), np.asarray(b.q))
+
+
 @pytest.mark.parametrize(
     "make",
     [lambda: Stream(filters.Loess(9), lag=2), lambda: Stream(lag=0.2, rate=20.0)],

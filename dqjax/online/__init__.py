@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from .default import HISTORY, WARMUP, Default
 from .replay import Local, replay
-from .stream import CLOCK, Out, State, Stream, rebase
+from .stream import CLOCK, DefaultStream, Out, State, Stream, rebase
 
-__all__ = ["Stream", "State", "Out", "Default", "rebase", "replay", "Local",
+__all__ = ["Stream", "DefaultStream", "State", "Out", "Default", "rebase", "replay", "Local",
            "CLOCK", "WARMUP", "HISTORY"]  # fmt: skip

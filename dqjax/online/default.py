@@ -95,7 +95,7 @@ def _choose(stream: Stream, st: Default) -> Stream:
     rate = stream.rate
     if rate is None and not isinstance(stream.lag, int):  # a power of two: the same at each
         rate = 2.0 ** math.ceil(math.log2(1.5 / step))  # choice, so one compiled program
-    return type(stream)(choice.filter, lag=stream.lag, rate=rate)
+    return stream.chosen(choice.filter, rate)
 
 
 def start(dtype: Any) -> Default:

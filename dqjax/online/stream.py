@@ -62,7 +62,8 @@ from . import default, inputs
 from .clock import CLOCK_RESOLUTION, REBASE, eager_origin, rebase, split, traced_origin
 from .records import Out, State
 
-__all__ = ["Stream", "State", "Out", "rebase", "CLOCK", "CLOCK_RESOLUTION", "REBASE"]
+__all__ = ["Stream", "DefaultStream", "State", "Out", "rebase", "CLOCK", "CLOCK_RESOLUTION",
+           "REBASE"]  # fmt: skip
 
 
 class Stream(Record):
@@ -83,6 +84,19 @@ class Stream(Record):
 
     _static = ("lag", "capacity", "rate")
     _leaves = ("filt",)
+
+    def __new__(cls, filt: Filter | None = None, **kw: Any) -> Stream:
+        """``Stream(lag=...)`` without a filter is a :class:`DefaultStream`."""
+        if cls is DefaultStream and filt is not None:
+            raise TypeError("DefaultStream takes no filter: Stream(filt, lag=...) streams one")
+        return object.__new__(DefaultStream if filt is None else Stream)
+
+    @classmethod
+    def _unflatten(cls, aux: tuple[Any, ...], leaves: Any) -> Stream:
+        """A pytree's stream (or :meth:`replace`'s): a :class:`DefaultStream` where it has no
+        filter, else a :class:`Stream`."""
+        kind = DefaultStream if leaves[0] is None else Stream
+        return Record._unflatten.__func__(kind, aux, leaves)
 
     def __init__(self, filt: Filter | None = None, *, lag: float | int, rate: float | None = None):
         if isinstance(lag, bool) or not isinstance(lag, (int, float, np.integer, np.floating)):
@@ -120,12 +134,15 @@ class Stream(Record):
         return State(jnp.asarray(Qb), jnp.asarray(tb), i32(n), i32(done), None,
                      device_array(origin))  # fmt: skip
 
+    def chosen(self, filt: Filter, rate: float | None) -> Stream:
+        """The stream of ``filt`` at this stream's lag (the default's choice), for poses of
+        at most ``rate`` Hz."""
+        return Stream(filt, lag=self.lag, rate=rate)
+
     # Operations.
     def init(self, dtype: Any = None) -> State:
         """The empty state, in ``dtype`` (default: JAX's default float)."""
         dtype = dtype or jnp.result_type(float)
-        if self.filt is None:
-            return default.start(dtype)
         M = self.capacity
         # built on the host and transferred: eager jnp ops compile a program each
         Q = np.zeros((M, 8), dtype)
@@ -144,10 +161,6 @@ class Stream(Record):
         epoch times (do not ``jit`` it yourself). Inside a trace (your ``jit`` or ``vmap``)
         ``t`` arrives in its own dtype: pass seconds since the start; a time its float type
         holds more coarsely than :data:`CLOCK_RESOLUTION` makes the poses released NaN."""
-        if self.filt is None:
-            default.check_concrete(t, q, "Stream.push")
-            inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push", False)
-            return default.push(self, state, np.asarray([t]), np.asarray([q]))
         if known(state.Q, t):  # one compiled program, not op by op
             if known(q):
                 inputs.check(t, q, inputs.last_time(state), state.Q.dtype, "Stream.push", False)
@@ -218,12 +231,6 @@ class Stream(Record):
         one flat axis. A windowed filter at a lag in samples fits them all in one call of
         the window engine (each window cut at its lag, as it was when its pose was due);
         else the pushes run in a ``lax.scan``."""
-        if self.filt is None:
-            default.check_concrete(t, q, "Stream.push_many")
-            on = slice(None) if active is None else np.asarray(active, bool)
-            t, q = np.asarray(t)[on], np.asarray(q)[on]
-            inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push_many", True)
-            return default.push(self, state, t, q)
         if known(state.Q, t):
             if known(q, active):
                 on = slice(None) if active is None else np.asarray(active, bool)
@@ -295,8 +302,6 @@ class Stream(Record):
 
     def flush(self, state: State) -> Out:
         """Every pose still waiting, released on what is known (the end of the stream)."""
-        if self.filt is None:
-            return default.flush(state)
         if known(state.Q):
             out = _compiled("_flush")(self, state)
             origin = float(np.sum(np.asarray(state.origin, np.float64)))
@@ -347,6 +352,31 @@ class Stream(Record):
 CLOCK = 16
 """The fewest slots of a stream whose filter carries a state beyond its buffer (``Kalman``):
 the steps whose median is its time unit."""
+
+
+class DefaultStream(Stream):
+    """``Stream(lag=...)``, no filter: the default online (:mod:`dqjax.online.default`),
+    which chooses its filter on the host as the poses come (so not under ``jit`` or
+    ``vmap``) and runs the chosen :class:`Stream`; its state is a
+    :class:`~dqjax.online.default.Default`. The same methods as :class:`Stream`."""
+
+    def init(self, dtype: Any = None) -> Any:
+        return default.start(dtype or jnp.result_type(float))
+
+    def push(self, state: Any, t: Any, q: Any) -> tuple[Any, Out]:
+        default.check_concrete(t, q, "Stream.push")
+        inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push", False)
+        return default.push(self, state, np.asarray([t]), np.asarray([q]))
+
+    def push_many(self, state: Any, t: Any, q: Any, active: Any = None) -> tuple[Any, Out]:
+        default.check_concrete(t, q, "Stream.push_many")
+        on = slice(None) if active is None else np.asarray(active, bool)
+        t, q = np.asarray(t)[on], np.asarray(q)[on]
+        inputs.check(t, q, default.last_time(state), state.Q.dtype, "Stream.push_many", True)
+        return default.push(self, state, t, q)
+
+    def flush(self, state: Any) -> Out:
+        return default.flush(state)
 
 
 @functools.cache
