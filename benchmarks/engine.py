@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 
@@ -99,10 +98,7 @@ def main() -> None:
         return
     from first_call import worktree
 
-    base = worktree(a.base)
-    try:
-        rev = subprocess.check_output(["git", "-C", base, "rev-parse", "--short", "HEAD"],
-                                      text=True).strip()  # fmt: skip
+    with worktree(a.base) as (base, rev):
         print(f"base {a.base} = {rev}; each tree in its own process, alternating\n")
         print("| figure | base | this tree | this / base |")
         print("|---|---|---|---|")
@@ -121,9 +117,6 @@ def main() -> None:
                 t = pick(r[k] for r in got["this"])
                 fmt = (lambda v: f"{v:,.0f}") if "poses/s" in k else (lambda v: f"{v:.3g}")
                 print(f"| {section}: {k} | {fmt(b)} | {fmt(t)} | {t / b:.2f} |", flush=True)
-    finally:
-        subprocess.run(["git", "worktree", "remove", "--force", base], capture_output=True)
-        shutil.rmtree(base, ignore_errors=True)
 
 
 if __name__ == "__main__":

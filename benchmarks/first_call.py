@@ -21,6 +21,7 @@ Run: ``python benchmarks/first_call.py [--base REV] [--only grad_jit,grad_eager,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -28,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 
 CHILD = {
     "grad_jit": r"""
@@ -143,13 +145,21 @@ def tune_cli(root: str) -> dict:
     return {"whole_process": wall}
 
 
-def worktree(rev: str) -> str:
-    """A temporary checkout of ``rev`` (removed at exit by the caller)."""
+@contextlib.contextmanager
+def worktree(rev: str) -> Iterator[tuple[str, str]]:
+    """A temporary checkout of ``rev`` and its short hash, removed on leaving."""
     path = tempfile.mkdtemp(prefix="dqjax-base-")
     top = subprocess.check_output(["git", "rev-parse", "--show-toplevel"], text=True).strip()
     subprocess.run(["git", "-C", top, "worktree", "add", "--detach", path, rev],
                    check=True, capture_output=True)  # fmt: skip
-    return path
+    try:
+        short = subprocess.check_output(["git", "-C", path, "rev-parse", "--short", "HEAD"],
+                                        text=True).strip()  # fmt: skip
+        yield path, short
+    finally:
+        subprocess.run(["git", "-C", top, "worktree", "remove", "--force", path],
+                       capture_output=True)  # fmt: skip
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def main() -> None:
@@ -161,10 +171,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="each figure's best of N processes")
     a = ap.parse_args()
     here = HERE
-    base = worktree(a.base)
-    try:
-        rev = subprocess.check_output(["git", "-C", base, "rev-parse", "--short", "HEAD"],
-                                      text=True).strip()  # fmt: skip
+    with worktree(a.base) as (base, rev):
         print(f"each figure: a fresh process, no persistent cache; base {a.base} = {rev}\n")
         print("| figure | base s | this tree s | base / this |")
         print("|---|---|---|---|")
@@ -180,9 +187,6 @@ def main() -> None:
                 bs = "" if b is None else (f"{b:.0f}" if "compilations" in k else f"{b:.3f}")
                 ts = f"{t:.0f}" if "compilations" in k else f"{t:.3f}"
                 print(f"| {name} {k} | {bs} | {ts} | {ratio} |", flush=True)
-    finally:
-        subprocess.run(["git", "worktree", "remove", "--force", base], capture_output=True)
-        shutil.rmtree(base, ignore_errors=True)
 
 
 if __name__ == "__main__":
