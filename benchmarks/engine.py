@@ -8,7 +8,11 @@ same machine and load:
   ``IRLS(19)`` and ``Loess()`` (timestamps at 20 Hz), and their ratio;
 - ``grad``: value and gradient of a ``Loess(19)`` loss with timestamps (20 Hz) under
   ``jax.jit`` (no compiler options: the caller's own ``jit``) against the forward pass, at
-  1,000, 16,000 and 64,000 poses, and the step's time per pose.
+  1,000, 16,000 and 64,000 poses, and the step's time per pose: the poses, ground truth and
+  timestamps passed as arguments (as :func:`dqjax.tune.fit` passes them), and, beside it,
+  closed over as constants (the form of the figures before stop 64: XLA then computes
+  the pose-only part of a short sequence at compile time, which makes its forward pass
+  look two to three times cheaper per pose than a long one's).
 
 Run: ``python benchmarks/engine.py [--base REV] [--only jit,grad] [--repeat 1]``; float32,
 best of 3 calls after a warm-up each (``bench_scale.best``).
@@ -64,16 +68,22 @@ def child(section: str) -> dict:
             Q, G = poses(n, seed=2), poses(n, seed=1)
             t = jnp.asarray(np.arange(n) / 20.0, jnp.float32)
 
-            def loss(f, q=Q, g=G, t=t):
+            def loss(f, q, g, t):
                 a, d = dualquat.distance(dqjax.smooth(q, f, timestamps=t), g)
                 return jnp.mean(a**2) + jnp.mean(d**2)
 
             reps = max(3, 20_000 // n)  # the short ones: more calls, the noise is theirs
-            step = best(jax.jit(jax.value_and_grad(loss)), f, reps=reps)[1]
-            fwd = best(jax.jit(loss), f, reps=reps)[1]
-            out[f"{n:,} step s"] = step
-            out[f"{n:,} step/forward"] = step / fwd
-            out[f"{n:,} step us/pose"] = 1e6 * step / n
+            for form, args, fn in (
+                ("", (f, Q, G, t), loss),
+                # the data closed over: XLA folds the pose-only work of one piece (1,000
+                # poses) into constants at compile time, not that of the blocks' loop
+                (" (data closed over)", (f,), lambda f, q=Q, g=G, t=t: loss(f, q, g, t)),
+            ):
+                step = best(jax.jit(jax.value_and_grad(fn)), *args, reps=reps)[1]
+                fwd = best(jax.jit(fn), *args, reps=reps)[1]
+                out[f"{n:,} step s{form}"] = step
+                out[f"{n:,} step/forward{form}"] = step / fwd
+                out[f"{n:,} step us/pose{form}"] = 1e6 * step / n
     return out
 
 
@@ -112,7 +122,8 @@ def main() -> None:
             for r in got["base"] + got["this"]:
                 r.pop("dqjax", None)
             for k in got["this"][0]:
-                pick = min if k.endswith(" s") or "/pose" in k or "forward" in k else max
+                kk = k.split(" (")[0]  # without the form's label
+                pick = min if kk.endswith(" s") or "/pose" in kk or "forward" in kk else max
                 b = pick(r[k] for r in got["base"])
                 t = pick(r[k] for r in got["this"])
                 fmt = (lambda v: f"{v:,.0f}") if "poses/s" in k else (lambda v: f"{v:.3g}")

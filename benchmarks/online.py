@@ -6,8 +6,8 @@ the raw estimate (RPE) or to one stream (poses per second) measured here too.
 
     python benchmarks/online.py [--data ../shared/data] [--only latency,pipe,lags,causal]
 
-- ``latency``: one pose a ``push`` (jitted, after a warm-up), p50 / p99 / max in
-  microseconds, for each filter at a lag of its half-width; 64 streams in one vmapped push,
+- ``latency``: one pose a ``push`` (jitted, after a warm-up; the EuRoC MH_04 real-time SLAM
+  run 3), p50 / p99 / max in microseconds, for each filter at a lag of its half-width; 64 streams in one vmapped push,
   their poses per second against one stream's.
 - ``pipe``: ``dqjax stream`` with a file piped to its standard input, poses per second
   (whole process, and after its first poses), and the largest difference from the Python
@@ -61,7 +61,8 @@ def local(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def latency(data: str) -> None:
-    Q, t = local(os.path.join(data, "euroc", "MH_01_easy_vio_stereo_estimate.tum"))
+    # issue 57's stream: the shared MH_04 real-time SLAM run 3
+    Q, t = local(os.path.join(data, "euroc", "MH_04_difficult_vislam_realtime_run3_estimate.tum"))
     cases = [("Loess(19)", filters.Loess(19), 9), ("Loess(bandwidth=0.3)", filters.Loess(bandwidth=0.3), 0.3),
              ("PCA(19)", filters.PCA(19), 9), ("WPCA(19)", filters.WPCA(19), 9),
              ("IRLS(19)", filters.IRLS(19), 9), ("Kalman(rts=True)", filters.Kalman(rts=True), 9)]  # fmt: skip

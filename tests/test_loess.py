@@ -267,3 +267,47 @@ def test_float32_keeps_the_time_steps_of_samples_far_from_the_first(monkeypatch)
     out = np.asarray(dqjax.smooth(Q.astype(np.float32), f, timestamps=t))
     err = max(same_pose(a, b) for a, b in zip(out, ref, strict=True))
     assert err < 3e-5, err
+
+
+@pytest.mark.parametrize("degree", [0, 1, 2])
+def test_the_fits_derivative_is_that_of_the_normal_equations(dtype, degree):
+    """The weighted least-squares fit's hand-written derivative (a tangent in its own
+    basis) against JAX's derivative of the plain normal equations, ``b = (X^T W X)^-1 X^T W
+    z`` solved per window by ``jnp.linalg.solve`` on the monomials: forward (a JVP in all of
+    ``Z``, ``tau``, ``w``), reverse (the gradient of a loss of both outputs, the fit's value
+    at 0 and at every neighbour) and, at degree 2, a second derivative in ``tau``. Every
+    window holds more points than coefficients (the normal equations are not singular)."""
+    from dqjax.fits import loess
+
+    rng = np.random.default_rng(11)
+    W, d, n = 9, 3, 40
+    Z = jnp.asarray(rng.normal(size=(W, d, n)) * 0.1, dtype)
+    tau = jnp.asarray((np.arange(W) - 4)[:, None] / 5 + rng.normal(size=(W, n)) * 0.05, dtype)
+    w = jnp.asarray(np.asarray(loess.tricube(tau * 0.8)) * rng.uniform(0.5, 1.5, (W, n)), dtype)
+    G, H = (jnp.asarray(rng.normal(size=s), dtype) for s in ((d, n), (W, d, n)))
+
+    def plain(Z, tau, w):
+        X = jnp.stack([tau**p for p in range(degree + 1)], axis=-1)  # (W, n, p)
+        A = jnp.einsum("knp,kn,knq->npq", X, w, X)
+        rhs = jnp.einsum("knp,kn,kdn->ndp", X, w, Z)
+        b = jnp.linalg.solve(A[:, None], rhs[..., None])[..., 0]  # (n, d, p)
+        return jnp.moveaxis(b[..., 0], 0, 1), jnp.einsum("knp,ndp->kdn", X, b)
+
+    ours = lambda Z, tau, w: loess._wls(Z, tau, w, degree)
+    scale = lambda x: tol(dtype, 1e3) * max(1.0, float(np.abs(x).max()))
+    dirs = (H, jnp.asarray(rng.normal(size=(W, n)), dtype) * 0.1, H[:, 0] * 0.3)
+    jvp = jax.jit(lambda fn, *a: jax.jvp(fn, a[:3], a[3:]), static_argnums=0)
+    for a, b in zip(jvp(ours, Z, tau, w, *dirs), jvp(plain, Z, tau, w, *dirs), strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=scale(y))
+    loss = lambda fn: lambda *a: jnp.sum(fn(*a)[0] * G) + jnp.sum(fn(*a)[1] * H)
+    ga = jax.jit(jax.grad(loss(ours), argnums=(0, 1, 2)))(Z, tau, w)
+    gb = jax.jit(jax.grad(loss(plain), argnums=(0, 1, 2)))(Z, tau, w)
+    for x, y in zip(ga, gb, strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=scale(y))
+    if degree < 2:
+        return
+    G, H = G[:, :3], H[..., :3]  # the second derivative on three windows
+    of_tau = lambda fn: lambda t: loss(fn)(Z[..., :3], t, w[:, :3])
+    h, ho = (jax.jit(jax.hessian(of_tau(fn)))(tau[:, :3]) for fn in (ours, plain))
+    np.testing.assert_allclose(np.asarray(h), np.asarray(ho), atol=scale(ho) * 10)

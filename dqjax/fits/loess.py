@@ -13,13 +13,14 @@ an outlier at the centre gets a large residual and (bisquare) no weight.
 
 from __future__ import annotations
 
-from typing import Any
+import functools
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .sums import fold, ksum
+from .sums import add, fold, ksum, spread, wsum
 
 __all__ = ["tricube", "fit_loess", "masked_median"]
 
@@ -44,9 +45,10 @@ def _order_key(x: Array) -> Array:
     return b ^ ((b >> (8 * x.dtype.itemsize - 1)) & jnp.iinfo(it).max)
 
 
-def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
-    """The order keys of ``x`` (the largest key where not ``valid``), the keys of the two
-    middle entries ``(n,)`` and the count of valid entries.
+def _median_ranks(x: Array, valid: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """The order keys of ``x`` (the largest key where not ``valid``), each entry's rank
+    ``(W, n)``, the ranks of the two middle entries ``(n,)``, their keys ``(2, n)`` and the
+    count of valid entries.
 
     The middle entries are found by rank, not by sorting: each entry's rank (the entries
     below it, ties broken by position) is counted in one loop over the window, ``W^2``
@@ -56,8 +58,7 @@ def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
     k = jnp.where(valid, k, jnp.iinfo(k.dtype).max)
     W = x.shape[0]
     c = jnp.sum(valid, axis=0)
-    lo = jnp.clip((c - 1) // 2, 0, W - 1)
-    hi = jnp.clip(c // 2, 0, W - 1)
+    mid = jnp.stack([jnp.clip((c - 1) // 2, 0, W - 1), jnp.clip(c // 2, 0, W - 1)])
     pos = jnp.arange(W)[:, None]
 
     def count(j: Array, rank: Array) -> Array:  # entry j is below, or equal and before
@@ -66,33 +67,110 @@ def _median_keys(x: Array, valid: Array) -> tuple[Array, Array, Array, Array]:
 
     rank = jax.lax.fori_loop(0, W, count, jnp.zeros_like(k, jnp.int32))
     zero = jnp.zeros((), k.dtype)
-    pick = lambda r: jnp.sum(jnp.where(rank == r[None], k, zero), axis=0, dtype=k.dtype)
-    return k, pick(lo), pick(hi), c
+    keys = jnp.stack([jnp.sum(jnp.where(rank == r[None], k, zero), 0, dtype=k.dtype) for r in mid])
+    return k, rank, mid, keys, c
 
 
 @jax.custom_jvp
 def masked_median(x: Float[Array, "W n"], valid: Bool[Array, "W n"]) -> Float[Array, " n"]:
     """Median over the leading axis of the entries where ``valid`` (0 where none is): the
     mean of the two middle entries of an even count. Its derivative is that of the middle
-    entries (the first of equal ones)."""
-    _, a, b, c = _median_keys(x, valid)
-    value = lambda key: jax.lax.bitcast_convert_type(_order_key(key), x.dtype)
-    return jnp.where(c > 0, 0.5 * (value(a) + value(b)), jnp.zeros((), x.dtype))
+    entries by rank (equal ones ranked by position)."""
+    *_, keys, c = _median_ranks(x, valid)
+    return _middle(keys, c, x.dtype)
+
+
+def _middle(keys: Array, c: Array, dtype: Any) -> Array:
+    """The mean of the two middle entries from their keys ``(2, n)`` (0 where ``c`` is 0)."""
+    value = jax.lax.bitcast_convert_type(_order_key(keys), dtype)
+    return jnp.where(c > 0, 0.5 * (value[0] + value[1]), jnp.zeros((), dtype))
 
 
 @masked_median.defjvp
 def _masked_median_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Array]) -> Any:
+    """The middle entries picked by a product with their indicator (whose transpose is a
+    product: a gather transposes into a scatter, slow on CPU), the value as the tangent (so
+    that a second derivative is right)."""
     (x, valid), (dx, _) = primals, tangents
-    k, a, b, c = _median_keys(x, valid)
-    at = lambda v, key: jnp.take_along_axis(v, jnp.argmax(k == key[None], axis=0)[None], 0)[0]
-    ok = c > 0
-    zero = jnp.zeros((), x.dtype)
-    return (
-        jnp.where(ok, 0.5 * (at(x, a) + at(x, b)), zero),
-        jnp.where(ok, 0.5 * (at(dx, a) + at(dx, b)), zero),
-    )
+    _, rank, mid, _, c = _median_ranks(x, valid)
+    half = jnp.where(c > 0, 0.5, 0).astype(x.dtype)
+    pick = half[None] * ((rank == mid[0][None]).astype(x.dtype) + (rank == mid[1][None]))
+    return wsum(pick * x), wsum(pick * dx)
 
 
+class _Basis(NamedTuple):
+    """A window's weighted fit in its orthogonal polynomial basis (:func:`_solve`), one entry
+    per basis polynomial ``p_j`` up to the fit's degree: its values at the neighbours ``P``
+    ``(W, n)`` (``p0 = 1``), its derivative in ``tau`` with the recurrence's coefficients
+    held ``dP`` ``(W, n)``, its value at ``tau = 0`` ``e`` ``(n,)``, ``1 / |p_j|^2`` under
+    the weights ``inv`` ``(n,)`` (0 where the coefficient is dropped) and its coefficients
+    ``c`` ``(d, n)``; then the fit's value at ``tau = 0`` ``b0`` ``(d, n)`` and at the
+    neighbours ``fitted`` ``(W, d, n)``."""
+
+    P: tuple[Array, ...]
+    dP: tuple[Array, ...]
+    e: tuple[Array, ...]
+    inv: tuple[Array, ...]
+    c: tuple[Array, ...]
+    b0: Array
+    fitted: Array
+
+
+def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
+    """:func:`_wls`'s fit and its basis (:class:`_Basis`)."""
+    eps = float(jnp.finfo(Z.dtype).eps)
+    rtol = max(1e-9, (1e3 * eps) ** 2)
+    recip = lambda x, ok: jnp.where(ok, 1 / jnp.where(ok, x, 1), 0)
+    one = jnp.ones_like(tau)
+
+    extra = (0, 2, 3)[degree]  # the moments S1, S2 (degree 1 and 2) and S4 (degree 2)
+
+    def t1(x: tuple) -> tuple:
+        wk, zk, tk = x
+        return (wk, wk[None] * zk) + (wk * tk, wk * tk**2, wk * tk**4)[:extra]
+
+    S0, SZ, *St = fold(t1, w, Z, tau)
+    inv0 = recip(S0, S0 > 0)
+    c0 = SZ * inv0[None]  # the weighted mean; 0 where no weight
+    b0, fitted = c0, jnp.broadcast_to(c0[None], Z.shape)
+    basis = [(one, 0 * one, jnp.ones_like(S0), inv0, c0)]
+    if degree:
+        a1 = St[0] * inv0
+        p1 = tau - a1[None]  # (W, n)
+
+        def t2(x: tuple) -> tuple:
+            wk, zk, tk, pk = x
+            wp = wk * pk
+            return wp * pk, wp[None] * zk, wp * pk * tk
+
+        S11, SpZ, S11t = fold(t2, w, Z, tau, p1)
+        ok1 = S11 > rtol * St[1]
+        inv1 = recip(S11, ok1)
+        c1 = SpZ * inv1[None]
+        b0 = b0 - c1 * a1[None]  # p1(0) = -a1
+        fitted = fitted + c1[None] * p1[:, None]
+        basis.append((p1, one, -a1, inv1, c1))
+    if degree == 2:
+        a2, beta = S11t * inv1, S11 * inv0
+        p2 = (tau - a2[None]) * p1 - beta[None]
+
+        def t3(x: tuple) -> tuple:
+            wk, zk, pk = x
+            wp = wk * pk
+            return wp * pk, wp[None] * zk
+
+        S22, Sp2Z = fold(t3, w, Z, p2)
+        ok2 = ok1 & (S11 * S22 > rtol * St[1] * St[2])
+        c2 = jnp.where(ok2[None], Sp2Z / jnp.where(ok2, S22, 1)[None], 0)
+        b0 = b0 + c2 * (a1 * a2 - beta)[None]  # p2(0) = a1 a2 - beta
+        fitted = fitted + c2[None] * p2[:, None]
+        dp2 = 2 * tau - (a1 + a2)[None]  # p1' (tau - a2) + p1, p1' = 1
+        basis.append((p2, dp2, a1 * a2 - beta, recip(S22, ok2), c2))
+    P, dP, e, inv, c = (tuple(x) for x in zip(*basis, strict=True))
+    return _Basis(P, dP, e, inv, c, b0, fitted)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
 def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     """Weighted least squares per coordinate in the basis of the window's orthogonal
     polynomials (``p0 = 1``, ``p1 = tau - a1``, ``p2 = (tau - a2) p1 - beta``, orthogonal
@@ -109,54 +187,39 @@ def _wls(Z: Array, tau: Array, w: Array, degree: int) -> tuple[Array, Array]:
     is larger (float32), below which the last digits would be rounding.
 
     The window sums are three :func:`~dqjax.fits.sums.fold` loops, one per basis
-    polynomial (each needs the sums of the one before)."""
-    eps = float(jnp.finfo(Z.dtype).eps)
-    rtol = max(1e-9, (1e3 * eps) ** 2)
+    polynomial (each needs the sums of the one before). The derivative is the least-squares
+    fit's own (:func:`_wls_jvp`), not the recurrence's differentiated step by step."""
+    fit = _solve(Z, tau, w, degree)
+    return fit.b0, fit.fitted
 
-    extra = (0, 2, 3)[degree]  # the moments S1, S2 (degree 1 and 2) and S4 (degree 2)
 
-    def t1(x: tuple) -> tuple:
-        wk, zk, tk = x
-        return (wk, wk[None] * zk) + (wk * tk, wk * tk**2, wk * tk**4)[:extra]
-
-    S0, SZ, *St = fold(t1, w, Z, tau)
-    inv0 = 1 / jnp.where(S0 > 0, S0, 1)
-    b0 = SZ * inv0[None]  # the weighted mean; 0 where no weight
-    fitted = jnp.broadcast_to(b0[None], Z.shape)
-    if degree == 0:
-        return b0, fitted
-    S1, S2 = St[:2]
-    a1 = S1 * inv0
-    p1 = tau - a1[None]  # (W, n)
-
-    def t2(x: tuple) -> tuple:
-        wk, zk, tk, pk = x
-        wp = wk * pk
-        return wp * pk, wp[None] * zk, wp * pk * tk
-
-    S11, SpZ, S11t = fold(t2, w, Z, tau, p1)
-    ok1 = S11 > rtol * S2
-    inv1 = 1 / jnp.where(ok1, S11, 1)
-    c1 = jnp.where(ok1[None], SpZ * inv1[None], 0)
-    b0 = b0 - c1 * a1[None]  # p1(0) = -a1
-    fitted = fitted + c1[None] * p1[:, None]
-    if degree == 1:
-        return b0, fitted
-    a2 = S11t * inv1
-    beta = S11 * inv0
-    p2 = (tau - a2[None]) * p1 - beta[None]
-
-    def t3(x: tuple) -> tuple:
-        wk, zk, pk = x
-        wp = wk * pk
-        return wp * pk, wp[None] * zk
-
-    S22, Sp2Z = fold(t3, w, Z, p2)
-    ok2 = ok1 & (S11 * S22 > rtol * S2 * St[2])
-    c2 = jnp.where(ok2[None], Sp2Z / jnp.where(ok2, S22, 1)[None], 0)
-    b0 = b0 + c2 * (a1 * a2 - beta)[None]  # p2(0) = a1 a2 - beta
-    fitted = fitted + c2[None] * p2[:, None]
-    return b0, fitted
+@_wls.defjvp
+def _wls_jvp(degree: int, primals: tuple, tangents: tuple) -> tuple:
+    """The derivative of a weighted least-squares fit, written in its basis (held fixed:
+    the fit does not depend on the basis, only on the space it spans). With residuals
+    ``r = Z - fitted`` and the fit's slope ``f'`` at each neighbour, a change ``(dZ, dtau,
+    dw)`` moves coefficient ``j`` by ``inv_j sum_k [p_j(tau_k) (w_k (dZ_k - f'_k dtau_k)
+    + dw_k r_k) + p_j'(tau_k) dtau_k w_k r_k]`` and each fitted value also by ``f'_k
+    dtau_k``. Its transpose is a few products and one sum over the window per basis
+    polynomial, where the recurrence's own derivative transposes every window broadcast
+    into a reduction (slow on XLA's CPU, :mod:`dqjax.fits.sums`)."""
+    (Z, tau, w), (dZ, dtau, dw) = primals, tangents
+    fit = _solve(Z, tau, w, degree)
+    W = Z.shape[0]
+    r = Z - fit.fitted
+    q = w[:, None] * dZ + dw[:, None] * r  # (W, d, n)
+    dfit = 0
+    if degree:
+        pairs = zip(fit.c[1:], fit.dP[1:], strict=True)
+        slope = add(c[None] * dp[:, None] for c, dp in pairs) * dtau[:, None]
+        q, dfit = q - w[:, None] * slope, slope
+    dc = [wsum(q) * fit.inv[0][None]]
+    for j in range(1, degree + 1):
+        s = wsum(fit.P[j][:, None] * q + (fit.dP[j] * dtau * w)[:, None] * r)
+        dc.append(s * fit.inv[j][None])
+    db0 = add(e[None] * d for e, d in zip(fit.e, dc, strict=True))
+    dfit = dfit + add(spread(d, W) * p[:, None] for d, p in zip(dc, fit.P, strict=True))
+    return (fit.b0, fit.fitted), (db0, dfit)
 
 
 def fit_loess(
@@ -208,6 +271,9 @@ def fit_loess(
             rw = jnp.where(u > 1, 1 / jnp.maximum(u, 1), 1)
         return w0 * rw
 
-    # A loop, not the steps written out: its body is compiled once, and it runs as fast.
-    w = jax.lax.fori_loop(0, iters, reweight, w0)
+    # A loop, not the steps written out: its body is compiled once, and it runs as fast. Each
+    # step is checkpointed: a gradient keeps each step's weights and recomputes one step's
+    # fit at a time, whose working set stays in cache (all three steps' residuals at 2,048
+    # windows did not, and the backward pass ran two to three times slower).
+    w = jax.lax.fori_loop(0, iters, jax.checkpoint(reweight, prevent_cse=False), w0)
     return _wls(Z, tau, w, degree)[0]

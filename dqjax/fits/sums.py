@@ -10,6 +10,11 @@
   many times slower; written-out adds of slices are fused by XLA into every consumer, which
   then adds the window up again per neighbour (``W^2`` work) and grows the graph with ``W``.
   The loop runs the fits two to five times faster (``benchmarks/README.md``).
+- :func:`wsum` and :func:`spread`: a sum over the window axis and a copy along it, each a
+  :func:`jax.lax.scan` over the neighbours, for the hand-written derivatives
+  (:mod:`dqjax.fits.loess`): the transpose of one is the other, a loop, where XLA's own pair
+  (a broadcast, a reduction over the window) puts the reduction on the CPU's slow fusions
+  (a ``(19, 12, 16000)`` sum: 17 ms, the loop 0.5 ms; jaxlib 0.10.2, this machine).
 - :func:`ksum`: a sum over a small static axis (a pose's ``d`` coordinates) as unrolled
   adds.
 """
@@ -24,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
-__all__ = ["fold", "ksum", "add"]
+__all__ = ["fold", "ksum", "add", "wsum", "spread"]
 
 
 def add(xs: Iterable[Array]) -> Array:
@@ -72,3 +77,16 @@ def ksum(a: Array) -> Array:
 def _ksum_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
     (a,), (da,) = primals, tangents
     return ksum(a), jnp.sum(da, axis=0)
+
+
+def wsum(x: Array) -> Array:
+    """``sum_k x[k]`` over the leading (window) axis of ``x`` ``(W, ...)``, as a loop over
+    the neighbours (its transpose is :func:`spread`; module doc)."""
+    step = lambda acc, xk: (acc + xk, None)
+    return jax.lax.scan(step, jnp.zeros(x.shape[1:], x.dtype), x)[0]
+
+
+def spread(x: Array, W: int) -> Array:
+    """``x`` copied ``W`` times along a new leading axis ``(W, ...)``, as a loop (its
+    transpose is :func:`wsum`)."""
+    return jax.lax.scan(lambda c, _: (c, c), x, None, length=W)[1]
