@@ -423,7 +423,7 @@ def section_roofline() -> list:
     one block of 8,192 poses) and the bytes each pose must move at least (its 8 float32
     coordinates in and out, 64 bytes), beside this machine's float32 matmul rate and copy
     bandwidth measured now: the roofline is ``min(peak / flops per pose, bandwidth / bytes
-    per pose)``; the achieved rate is the eager streamed one on 100,000 poses."""
+    per pose)``; the achieved rate is the eager block loop's on 100,000 poses."""
     a = jnp.ones((2048, 2048), jnp.float32)
     mm = jax.jit(lambda x: x @ x)
     _, t = best(mm, a, reps=5)

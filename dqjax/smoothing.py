@@ -120,7 +120,7 @@ def smooth(
     up (powers of two to 1,024, then multiples of 1,024; :func:`dqjax.engine.blocks.layout`),
     so sequences of nearby lengths share one compilation. Inside the caller's
     ``jit``/``vmap``/``grad`` the same blocks go through :func:`jax.lax.map`, each
-    checkpointed: the speed and the memory per pose of the streamed call, and a gradient
+    checkpointed: the speed and the memory per pose of the eager block loop, and a gradient
     that recomputes one block at a time instead of keeping every block's intermediates.
     """
     bar = (progress, None) if isinstance(progress, str) else progress

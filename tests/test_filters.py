@@ -1,6 +1,6 @@
 """The shared properties of every filter, driven by one registry (tests/registry.py): oracle
 agreement, geodesic fixed point, left invariance, sign flips, batch = loop = vmap, jit =
-eager = streamed, the pytree contract, finite gradients at degenerate inputs in both dtypes,
+eager = the block loop, the pytree contract, finite gradients at degenerate inputs in both dtypes,
 and gradients against finite differences."""
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def test_sign_flips_do_not_change_the_result(dtype, entry):
 
 
 @pytest.mark.parametrize("entry", each(ENTRIES), ids=repr)
-def test_batch_equals_loop_vmap_jit_and_streamed(entry, monkeypatch):
+def test_batch_equals_loop_vmap_jit_and_the_block_loop(entry, monkeypatch):
     rng = np.random.default_rng(4)
     # 30 poses: the one-trajectory kernels are those of the tests above
     Qs = np.stack([curved(rng, 30, noise=0.01) for _ in range(6)]).reshape(2, 3, 30, 8)
@@ -160,7 +160,7 @@ def test_lengths_in_one_bucket_share_the_compiled_kernel(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
+def test_a_filters_compiler_options_reach_its_block_kernel(monkeypatch):
     """Loess's kernels are compiled with its XLA options (no YNN reduction fusions), the
     line filters' with none; an option XLA does not know, or one that XLA_FLAGS sets, is
     dropped; the options do not change the result."""
@@ -189,7 +189,7 @@ def test_a_filters_compiler_options_reach_its_streamed_kernel(monkeypatch):
         compiled.supported.cache_clear()
 
 
-def test_a_streamed_call_reports_its_progress(monkeypatch):
+def test_a_block_loop_reports_its_progress(monkeypatch):
     """The progress bar (``smooth(..., progress=)``, the command line's): one update per
     block, in poses, and the same result. The shapes and blocks of the test above (its
     kernels). Two calls at once on two threads keep their own settings (no shared state)."""

@@ -249,7 +249,7 @@ def test_masked_median_is_numpys_median_of_the_valid_entries(dtype):
 def test_float32_keeps_the_time_steps_of_samples_far_from_the_first(monkeypatch):
     """Timestamps are offsets from a sequence's first sample; 20,000 s on (an hour-long
     recording's later samples, here after a gap) a float32 offset resolves only 2e-3 s, a
-    third of a 200 Hz step. The streamed blocks take their times from their own first centre
+    third of a 200 Hz step. The eager blocks take their times from their own first centre
     in float64, so that a block of samples far from the first keeps its steps: the float32
     result equals the float64 one to float32 rounding (2.8e-6, with the gap or without;
     with float32 offsets 0.097). CHUNK = 128 puts the gap at a block boundary, as a block

@@ -1,6 +1,6 @@
 """Every window of a batch of sequences through :func:`dqjax.engine.lift.smooth_block`, in
 blocks of about :data:`CHUNK` windows with their halo, so that the working set stays in
-cache and the memory of a long sequence is bounded: streamed one block at a time through
+cache and the memory of a long sequence is bounded: run one block at a time through
 one compiled kernel (concrete input), or, inside the caller's trace (``jit``, ``vmap``,
 ``grad``), the same blocks through :func:`jax.lax.map`, each checkpointed for the gradient.
 A batch that fits one block is one piece.
@@ -37,7 +37,7 @@ caller's ``jit`` slows below about 2,000 (``benchmarks/README.md``, issue 57).""
 def _block(
     blk: Array, tblk: Array | None, win: Win, *, a0: Any, n: Any, rows: Array | None, L: int
 ) -> Array:
-    """One block of a streamed call: the padded poses ``blk`` ``(gb, L + lo + hi, 8)`` (and
+    """One block of a call: the padded poses ``blk`` ``(gb, L + lo + hi, 8)`` (and
     timestamps) of the centres ``a0 .. a0 + L`` of sequences of ``n`` poses (``rows``
     ``(gb,)``: the valid length of each, :mod:`dqjax.engine.ragged`). ``a0`` and ``n`` are
     traced and the block is sliced by the caller, so that one compiled kernel serves every
@@ -61,7 +61,7 @@ def per_sequence(bw: Any, lengths: Any, *, b: int, rows: int, n: int, xp: Any) -
 
 
 def bucket(n: int) -> int:
-    """The block length of a streamed sequence of ``n`` poses: the next power of two (at
+    """The block length of a concrete sequence of ``n`` poses: the next power of two (at
     least 32) up to 1,024, then the next multiple of 1,024, at most :data:`CHUNK`. The
     kernel is compiled per block length, not per sequence length, so sequences of nearby
     lengths share one compilation (the padding costs at most as much again below 1,024
@@ -74,7 +74,7 @@ def bucket(n: int) -> int:
 
 
 def layout(n: int, b: int = 1) -> tuple[int, int]:
-    """The streamed blocks of ``b`` sequences of ``n`` poses: ``(L, gb)``, centres per block
+    """The blocks of ``b`` concrete sequences of ``n`` poses: ``(L, gb)``, centres per block
     along the sequence (:func:`bucket` of an equal share of the sequence, so that 10,000
     poses are two blocks of 5,120, not of 8,192) and sequences per block (an equal share
     of the batch, so that 9 sequences of 1,000 are two blocks of 5, not of 8)."""
@@ -108,7 +108,7 @@ def map_blocks(
 ) -> Array:
     """Inside a trace: the blocks of the padded ``P`` ``(nb * gb, na * L + lo + hi, 8)``
     (and timestamps ``Pt``), each with its halo, gathered into one stacked array and smoothed
-    one after the other by :func:`jax.lax.map` over the same :func:`_block` as the streamed
+    one after the other by :func:`jax.lax.map` over the same :func:`_block` as the eager
     path, so that a long sequence under ``jit`` keeps the block's working set in cache.
     Each block is checkpointed (:func:`jax.checkpoint`): a gradient keeps only the blocks'
     inputs and recomputes one block's forward pass at a time, so its memory grows with the
@@ -175,8 +175,8 @@ def run(
     progress: tuple[str, IO[str] | None] | None = None,
     lengths: Any = None,
 ) -> Float[Array, "*batch N 8"]:
-    """Smooth every window of ``Q`` with the call's windows ``win`` (:class:`Win`): streamed
-    through one compiled kernel block by block where ``concrete``, else traced. A streamed
+    """Smooth every window of ``Q`` with the call's windows ``win`` (:class:`Win`): run
+    through one compiled kernel block by block where ``concrete``, else traced. A concrete
     call of more than one block with ``progress`` ``(description, file)`` shows a progress
     bar (tqdm, in poses) as its blocks complete, each block then waited for before the next
     is dispatched; on ``file``, else on stderr where it is a terminal. ``lengths``

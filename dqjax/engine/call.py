@@ -11,11 +11,11 @@ __all__ = ["Call"]
 
 class Call(NamedTuple):
     """``concrete``: the poses, their timestamps and the filter's leaves are all concrete,
-    not traced (the kernels can then be compiled once and the windows streamed; decided once
-    where the call enters, :func:`dqjax.smooth`, with :func:`dqjax.checks.known`);
+    not traced (the kernels can then be compiled once and the windows run block by block;
+    decided once where the call enters, :func:`dqjax.smooth`, with :func:`dqjax.checks.known`);
     ``sharding``: where a traced ``Q`` lies (a ``NamedSharding``, or a ``PartitionSpec`` over
     the mesh of ``jax.set_mesh``; ``None``: from its type, or unknown); ``progress``:
-    ``(description, file)`` of a progress bar over the streamed blocks (``file`` ``None``:
+    ``(description, file)`` of a progress bar over the blocks (``file`` ``None``:
     stderr, where it is a terminal), or ``None``;
     ``lengths``: the valid length of each trajectory of a padded batch, its padding filled
     (:mod:`dqjax.engine.ragged`), or ``None``; ``centres``: ``(a0, L)``, only the centres

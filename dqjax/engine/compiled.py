@@ -1,4 +1,4 @@
-"""How dqjax compiles its own kernels for a filter (the streamed blocks, ``smooth(at=)``;
+"""How dqjax compiles its own kernels for a filter (the eager block loop, ``smooth(at=)``;
 ``tune.fit`` passes :func:`supported` options to its own ``jit``): :func:`jit` is
 :func:`jax.jit` with the XLA compile options that the filter asks for (its
 ``compiler_options``), passed per program, so that neither the process's ``XLA_FLAGS`` nor a
@@ -19,7 +19,7 @@ is asked for by the programs that run a filter on traced values outside the call
 ``jit``: the window engine's traced core (a gradient or ``vmap`` without ``jit``) and
 ``tune.fit``'s step. Their compile time is most of a first gradient's, and the classic
 emitter compiles them about 1.6x faster (the README's WPCA gradient: 7.4 -> 4.6 s on a
-2-core CPU); the concrete, streamed kernels keep XLA's default, whose run time was not
+2-core CPU); the concrete block loop's kernels keep XLA's default, whose run time was not
 found slower (``benchmarks/README.md``). Inside the caller's own ``jit`` these options do not
 apply: the caller's program is compiled with the caller's options.
 

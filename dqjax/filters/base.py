@@ -130,7 +130,7 @@ class Filter(Record):
     # the fewest poses the filter smooths (the default chooses from at least a few)
     min_poses: ClassVar[int] = 2
     # XLA options for the programs that dqjax compiles for this filter
-    # (dqjax.engine.compiled: the streamed blocks, smooth(at=), tune.fit's step)
+    # (dqjax.engine.compiled: the eager block loop, smooth(at=), tune.fit's step)
     compiler_options: ClassVar[tuple[tuple[str, str | bool], ...]] = ()
 
     # Operations.

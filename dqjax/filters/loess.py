@@ -227,7 +227,7 @@ class Loess(Windowed):
 
 def _at(Q: Array, t: Array, tq: Array, win: Win, *, twist: bool) -> Array | tuple[Array, Array]:
     """:meth:`Loess.at` for each trajectory of the batch (one compiled kernel per shape and
-    setting, as the streamed smoothing has; inside a caller's trace it is inlined)."""
+    setting, as the eager block loop has; inside a caller's trace it is inlined)."""
 
     def one(q: Array, tt: Array, s: Array, h: Array) -> Any:
         f = lambda s: query.at(q, tt, s, win.replace(bw=h))
