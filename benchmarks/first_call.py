@@ -177,10 +177,14 @@ def main() -> None:
         print("|---|---|---|---|")
         for name in a.only.split(","):
             run = tune_cli if name == "tune_cli" else (lambda r, n=name: child(r, n))
-            got = {}
-            for label, root in (("base", base), ("this", here)):
-                trials = [run(root) for _ in range(a.repeat)]
-                got[label] = {k: min(t[k] for t in trials) for k in trials[0]}
+            trials: dict[str, list[dict]] = {"base": [], "this": []}
+            for _ in range(a.repeat):  # alternating, so a drift of the machine hits both
+                for label, root in (("base", base), ("this", here)):
+                    trials[label].append(run(root))
+            got = {
+                label: {k: min(t[k] for t in ts) for k in ts[0]} if ts[0] else {}
+                for label, ts in trials.items()
+            }
             for k in got["this"]:
                 b, t = got["base"].get(k), got["this"][k]
                 ratio = f"{b / t:.2f}x" if b and t and "compilations" not in k else ""

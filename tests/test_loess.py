@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -311,3 +313,42 @@ def test_the_fits_derivative_is_that_of_the_normal_equations(dtype, degree):
     of_tau = lambda fn: lambda t: loss(fn)(Z[..., :3], t, w[:, :3])
     h, ho = (jax.jit(jax.hessian(of_tau(fn)))(tau[:, :3]) for fn in (ours, plain))
     np.testing.assert_allclose(np.asarray(h), np.asarray(ho), atol=scale(ho) * 10)
+
+
+def _rank_loops(jaxpr: Any, shape: tuple[int, ...]) -> int:
+    """The loops (``scan``/``while``) in ``jaxpr`` and every jaxpr inside it that return an
+    integer array of ``shape``: the median's rank counts."""
+    count = 0
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name in ("scan", "while"):
+            outs = [v.aval for v in eqn.outvars]
+            count += any(a.shape == shape and a.dtype == jnp.int32 for a in outs)
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, tuple) else (p,):
+                inner = getattr(sub, "jaxpr", sub)  # a closed jaxpr's own
+                if hasattr(inner, "eqns"):
+                    count += _rank_loops(inner, shape)
+    return count
+
+
+def test_a_gradient_ranks_each_robust_steps_residuals_once():
+    """Each robust step is checkpointed, and keeps its median's pick and its window sums:
+    the backward pass recomputes the step's elementwise terms, not its loops. The rank
+    count (``W^2`` compares a window) appears in the gradient's program once, in the forward
+    pass (without the kept names, the recompute counted the ranks again: a tuning step
+    half as slow again)."""
+    from dqjax.fits import loess
+
+    rng = np.random.default_rng(2)
+    W, d, n = 9, 3, 20
+    Z = jnp.asarray(rng.normal(size=(W, d, n)) * 0.1, jnp.float32)
+    off = jnp.asarray(np.tile((np.arange(W) - 4)[:, None] / 5, (1, n)), jnp.float32)
+
+    def loss(h: jax.Array) -> jax.Array:
+        tau = off * h
+        return jnp.sum(loess.fit_loess(Z, tau, loess.tricube(tau), 1, 3) ** 2)
+
+    forward = jax.make_jaxpr(loss)(jnp.float32(1.0)).jaxpr
+    grad = jax.make_jaxpr(jax.grad(loss))(jnp.float32(1.0)).jaxpr
+    assert _rank_loops(forward, (W, n)) == 1
+    assert _rank_loops(grad, (W, n)) == 1

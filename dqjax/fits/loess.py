@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.ad_checkpoint import checkpoint_name
 from jaxtyping import Array, Bool, Float
 
 from .sums import add, fold, ksum, spread, wsum
@@ -28,6 +29,13 @@ __all__ = ["tricube", "fit_loess", "masked_median"]
 # sigma = median / 0.6745.
 BISQUARE_C = 6.0
 HUBER_C = 1.345 / 0.6745
+
+# What a robust step's checkpoint keeps for its backward pass: the median's pick ((W, n)
+# int8) and the fit's window sums ((n,) and (d, n) each), the outputs of its loops over the
+# window; the rest (the basis polynomials, the fitted values and residuals, (W, d, n)) is
+# recomputed elementwise. Recomputing the loops too (the median's W^2 rank compares, the
+# sums) made a tuning step (MH_04, 1,349 poses) 1.5x slower than JAX's own derivative.
+_KEEP = jax.checkpoint_policies.save_only_these_names("median_pick", "loess_sums")
 
 
 def tricube(u: Array) -> Array:
@@ -77,13 +85,8 @@ def masked_median(x: Float[Array, "W n"], valid: Bool[Array, "W n"]) -> Float[Ar
     mean of the two middle entries of an even count. Its derivative is that of the middle
     entries by rank (equal ones ranked by position)."""
     *_, keys, c = _median_ranks(x, valid)
-    return _middle(keys, c, x.dtype)
-
-
-def _middle(keys: Array, c: Array, dtype: Any) -> Array:
-    """The mean of the two middle entries from their keys ``(2, n)`` (0 where ``c`` is 0)."""
-    value = jax.lax.bitcast_convert_type(_order_key(keys), dtype)
-    return jnp.where(c > 0, 0.5 * (value[0] + value[1]), jnp.zeros((), dtype))
+    value = jax.lax.bitcast_convert_type(_order_key(keys), x.dtype)  # the two middle entries
+    return jnp.where(c > 0, 0.5 * (value[0] + value[1]), jnp.zeros((), x.dtype))
 
 
 @masked_median.defjvp
@@ -93,8 +96,9 @@ def _masked_median_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Arra
     that a second derivative is right)."""
     (x, valid), (dx, _) = primals, tangents
     _, rank, mid, _, c = _median_ranks(x, valid)
-    half = jnp.where(c > 0, 0.5, 0).astype(x.dtype)
-    pick = half[None] * ((rank == mid[0][None]).astype(x.dtype) + (rank == mid[1][None]))
+    hits = (rank == mid[0][None]).astype(jnp.int8) + (rank == mid[1][None])
+    hits = checkpoint_name(hits, "median_pick")  # (W, n) int8, kept by _KEEP
+    pick = jnp.where(c > 0, 0.5, 0).astype(x.dtype)[None] * hits
     return wsum(pick * x), wsum(pick * dx)
 
 
@@ -102,18 +106,24 @@ class _Basis(NamedTuple):
     """A window's weighted fit in its orthogonal polynomial basis (:func:`_solve`), one entry
     per basis polynomial ``p_j`` up to the fit's degree: its values at the neighbours ``P``
     ``(W, n)`` (``p0 = 1``), its derivative in ``tau`` with the recurrence's coefficients
-    held ``dP`` ``(W, n)``, its value at ``tau = 0`` ``e`` ``(n,)``, ``1 / |p_j|^2`` under
-    the weights ``inv`` ``(n,)`` (0 where the coefficient is dropped) and its coefficients
-    ``c`` ``(d, n)``; then the fit's value at ``tau = 0`` ``b0`` ``(d, n)`` and at the
-    neighbours ``fitted`` ``(W, d, n)``."""
+    held ``dP`` ``(W, n)`` (``None`` for ``p0``), its value at ``tau = 0`` ``e`` ``(n,)``,
+    ``1 / |p_j|^2`` under the weights ``inv`` ``(n,)`` (0 where the coefficient is dropped)
+    and its coefficients ``c`` ``(d, n)``; then the fit's value at ``tau = 0`` ``b0``
+    ``(d, n)`` and at the neighbours ``fitted`` ``(W, d, n)``."""
 
     P: tuple[Array, ...]
-    dP: tuple[Array, ...]
+    dP: tuple[Array | None, ...]
     e: tuple[Array, ...]
     inv: tuple[Array, ...]
     c: tuple[Array, ...]
     b0: Array
     fitted: Array
+
+
+def _kept(sums: tuple[Array, ...]) -> tuple[Array, ...]:
+    """The window sums ``(n,)`` or ``(d, n)``, named for the robust steps' checkpoint
+    (:data:`_KEEP`): a step's backward pass reads them, not the loop that made them."""
+    return tuple(checkpoint_name(x, "loess_sums") for x in sums)
 
 
 def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
@@ -129,11 +139,11 @@ def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
         wk, zk, tk = x
         return (wk, wk[None] * zk) + (wk * tk, wk * tk**2, wk * tk**4)[:extra]
 
-    S0, SZ, *St = fold(t1, w, Z, tau)
+    S0, SZ, *St = _kept(fold(t1, w, Z, tau))
     inv0 = recip(S0, S0 > 0)
     c0 = SZ * inv0[None]  # the weighted mean; 0 where no weight
     b0, fitted = c0, jnp.broadcast_to(c0[None], Z.shape)
-    basis = [(one, 0 * one, jnp.ones_like(S0), inv0, c0)]
+    basis = [(one, None, jnp.ones_like(S0), inv0, c0)]  # p0 = 1: no derivative
     if degree:
         a1 = St[0] * inv0
         p1 = tau - a1[None]  # (W, n)
@@ -143,7 +153,7 @@ def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
             wp = wk * pk
             return wp * pk, wp[None] * zk, wp * pk * tk
 
-        S11, SpZ, S11t = fold(t2, w, Z, tau, p1)
+        S11, SpZ, S11t = _kept(fold(t2, w, Z, tau, p1))
         ok1 = S11 > rtol * St[1]
         inv1 = recip(S11, ok1)
         c1 = SpZ * inv1[None]
@@ -159,7 +169,7 @@ def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
             wp = wk * pk
             return wp * pk, wp[None] * zk
 
-        S22, Sp2Z = fold(t3, w, Z, p2)
+        S22, Sp2Z = _kept(fold(t3, w, Z, p2))
         ok2 = ok1 & (S11 * S22 > rtol * St[1] * St[2])
         c2 = jnp.where(ok2[None], Sp2Z / jnp.where(ok2, S22, 1)[None], 0)
         b0 = b0 + c2 * (a1 * a2 - beta)[None]  # p2(0) = a1 a2 - beta
@@ -274,6 +284,8 @@ def fit_loess(
     # A loop, not the steps written out: its body is compiled once, and it runs as fast. Each
     # step is checkpointed: a gradient keeps each step's weights and recomputes one step's
     # fit at a time, whose working set stays in cache (all three steps' residuals at 2,048
-    # windows did not, and the backward pass ran two to three times slower).
-    w = jax.lax.fori_loop(0, iters, jax.checkpoint(reweight, prevent_cse=False), w0)
+    # windows did not, and the backward pass ran two to three times slower). It keeps what
+    # its loops made (_KEEP), so that the recompute is elementwise.
+    step = jax.checkpoint(reweight, prevent_cse=False, policy=_KEEP)
+    w = jax.lax.fori_loop(0, iters, step, w0)
     return _wls(Z, tau, w, degree)[0]
