@@ -88,7 +88,7 @@ def smooth(
         default's :class:`~dqjax.filters.Choice`, one for ``(N, 8)`` and a list for a
         batch; ``None`` for a filter that has nothing to report).
       covariance: also return how sure each smoothed pose is, ``(poses, cov)`` (with
-        ``report``: ``(poses, report, cov)``), a :class:`dqjax.filters.covariance.Covariance`
+        ``report``: ``(poses, report, cov)``), a :class:`dqjax.chooser.propagate.Covariance`
         of float64 NumPy arrays: ``cov.poses`` ``(..., N, 6, 6)``, the covariance of each
         pose's error in se(3) coordinates (twice :func:`dqjax.dualquat.log`'s vector:
         rotation in radians, then translation in the poses' unit) as a perturbation on the

@@ -1,7 +1,8 @@
 """The covariance of the smoothed poses (``smooth(..., covariance=)``,
-:mod:`dqjax.filters.covariance`) against independent oracles: the weighted least-squares
-weights written plainly, the engine's own linear response by autodiff, Toeplitz covariances
-built entry by entry, and a Monte Carlo of the smoother."""
+:mod:`dqjax.filters.covariance`, :mod:`dqjax.chooser.propagate`) against independent
+oracles: the weighted least-squares weights written plainly, the engine's own linear
+response by autodiff, Toeplitz covariances built entry by entry, and a Monte Carlo of the
+smoother."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pytest
 import dqjax
 from dqjax import filters
 from dqjax.chooser import equivalent as E
-from dqjax.filters import covariance as C
+from dqjax.chooser import propagate as C
 from dqjax.filters.windowing import Seconds
 from tests.jitted import jdq
 
@@ -360,7 +361,6 @@ def test_the_linearisation_of_a_loess_is_its_closed_form():
     """Two ways to one covariance: ``Loess`` by its equivalent kernel (closed form) and by
     the linearisation of the smoother (:mod:`dqjax.filters.linearised`, as for the line
     fits), under a given white noise, agree to first order in the window's motion."""
-    from dqjax.filters import covariance as COV
     from dqjax.filters import linearised as LIN
 
     G, t = _trajectory(60, 3)
@@ -371,7 +371,7 @@ def test_the_linearisation_of_a_loess_is_its_closed_form():
     jp, ji, *_ = LIN.jacobians(f, Q, t, h)
     p, i = LIN.propagate_white(jp, ji, np.broadcast_to(Cin, (60, 6, 6)), h)
     ls = E.kernels(t, 60, np.arange(-h, h + 1), np.full(2, 0.3), (2, 2))
-    pc, ic = COV.white(ls, np.arange(-h, h + 1), (1.0, 1.0), np.broadcast_to(Cin, (60, 6, 6)))
+    pc, ic = C.white(ls, np.arange(-h, h + 1), (1.0, 1.0), np.broadcast_to(Cin, (60, 6, 6)))
     np.testing.assert_allclose(np.diagonal(p, axis1=1, axis2=2), np.diagonal(pc, axis1=1, axis2=2),
                                rtol=0.03)  # fmt: skip
     np.testing.assert_allclose(np.diagonal(i, axis1=1, axis2=2), np.diagonal(ic, axis1=1, axis2=2),

@@ -3,5 +3,6 @@
 models (:mod:`~dqjax.chooser.noise`), each candidate's predicted one-frame RPE and its
 standard error (:mod:`~dqjax.chooser.risk`), the decision per block
 (:mod:`~dqjax.chooser.decide`), the stretches of a trajectory that are judged apart
-(:mod:`~dqjax.chooser.stretches`), and a loess's equivalent kernels, from which the
-covariance of its output follows (:mod:`~dqjax.chooser.equivalent`)."""
+(:mod:`~dqjax.chooser.stretches`), a loess's equivalent kernels
+(:mod:`~dqjax.chooser.equivalent`) and the noise propagated through them: the covariance of its
+output (:mod:`~dqjax.chooser.propagate`)."""

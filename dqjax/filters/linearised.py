@@ -13,16 +13,17 @@ everything the filter does: a principal line's direction, WPCA's and IRLS' weigh
 robust steps. The poses are first moved near the origin (a rigid motion of the whole
 trajectory, which the filters do not see), so float32 keeps far coordinates.
 
-**The noise.** As :mod:`~dqjax.filters.covariance`'s: white pose noise of a given covariance
+**The noise.** As :mod:`~dqjax.chooser.propagate`'s: white pose noise of a given covariance
 ``C_j``, ``P_i = sum_j J_ij C_j J_ij'``; or the default's model of the increments' noise per
 block (isotropic, a third of each block's variance on each axis): the poses' stationary part
 ``c(l)`` for the poses, and the increments' autocovariance ``gamma(l)`` for the increments,
 whose weights on the increments are the cumulative sums of those on the poses (which sum to
 zero).
 
-**The bias**, as :mod:`~dqjax.filters.covariance`'s (:func:`bias2`): the filter's output
-against a local polynomial of half its reach (of the filter's degree; a line for the line
-fits), beyond what the noise gives that difference.
+**The bias**, as :mod:`~dqjax.chooser.propagate`'s
+(:func:`~dqjax.chooser.propagate.bias2`): the filter's output against a local polynomial of
+half its reach (of the filter's degree; a line for the line fits), beyond what the noise
+gives that difference.
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def propagate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The poses' ``(n, 6, 6)`` and increments' ``(n - 1, 6, 6)`` covariances under the
     noise model (module doc): ``pose_acovs`` each block's poses' stationary autocovariance,
-    ``gammas`` each block's increments' (:func:`~dqjax.filters.covariance.pose_noise`)."""
+    ``gammas`` each block's increments' (:func:`~dqjax.chooser.propagate.pose_noise`)."""
     A = -np.cumsum(Ji, axis=1)[:, :-1]  # the increment's weights on the increments
     return _lags(Jp, _isotropic(pose_acovs)), _lags(A, _isotropic(gammas))
 
