@@ -78,9 +78,7 @@ def layout(n: int, b: int = 1) -> tuple[int, int]:
     along the sequence (:func:`bucket` of an equal share of the sequence, so that 10,000
     poses are two blocks of 5,120, not of 8,192) and sequences per block (an equal share
     of the batch, so that 9 sequences of 1,000 are two blocks of 5, not of 8)."""
-    L = bucket(-(-n // -(-n // CHUNK)))
-    most = max(1, CHUNK // L)
-    return L, -(-b // -(-b // most))
+    return _per_block(bucket(-(-n // -(-n // CHUNK))), b, CHUNK)
 
 
 def traced_layout(n: int, b: int = 1) -> tuple[int, int]:
@@ -88,10 +86,14 @@ def traced_layout(n: int, b: int = 1) -> tuple[int, int]:
     :func:`layout` gives, of at most about :data:`TRACED` windows each, their length an
     equal share of the sequence rounded up to a multiple of 32 (the caller's shapes are
     fixed: no power-of-two buckets, whose padding a trace would pay for each call)."""
-    na = -(-n // TRACED)
-    share = -(-n // na)
-    L = 32 * -(-share // 32)
-    most = max(1, TRACED // L)
+    share = -(-n // -(-n // TRACED))
+    return _per_block(32 * -(-share // 32), b, TRACED)
+
+
+def _per_block(L: int, b: int, cap: int) -> tuple[int, int]:
+    """``(L, gb)``: blocks of ``L`` centres, each of ``gb`` of the ``b`` sequences (an equal
+    share of the batch, at most ``cap // L`` and at least one)."""
+    most = max(1, cap // L)
     return L, -(-b // -(-b // most))
 
 
