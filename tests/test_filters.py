@@ -94,16 +94,32 @@ def test_batch_equals_loop_vmap_jit_and_the_block_loop(entry, monkeypatch):
     # one padded) gives the same result
     monkeypatch.setattr(blocks, "CHUNK", 16)
     np.testing.assert_allclose(np.asarray(dqjax.smooth(Qs, f)), batched, atol=1e-10)
-    # inside a trace the same blocks go through lax.map
+    # inside a trace (one piece at this size: the traced blocks, the gradient test below)
     traced = jax.jit(dqjax.smooth)(Qs, f)
     np.testing.assert_allclose(np.asarray(traced), batched, atol=1e-10)
 
 
+@pytest.fixture
+def traced_blocks(monkeypatch):
+    """``traced_blocks(size)`` sets the windows per block inside a trace for the test. Every
+    trace is dropped then and at the end (``jax.clear_caches``): ``smooth``'s jitted
+    functions keep their traces, keyed on their arguments, not on the constant."""
+
+    def size(windows: int) -> None:
+        monkeypatch.setattr(blocks, "TRACED", windows)
+        jax.clear_caches()
+
+    yield size
+    jax.clear_caches()
+
+
 @pytest.mark.parametrize("name", [pytest.param("pca-dual", marks=pytest.mark.slow), "loess-split"])
-def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype, name, monkeypatch):
+def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(
+    dtype, name, traced_blocks, monkeypatch
+):
     """Inside ``grad`` a sequence longer than a block goes through the blocks one at a time
     (lax.map, each checkpointed); value and gradient equal those of the sequence in one
-    piece (CHUNK above its length): a principal line in the dual space, and Loess in the
+    piece (TRACED above its length): a principal line in the dual space, and Loess in the
     split space (the default's fit)."""
     entry = next(e for e in ENTRIES if e.name == name)
     f = entry.build(5).astype(dtype)
@@ -111,8 +127,13 @@ def test_gradients_through_the_traced_blocks_equal_the_one_piece_gradient(dtype,
     loss = lambda q: jnp.sum(dqjax.smooth(q, f)[..., 4:] ** 2)
     value_and_grad = lambda: jax.jit(jax.value_and_grad(loss))(Q)
     v1, g1 = value_and_grad()
-    monkeypatch.setattr(blocks, "CHUNK", 32)  # three blocks along the sequence
+    traced_blocks(32)  # three blocks along the sequence
+    ran, real = [], blocks.map_blocks
+    monkeypatch.setattr(
+        blocks, "map_blocks", lambda *a, **k: ran.append(a[0].shape) or real(*a, **k)
+    )
     v3, g3 = value_and_grad()
+    assert ran, "the blocks' lax.map did not run"
     atol = tol(dtype, 10)
     np.testing.assert_allclose(float(v3), float(v1), rtol=tol(dtype))
     np.testing.assert_allclose(np.asarray(g3), np.asarray(g1), atol=atol * np.abs(g1).max())

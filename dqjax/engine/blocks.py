@@ -27,11 +27,13 @@ CHUNK = 1 << 13
 set (the ``(19, 6, CHUNK)`` tangent coordinates and the per-neighbour weights) to stay in a
 core's L2 cache (the measurements: ``benchmarks/README.md``)."""
 
-TRACED = 1 << 11
+TRACED = 1 << 12
 """Windows per block inside a trace (:func:`traced_layout`): a gradient holds a block's
-intermediates for its backward pass, and with blocks of :data:`CHUNK` windows its cost per
-pose at 16,000 and 64,000 poses was 2.5-3 times that at 1,000; the forward pass under the
-caller's ``jit`` slows below about 2,000 (``benchmarks/README.md``, issue 57)."""
+intermediates for its backward pass (with blocks of :data:`CHUNK` windows its cost per
+pose at 16,000 and 64,000 poses was 2.5-3 times that at 1,000); inside the caller's ``jit``
+a loop's body runs on one thread, and its fusions use a second core only from about this
+size: blocks of 4,096 ran ``PCA(19)``, ``IRLS(19)`` and ``Loess()`` 1.2-1.6 times as fast
+as blocks of 2,048, their gradient no slower (``benchmarks/README.md``, issue 57)."""
 
 
 def _block(
