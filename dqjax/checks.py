@@ -9,7 +9,7 @@ apart.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -22,6 +22,7 @@ __all__ = [
     "float_array",
     "is_concrete",
     "known",
+    "Given",
     "where_known",
     "held",
     "on_host",
@@ -81,11 +82,33 @@ def known(*xs: Any) -> bool:
     return all(is_concrete(x) for x in jax.tree_util.tree_leaves(xs))
 
 
-def where_known(x: Any, ok: Callable[[np.ndarray], Any], message: str) -> None:
+class Given(NamedTuple):
+    """Which inputs of one call hold values (:func:`known` of each: the filter's leaves, the
+    poses, their timestamps, the query times), tested once where the call enters
+    (:func:`dqjax.smooth`) and read by each step below it, so that every step follows the
+    same path. ``None`` (an input not given) holds values."""
+
+    filt: bool
+    Q: bool
+    t: bool
+    at: bool
+
+    @classmethod
+    def of(cls, filt: Any = None, Q: Any = None, t: Any = None, at: Any = None) -> Given:
+        return cls(known(filt), known(Q), known(t), known(at))
+
+
+def where_known(
+    x: Any, ok: Callable[[np.ndarray], Any], message: str | Callable[[np.ndarray], str]
+) -> None:
     """Raise ``ValueError(message)`` where ``x`` is known (:func:`known`) and ``ok`` of it
-    (a NumPy array) is not all true; a traced ``x`` passes (its values are not known yet)."""
-    if known(x) and not np.all(ok(np.asarray(x))):
-        raise ValueError(message)
+    (a NumPy array) is not all true; a traced ``x`` passes (its values are not known yet).
+    ``message``: the text, or a function of the NumPy array that writes it."""
+    if not known(x):
+        return
+    v = np.asarray(x)
+    if not np.all(ok(v)):
+        raise ValueError(message(v) if callable(message) else message)
 
 
 def held(x: Any, dtype: Any = None) -> Any:

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from .checks import float_array, known, last_axis
+from .checks import Given, float_array, known, last_axis
 from .engine import blocks, compiled, frame, outliers, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare, unresolved
@@ -143,7 +143,8 @@ def smooth(
         Q, timestamps = ragged.fill(Q0, timestamps, lengths)
     args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report,
             lengths)  # fmt: skip
-    out = _in_frame(Q, args, report, twist)
+    given = Given.of(filt, Q, timestamps, at)  # decided here once, for every step below
+    out = _in_frame(Q, args, given, report, twist)
     if lengths is None:
         return out
     if report:
@@ -151,21 +152,21 @@ def smooth(
     return ragged.restore(out, Q0, lengths)
 
 
-def _in_frame(Q: Any, args: tuple, report: bool, twist: bool) -> Any:
-    """:func:`_smooth` of float64 poses near them (moved back in float64), else as given."""
-    filt, timestamps, at = args[:3]
-    given = known(filt, timestamps, at)
-    if given and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
+def _in_frame(Q: Any, args: tuple, given: Given, report: bool, twist: bool) -> Any:
+    """:func:`_smooth` of float64 poses near them (moved back in float64), else as given;
+    ``given``: which of the call's inputs hold values."""
+    rest = given.filt and given.t and given.at
+    if rest and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
         Q = _without_absurd(Q)
-    if given and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
+    if rest and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
-        out = _smooth(local.Q, *args)
+        out = _smooth(local.Q, *args, given=given)
         if report:
             return local.restore(out[0]), out[1]
         return _in_precision(local, out, twist)
-    if known(Q):
+    if given.Q:
         frame.check_precision(Q, "smooth")
-    return _smooth(Q, *args)
+    return _smooth(Q, *args, given=given)
 
 
 def _without_absurd(Q: np.ndarray) -> np.ndarray:
@@ -241,13 +242,16 @@ def _smooth(
     progress: tuple[str, IO[str] | None] | None,
     report: bool,
     lengths: Any,
+    *,
+    given: Given,
 ) -> Any:
-    """:func:`smooth` on poses in the frame they are smoothed in."""
-    if sharding is not None and known(Q):
+    """:func:`smooth` on poses in the frame they are smoothed in; ``given``: which of the
+    call's inputs hold values."""
+    if sharding is not None and given.Q:
         Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
-    Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
+    Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol, given=given)
     filt = filt.astype(Q.dtype)
-    concrete = concrete and known(filt, t)  # decided here once, for every layer below
+    concrete = concrete and given.filt
     if at is None:
         if twist or extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
@@ -261,7 +265,7 @@ def _smooth(
         return _loud(filt.apply(Q, t, call), t)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
-    tq = _queries(at, timestamps, Q, extrapolate)
+    tq = _queries(at, timestamps, Q, extrapolate, given.at and given.t)
     n = Q.shape[-2]
     Qf = Q.reshape(-1, n, 8)
     xp = np if isinstance(t, np.ndarray) else jnp  # NumPy: no eager program
@@ -269,7 +273,7 @@ def _smooth(
     tqf = tq.reshape(Qf.shape[0], -1)
     # a concrete call: nearby query counts share one compiled program, the queries padded
     # to a length bucket and the result cut on the host (inside a trace it is inlined)
-    host = isinstance(tq, np.ndarray) and known(Qf, filt)
+    host = isinstance(tq, np.ndarray) and given.Q and given.filt
     m = tqf.shape[-1]
     if host:
         tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")
@@ -325,12 +329,14 @@ def _apply(
     return filt.apply(Q, t, Call(False, None, None, lengths))
 
 
-def _queries(at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool) -> Array:
+def _queries(
+    at: ArrayLike, timestamps: ArrayLike, Q: Array, extrapolate: bool, concrete: bool
+) -> Array:
     """The query times ``(..., M)`` as offsets from each sequence's first sample, as
-    :func:`prepare` makes the timestamps (in float64 first, when concrete), checked: finite,
-    within the samples' span unless ``extrapolate``."""
+    :func:`prepare` makes the timestamps (in float64 first where ``at`` and the timestamps
+    are ``concrete``), checked: finite, within the samples' span unless ``extrapolate``."""
     batch = Q.shape[:-2]
-    if not known(at, timestamps):
+    if not concrete:
         tq = jnp.asarray(at)
         t0 = jnp.broadcast_to(jnp.asarray(timestamps), Q.shape[:-1])[..., :1]
         tq = jnp.broadcast_to(tq, batch + tq.shape[-1:]) if tq.ndim >= 1 else tq

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ..checks import check_finite, check_timestamps, check_unit, float_array, known
+from ..checks import Given, check_finite, check_timestamps, check_unit, float_array
 from ..geometry import dualquat
 from . import sharded
 
@@ -27,19 +27,22 @@ def prepare(
     normalize: bool = False,
     unit_tol: float | None = None,
     func: str = "smooth",
+    given: Given | None = None,
 ) -> tuple[Array, Array | None, bool]:
     """The checks of :func:`smooth`: returns ``Q`` as a float array (projected onto the
     manifold with ``normalize``), the timestamps as offsets from each sequence's first sample
     (or ``None``): float64 NumPy when they are concrete, else in ``Q``'s dtype; and whether
-    ``Q`` is concrete."""
+    ``Q`` and the timestamps are both concrete. ``given``: which of them are
+    (:class:`~dqjax.checks.Given`, as the caller tested them where its call entered; else
+    tested here)."""
     Q = float_array(Q, 8, "Q", func)
     if Q.ndim < 2:
         raise ValueError(f"{func}: Q must have shape (..., N, 8), got {Q.shape}")
     n = Q.shape[-2]
     if n < 2:
         raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
-    concrete = known(Q)
-    if concrete:
+    given = given or Given.of(Q=Q, t=timestamps)
+    if given.Q:
         tol = None
         if not normalize:
             tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
@@ -51,15 +54,15 @@ def prepare(
                 check_unit(Qn, tol, func)
     if normalize:
         Q = dualquat.normalize(Q)
-    t = None if timestamps is None else _times(timestamps, Q, func)
-    return Q, t, concrete
+    t = None if timestamps is None else _times(timestamps, Q, func, given.t)
+    return Q, t, given.Q and given.t
 
 
-def _times(timestamps: ArrayLike, Q: Array, func: str) -> Array | np.ndarray:
+def _times(timestamps: ArrayLike, Q: Array, func: str, concrete: bool) -> Array | np.ndarray:
     """Timestamps ``(..., N)`` as offsets from each sequence's first sample: float64 NumPy
-    when concrete (epoch times lose their sub-second digits in float32, and so do the
+    where ``concrete`` (epoch times lose their sub-second digits in float32, and so do the
     offsets of a long sequence), else in ``Q``'s dtype."""
-    if known(timestamps):
+    if concrete:
         t64 = np.asarray(timestamps, np.float64)
         if t64.shape != Q.shape[:-1]:
             try:

@@ -62,7 +62,6 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 from jaxtyping import Array, ArrayLike
 
-from ..checks import known
 from ..chooser import decide, risk
 from ..chooser.decide import MIN_RATE, BlockChoice
 from ..chooser.stretches import SAMPLED, STRETCHES, joined_times, sampled
@@ -235,7 +234,7 @@ class Auto(Filter):
         if frame.wants_local(Q):  # the evidence is of the local motion
             Q = frame.localize(Q).Q
         Qc, t, concrete = prepare(Q, timestamps, normalize, func="Auto.choose")
-        if not (concrete and known(t)):
+        if not concrete:
             raise ValueError("Auto.choose: needs concrete poses and timestamps (not traced)")
         with sharded.auto_axes(Qc) as Qa:
             out = self._choose_all(Qa, t, None, lag)

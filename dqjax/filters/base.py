@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import held, known, where_known
+from ..checks import held, known, on_host, where_known
 from ..engine.call import Call
 
 __all__ = ["Record", "Filter", "check_filter", "leaf", "log", "check_choice", "check_positive"]
@@ -116,8 +116,8 @@ class Record:
                 continue
             if isinstance(v, Record):
                 parts.append(f"{n}={v!r}")
-            elif known(v) and np.size(v) <= 4:
-                parts.append(f"{n}={np.asarray(v).tolist()!r}")
+            elif (host := on_host(v)) is not None and np.size(host[0]) <= 4:
+                parts.append(f"{n}={host[0].tolist()!r}")
             else:
                 parts.append(f"{n}=<{getattr(v, 'shape', '?')} {getattr(v, 'dtype', '')}>")
         return f"{type(self).__name__}({', '.join(parts)})"
@@ -211,8 +211,8 @@ def log(x: Any) -> Any:
 
 def check_positive(x: Any, name: str, owner: str, unit: str = "") -> None:
     """Raise unless concrete ``x`` is positive (traced values pass)."""
-    if known(x) and not np.all(np.asarray(x, np.float64) > 0):
-        raise ValueError(f"{owner}: {name} must be positive{unit}, got {np.asarray(x)!r}")
+    where_known(x, lambda v: v.astype(np.float64) > 0,
+                lambda v: f"{owner}: {name} must be positive{unit}, got {v!r}")  # fmt: skip
 
 
 def check_choice(x: Any, choices: tuple[Any, ...], name: str, owner: str) -> None:

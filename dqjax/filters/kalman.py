@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import known, on_host
+from ..checks import on_host
 from ..engine import compiled, ragged, sharded
 from ..engine.call import Call
 from ..fits import kalman
@@ -44,12 +44,7 @@ class Kalman(Filter):
     ) -> None:
         dtype = dtype or jnp.result_type(float)
         check_choice(rts, (False, True), "rts", "Kalman")
-        if known(noise):
-            x = leaf(np.asarray(noise, np.float64), dtype, "noise", "Kalman", (4,))
-        else:
-            x = leaf(
-                jnp.stack([jnp.asarray(v, dtype) for v in noise]), dtype, "noise", "Kalman", (4,)
-            )
+        x = leaf(noise, dtype, "noise", "Kalman", (4,))
         check_positive(x, "noise", "Kalman")
         self._set(rts=bool(rts), log_noise=log(x))
 

@@ -163,7 +163,7 @@ class Loess(Windowed):
         offs = windows.offsets(min(half, (n - 1) // 2))
         weights = np.ones(len(offs), Q.dtype)
         bw = self.kernel_halfwidth(t, Q.dtype)
-        opts = Opts(offs, timed=True, **(self._shortcuts() if known(self) else {}))
+        opts = self._opts(offs, timed=True)
         concrete = known(self, Q, t, tq)
         win = Win(self, weights, bw, opts)
         if not concrete:

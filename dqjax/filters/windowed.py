@@ -72,15 +72,9 @@ def pair(value: Any, dtype: Any, name: str, owner: str) -> Array:
         raise ValueError(
             f"{owner}: {name} must be a number or a (rotation, translation) pair, got shape {shape}"
         )
-    return leaf(
-        jnp.broadcast_to(jnp.asarray(value), (2,))
-        if not known(value)
-        else np.broadcast_to(np.asarray(value), (2,)),
-        dtype,
-        name,
-        owner,
-        (2,),
-    )
+    x = held(value)
+    xp = np if isinstance(x, np.ndarray) else jnp
+    return leaf(xp.broadcast_to(x, (2,)), dtype, name, owner, (2,))
 
 
 def metric_factor(metric: Any, dtype: Any, owner: str) -> Array:
@@ -242,6 +236,12 @@ class Windowed(Filter):
         """Static shortcuts the concrete leaves allow (see :class:`~dqjax.engine.lift.Opts`)."""
         return {}
 
+    def _opts(self, offs: Any, timed: bool) -> Opts:
+        """The fit's static options: the window's offsets, whether its kernel is in time,
+        and the shortcuts of :meth:`_shortcuts` where the leaves hold values (none where
+        they are traced)."""
+        return Opts(offs, timed=timed, **(self._shortcuts() if known(self) else {}))
+
     # Operations.
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
         return self.run(Q, t, call)
@@ -261,7 +261,7 @@ class Windowed(Filter):
             factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)
             weights = held(weights) * factors
         bw = self.kernel_halfwidth(t, Q.dtype) if self._uses_time_kernel(t is not None) else None
-        opts = Opts(offs, timed=t is not None, **(self._shortcuts() if known(self) else {}))
+        opts = self._opts(offs, timed=t is not None)
         concrete = call.concrete  # poses, times and the filter's leaves (dqjax.smooth)
         win = Win(self, weights, bw, opts)
         if call.centres is not None:  # a stream's newest poses alone

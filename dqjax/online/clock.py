@@ -38,7 +38,7 @@ def eager_origin(state: State, t: Any, func: str) -> tuple[State, np.ndarray, np
     """For a push outside a trace: the state with its origin (the first pose's time, moved
     on by :data:`REBASE` as the clock grows), the times ``t`` as seconds after it in the
     poses' dtype, how far the buffer's times move back, and the origin (float64)."""
-    dtype = np.asarray(state.t).dtype if known(state.t) else state.t.dtype
+    dtype = state.t.dtype
     t64 = np.asarray(t, np.float64)
     if not np.all(np.isfinite(t64)):
         raise ValueError(f"{func}: the time is NaN/Inf ({t64!r})")
