@@ -84,9 +84,11 @@ def known(*xs: Any) -> bool:
 
 class Given(NamedTuple):
     """Which inputs of one call hold values (:func:`known` of each: the filter's leaves, the
-    poses, their timestamps, the query times), tested once where the call enters
-    (:func:`dqjax.smooth`) and read by each step below it, so that every step follows the
-    same path. ``None`` (an input not given) holds values."""
+    poses, their timestamps, the query times, as the caller gave them), tested once where
+    the call enters (:func:`dqjax.smooth`) and read by each step below it, so that every
+    step follows the same path. ``None`` (an input not given) holds values. (NumPy poses
+    given inside the caller's ``jit`` hold values, and become traced where they are made a
+    JAX array: :func:`dqjax.engine.data.prepare` says whether that array is concrete.)"""
 
     filt: bool
     Q: bool

@@ -143,7 +143,7 @@ def smooth(
         Q, timestamps = ragged.fill(Q0, timestamps, lengths)
     args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report,
             lengths)  # fmt: skip
-    given = Given.of(filt, Q, timestamps, at)  # decided here once, for every step below
+    given = Given.of(filt, Q, timestamps, at)  # tested here once, for every step below
     out = _in_frame(Q, args, given, report, twist)
     if lengths is None:
         return out
@@ -249,7 +249,7 @@ def _smooth(
     call's inputs hold values."""
     if sharding is not None and given.Q:
         Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
-    Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol, given=given)
+    Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
     filt = filt.astype(Q.dtype)
     concrete = concrete and given.filt
     if at is None:
@@ -273,7 +273,7 @@ def _smooth(
     tqf = tq.reshape(Qf.shape[0], -1)
     # a concrete call: nearby query counts share one compiled program, the queries padded
     # to a length bucket and the result cut on the host (inside a trace it is inlined)
-    host = isinstance(tq, np.ndarray) and given.Q and given.filt
+    host = isinstance(tq, np.ndarray) and concrete
     m = tqf.shape[-1]
     if host:
         tqf = np.pad(tqf, ((0, 0), (0, max(blocks.bucket(m), m) - m)), mode="edge")

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ..checks import Given, check_finite, check_timestamps, check_unit, float_array
+from ..checks import check_finite, check_timestamps, check_unit, float_array, known
 from ..geometry import dualquat
 from . import sharded
 
@@ -27,22 +27,20 @@ def prepare(
     normalize: bool = False,
     unit_tol: float | None = None,
     func: str = "smooth",
-    given: Given | None = None,
 ) -> tuple[Array, Array | None, bool]:
     """The checks of :func:`smooth`: returns ``Q`` as a float array (projected onto the
     manifold with ``normalize``), the timestamps as offsets from each sequence's first sample
     (or ``None``): float64 NumPy when they are concrete, else in ``Q``'s dtype; and whether
-    ``Q`` and the timestamps are both concrete. ``given``: which of them are
-    (:class:`~dqjax.checks.Given`, as the caller tested them where its call entered; else
-    tested here)."""
+    ``Q`` (as a JAX array: NumPy poses are traced inside the caller's ``jit``) and the
+    timestamps are both concrete."""
     Q = float_array(Q, 8, "Q", func)
     if Q.ndim < 2:
         raise ValueError(f"{func}: Q must have shape (..., N, 8), got {Q.shape}")
     n = Q.shape[-2]
     if n < 2:
         raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
-    given = given or Given.of(Q=Q, t=timestamps)
-    if given.Q:
+    concrete, timed = known(Q), known(timestamps)
+    if concrete:
         tol = None
         if not normalize:
             tol = unit_tol if unit_tol is not None else (1e-4 if Q.dtype == jnp.float32 else 1e-6)
@@ -54,8 +52,8 @@ def prepare(
                 check_unit(Qn, tol, func)
     if normalize:
         Q = dualquat.normalize(Q)
-    t = None if timestamps is None else _times(timestamps, Q, func, given.t)
-    return Q, t, given.Q and given.t
+    t = None if timestamps is None else _times(timestamps, Q, func, timed)
+    return Q, t, concrete and timed
 
 
 def _times(timestamps: ArrayLike, Q: Array, func: str, concrete: bool) -> Array | np.ndarray:
