@@ -131,6 +131,23 @@ def _traced_calls_with_epoch_seconds():
     assert bw(jax.grad(loss)(other)) != bw(a)  # another filter, the same program
 
 
+def test_numpy_poses_closed_over_in_the_callers_jit_take_the_traced_path():
+    """NumPy poses and times given inside the caller's ``jit`` hold values as given, and
+    become traced where ``smooth`` makes them a JAX array: the call takes the traced path
+    (its checks of values are skipped, not run on a tracer) and equals the eager call, with
+    the filter traced, and with ``at=`` queries and the filter closed over too."""
+    Q = curved(np.random.default_rng(8), 60, noise=0.01)
+    t = np.arange(60) / 20.0
+    f = filters.Loess(9)
+    want = np.asarray(dqjax.smooth(Q, f, timestamps=t))
+    got = np.asarray(jax.jit(lambda g: dqjax.smooth(Q, g, timestamps=t))(f))
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    tq = t[3:9] + 0.01
+    want = np.asarray(dqjax.smooth(Q, f, timestamps=t, at=tq))
+    got = np.asarray(jax.jit(lambda: dqjax.smooth(Q, f, timestamps=t, at=tq))())
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
 @pytest.mark.parametrize("case", ["loess", pytest.param("pca", marks=pytest.mark.slow),
                                   pytest.param("at", marks=pytest.mark.slow)])  # fmt: skip
 def test_traced_timestamps_their_float_type_cannot_hold_give_nan(case):
