@@ -226,25 +226,38 @@ def run(
         return kernel(P[rows, cols], tblk, w, a0=np.int32(j * L), n=length, rows=r, L=L)
 
     pb = _bar(b * n, progress) if nb * na > 1 else None
+    return _assemble(block, (nb, na, gb, L), shape, host=host, dtype=P.dtype, bar=pb)
+
+
+def _assemble(
+    block: Any, grid: tuple[int, int, int, int], shape: tuple[int, ...], *, host: bool,
+    dtype: Any, bar: Any,
+) -> Array:  # fmt: skip
+    """The results of the blocks ``block(i, j)`` (``grid``: ``nb`` by ``na`` blocks of
+    ``gb`` sequences and ``L`` centres) as the poses of ``shape`` ``(*batch, n, 8)``, the
+    blocks dispatched in turn; ``bar`` (or ``None``) shows each one as it completes (then
+    waited for). On the ``host`` each block is copied into the result as the next one runs, so that at most two blocks'
+    buffers are held beside it; else the blocks are joined on their device."""
+    nb, na, gb, L = grid
+    n = shape[-2]
+    b = int(np.prod(shape[:-2], dtype=np.int64))
 
     def done(i: int, j: int) -> Array:
         r = block(i, j)
-        if pb is not None:  # the bar shows completed blocks
+        if bar is not None:  # the bar shows completed blocks
             r.block_until_ready()
-            pb.update(min(gb, b - i * gb) * min(L, n - j * L))
+            bar.update(min(gb, b - i * gb) * min(L, n - j * L))
         return r
 
     if not host:
         try:
             parts = [[done(i, j) for j in range(na)] for i in range(nb)]
         finally:
-            if pb is not None:
-                pb.close()
+            if bar is not None:
+                bar.close()
         out = jnp.concatenate([jnp.concatenate(row, axis=1) for row in parts], axis=0)
         return out[:b, :n].reshape(shape)
-    # on the host: each block is copied into the result as the next one runs, so that at
-    # most two blocks' buffers are held beside it
-    res = np.empty((b, n, 8), P.dtype)
+    res = np.empty((b, n, 8), dtype)
     pending: list[tuple[int, int, Array]] = []
 
     def land(i: int, j: int, r: Array) -> None:
@@ -260,8 +273,8 @@ def run(
         for p in pending:
             land(*p)
     finally:
-        if pb is not None:
-            pb.close()
+        if bar is not None:
+            bar.close()
     return device_array(res.reshape(shape))
 
 

@@ -35,7 +35,8 @@ HUBER_C = 1.345 / 0.6745
 # window; the rest (the basis polynomials, the fitted values and residuals, (W, d, n)) is
 # recomputed elementwise. Recomputing the loops too (the median's W^2 rank compares, the
 # sums) made a tuning step (MH_04, 1,349 poses) 1.5x slower than JAX's own derivative.
-_KEEP = jax.checkpoint_policies.save_only_these_names("median_pick", "loess_sums")
+_PICK, _SUMS = "median_pick", "loess_sums"  # the names they are tagged by
+_KEEP = jax.checkpoint_policies.save_only_these_names(_PICK, _SUMS)
 
 
 def tricube(u: Array) -> Array:
@@ -97,7 +98,7 @@ def _masked_median_jvp(primals: tuple[Array, Array], tangents: tuple[Array, Arra
     (x, valid), (dx, _) = primals, tangents
     _, rank, mid, _, c = _median_ranks(x, valid)
     hits = (rank == mid[0][None]).astype(jnp.int8) + (rank == mid[1][None])
-    hits = checkpoint_name(hits, "median_pick")  # (W, n) int8, kept by _KEEP
+    hits = checkpoint_name(hits, _PICK)  # (W, n) int8, kept by _KEEP
     pick = jnp.where(c > 0, 0.5, 0).astype(x.dtype)[None] * hits
     return wsum(pick * x), wsum(pick * dx)
 
@@ -123,7 +124,7 @@ class _Basis(NamedTuple):
 def _kept(sums: tuple[Array, ...]) -> tuple[Array, ...]:
     """The window sums ``(n,)`` or ``(d, n)``, named for the robust steps' checkpoint
     (:data:`_KEEP`): a step's backward pass reads them, not the loop that made them."""
-    return tuple(checkpoint_name(x, "loess_sums") for x in sums)
+    return tuple(checkpoint_name(x, _SUMS) for x in sums)
 
 
 def _solve(Z: Array, tau: Array, w: Array, degree: int) -> _Basis:
