@@ -31,8 +31,8 @@ TRACED = 1 << 12
 """Windows per block inside a trace (:func:`traced_layout`): a gradient holds a block's
 intermediates for its backward pass (with blocks of :data:`CHUNK` windows its cost per
 pose at 16,000 and 64,000 poses was 2.5-3 times that at 1,000); inside the caller's ``jit``
-a loop's body runs on one thread, and its fusions use a second core only from about this
-size: blocks of 4,096 ran ``PCA(19)``, ``IRLS(19)`` and ``Loess()`` 1.2-1.6 times as fast
+a loop's body runs on one thread, and its fusions use a second core only when they are
+large: blocks of 4,096 ran ``PCA(19)``, ``IRLS(19)`` and ``Loess()`` 1.1-1.6 times as fast
 as blocks of 2,048, their gradient no slower (``benchmarks/README.md``, issue 57)."""
 
 
