@@ -236,8 +236,9 @@ def _assemble(
     """The results of the blocks ``block(i, j)`` (``grid``: ``nb`` by ``na`` blocks of
     ``gb`` sequences and ``L`` centres) as the poses of ``shape`` ``(*batch, n, 8)``, the
     blocks dispatched in turn; ``bar`` (or ``None``) shows each one as it completes (then
-    waited for). On the ``host`` each block is copied into the result as the next one runs, so that at most two blocks'
-    buffers are held beside it; else the blocks are joined on their device."""
+    waited for). On the ``host`` each block is copied into the result as the next one runs,
+    so that at most two blocks' buffers are held beside it; else the blocks are joined on
+    their device."""
     nb, na, gb, L = grid
     n = shape[-2]
     b = int(np.prod(shape[:-2], dtype=np.int64))
