@@ -24,6 +24,7 @@ __all__ = [
     "known",
     "Given",
     "where_known",
+    "require_known",
     "held",
     "on_host",
     "check_finite",
@@ -111,6 +112,14 @@ def where_known(
     v = np.asarray(x)
     if not np.all(ok(v)):
         raise ValueError(message(v) if callable(message) else message)
+
+
+def require_known(*xs: Any, message: str) -> None:
+    """Raise ``ValueError(message)`` unless every leaf of ``xs`` holds values (:func:`known`):
+    the refusal of what cannot run on traced values (a choice made on the host from the
+    data, a file written, a covariance estimated from the residuals)."""
+    if not known(*xs):
+        raise ValueError(message)
 
 
 def held(x: Any, dtype: Any = None) -> Any:

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from .checks import Given, float_array, known, last_axis
+from .checks import Given, float_array, last_axis, require_known
 from .engine import blocks, compiled, frame, outliers, ragged, sharded
 from .engine.call import Call
 from .engine.data import prepare, unresolved
@@ -199,9 +199,8 @@ def _with_covariance(Q: Any, filt: Filter, timestamps: Any, covariance: Any, rep
     if at is not None:
         raise ValueError("smooth: covariance= goes with the poses at the samples (not with "
                          "at=)")  # fmt: skip
-    if not known(filt, Q, timestamps):
-        raise ValueError("smooth: covariance= needs concrete poses, timestamps and filter "
-                         "(not inside jit/grad/vmap)")  # fmt: skip
+    require_known(filt, Q, timestamps, message="smooth: covariance= needs concrete poses, "
+                  "timestamps and filter (not inside jit/grad/vmap)")  # fmt: skip
     given = None if covariance is True else covariance
     poses, rep = smooth(Q, filt, timestamps=timestamps, report=True, lengths=lengths, **kw)
     t = None if timestamps is None else np.asarray(timestamps, np.float64)

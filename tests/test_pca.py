@@ -140,3 +140,36 @@ def test_gradients_bounded_when_power_iteration_has_not_converged(dtype):
     g = np.asarray(g)
     assert np.all(np.isfinite(g))
     assert np.abs(g).max() < 6 * 10 / (1e-6 * lam.sum())
+
+
+def test_the_shortcuts_follow_the_leaves_they_read():
+    """The static shortcuts of a filter (WPCA's default prior D = I, PCA's placement 0: the
+    work they make needless skipped) are taken where the leaf each reads holds values,
+    whatever the other leaves hold (a blend traced, as ``tune`` traces it), and not where
+    that leaf is traced; the poses agree with the eager ones either way."""
+    from dqjax import filters, smooth
+    from tests.trajectories import curved
+
+    f = filters.WPCA(9, placement=0.0)
+    offs = tuple(range(-4, 5))
+    seen = {}
+
+    def opts_of(g, key):
+        o = g._opts(offs, False)
+        seen[key] = (o.plain_prior, o.placed)
+
+    opts_of(f, "concrete")
+    jax.jit(lambda b: opts_of(f.replace(blend=b), "blend traced"))(jnp.ones(2))
+    jax.jit(lambda L: opts_of(f.replace(L=L), "L traced"))(jnp.eye(6))
+    jax.jit(lambda p: opts_of(f.replace(placement=p), "placement traced"))(0.0)
+    assert seen["concrete"] == (True, False)
+    assert seen["blend traced"] == (True, False)
+    assert seen["L traced"] == (False, False)
+    assert seen["placement traced"] == (True, True)
+
+    Q = curved(np.random.default_rng(4), 40, noise=0.01)
+    want = np.asarray(smooth(Q, f))
+    for traced in ("blend", "L", "placement"):
+        run = jax.jit(lambda v, k=traced: smooth(Q, f.replace(**{k: v})))
+        got = np.asarray(run(getattr(f, traced)))
+        np.testing.assert_allclose(got, want, atol=tol(got.dtype.type, 2), err_msg=traced)

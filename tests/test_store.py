@@ -184,3 +184,18 @@ def d_leaf(d, path):
     for p in path[:-1]:
         node = node[p]
     return node
+
+
+def test_a_traced_filter_is_refused_by_save(tmp_path):
+    """Inside a trace a filter's leaves hold no values to write: ``save`` says so (no file
+    is written) instead of writing a tracer's repr."""
+    p = tmp_path / "f.json"
+
+    def inside(robust):
+        filters.save(filters.Loess(9).replace(log_robust=robust), p)
+        return robust
+
+    f = filters.Loess(9)
+    with pytest.raises(ValueError, match="holds traced values; save it outside jit"):
+        jax.jit(inside)(f.log_robust)
+    assert not p.exists()

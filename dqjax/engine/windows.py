@@ -16,8 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..checks import known
-
 __all__ = [
     "offsets",
     "reach",
@@ -147,12 +145,11 @@ def time_offsets(
     return tau.reshape(W, -1).astype(dtype)
 
 
-def window_for_bandwidth(bw: Any, t: Array | None, n: int, fallback: int) -> int:
+def window_for_bandwidth(bw: Any, t: Any, n: int) -> int:
     """The gathered window (an odd count of poses) that covers every neighbour within the
-    kernel half-width ``bw`` (seconds with timestamps ``t`` ``(..., N)``, samples without).
-    Inside a trace (``bw`` or ``t`` abstract) it is ``fallback``."""
-    if not known(bw, t):
-        return fallback
+    kernel half-width ``bw`` (seconds with timestamps ``t`` ``(..., N)``, samples without);
+    both concrete (a traced bandwidth needs a fixed window: :meth:`Bandwidth.gather
+    <dqjax.filters.windowing.Bandwidth.gather>` refuses it)."""
     bw = float(bw)
     if not bw > 0:
         raise ValueError(f"smooth: bandwidth must be positive, got {bw}")

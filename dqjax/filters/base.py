@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import held, known, on_host, where_known
+from ..checks import held, on_host, where_known
 from ..engine.call import Call
 
 __all__ = ["Record", "Filter", "check_filter", "leaf", "log", "check_choice", "check_positive"]
@@ -103,10 +103,6 @@ class Record:
             elif v is not None:
                 out.append(n)
         return tuple(out)
-
-    def is_concrete(self) -> bool:
-        """True when every leaf holds values (not a tracer)."""
-        return known(self)
 
     def __repr__(self) -> str:
         parts = [f"{n}={getattr(self, n)!r}" for n in self._static]

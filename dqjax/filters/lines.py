@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from jaxtyping import Array
 
+from ..checks import on_host
 from ..engine.lift import Opts
 from ..fits import lines, prior
 from . import fields
@@ -76,7 +77,8 @@ class PCA(Windowed):
         return line.project_origin()
 
     def _shortcuts(self) -> dict[str, bool]:
-        return {"placed": float(self.placement) != 0}
+        host = on_host(self.placement)
+        return {} if host is None else {"placed": float(host[0]) != 0}
 
 
 class WPCA(PCA):
@@ -119,7 +121,10 @@ class WPCA(PCA):
         return prior.gaussian(X, m, D, self.relative)
 
     def _shortcuts(self) -> dict[str, bool]:
-        plain = self.relative and bool(np.array_equal(np.asarray(self.L), np.eye(6)))
+        host = on_host(self.L)
+        if host is None:
+            return super()._shortcuts()
+        plain = self.relative and bool(np.array_equal(host[0], np.eye(6)))
         return {**super()._shortcuts(), "plain_prior": plain}
 
 

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import known
+from ..checks import require_known
 from ..tools.io.common import atomic_write
 from . import fields
 from .aliases import METHODS
@@ -74,8 +74,7 @@ def to_dict(filt: Filter, note: str = "") -> dict[str, Any]:
     """The JSON-ready description of a concrete filter (module doc)."""
     if not isinstance(filt, Filter):
         raise TypeError(f"save: need a dqjax.filters filter, got {type(filt)!r}")
-    if not known(filt):
-        raise ValueError("save: the filter holds traced values; save it outside jit")
+    require_known(filt, message="save: the filter holds traced values; save it outside jit")
     body = _record(filt)
     return {"format": FORMAT, "version": VERSION, "class": type(filt).__name__, **body,
             "note": note}  # fmt: skip

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import held, known, where_known
+from ..checks import held, known, on_host, where_known
 from ..engine import blocks, sharded, windows
 from ..engine.call import Call
 from ..engine.lift import Opts, Win
@@ -233,14 +233,15 @@ class Windowed(Filter):
         return p[:, :n], p[:, n:]
 
     def _shortcuts(self) -> dict[str, bool]:
-        """Static shortcuts the concrete leaves allow (see :class:`~dqjax.engine.lift.Opts`)."""
+        """Static shortcuts that the leaves they read allow where those hold values
+        (:func:`~dqjax.checks.on_host`; none where they are traced; see
+        :class:`~dqjax.engine.lift.Opts`)."""
         return {}
 
     def _opts(self, offs: Any, timed: bool) -> Opts:
         """The fit's static options: the window's offsets, whether its kernel is in time,
-        and the shortcuts of :meth:`_shortcuts` where the leaves hold values (none where
-        they are traced)."""
-        return Opts(offs, timed=timed, **(self._shortcuts() if known(self) else {}))
+        and the shortcuts of :meth:`_shortcuts`."""
+        return Opts(offs, timed=timed, **self._shortcuts())
 
     # Operations.
     def apply(self, Q: Array, t: Array | None, call: Call) -> Array:
@@ -253,9 +254,9 @@ class Windowed(Filter):
         n = Q.shape[-2]
         offs = self._gather(n, t, call.lead)
         lengths = call.lengths
-        if lengths is not None and known(lengths) and call.centres is None:
-            # the shortest trajectory's window (a stream fits its first poses on fewer)
-            self.window.fits(int(np.min(lengths)), type(self).__name__)
+        shortest = None if lengths is None or call.centres is not None else on_host(lengths)
+        if shortest is not None:  # the lengths' values (a stream fits its first poses on fewer)
+            self.window.fits(int(np.min(shortest[0])), type(self).__name__)
         weights = self.window.weights(offs, Q.dtype)
         if centre != 1.0:
             factors = np.asarray([centre if k == 0 else 1.0 for k in offs], Q.dtype)

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..checks import check_window, known, on_host
+from ..checks import check_window, on_host, require_known
 from ..engine import ragged, windows
 from . import fields
 from .base import Record, check_positive, leaf
@@ -317,12 +317,10 @@ class Seconds(Window):
     def gather(self, n: int, t: Array | None, owner: str) -> int:
         if self.max_window is not None:  # up to n - 1 neighbours each side (window_for_bandwidth)
             return min(self.max_window, 2 * n - 1)
-        if not known(self.bandwidth, t):
-            raise ValueError(
-                f"{owner}: inside a trace a bandwidth needs max_window= (the gathered window "
-                "cannot follow traced values)"
-            )
-        return windows.window_for_bandwidth(np.max(self.bandwidth), t, n, 3)
+        require_known(self.bandwidth, t, message=(
+            f"{owner}: inside a trace a bandwidth needs max_window= (the gathered window "
+            "cannot follow traced values)"))  # fmt: skip
+        return windows.window_for_bandwidth(np.max(self.bandwidth), t, n)
 
     def for_stream(self, rate: float | None, owner: str) -> tuple[Window, int]:
         if self.max_window is not None:

@@ -105,14 +105,12 @@ def start(dtype: Any) -> Default:
 
 def check_concrete(t: Any, q: Any, func: str) -> None:
     """Refuse traced poses or times: the default stream chooses on the host (module doc)."""
-    from ..checks import known
+    from ..checks import require_known
 
-    if not known(t, q):
-        raise ValueError(
-            f"{func}: the default stream (no filter) chooses its filter on the host as the "
-            "poses come, so it cannot run under jit or vmap: call push outside jit (it runs "
-            "compiled programs itself), or give a filter: Stream(filters.Loess(9), lag=4)"
-        )
+    require_known(t, q, message=(
+        f"{func}: the default stream (no filter) chooses its filter on the host as the poses "
+        "come, so it cannot run under jit or vmap: call push outside jit (it runs compiled "
+        "programs itself), or give a filter: Stream(filters.Loess(9), lag=4)"))  # fmt: skip
 
 
 def last_time(st: Default) -> tuple[float, float] | None:

@@ -161,17 +161,28 @@ class Stream(Record):
         epoch times (do not ``jit`` it yourself). Inside a trace (your ``jit`` or ``vmap``)
         ``t`` arrives in its own dtype: pass seconds since the start; a time its float type
         holds more coarsely than :data:`CLOCK_RESOLUTION` makes the poses released NaN."""
+        return self._enter("_push", state, t, q)
+
+    def _enter(self, op: str, state: State, t: Any, q: Any, *active: Any) -> tuple[State, Out]:
+        """The push ``op`` (``"_push"``, or ``"_push_many"`` with ``active``), the one place
+        a push picks its program: on a concrete state and times, one compiled program, the
+        poses checked where they hold values and the times moved to the state's origin in
+        float64 (:func:`~dqjax.online.clock.eager_origin`); else traced, ``t`` in its own
+        dtype (:func:`~dqjax.online.clock.traced_origin`: NaN out where it is too coarse)."""
+        func, many = f"Stream.{op[1:]}", op == "_push_many"
         if known(state.Q, t):  # one compiled program, not op by op
-            if known(q):
-                inputs.check(t, q, inputs.last_time(state), state.Q.dtype, "Stream.push", False)
-            state, rel, shift, origin = eager_origin(state, t, "Stream.push")
-            new, out = _compiled("_push")(self, state, rel, q, shift)
+            if known(q, active):
+                on = slice(None) if not many or active[0] is None else np.asarray(active[0], bool)
+                tc, qc = (np.asarray(t)[on], np.asarray(q)[on]) if many else (t, q)
+                inputs.check(tc, qc, inputs.last_time(state), state.Q.dtype, func, many)
+            state, rel, shift, origin = eager_origin(state, t, func)
+            new, out = _compiled(op)(self, state, rel, q, *active, shift)
             return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
         t = jnp.asarray(t)
-        if jnp.ndim(t) != 0:
-            raise ValueError(f"Stream.push: t must be a number, got shape {jnp.shape(t)}")
+        if not many and jnp.ndim(t) != 0:
+            raise ValueError(f"{func}: t must be a number, got shape {jnp.shape(t)}")
         state, rel, bad = traced_origin(state, t)
-        new, out = self._push(state, rel, q, 0.0, bad)
+        new, out = getattr(self, op)(state, rel, q, *active, 0.0, bad)
         return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
 
     def _push(
@@ -231,18 +242,7 @@ class Stream(Record):
         one flat axis. A windowed filter at a lag in samples fits them all in one call of
         the window engine (each window cut at its lag, as it was when its pose was due);
         else the pushes run in a ``lax.scan``."""
-        if known(state.Q, t):
-            if known(q, active):
-                on = slice(None) if active is None else np.asarray(active, bool)
-                inputs.check(np.asarray(t)[on], np.asarray(q)[on], inputs.last_time(state),
-                             state.Q.dtype, "Stream.push_many", True)  # fmt: skip
-            state, rel, shift, origin = eager_origin(state, t, "Stream.push_many")
-            new, out = _compiled("_push_many")(self, state, rel, q, active, shift)
-            return new, out._replace(t=np.asarray(out.t, np.float64) + origin)
-        t = jnp.asarray(t)
-        state, rel, bad = traced_origin(state, t)
-        new, out = self._push_many(state, rel, q, active, 0.0, bad)
-        return new, out._replace(t=out.t + state.origin[0] + state.origin[1])
+        return self._enter("_push_many", state, t, q, active)
 
     def _push_many(
         self, state: State, t: Any, q: Any, active: Any, shift: Any, bad: Any = False
