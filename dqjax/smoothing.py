@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -141,10 +141,10 @@ def smooth(
             raise ValueError(f"smooth: Q must have shape (..., N, 8), got {Q0.shape}")
         lengths = ragged.check_lengths(lengths, Q0.shape[:-2], Q0.shape[-2], "smooth")
         Q, timestamps = ragged.fill(Q0, timestamps, lengths)
-    args = (filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar, report,
-            lengths)  # fmt: skip
     given = Given.of(filt, Q, timestamps, at)  # tested here once, for every step below
-    out = _in_frame(Q, args, given, report, twist)
+    req = _Request(filt, timestamps, at, twist, extrapolate, normalize, unit_tol, sharding, bar,
+                   report, lengths, given)  # fmt: skip
+    out = _in_frame(Q, req)
     if lengths is None:
         return out
     if report:
@@ -152,21 +152,40 @@ def smooth(
     return ragged.restore(out, Q0, lengths)
 
 
-def _in_frame(Q: Any, args: tuple, given: Given, report: bool, twist: bool) -> Any:
-    """:func:`_smooth` of float64 poses near them (moved back in float64), else as given;
-    ``given``: which of the call's inputs hold values."""
+class _Request(NamedTuple):
+    """One :func:`smooth` call's settings as checked, the poses apart (they may change frame):
+    the filter, the timestamps and query times as given, the options, and which inputs hold
+    values (:class:`~dqjax.checks.Given`)."""
+
+    filt: Filter
+    timestamps: Any
+    at: Any
+    twist: bool
+    extrapolate: bool
+    normalize: bool
+    unit_tol: float | None
+    sharding: Any
+    progress: tuple[str, IO[str] | None] | None
+    report: bool
+    lengths: Any
+    given: Given
+
+
+def _in_frame(Q: Any, req: _Request) -> Any:
+    """:func:`_smooth` of float64 poses near them (moved back in float64), else as given."""
+    given, report = req.given, req.report
     rest = given.filt and given.t and given.at
     if rest and isinstance(Q, np.ndarray) and Q.ndim >= 2 and Q.shape[-1] == 8:
         Q = _without_absurd(Q)
     if rest and frame.wants_local(Q):  # float64 poses: smoothed near them, moved back
         local = frame.localize(np.asarray(Q))
-        out = _smooth(local.Q, *args, given=given)
+        out = _smooth(local.Q, req)
         if report:
             return local.restore(out[0]), out[1]
-        return _in_precision(local, out, twist)
+        return _in_precision(local, out, req.twist)
     if given.Q:
         frame.check_precision(Q, "smooth")
-    return _smooth(Q, *args, given=given)
+    return _smooth(Q, req)
 
 
 def _without_absurd(Q: np.ndarray) -> np.ndarray:
@@ -228,34 +247,20 @@ def _filter(filt: Filter | None, method: str | None, options: dict[str, Any]) ->
     return filt
 
 
-def _smooth(
-    Q: Any,
-    filt: Filter | None,
-    timestamps: Any,
-    at: Any,
-    twist: bool,
-    extrapolate: bool,
-    normalize: bool,
-    unit_tol: float | None,
-    sharding: Any,
-    progress: tuple[str, IO[str] | None] | None,
-    report: bool,
-    lengths: Any,
-    *,
-    given: Given,
-) -> Any:
-    """:func:`smooth` on poses in the frame they are smoothed in; ``given``: which of the
-    call's inputs hold values."""
+def _smooth(Q: Any, req: _Request) -> Any:
+    """:func:`smooth` on poses in the frame they are smoothed in."""
+    filt, at, twist, sharding, lengths, given = (req.filt, req.at, req.twist, req.sharding,
+                                                 req.lengths, req.given)  # fmt: skip
     if sharding is not None and given.Q:
         Q = jax.device_put(jnp.asarray(Q), sharded.named(sharding))
-    Q, t, concrete = prepare(Q, timestamps, normalize, unit_tol)
+    Q, t, concrete = prepare(Q, req.timestamps, req.normalize, req.unit_tol)
     filt = filt.astype(Q.dtype)
     concrete = concrete and given.filt
     if at is None:
-        if twist or extrapolate:
+        if twist or req.extrapolate:
             raise ValueError("smooth: twist= and extrapolate= go with at= (the query times)")
-        call = Call(concrete, sharding, progress, lengths)
-        if report:
+        call = Call(concrete, sharding, req.progress, lengths)
+        if req.report:
             return filt.apply_reported(Q, t, call)
         if _traced(Q, t, filt, concrete, sharding):  # one compiled program (_apply)
             held = compiled.Held(t) if isinstance(t, np.ndarray) else None  # float64 offsets
@@ -264,7 +269,7 @@ def _smooth(
         return _loud(filt.apply(Q, t, call), t)
     if t is None:
         raise ValueError("smooth: at= needs the samples' timestamps (timestamps=)")
-    tq = _queries(at, timestamps, Q, extrapolate, given.at and given.t)
+    tq = _queries(at, req.timestamps, Q, req.extrapolate, given.at and given.t)
     n = Q.shape[-2]
     Qf = Q.reshape(-1, n, 8)
     xp = np if isinstance(t, np.ndarray) else jnp  # NumPy: no eager program
