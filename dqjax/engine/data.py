@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ..checks import Given, check_finite, check_timestamps, check_unit, float_array
+from ..checks import check_finite, check_timestamps, check_unit, float_array, known
 from ..geometry import dualquat
 from . import sharded
 
@@ -39,8 +39,7 @@ def prepare(
     n = Q.shape[-2]
     if n < 2:
         raise ValueError(f"{func}: need at least N = 2 poses, got N = {n}")
-    given = Given.of(Q=Q, t=timestamps)  # Q as a JAX array: NumPy poses traced in a jit
-    concrete, timed = given.Q, given.t
+    concrete, timed = known(Q), known(timestamps)  # Q as a JAX array: traced in a jit
     if concrete:
         tol = None
         if not normalize:
